@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# Installs what AquaBot needs on a fresh Debian machine, idempotently:
+#   1. Debian packages for the opencv, tch and gilrs builds;
+#   2. a project-local Python venv (.venv, ignored by git) with torch (for libtorch, which tch links)
+#      and optuna (used by the tests to read our trial store);
+#   3. the release build of the `aquabot` binary.
+# Sourced by ./run.sh and ./test.sh; safe to run again at any time.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+
+TORCH_VERSION="2.13.0"   # tch 0.26 expects exactly this libtorch
+OPTUNA_VERSION="5.1.0"   # the Optuna release whose RDB schema migrations/ follows
+DEB_PACKAGES=(libopencv-dev clang libclang-dev libudev-dev pkg-config libfontconfig1-dev libsqlite3-dev)
+
+log() { printf '[bootstrap] %s\n' "$*" >&2; }
+
+missing=()
+for p in "${DEB_PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  log "installing Debian packages: ${missing[*]}"
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+
+VENV="$ROOT/.venv"
+if ! "$VENV/bin/python" -c "import torch, optuna, sys; sys.exit(0 if torch.__version__.split('+')[0]=='$TORCH_VERSION' and optuna.__version__=='$OPTUNA_VERSION' else 1)" 2>/dev/null; then
+  log "creating the Python venv at .venv with torch==$TORCH_VERSION and optuna==$OPTUNA_VERSION (a few minutes)"
+  [ -x "$VENV/bin/python" ] || python3 -m venv "$VENV"
+  "$VENV/bin/pip" install -q --disable-pip-version-check "torch==$TORCH_VERSION" "optuna==$OPTUNA_VERSION"
+fi
+
+# tch's build script (torch-sys) finds libtorch through this venv's torch; build.rs bakes its path
+# into the binaries' rpath, so nothing needs LD_LIBRARY_PATH at run time.
+export VIRTUAL_ENV="$VENV"
+export PATH="$VENV/bin:$PATH"
+export LIBTORCH_USE_PYTORCH=1

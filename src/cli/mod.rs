@@ -1,0 +1,168 @@
+//! The `aquabot` command line: argument parsing, output formatting and exit codes.
+//!
+//! Exit codes: 0 success, 1 a failed run or check, 2 bad input (a spec error, a refused query).
+//! Logic lives in the library modules; this module only wires it to the terminal.
+
+mod sql;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Exit code for a failed run or check.
+pub const EXIT_FAILED: u8 = 1;
+/// Exit code for bad input.
+pub const EXIT_BAD_INPUT: u8 = 2;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "aquabot",
+    version,
+    about = "Self-improving underwater manipulation: tasks, campaigns and the trial history"
+)]
+struct Cli {
+    /// Log as JSON lines instead of human-readable text (filter with RUST_LOG, e.g. RUST_LOG=debug).
+    #[arg(long, global = true)]
+    log_json: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Check task and experiment specs (and the tasks experiments reference); writes nothing.
+    Validate {
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+    },
+    /// Write the JSON Schemas of both spec kinds (task.schema.json, experiment.schema.json).
+    Schema {
+        #[arg(long, default_value = "schema")]
+        out: PathBuf,
+        /// Exit 1 if the files in OUT differ from what this build generates (writes nothing).
+        #[arg(long)]
+        check: bool,
+    },
+    /// Run one SQL statement read-only against a store and print the result.
+    Sql {
+        #[arg(long)]
+        db: PathBuf,
+        query: String,
+        /// CSV instead of a table.
+        #[arg(long)]
+        csv: bool,
+    },
+    /// Report the native back ends this build links (libtorch, OpenCV, SQLite).
+    Doctor,
+}
+
+fn init_logging(json: bool) {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
+    let _ = if json { builder.json().try_init() } else { builder.try_init() };
+}
+
+/// Entry point of the binary.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_logging(cli.log_json);
+    match cli.command {
+        Command::Validate { files } => validate(&files),
+        Command::Schema { out, check } => schema(&out, check),
+        Command::Sql { db, query, csv } => sql::run(&db, &query, csv),
+        Command::Doctor => doctor(),
+    }
+}
+
+fn validate(files: &[PathBuf]) -> ExitCode {
+    let mut bad = 0usize;
+    for f in files {
+        match crate::spec::validate_file(f) {
+            Ok(kind) => println!(
+                "ok   {} ({})",
+                f.display(),
+                if kind == crate::spec::SpecKind::Task { "task" } else { "experiment" }
+            ),
+            Err(errors) => {
+                bad += 1;
+                eprintln!("{errors}");
+            }
+        }
+    }
+    if bad == 0 {
+        ExitCode::SUCCESS
+    } else {
+        eprintln!("{bad} of {} file(s) have errors", files.len());
+        ExitCode::from(EXIT_BAD_INPUT)
+    }
+}
+
+fn schema(out: &std::path::Path, check: bool) -> ExitCode {
+    let schemas = crate::spec::json_schemas();
+    if check {
+        let mut stale = false;
+        for (name, text) in &schemas {
+            let path = out.join(name);
+            if std::fs::read_to_string(&path).ok().as_deref() != Some(text.as_str()) {
+                eprintln!("{} is out of date: run `aquabot schema --out {}`", path.display(), out.display());
+                stale = true;
+            }
+        }
+        return if stale { ExitCode::from(EXIT_FAILED) } else { ExitCode::SUCCESS };
+    }
+    if let Err(e) = std::fs::create_dir_all(out) {
+        eprintln!("cannot create {}: {e}", out.display());
+        return ExitCode::from(EXIT_FAILED);
+    }
+    for (name, text) in &schemas {
+        let path = out.join(name);
+        // Write beside, then rename: a reader never sees half a schema.
+        let tmp = out.join(format!(".{name}.tmp"));
+        if let Err(e) = std::fs::write(&tmp, text).and_then(|_| std::fs::rename(&tmp, &path)) {
+            eprintln!("cannot write {}: {e}", path.display());
+            return ExitCode::from(EXIT_FAILED);
+        }
+        println!("wrote {}", path.display());
+    }
+    ExitCode::SUCCESS
+}
+
+fn doctor() -> ExitCode {
+    let torch_threads = tch::get_num_threads();
+    let cuda = tch::Cuda::is_available();
+    let t = tch::Tensor::from_slice(&[1.0f32, 2.0, 3.0]);
+    let sum = t.sum(tch::Kind::Float).double_value(&[]);
+    println!(
+        "libtorch: ok (intra-op threads {torch_threads}, CUDA {}, test sum {sum})",
+        if cuda { "available" } else { "not available" }
+    );
+    match opencv::core::get_version_string() {
+        Ok(v) => println!("opencv:   {v}"),
+        Err(e) => {
+            println!("opencv:   error: {e}");
+            return ExitCode::from(EXIT_FAILED);
+        }
+    }
+    println!("sqlite:   {}", sqlite_version());
+    ExitCode::SUCCESS
+}
+
+fn sqlite_version() -> String {
+    let rt = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
+        Ok(rt) => rt,
+        Err(e) => return format!("error: {e}"),
+    };
+    rt.block_on(async {
+        use sqlx::ConnectOptions;
+        let opts = sqlx::sqlite::SqliteConnectOptions::new().in_memory(true);
+        match opts.connect().await {
+            Ok(mut c) => sqlx::query_scalar::<_, String>("SELECT sqlite_version()")
+                .fetch_one(&mut c)
+                .await
+                .unwrap_or_else(|e| format!("error: {e}")),
+            Err(e) => format!("error: {e}"),
+        }
+    })
+}

@@ -1,0 +1,6 @@
+//! AquaBot: a declarative task-and-experiment orchestrator for self-improving underwater
+//! manipulation. See ARCHITECTURE.md for the module map and the data path.
+
+pub mod cli;
+pub mod spec;
+pub mod store;

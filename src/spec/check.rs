@@ -1,0 +1,490 @@
+//! Static checks of parsed specs: ranges, names and references between fields. Each problem is
+//! reported at the position of the field it concerns; all problems of a file are reported at once.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use super::common::{Axis, Region, Vec3};
+use super::experiment::{EpsilonSchedule, ExperimentKind, ExperimentSpec};
+use super::task::{Detector, Policy, ResetStep, TaskSpec, ZoneKind, BIN_FOR_CLASS};
+use super::yaml::{self, Node};
+use super::{SpecError, SpecErrors};
+
+/// Collects located errors for one file.
+pub struct Checker<'a> {
+    file: PathBuf,
+    root: &'a Node,
+    errors: Vec<SpecError>,
+}
+
+impl<'a> Checker<'a> {
+    pub fn new(file: &Path, root: &'a Node) -> Self {
+        Checker { file: file.to_path_buf(), root, errors: Vec::new() }
+    }
+
+    pub fn error(&mut self, path: &str, message: impl Into<String>) {
+        let m = self.root.locate(&yaml::Path::parse(path));
+        self.errors.push(SpecError {
+            file: self.file.clone(),
+            line: m.line,
+            column: m.column,
+            path: path.to_string(),
+            message: message.into(),
+        });
+    }
+
+    pub fn finish(self) -> Result<(), SpecErrors> {
+        if self.errors.is_empty() {
+            Ok(())
+        } else {
+            Err(SpecErrors(self.errors))
+        }
+    }
+
+    fn positive(&mut self, path: &str, v: f64) {
+        if !(v > 0.0 && v.is_finite()) {
+            self.error(path, format!("must be a positive number, got {v}"));
+        }
+    }
+    fn non_negative(&mut self, path: &str, v: f64) {
+        if !(v >= 0.0 && v.is_finite()) {
+            self.error(path, format!("must be >= 0, got {v}"));
+        }
+    }
+    fn within(&mut self, path: &str, v: f64, lo: f64, hi: f64) {
+        if !(v >= lo && v <= hi) {
+            self.error(path, format!("must be in [{lo}, {hi}], got {v}"));
+        }
+    }
+    fn at_least(&mut self, path: &str, v: u32, lo: u32) {
+        if v < lo {
+            self.error(path, format!("must be >= {lo}, got {v}"));
+        }
+    }
+    fn identifier(&mut self, path: &str, s: &str) {
+        let ok =
+            !s.is_empty() && s.chars().all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_' || c == '-');
+        if !ok {
+            self.error(path, format!("must be a non-empty name of lowercase letters, digits, `_` or `-`, got {s:?}"));
+        }
+    }
+    fn range2(&mut self, path: &str, r: [f64; 2]) {
+        if !(r[0] <= r[1]) {
+            self.error(path, format!("low must be <= high, got [{}, {}]", r[0], r[1]));
+        }
+    }
+    fn region(&mut self, path: &str, r: &Region, pool: Vec3) {
+        for i in 0..3 {
+            if !(r.min[i] <= r.max[i]) {
+                self.error(
+                    &format!("{path}.min"),
+                    format!("min must be <= max in every component, got min {:?} and max {:?}", r.min, r.max),
+                );
+                return;
+            }
+        }
+        let lo = [-pool[0] / 2.0, -pool[1] / 2.0, 0.0];
+        let hi = [pool[0] / 2.0, pool[1] / 2.0, pool[2]];
+        for (field, p) in [("min", r.min), ("max", r.max)] {
+            if (0..3).any(|i| p[i] < lo[i] - 1e-9 || p[i] > hi[i] + 1e-9) {
+                self.error(
+                    &format!("{path}.{field}"),
+                    format!(
+                        "{p:?} is outside the pool (x in [{}, {}], y in [{}, {}], z in [0, {}])",
+                        lo[0], hi[0], lo[1], hi[1], hi[2]
+                    ),
+                );
+            }
+        }
+    }
+    fn unique<'n>(&mut self, path: impl Fn(usize) -> String, names: impl Iterator<Item = &'n str>) {
+        let mut seen = BTreeSet::new();
+        for (i, n) in names.enumerate() {
+            if !seen.insert(n) {
+                self.error(&path(i), format!("duplicate name `{n}`"));
+            }
+        }
+    }
+}
+
+/// Names the task defines, for reference checks.
+struct TaskNames {
+    objects: Vec<String>,
+    zones: Vec<String>,
+    has_bins: bool,
+    pool: Vec3,
+}
+
+impl TaskNames {
+    fn of(t: &TaskSpec) -> Self {
+        TaskNames {
+            objects: t.scene.objects.iter().map(|o| o.name.clone()).collect(),
+            zones: t.scene.zones.iter().map(|z| z.name.clone()).collect(),
+            has_bins: t.scene.zones.iter().any(|z| z.kind == ZoneKind::Bin),
+            pool: t.scene.pool.size_m,
+        }
+    }
+    fn object(&self, c: &mut Checker, path: &str, name: &str) {
+        if !self.objects.iter().any(|o| o == name) {
+            c.error(path, format!("no object named `{name}` in the scene (objects: {})", self.objects.join(", ")));
+        }
+    }
+    /// A zone reference: a zone's name, or `bin_for_class` (the bin of the classified category).
+    fn zone(&self, c: &mut Checker, path: &str, name: &str) {
+        if name == BIN_FOR_CLASS {
+            if !self.has_bins {
+                c.error(path, "`bin_for_class` needs at least one zone of kind `bin` in the scene");
+            }
+            return;
+        }
+        if !self.zones.iter().any(|z| z == name) {
+            c.error(path, format!("no zone named `{name}` in the scene (zones: {})", list_or_none(&self.zones)));
+        }
+    }
+}
+
+fn list_or_none(v: &[String]) -> String {
+    if v.is_empty() {
+        "none".into()
+    } else {
+        v.join(", ")
+    }
+}
+
+pub fn task(c: &mut Checker, t: &TaskSpec) {
+    c.identifier("name", &t.name);
+    let pool = t.scene.pool.size_m;
+    for (i, v) in pool.iter().enumerate() {
+        c.positive(&format!("scene.pool.size_m[{i}]"), *v);
+    }
+    c.non_negative("scene.current.sigma_mps", t.scene.current.sigma_mps);
+    c.positive("scene.current.reversion_per_s", t.scene.current.reversion_per_s);
+    c.region("scene.robot_start.region", &t.scene.robot_start.region, pool);
+    c.range2("scene.robot_start.yaw_deg", t.scene.robot_start.yaw_deg);
+
+    if t.scene.objects.is_empty() {
+        c.error("scene.objects", "a scene needs at least one object");
+    }
+    c.unique(|i| format!("scene.objects[{i}].name"), t.scene.objects.iter().map(|o| o.name.as_str()));
+    for (i, o) in t.scene.objects.iter().enumerate() {
+        let p = format!("scene.objects[{i}]");
+        c.identifier(&format!("{p}.name"), &o.name);
+        for (k, v) in o.size_m.iter().enumerate() {
+            c.positive(&format!("{p}.size_m[{k}]"), *v);
+        }
+        c.positive(&format!("{p}.mass_kg"), o.mass_kg);
+        if let Some(v) = o.volume_m3 {
+            c.positive(&format!("{p}.volume_m3"), v);
+        }
+        for (k, v) in o.color_rgb.iter().enumerate() {
+            c.within(&format!("{p}.color_rgb[{k}]"), *v, 0.0, 1.0);
+        }
+        c.non_negative(&format!("{p}.friction"), o.friction);
+        c.non_negative(&format!("{p}.drag_coefficient"), o.drag_coefficient);
+        c.region(&format!("{p}.start"), &o.start, pool);
+        c.range2(&format!("{p}.yaw_deg"), o.yaw_deg);
+    }
+    c.unique(|i| format!("scene.zones[{i}].name"), t.scene.zones.iter().map(|z| z.name.as_str()));
+    for (i, z) in t.scene.zones.iter().enumerate() {
+        c.identifier(&format!("scene.zones[{i}].name"), &z.name);
+        c.region(&format!("scene.zones[{i}].region"), &z.region, pool);
+    }
+
+    let names = TaskNames::of(t);
+    policy(c, "policy", &t.policy, &names);
+
+    for (i, s) in t.reset.steps.iter().enumerate() {
+        reset_step(c, &format!("reset.steps[{i}]"), s, &names);
+    }
+
+    if t.stages.is_empty() {
+        c.error("stages", "a task needs at least one stage");
+    }
+    c.unique(|i| format!("stages[{i}].name"), t.stages.iter().map(|s| s.name.as_str()));
+    for (i, s) in t.stages.iter().enumerate() {
+        let p = format!("stages[{i}]");
+        c.identifier(&format!("{p}.name"), &s.name);
+        c.positive(&format!("{p}.timeout_s"), s.timeout_s);
+        if let Some(pol) = &s.policy {
+            policy(c, &format!("{p}.policy"), pol, &names);
+        }
+        detector(c, &format!("{p}.success"), &s.success, &names);
+    }
+
+    let super::task::Reward::CompletionTime { timeout_s, failure_value } = t.reward;
+    c.positive("reward.timeout_s", timeout_s);
+    if !failure_value.is_finite() {
+        c.error("reward.failure_value", format!("must be a finite number, got {failure_value}"));
+    }
+
+    if t.speed.dimensions.is_empty() {
+        c.error("speed.dimensions", "list at least one axis");
+    }
+    c.unique(|i| format!("speed.dimensions[{i}]"), t.speed.dimensions.iter().map(|a| a.name()));
+    c.positive("speed.base", t.speed.base);
+
+    c.positive("safety.max_depth_m", t.safety.max_depth_m);
+    if let Some(g) = &t.safety.geofence {
+        c.region("safety.geofence", g, pool);
+    }
+    if !(t.safety.thrust_cap > 0.0 && t.safety.thrust_cap <= 1.0) {
+        c.error("safety.thrust_cap", format!("must be in (0, 1], got {}", t.safety.thrust_cap));
+    }
+}
+
+fn control_rate(c: &mut Checker, path: &str, hz: f64) {
+    if !(hz > 0.0 && hz <= 100.0) {
+        c.error(path, format!("must be in (0, 100] Hz (the low-level loop runs at 100 Hz), got {hz}"));
+    }
+}
+
+fn policy(c: &mut Checker, p: &str, pol: &Policy, names: &TaskNames) {
+    match pol {
+        Policy::ScriptedExpert { target, cruise_fraction, reaction_delay_s, action_noise, control_hz, .. } => {
+            if let Some(t) = target {
+                names.object(c, &format!("{p}.target"), t);
+            }
+            if !(*cruise_fraction > 0.0 && *cruise_fraction <= 1.0) {
+                c.error(&format!("{p}.cruise_fraction"), format!("must be in (0, 1], got {cruise_fraction}"));
+            }
+            c.non_negative(&format!("{p}.reaction_delay_s"), *reaction_delay_s);
+            c.non_negative(&format!("{p}.action_noise"), *action_noise);
+            control_rate(c, &format!("{p}.control_hz"), *control_hz);
+        }
+        Policy::Bc { checkpoint, cameras, obs_horizon, action_horizon, control_hz } => {
+            if checkpoint.as_os_str().is_empty() {
+                c.error(&format!("{p}.checkpoint"), "must name a checkpoint file");
+            }
+            if cameras.is_empty() {
+                c.error(&format!("{p}.cameras"), "list at least one camera (top, front)");
+            }
+            let mut seen = BTreeSet::new();
+            for (i, cam) in cameras.iter().enumerate() {
+                if !seen.insert(*cam) {
+                    c.error(&format!("{p}.cameras[{i}]"), "camera listed twice");
+                }
+            }
+            c.at_least(&format!("{p}.obs_horizon"), *obs_horizon, 1);
+            c.at_least(&format!("{p}.action_horizon"), *action_horizon, 1);
+            control_rate(c, &format!("{p}.control_hz"), *control_hz);
+        }
+        Policy::Navigate { target, tolerance_m, height_m, control_hz } => {
+            names.zone(c, &format!("{p}.target"), target);
+            c.positive(&format!("{p}.tolerance_m"), *tolerance_m);
+            c.within(&format!("{p}.height_m"), *height_m, 0.0, names.pool[2]);
+            control_rate(c, &format!("{p}.control_hz"), *control_hz);
+        }
+        Policy::Release { duration_s } => c.positive(&format!("{p}.duration_s"), *duration_s),
+        Policy::Classifier { checkpoint, frames } => {
+            if checkpoint.as_os_str().is_empty() {
+                c.error(&format!("{p}.checkpoint"), "must name a checkpoint file");
+            }
+            c.at_least(&format!("{p}.frames"), *frames, 1);
+        }
+    }
+}
+
+fn reset_step(c: &mut Checker, p: &str, s: &ResetStep, names: &TaskNames) {
+    match s {
+        ResetStep::SceneReset { object_in_gripper } => {
+            if let Some(o) = object_in_gripper {
+                names.object(c, &format!("{p}.object_in_gripper"), o);
+            }
+        }
+        ResetStep::NavigateTo { position_m, jitter_m, tolerance_m, yaw_tolerance_deg, timeout_s, .. } => {
+            let r = Region { min: *position_m, max: *position_m };
+            c.region(&format!("{p}.position_m"), &r, names.pool);
+            for (i, j) in jitter_m.iter().enumerate() {
+                c.non_negative(&format!("{p}.jitter_m[{i}]"), *j);
+            }
+            c.positive(&format!("{p}.tolerance_m"), *tolerance_m);
+            c.positive(&format!("{p}.yaw_tolerance_deg"), *yaw_tolerance_deg);
+            c.positive(&format!("{p}.timeout_s"), *timeout_s);
+        }
+        ResetStep::Release { duration_s } | ResetStep::Wait { duration_s } => {
+            c.positive(&format!("{p}.duration_s"), *duration_s)
+        }
+        ResetStep::BackOff { velocity, duration_s } => {
+            if velocity.is_empty() {
+                c.error(&format!("{p}.velocity"), "give at least one axis, e.g. {surge: -0.5, heave: 0.5}");
+            }
+            for (axis, v) in velocity {
+                c.within(&format!("{p}.velocity.{axis}"), *v, -1.0, 1.0);
+            }
+            c.positive(&format!("{p}.duration_s"), *duration_s);
+        }
+    }
+}
+
+fn detector(c: &mut Checker, p: &str, d: &Detector, names: &TaskNames) {
+    match d {
+        Detector::GripperStall { hold_s, closed_below, moving_above } => {
+            c.positive(&format!("{p}.hold_s"), *hold_s);
+            if !(*closed_below > 0.0 && *closed_below < 1.0) {
+                c.error(&format!("{p}.closed_below"), format!("must be in (0, 1), got {closed_below}"));
+            }
+            c.positive(&format!("{p}.moving_above"), *moving_above);
+        }
+        Detector::ObjectInRegion { object, zone, hold_s, .. } => {
+            if let Some(o) = object {
+                names.object(c, &format!("{p}.object"), o);
+            }
+            names.zone(c, &format!("{p}.zone"), zone);
+            c.positive(&format!("{p}.hold_s"), *hold_s);
+        }
+        Detector::RobotInRegion { zone, margin_m, hold_s } => {
+            names.zone(c, &format!("{p}.zone"), zone);
+            c.non_negative(&format!("{p}.margin_m"), *margin_m);
+            c.positive(&format!("{p}.hold_s"), *hold_s);
+        }
+        Detector::Classified {} | Detector::PolicyDone {} => {}
+        Detector::All { of } | Detector::Any { of } | Detector::Sequence { of } => {
+            if of.is_empty() {
+                c.error(&format!("{p}.of"), "list at least one detector");
+            }
+            for (i, inner) in of.iter().enumerate() {
+                detector(c, &format!("{p}.of[{i}]"), inner, names);
+            }
+        }
+    }
+}
+
+/// Checks an experiment on its own (before its task is loaded).
+pub fn experiment_alone(c: &mut Checker, e: &ExperimentSpec) {
+    use ExperimentKind::*;
+    c.identifier("name", &e.name);
+    c.at_least("episodes", e.episodes, 1);
+    if e.store.as_os_str().is_empty() {
+        c.error("store", "must name a database file");
+    }
+    let only = |c: &mut Checker, field: &str, present: bool, kinds: &[ExperimentKind]| {
+        if present && !kinds.contains(&e.kind) {
+            let names: Vec<_> = kinds.iter().map(|k| k.name()).collect();
+            c.error(field, format!("`{field}` applies to kind {} only, not {}", names.join(" or "), e.kind.name()));
+        }
+    };
+    only(c, "exploration", e.exploration.is_some(), &[SelfLearning]);
+    only(c, "surrogate", e.surrogate.is_some(), &[SelfLearning]);
+    only(c, "parameters", e.parameters.is_some(), &[SelfLearning]);
+    only(c, "params", e.params.is_some(), &[Evaluate]);
+    only(c, "variants", e.variants.is_some(), &[Evaluate]);
+    only(c, "grid", e.grid.is_some(), &[Sweep]);
+    only(c, "source", e.source.is_some(), &[Transfer]);
+    only(c, "tasks", e.tasks.is_some(), &[Transfer]);
+    match e.kind {
+        Sweep if e.grid.is_none() => c.error("grid", "a sweep needs a `grid: {values: [...]}`"),
+        Transfer if e.source.is_none() => c.error("source", "a transfer needs `source: {study: NAME}`"),
+        Transfer if e.tasks.as_ref().is_none_or(|t| t.is_empty()) => {
+            c.error("tasks", "a transfer needs `tasks:` listing at least one task file")
+        }
+        _ => {}
+    }
+
+    if let Some(ps) = &e.parameters {
+        if ps.is_empty() {
+            c.error("parameters", "list at least one parameter");
+        }
+        c.unique(|i| format!("parameters[{i}].name"), ps.iter().map(|p| p.name.name()));
+        for (i, p) in ps.iter().enumerate() {
+            if !(p.low > 0.0) {
+                c.error(&format!("parameters[{i}].low"), format!("a speed gain must be > 0, got {}", p.low));
+            }
+            if !(p.low < p.high) {
+                c.error(&format!("parameters[{i}].high"), format!("high must be > low ({}), got {}", p.low, p.high));
+            }
+        }
+    }
+    if let Some(x) = &e.exploration {
+        c.within("exploration.epsilon", x.epsilon, 0.0, 1.0);
+        match (x.schedule, x.epsilon_final) {
+            (EpsilonSchedule::LinearDecay, None) => {
+                c.error("exploration.schedule", "linear_decay needs `epsilon_final`")
+            }
+            (EpsilonSchedule::Fixed, Some(_)) => {
+                c.error("exploration.epsilon_final", "only used with `schedule: linear_decay`")
+            }
+            (_, Some(f)) => c.within("exploration.epsilon_final", f, 0.0, 1.0),
+            _ => {}
+        }
+    }
+    if let Some(s) = &e.surrogate {
+        c.at_least("surrogate.layers", s.layers, 2);
+        c.at_least("surrogate.hidden", s.hidden, 1);
+        c.positive("surrogate.lr", s.lr);
+        c.non_negative("surrogate.weight_decay", s.weight_decay);
+        c.at_least("surrogate.iterations", s.iterations, 1);
+        c.at_least("surrogate.batch_size", s.batch_size, 1);
+        c.at_least("surrogate.restarts", s.restarts, 1);
+        c.at_least("surrogate.ascent_steps", s.ascent_steps, 1);
+        c.positive("surrogate.ascent_lr", s.ascent_lr);
+        c.at_least("surrogate.ensemble", s.ensemble, 1);
+    }
+    if let Some(params) = &e.params {
+        for (axis, v) in params {
+            c.positive(&format!("params.{axis}"), *v);
+        }
+    }
+    if let Some(vs) = &e.variants {
+        if vs.is_empty() {
+            c.error("variants", "list at least one variant, or leave `variants` out");
+        }
+        c.unique(|i| format!("variants[{i}].name"), vs.iter().map(|v| v.name.as_str()));
+        for (i, v) in vs.iter().enumerate() {
+            c.identifier(&format!("variants[{i}].name"), &v.name);
+        }
+    }
+    if let Some(g) = &e.grid {
+        if g.values.is_empty() {
+            c.error("grid.values", "list at least one gain");
+        }
+        for (i, v) in g.values.iter().enumerate() {
+            c.positive(&format!("grid.values[{i}]"), *v);
+        }
+        if let Some(d) = &g.dimensions {
+            c.unique(|i| format!("grid.dimensions[{i}]"), d.iter().map(|a| a.name()));
+        }
+    }
+    if let Some(s) = &e.source {
+        c.identifier("source.study", &s.study);
+    }
+}
+
+/// Checks what an experiment says about its task: dimensions it may tune, policy overrides.
+pub fn experiment_with_task(c: &mut Checker, e: &ExperimentSpec, t: &TaskSpec) {
+    let dims = &t.speed.dimensions;
+    let known = |a: &Axis| dims.contains(a);
+    let dim_list = || dims.iter().map(|a| a.name()).collect::<Vec<_>>().join(", ");
+    for (i, p) in e.parameters.iter().flatten().enumerate() {
+        if !known(&p.name) {
+            c.error(
+                &format!("parameters[{i}].name"),
+                format!("`{}` is not a speed dimension of task `{}` (its dimensions: {})", p.name, t.name, dim_list()),
+            );
+        }
+    }
+    for axis in e.params.iter().flat_map(|m| m.keys()) {
+        if !known(axis) {
+            c.error(
+                &format!("params.{axis}"),
+                format!("`{axis}` is not a speed dimension of task `{}` (its dimensions: {})", t.name, dim_list()),
+            );
+        }
+    }
+    if let Some(d) = e.grid.as_ref().and_then(|g| g.dimensions.as_ref()) {
+        for (i, a) in d.iter().enumerate() {
+            if !known(a) {
+                c.error(
+                    &format!("grid.dimensions[{i}]"),
+                    format!("`{a}` is not a speed dimension of task `{}` (its dimensions: {})", t.name, dim_list()),
+                );
+            }
+        }
+    }
+    let names = TaskNames::of(t);
+    if let Some(p) = &e.policy {
+        policy(c, "policy", p, &names);
+    }
+    for (i, v) in e.variants.iter().flatten().enumerate() {
+        policy(c, &format!("variants[{i}].policy"), &v.policy, &names);
+    }
+}

@@ -1,0 +1,285 @@
+//! The experiment spec: a campaign of episodes on one task (or several, for transfer), stored as
+//! one Optuna-compatible study named after the experiment.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+use super::common::Axis;
+use super::task::Policy;
+
+/// A campaign.
+///
+/// ```yaml
+/// name: grasping_self_learning
+/// kind: self_learning
+/// task: ../tasks/grasping.yaml
+/// episodes: 120
+/// seed: 1
+/// ```
+///
+/// `episodes` is the budget of COMPLETE trials for `self_learning`; the number of episodes per
+/// setting for `evaluate` (per variant), `sweep` (per grid point) and `transfer` (per task and arm).
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentSpec {
+    /// The study name in the store: lowercase letters, digits, `_` and `-`.
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    pub kind: ExperimentKind,
+    /// The task file, relative to this file's folder.
+    pub task: PathBuf,
+    pub episodes: u32,
+    #[serde(default)]
+    pub seed: u64,
+    /// The SQLite store, relative to this file's folder (`aquabot run --db` overrides it).
+    #[serde(default = "store")]
+    pub store: PathBuf,
+    /// Replaces the task's policy for the whole campaign.
+    #[serde(default)]
+    pub policy: Option<Policy>,
+    /// The search space (self_learning, sweep). Default: the paper's, [0.5, 3] on the task's
+    /// speed dimensions.
+    #[serde(default)]
+    pub parameters: Option<Vec<Parameter>>,
+    /// self_learning: how often to explore.
+    #[serde(default)]
+    pub exploration: Option<Exploration>,
+    /// self_learning: the surrogate and its inverse optimisation.
+    #[serde(default)]
+    pub surrogate: Option<Surrogate>,
+    /// evaluate: fixed speed gains (unset axes use the task's base).
+    #[serde(default)]
+    pub params: Option<BTreeMap<Axis, f64>>,
+    /// evaluate: policy variants, each evaluated for `episodes` (the action-horizon ablation).
+    #[serde(default)]
+    pub variants: Option<Vec<Variant>>,
+    /// sweep: the grid.
+    #[serde(default)]
+    pub grid: Option<Grid>,
+    /// transfer: where the learned speed vector comes from.
+    #[serde(default)]
+    pub source: Option<Source>,
+    /// transfer: the tasks to evaluate at base speed and at the learned speed.
+    #[serde(default)]
+    pub tasks: Option<Vec<PathBuf>>,
+}
+fn store() -> PathBuf {
+    PathBuf::from("../runs/aquabot.db")
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ExperimentKind {
+    /// Epsilon-greedy surrogate optimisation of the speed vector.
+    SelfLearning,
+    /// Fixed params (and optional policy variants), N episodes each, in eval mode.
+    Evaluate,
+    /// A grid over the speed gains: efficiency vs motor speed.
+    Sweep,
+    /// The best speed vector of another study, applied to other tasks, against base speed.
+    Transfer,
+}
+
+impl ExperimentKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            ExperimentKind::SelfLearning => "self_learning",
+            ExperimentKind::Evaluate => "evaluate",
+            ExperimentKind::Sweep => "sweep",
+            ExperimentKind::Transfer => "transfer",
+        }
+    }
+}
+
+/// One dimension of the search space.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Parameter {
+    pub name: Axis,
+    pub low: f64,
+    pub high: f64,
+}
+
+/// Epsilon-greedy exploration: the first `initial_random` trials explore, then each trial explores
+/// with probability epsilon (fixed, or decaying linearly to `epsilon_final` over the budget).
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Exploration {
+    #[serde(default = "initial_random")]
+    pub initial_random: u32,
+    #[serde(default = "epsilon")]
+    pub epsilon: f64,
+    #[serde(default)]
+    pub schedule: EpsilonSchedule,
+    #[serde(default)]
+    pub epsilon_final: Option<f64>,
+}
+fn initial_random() -> u32 {
+    20
+}
+fn epsilon() -> f64 {
+    0.1
+}
+impl Default for Exploration {
+    fn default() -> Self {
+        Exploration {
+            initial_random: initial_random(),
+            epsilon: epsilon(),
+            schedule: EpsilonSchedule::Fixed,
+            epsilon_final: None,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum EpsilonSchedule {
+    #[default]
+    Fixed,
+    LinearDecay,
+}
+
+/// The neural surrogate (defaults: the paper's settings).
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Surrogate {
+    /// `aquabot` (ours, the default), `paper` (as written) or `authors_code` (as published).
+    #[serde(default)]
+    pub variant: SurrogateVariant,
+    /// Linear layers in the MLP.
+    #[serde(default = "layers")]
+    pub layers: u32,
+    #[serde(default = "hidden")]
+    pub hidden: u32,
+    #[serde(default = "lr")]
+    pub lr: f64,
+    #[serde(default = "weight_decay")]
+    pub weight_decay: f64,
+    #[serde(default)]
+    pub loss: Loss,
+    #[serde(default = "iterations")]
+    pub iterations: u32,
+    #[serde(default = "batch_size")]
+    pub batch_size: u32,
+    /// Starting points of the inverse optimisation.
+    #[serde(default = "restarts")]
+    pub restarts: u32,
+    /// Gradient-ascent steps per start.
+    #[serde(default = "ascent_steps")]
+    pub ascent_steps: u32,
+    #[serde(default = "ascent_lr")]
+    pub ascent_lr: f64,
+    /// Members of the ensemble (aquabot variant).
+    #[serde(default = "ensemble")]
+    pub ensemble: u32,
+}
+fn layers() -> u32 {
+    3
+}
+fn hidden() -> u32 {
+    512
+}
+fn lr() -> f64 {
+    0.01
+}
+fn weight_decay() -> f64 {
+    0.1
+}
+fn iterations() -> u32 {
+    1000
+}
+fn batch_size() -> u32 {
+    8
+}
+fn restarts() -> u32 {
+    32
+}
+fn ascent_steps() -> u32 {
+    100
+}
+fn ascent_lr() -> f64 {
+    0.02
+}
+fn ensemble() -> u32 {
+    4
+}
+impl Default for Surrogate {
+    fn default() -> Self {
+        Surrogate {
+            variant: SurrogateVariant::default(),
+            layers: layers(),
+            hidden: hidden(),
+            lr: lr(),
+            weight_decay: weight_decay(),
+            loss: Loss::default(),
+            iterations: iterations(),
+            batch_size: batch_size(),
+            restarts: restarts(),
+            ascent_steps: ascent_steps(),
+            ascent_lr: ascent_lr(),
+            ensemble: ensemble(),
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum SurrogateVariant {
+    #[default]
+    Aquabot,
+    Paper,
+    AuthorsCode,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Loss {
+    #[default]
+    Huber,
+    L1,
+    Mse,
+}
+
+/// A named policy variant of an evaluate campaign.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Variant {
+    pub name: String,
+    pub policy: Policy,
+}
+
+/// A sweep grid: every listed dimension takes the same gain at each point (`tied`), or the
+/// Cartesian product of `values` over the dimensions (`product`).
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Grid {
+    pub values: Vec<f64>,
+    /// Default: the task's speed dimensions.
+    #[serde(default)]
+    pub dimensions: Option<Vec<Axis>>,
+    #[serde(default)]
+    pub mode: GridMode,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum GridMode {
+    #[default]
+    Tied,
+    Product,
+}
+
+/// Where a transfer experiment takes its speed vector from.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Source {
+    /// The study (experiment name) whose best COMPLETE successful trial is used.
+    pub study: String,
+    /// Its store, relative to this file (default: this experiment's store).
+    #[serde(default)]
+    pub store: Option<PathBuf>,
+}

@@ -1,0 +1,546 @@
+//! The task spec: what the simulator sets up, which policy acts, how the scene is reset, when a
+//! stage has succeeded, what an episode is worth, which speeds are tunable and what is unsafe.
+//!
+//! Every component with settings is written as a mapping whose `kind:` names it, e.g.
+//! `{kind: navigate_to, position_m: [0, -1, 0.5], tolerance_m: 0.1, timeout_s: 30}`.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+use super::common::{defaults, Axis, Range2, Region, Vec3};
+
+/// A task: one manipulation job the robot can be asked to do, episode after episode.
+///
+/// ```yaml
+/// name: grasping
+/// scene: {robot_start: {...}, objects: [...]}
+/// policy: {kind: scripted_expert, skill: grasp}
+/// reset: {steps: [{kind: scene_reset}]}
+/// stages: [{name: grasp, success: {kind: gripper_stall}, timeout_s: 60}]
+/// reward: {kind: completion_time, timeout_s: 60, failure_value: 60}
+/// ```
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TaskSpec {
+    /// Short identifier: lowercase letters, digits, `_` and `-`.
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    pub scene: Scene,
+    /// The policy every stage uses unless the stage names its own.
+    pub policy: Policy,
+    #[serde(default)]
+    pub reset: Reset,
+    /// Stages run in order; the episode succeeds when the last one does.
+    pub stages: Vec<Stage>,
+    pub reward: Reward,
+    #[serde(default)]
+    pub speed: Speed,
+    #[serde(default)]
+    pub safety: Safety,
+}
+
+/// What the simulator builds for each episode. A real robot's backend reads the zones (bins, the
+/// rescue area) and ignores what it cannot place itself.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    #[serde(default)]
+    pub pool: Pool,
+    #[serde(default)]
+    pub current: Current,
+    pub robot_start: RobotStart,
+    pub objects: Vec<SceneObject>,
+    /// `all`: every object is placed; `one_of`: one object, drawn per episode (trash sorting).
+    #[serde(default)]
+    pub spawn: Spawn,
+    #[serde(default)]
+    pub zones: Vec<Zone>,
+}
+
+/// The pool: a box of water `size_m` = [length x, width y, depth z], origin at the floor centre.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Pool {
+    #[serde(default = "pool_size")]
+    pub size_m: Vec3,
+}
+fn pool_size() -> Vec3 {
+    [4.0, 4.0, 1.5]
+}
+impl Default for Pool {
+    fn default() -> Self {
+        Pool { size_m: pool_size() }
+    }
+}
+
+/// A mean-reverting random current: v' = -reversion (v - mean) + sigma w.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Current {
+    #[serde(default)]
+    pub mean_mps: Vec3,
+    #[serde(default = "defaults::zero")]
+    pub sigma_mps: f64,
+    #[serde(default = "reversion")]
+    pub reversion_per_s: f64,
+}
+fn reversion() -> f64 {
+    0.2
+}
+impl Default for Current {
+    fn default() -> Self {
+        Current { mean_mps: [0.0; 3], sigma_mps: 0.0, reversion_per_s: reversion() }
+    }
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RobotStart {
+    /// The robot's start position is drawn uniformly from this box.
+    pub region: Region,
+    /// Start heading range in degrees (0 = facing +x).
+    #[serde(default = "yaw_any")]
+    pub yaw_deg: Range2,
+}
+fn yaw_any() -> Range2 {
+    [-180.0, 180.0]
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Spawn {
+    #[default]
+    All,
+    OneOf,
+}
+
+/// A physical object in the pool.
+///
+/// ```yaml
+/// - {name: rock_a, kind: rock, shape: box, size_m: [0.08, 0.06, 0.05], mass_kg: 0.45,
+///    color_rgb: [0.45, 0.42, 0.38], start: {min: [0.5, -0.3, 0], max: [1.0, 0.3, 0]}}
+/// ```
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SceneObject {
+    pub name: String,
+    pub kind: ObjectKind,
+    /// The sorting category (defaults to the kind's name).
+    #[serde(default)]
+    pub category: Option<String>,
+    pub shape: Shape,
+    /// Extents in metres: box [x, y, z]; sphere [d, d, d]; cylinder [d, d, length].
+    pub size_m: Vec3,
+    pub mass_kg: f64,
+    /// Displaced volume; defaults to the shape's volume. Buoyancy = 1000 kg/m^3 * g * volume.
+    #[serde(default)]
+    pub volume_m3: Option<f64>,
+    /// Colour in linear RGB, each in [0, 1].
+    pub color_rgb: Vec3,
+    /// Coulomb friction with the floor.
+    #[serde(default = "friction")]
+    pub friction: f64,
+    /// Quadratic drag coefficient (dimensionless, on the frontal area).
+    #[serde(default = "defaults::one")]
+    pub drag_coefficient: f64,
+    /// The start position is drawn uniformly from this box (z is clamped to rest on the floor).
+    pub start: Region,
+    #[serde(default = "yaw_any")]
+    pub yaw_deg: Range2,
+}
+fn friction() -> f64 {
+    0.6
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ObjectKind {
+    Rock,
+    Toy,
+    PlasticBag,
+    Humanoid,
+    Block,
+}
+
+impl ObjectKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            ObjectKind::Rock => "rock",
+            ObjectKind::Toy => "toy",
+            ObjectKind::PlasticBag => "plastic_bag",
+            ObjectKind::Humanoid => "humanoid",
+            ObjectKind::Block => "block",
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Shape {
+    Box,
+    Sphere,
+    Cylinder,
+}
+
+/// A named region of the pool: a sorting bin or a target zone.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Zone {
+    pub name: String,
+    pub kind: ZoneKind,
+    pub region: Region,
+    /// For bins: the category of objects that belong in it.
+    #[serde(default)]
+    pub category: Option<String>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ZoneKind {
+    Bin,
+    Area,
+}
+
+/// The zone reference meaning "the bin of the category the classify stage decided".
+pub const BIN_FOR_CLASS: &str = "bin_for_class";
+
+/// A policy: what turns observations into the 8-D action at `control_hz`.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+#[schemars(tag = "kind")]
+pub enum Policy {
+    /// A hand-written, human-like operator: conservative speed, reaction delay and noise. It reads
+    /// ground truth, so it is the demonstrator for behaviour cloning and the "human" baseline.
+    ScriptedExpert {
+        skill: Skill,
+        /// The object it works on (default: the first object of the scene).
+        #[serde(default)]
+        target: Option<String>,
+        /// Fraction of full stick deflection it cruises at.
+        #[serde(default = "cruise")]
+        cruise_fraction: f64,
+        #[serde(default = "reaction")]
+        reaction_delay_s: f64,
+        /// Standard deviation of the noise added to each action component.
+        #[serde(default = "noise")]
+        action_noise: f64,
+        #[serde(default = "control_hz")]
+        control_hz: f64,
+    },
+    /// A behaviour-cloned visuomotor policy.
+    Bc {
+        /// A safetensors checkpoint written by `aquabot train` (resolved from this file's folder).
+        checkpoint: PathBuf,
+        #[serde(default = "cameras")]
+        cameras: Vec<CameraName>,
+        #[serde(default = "obs_horizon")]
+        obs_horizon: u32,
+        #[serde(default = "action_horizon")]
+        action_horizon: u32,
+        #[serde(default = "control_hz")]
+        control_hz: f64,
+    },
+    /// PID navigation on the localisation pose to a zone, holding what the gripper holds.
+    Navigate {
+        /// The zone to reach, or `bin_for_class` to go to the bin of the classified category.
+        target: String,
+        #[serde(default = "nav_tol")]
+        tolerance_m: f64,
+        #[serde(default = "nav_height")]
+        height_m: f64,
+        #[serde(default = "control_hz")]
+        control_hz: f64,
+    },
+    /// Opens the gripper and backs away: the place stage.
+    Release {
+        #[serde(default = "defaults::one")]
+        duration_s: f64,
+    },
+    /// An image classifier on the front camera: the classify stage of trash sorting.
+    Classifier {
+        checkpoint: PathBuf,
+        /// Frames to average over before deciding.
+        #[serde(default = "frames")]
+        frames: u32,
+    },
+}
+fn cruise() -> f64 {
+    0.35
+}
+fn reaction() -> f64 {
+    0.3
+}
+fn noise() -> f64 {
+    0.05
+}
+fn control_hz() -> f64 {
+    10.0
+}
+fn cameras() -> Vec<CameraName> {
+    vec![CameraName::Top, CameraName::Front]
+}
+fn obs_horizon() -> u32 {
+    2
+}
+fn action_horizon() -> u32 {
+    1
+}
+fn nav_tol() -> f64 {
+    0.15
+}
+fn nav_height() -> f64 {
+    0.5
+}
+fn frames() -> u32 {
+    5
+}
+
+impl Policy {
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Policy::ScriptedExpert { .. } => "scripted_expert",
+            Policy::Bc { .. } => "bc",
+            Policy::Navigate { .. } => "navigate",
+            Policy::Release { .. } => "release",
+            Policy::Classifier { .. } => "classifier",
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Skill {
+    /// Approach the target and close the gripper on it.
+    Grasp,
+    /// Grasp the target, then pull it into the scene's first area zone.
+    Drag,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum CameraName {
+    /// The added top camera, ~100 ms latency.
+    Top,
+    /// The vehicle's front camera, ~700 ms latency.
+    Front,
+}
+
+/// The reset routine run before each episode, retried on failure.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Reset {
+    /// Further attempts after a failed reset before the trial is recorded as a reset failure.
+    #[serde(default = "retries")]
+    pub retries: u32,
+    #[serde(default)]
+    pub steps: Vec<ResetStep>,
+}
+fn retries() -> u32 {
+    2
+}
+impl Default for Reset {
+    fn default() -> Self {
+        Reset { retries: retries(), steps: vec![ResetStep::SceneReset { object_in_gripper: None }] }
+    }
+}
+
+/// One step of a reset routine.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+#[schemars(tag = "kind")]
+pub enum ResetStep {
+    /// Simulator only: place the robot and objects per the scene spec (a real robot skips it).
+    SceneReset {
+        /// Start the episode with this object already held (the paper's grasping reset).
+        #[serde(default)]
+        object_in_gripper: Option<String>,
+    },
+    /// PID on the localisation pose to a target pose.
+    NavigateTo {
+        position_m: Vec3,
+        /// Uniform random offset added per episode, +- each component.
+        #[serde(default)]
+        jitter_m: Vec3,
+        #[serde(default)]
+        yaw_deg: Option<f64>,
+        tolerance_m: f64,
+        #[serde(default = "yaw_tol")]
+        yaw_tolerance_deg: f64,
+        timeout_s: f64,
+    },
+    /// Open the gripper and wait for it.
+    Release {
+        #[serde(default = "defaults::one")]
+        duration_s: f64,
+    },
+    /// Drive at a fixed normalised velocity (the paper: backward and upward for 2 s).
+    BackOff {
+        /// Normalised command per axis, each in [-1, 1].
+        velocity: BTreeMap<Axis, f64>,
+        duration_s: f64,
+    },
+    Wait {
+        duration_s: f64,
+    },
+}
+fn yaw_tol() -> f64 {
+    15.0
+}
+
+impl ResetStep {
+    pub fn kind(&self) -> &'static str {
+        match self {
+            ResetStep::SceneReset { .. } => "scene_reset",
+            ResetStep::NavigateTo { .. } => "navigate_to",
+            ResetStep::Release { .. } => "release",
+            ResetStep::BackOff { .. } => "back_off",
+            ResetStep::Wait { .. } => "wait",
+        }
+    }
+}
+
+/// A stage of an episode: its policy runs until its success detector fires or it times out.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Stage {
+    pub name: String,
+    /// Overrides the task's policy for this stage.
+    #[serde(default)]
+    pub policy: Option<Policy>,
+    pub success: Detector,
+    pub timeout_s: f64,
+}
+
+/// Decides that a stage has succeeded.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+#[schemars(tag = "kind")]
+pub enum Detector {
+    /// The paper's grasp detector: the policy commands close AND the gripper is not fully closed
+    /// AND it is not moving, all true for `hold_s`.
+    GripperStall {
+        #[serde(default = "defaults::one")]
+        hold_s: f64,
+        /// Opening (0 closed .. 1 open) below which the jaws count as fully closed.
+        #[serde(default = "closed_below")]
+        closed_below: f64,
+        /// |d opening / dt| (1/s) above which the jaws count as moving.
+        #[serde(default = "moving_above")]
+        moving_above: f64,
+    },
+    /// An object rests inside a zone for `hold_s`.
+    ObjectInRegion {
+        /// The object (default: any object of the scene).
+        #[serde(default)]
+        object: Option<String>,
+        /// A zone name, or `bin_for_class`.
+        zone: String,
+        #[serde(default = "half")]
+        hold_s: f64,
+        /// Require the object to be released (not in the gripper).
+        #[serde(default = "defaults::yes")]
+        released: bool,
+    },
+    /// The robot is inside a zone (within a margin) for `hold_s`.
+    RobotInRegion {
+        zone: String,
+        #[serde(default = "nav_tol")]
+        margin_m: f64,
+        #[serde(default = "half")]
+        hold_s: f64,
+    },
+    /// The stage's classifier has made its decision.
+    Classified {},
+    /// The stage's policy has finished its fixed routine (e.g. a release).
+    PolicyDone {},
+    All {
+        of: Vec<Detector>,
+    },
+    Any {
+        of: Vec<Detector>,
+    },
+    /// Each detector in turn must fire; the combination fires with the last.
+    Sequence {
+        of: Vec<Detector>,
+    },
+}
+fn closed_below() -> f64 {
+    0.05
+}
+fn moving_above() -> f64 {
+    0.05
+}
+fn half() -> f64 {
+    0.5
+}
+
+impl Detector {
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Detector::GripperStall { .. } => "gripper_stall",
+            Detector::ObjectInRegion { .. } => "object_in_region",
+            Detector::RobotInRegion { .. } => "robot_in_region",
+            Detector::Classified {} => "classified",
+            Detector::PolicyDone {} => "policy_done",
+            Detector::All { .. } => "all",
+            Detector::Any { .. } => "any",
+            Detector::Sequence { .. } => "sequence",
+        }
+    }
+}
+
+/// What an episode is worth to the optimiser.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+#[schemars(tag = "kind")]
+pub enum Reward {
+    /// Minimise completion time in seconds; a failed or timed-out episode scores `failure_value`.
+    CompletionTime { timeout_s: f64, failure_value: f64 },
+}
+
+/// The speed dimensions the optimiser may scale: a time-invariant gain per axis multiplies the
+/// policy's output before it reaches the thrusters.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Speed {
+    #[serde(default = "paper_axes")]
+    pub dimensions: Vec<Axis>,
+    /// The gain every dimension has when a trial does not set it.
+    #[serde(default = "defaults::one")]
+    pub base: f64,
+}
+fn paper_axes() -> Vec<Axis> {
+    Axis::PAPER.to_vec()
+}
+impl Default for Speed {
+    fn default() -> Self {
+        Speed { dimensions: paper_axes(), base: 1.0 }
+    }
+}
+
+/// Limits enforced every control tick; a violation ends the episode as faulted.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Safety {
+    /// Deepest the robot may go below the surface, metres.
+    #[serde(default = "max_depth")]
+    pub max_depth_m: f64,
+    /// The robot must stay inside this box (default: the pool less 0.1 m).
+    #[serde(default)]
+    pub geofence: Option<Region>,
+    /// Largest normalised thrust command after speed scaling, in (0, 1].
+    #[serde(default = "defaults::one")]
+    pub thrust_cap: f64,
+}
+fn max_depth() -> f64 {
+    3.0
+}
+impl Default for Safety {
+    fn default() -> Self {
+        Safety { max_depth_m: max_depth(), geofence: None, thrust_cap: 1.0 }
+    }
+}

@@ -1,0 +1,222 @@
+//! The trial history: every campaign is a study and every episode a trial, in Optuna's RDB
+//! schema plus AquaBot's own tables keyed by trial_id (see migrations/).
+//!
+//! The engine and the optimisers talk to [`TrialStore`] only; [`sqlite::SqliteStore`] is the
+//! embedded backend, and a shared Postgres store for several workers can sit beside it later.
+//! The store records what it is told; it makes no engine decisions.
+
+pub mod query;
+pub mod sqlite;
+
+use std::collections::BTreeMap;
+use std::future::Future;
+
+pub use sqlite::SqliteStore;
+
+/// Errors of the trial store.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("store `{path}`: {source}")]
+    Open { path: String, source: sqlx::Error },
+    #[error("store `{path}`: cannot apply the schema migrations: {source}")]
+    Migrate { path: String, source: sqlx::migrate::MigrateError },
+    #[error("store: {0}")]
+    Sql(#[from] sqlx::Error),
+    #[error("store: no study named `{0}`")]
+    NoStudy(String),
+    #[error("store: study `{study}` has no trial number {number}")]
+    NoTrial { study: String, number: i64 },
+    #[error("store: trial {trial_id} is {state}, not RUNNING: it cannot be finished again")]
+    NotRunning { trial_id: i64, state: String },
+    #[error("store: {0}")]
+    Invalid(String),
+}
+
+/// Optuna's trial states (WAITING and PRUNED are read, never written by AquaBot).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TrialState {
+    Running,
+    Complete,
+    Pruned,
+    Fail,
+    Waiting,
+}
+
+impl TrialState {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TrialState::Running => "RUNNING",
+            TrialState::Complete => "COMPLETE",
+            TrialState::Pruned => "PRUNED",
+            TrialState::Fail => "FAIL",
+            TrialState::Waiting => "WAITING",
+        }
+    }
+    pub fn parse(s: &str) -> Option<Self> {
+        Some(match s {
+            "RUNNING" => TrialState::Running,
+            "COMPLETE" => TrialState::Complete,
+            "PRUNED" => TrialState::Pruned,
+            "FAIL" => TrialState::Fail,
+            "WAITING" => TrialState::Waiting,
+            _ => return None,
+        })
+    }
+}
+
+/// How a trial's params were chosen.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TrialMode {
+    Explore,
+    Exploit,
+    Eval,
+    Sweep,
+    Manual,
+}
+
+impl TrialMode {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TrialMode::Explore => "explore",
+            TrialMode::Exploit => "exploit",
+            TrialMode::Eval => "eval",
+            TrialMode::Sweep => "sweep",
+            TrialMode::Manual => "manual",
+        }
+    }
+}
+
+/// A float parameter with its Optuna distribution bounds.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParamValue {
+    pub name: String,
+    pub value: f64,
+    pub low: f64,
+    pub high: f64,
+}
+
+/// A spec text to record with a study (stored once per distinct content).
+#[derive(Clone, Debug)]
+pub struct SpecText {
+    pub kind: &'static str,
+    pub path: String,
+    pub text: String,
+    pub sha256: String,
+}
+
+/// What a new study records about itself.
+#[derive(Clone, Debug)]
+pub struct NewStudy {
+    pub name: String,
+    /// The experiment kind (self_learning, evaluate, ...), or `external` for ask/tell studies.
+    pub kind: String,
+    pub experiment: Option<SpecText>,
+    pub task: Option<SpecText>,
+    pub episode_budget: Option<i64>,
+    /// Stored as study user attributes (JSON values), visible in optuna-dashboard.
+    pub user_attrs: BTreeMap<String, serde_json::Value>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StudyId(pub i64);
+
+/// A trial as the store identifies it: the global trial_id and its number in the study.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TrialRef {
+    pub trial_id: i64,
+    pub number: i64,
+}
+
+/// A trial about to run: recorded as RUNNING, with its params and a heartbeat, before anything moves.
+#[derive(Clone, Debug)]
+pub struct NewTrial {
+    pub params: Vec<ParamValue>,
+    pub mode: TrialMode,
+    pub seed: i64,
+    pub backend: String,
+    pub task_name: Option<String>,
+    pub task_sha256: Option<String>,
+    pub policy_kind: Option<String>,
+    pub checkpoint_sha256: Option<String>,
+    pub variant: Option<String>,
+    /// How the params were chosen (predicted value, surrogate loss, ...): trial system attributes.
+    pub system_attrs: BTreeMap<String, serde_json::Value>,
+}
+
+/// One event of an episode.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Event {
+    pub t_s: f64,
+    pub kind: String,
+    pub detail: serde_json::Value,
+}
+
+/// One telemetry sample.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TelemetryRow {
+    pub t_s: f64,
+    pub position_m: [f64; 3],
+    pub rpy_rad: [f64; 3],
+    pub velocity_body_mps: [f64; 3],
+    pub gripper_opening: f64,
+    pub action: [f64; 8],
+}
+
+/// How a trial ended, written with its events and telemetry in one transaction.
+#[derive(Clone, Debug)]
+pub struct TrialOutcome {
+    /// COMPLETE (the episode ran to an outcome, success or not) or FAIL (it could not be judged:
+    /// reset failure, fault, abort).
+    pub state: TrialState,
+    /// The objective value (completion time, or the failure value); None for FAIL.
+    pub value: Option<f64>,
+    pub success: bool,
+    pub completion_time_s: Option<f64>,
+    pub failure_reason: Option<String>,
+    pub episode_duration_s: Option<f64>,
+    pub events: Vec<Event>,
+    pub telemetry: Vec<TelemetryRow>,
+    pub user_attrs: BTreeMap<String, serde_json::Value>,
+}
+
+/// A stored trial, as optimisers and reports read it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrialRecord {
+    pub trial_id: i64,
+    pub number: i64,
+    pub state: TrialState,
+    pub params: BTreeMap<String, f64>,
+    pub value: Option<f64>,
+    pub mode: Option<String>,
+    pub success: Option<bool>,
+    pub completion_time_s: Option<f64>,
+    pub failure_reason: Option<String>,
+    pub variant: Option<String>,
+    pub task_name: Option<String>,
+    pub seed: Option<i64>,
+    pub system_attrs: BTreeMap<String, serde_json::Value>,
+}
+
+/// The storage interface of campaigns. Every write is atomic; trial numbers are unique per study.
+pub trait TrialStore: Send + Sync {
+    /// Returns the study of that name, creating it (direction MINIMIZE) if it does not exist.
+    fn get_or_create_study(&self, study: &NewStudy) -> impl Future<Output = Result<StudyId, StoreError>> + Send;
+    fn find_study(&self, name: &str) -> impl Future<Output = Result<Option<StudyId>, StoreError>> + Send;
+    /// Records a RUNNING trial with its params and a first heartbeat; returns its number.
+    fn start_trial(
+        &self,
+        study: StudyId,
+        trial: &NewTrial,
+    ) -> impl Future<Output = Result<TrialRef, StoreError>> + Send;
+    fn heartbeat(&self, trial: TrialRef) -> impl Future<Output = Result<(), StoreError>> + Send;
+    /// Writes the outcome, events and telemetry in one transaction; refuses a trial not RUNNING.
+    fn finish_trial(
+        &self,
+        trial: TrialRef,
+        outcome: &TrialOutcome,
+    ) -> impl Future<Output = Result<(), StoreError>> + Send;
+    /// Marks every RUNNING trial of the study FAIL with reason "aborted"; returns their numbers.
+    fn abort_stale_trials(&self, study: StudyId) -> impl Future<Output = Result<Vec<i64>, StoreError>> + Send;
+    /// All trials of the study, in number order.
+    fn trials(&self, study: StudyId) -> impl Future<Output = Result<Vec<TrialRecord>, StoreError>> + Send;
+}

@@ -1,0 +1,224 @@
+//! The trial store: Optuna reads what we write; trials are never lost or duplicated; `aquabot sql`
+//! cannot write.
+
+mod common;
+
+use std::collections::BTreeMap;
+
+use aquabot::store::{
+    Event, NewStudy, NewTrial, ParamValue, SqliteStore, TelemetryRow, TrialMode, TrialOutcome, TrialState, TrialStore,
+};
+use common::*;
+
+fn new_study(name: &str) -> NewStudy {
+    NewStudy {
+        name: name.into(),
+        kind: "self_learning".into(),
+        experiment: None,
+        task: None,
+        episode_budget: Some(5),
+        user_attrs: BTreeMap::from([("task".to_string(), serde_json::json!("grasping"))]),
+    }
+}
+
+fn new_trial(surge: f64, yaw: f64) -> NewTrial {
+    NewTrial {
+        params: vec![
+            ParamValue { name: "surge".into(), value: surge, low: 0.5, high: 3.0 },
+            ParamValue { name: "yaw".into(), value: yaw, low: 0.5, high: 3.0 },
+        ],
+        mode: TrialMode::Explore,
+        seed: 7,
+        backend: "sim".into(),
+        task_name: Some("grasping".into()),
+        task_sha256: None,
+        policy_kind: Some("scripted_expert".into()),
+        checkpoint_sha256: None,
+        variant: None,
+        system_attrs: BTreeMap::from([("aquabot:mode".to_string(), serde_json::json!("explore"))]),
+    }
+}
+
+fn outcome(value: f64) -> TrialOutcome {
+    TrialOutcome {
+        state: TrialState::Complete,
+        value: Some(value),
+        success: true,
+        completion_time_s: Some(value),
+        failure_reason: None,
+        episode_duration_s: Some(value + 4.0),
+        events: vec![Event { t_s: 0.0, kind: "stage_start".into(), detail: serde_json::json!({"stage": "grasp"}) }],
+        telemetry: (0..20)
+            .map(|i| TelemetryRow {
+                t_s: i as f64 * 0.1,
+                position_m: [0.1 * i as f64, 0.0, 0.5],
+                rpy_rad: [0.0; 3],
+                velocity_body_mps: [0.2, 0.0, 0.0],
+                gripper_opening: 1.0,
+                action: [0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            })
+            .collect(),
+        user_attrs: BTreeMap::new(),
+    }
+}
+
+#[test]
+fn optuna_loads_a_campaign_written_by_the_store() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("runs/campaign.db");
+    let written = rt().block_on(async {
+        let store = SqliteStore::open(&db).await.unwrap();
+        let study = store.get_or_create_study(&new_study("grasping_self_learning")).await.unwrap();
+        let mut written = Vec::new();
+        for (i, (s, y)) in [(1.0, 1.0), (2.5, 0.7), (0.6, 2.9), (1.7, 1.2)].into_iter().enumerate() {
+            let t = store.start_trial(study, &new_trial(s, y)).await.unwrap();
+            assert_eq!(t.number, i as i64);
+            let v = 10.0 + i as f64;
+            store.finish_trial(t, &outcome(v)).await.unwrap();
+            written.push((t.number, s, y, v));
+        }
+        // A failed trial: Optuna sees it as FAIL without a value.
+        let t = store.start_trial(study, &new_trial(3.0, 3.0)).await.unwrap();
+        let mut fail = outcome(0.0);
+        fail.state = TrialState::Fail;
+        fail.value = None;
+        fail.success = false;
+        fail.failure_reason = Some("fault: left the geofence".into());
+        store.finish_trial(t, &fail).await.unwrap();
+        store.close().await;
+        written
+    });
+
+    let script = r#"
+import json, sys, optuna
+optuna.logging.set_verbosity(optuna.logging.WARNING)
+s = optuna.load_study(study_name="grasping_self_learning", storage="sqlite:///" + sys.argv[1])
+out = {"direction": s.direction.name, "user_attrs": s.user_attrs, "trials": [
+    {"number": t.number, "state": t.state.name, "params": t.params, "value": t.value,
+     "dist": {k: [d.low, d.high] for k, d in t.distributions.items()},
+     "system_attrs": t.system_attrs} for t in s.trials]}
+t = s.ask()  # Optuna can carry on the study too
+out["next_number"] = t.number
+print(json.dumps(out))
+"#;
+    let res = std::process::Command::new(venv_python()).arg("-c").arg(script).arg(&db).output().unwrap();
+    assert!(res.status.success(), "optuna failed: {}", String::from_utf8_lossy(&res.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&res.stdout).unwrap();
+    assert_eq!(v["direction"], "MINIMIZE");
+    assert_eq!(v["user_attrs"]["task"], "grasping");
+    let trials = v["trials"].as_array().unwrap();
+    assert_eq!(trials.len(), 5);
+    for (number, s, y, value) in written {
+        let t = &trials[number as usize];
+        assert_eq!(t["number"], number);
+        assert_eq!(t["state"], "COMPLETE");
+        assert_eq!(t["params"]["surge"].as_f64().unwrap(), s);
+        assert_eq!(t["params"]["yaw"].as_f64().unwrap(), y);
+        assert_eq!(t["value"].as_f64().unwrap(), value);
+        assert_eq!(t["dist"]["surge"], serde_json::json!([0.5, 3.0]));
+        assert_eq!(t["system_attrs"]["aquabot:mode"], "explore");
+    }
+    assert_eq!(trials[4]["state"], "FAIL");
+    assert!(trials[4]["value"].is_null());
+    assert_eq!(v["next_number"], 5);
+}
+
+#[test]
+fn trials_are_never_duplicated_and_stale_ones_are_aborted() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("s.db");
+    rt().block_on(async {
+        let store = SqliteStore::open(&db).await.unwrap();
+        let study = store.get_or_create_study(&new_study("s")).await.unwrap();
+        // The same name gives the same study.
+        assert_eq!(store.get_or_create_study(&new_study("s")).await.unwrap(), study);
+        let a = store.start_trial(study, &new_trial(1.0, 1.0)).await.unwrap();
+        store.finish_trial(a, &outcome(12.0)).await.unwrap();
+        // Finishing twice is refused and changes nothing.
+        let again = store.finish_trial(a, &outcome(99.0)).await;
+        assert!(again.is_err());
+        // A trial left RUNNING (the process died) is marked FAIL/aborted when the campaign resumes.
+        let b = store.start_trial(study, &new_trial(2.0, 2.0)).await.unwrap();
+        store.close().await;
+
+        let store = SqliteStore::open(&db).await.unwrap();
+        let aborted = store.abort_stale_trials(study).await.unwrap();
+        assert_eq!(aborted, vec![b.number]);
+        let trials = store.trials(study).await.unwrap();
+        assert_eq!(trials.len(), 2);
+        assert_eq!(trials[0].value, Some(12.0));
+        assert_eq!(trials[0].state, TrialState::Complete);
+        assert_eq!(trials[1].state, TrialState::Fail);
+        assert_eq!(trials[1].failure_reason.as_deref(), Some("aborted"));
+        assert_eq!(store.events(b).await.unwrap()[0].kind, "aborted");
+        assert_eq!(store.telemetry_len(a).await.unwrap(), 20);
+        let c = store.start_trial(study, &new_trial(1.5, 1.5)).await.unwrap();
+        assert_eq!(c.number, 2);
+        // Params outside their distribution are refused before anything is written.
+        assert!(store.start_trial(study, &new_trial(9.0, 1.0)).await.is_err());
+        assert_eq!(store.trials(study).await.unwrap().len(), 3);
+    });
+}
+
+#[test]
+fn sql_reads_and_refuses_writes_leaving_the_file_unchanged() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("q.db");
+    rt().block_on(async {
+        let store = SqliteStore::open(&db).await.unwrap();
+        let study = store.get_or_create_study(&new_study("q")).await.unwrap();
+        let t = store.start_trial(study, &new_trial(1.25, 2.0)).await.unwrap();
+        store.finish_trial(t, &outcome(21.5)).await.unwrap();
+        store.close().await;
+    });
+    let before = std::fs::read(&db).unwrap();
+    // SQLite's WAL side files (-wal, -shm) may be created by any reader; they carry no data here.
+    let listing = |d: &std::path::Path| {
+        snapshot(d).into_iter().filter(|(p, _, _)| !p.to_string_lossy().ends_with("-shm")).collect::<Vec<_>>()
+    };
+    let listing_before: Vec<_> =
+        listing(dir.path()).into_iter().filter(|(p, _, _)| !p.to_string_lossy().ends_with("-wal")).collect();
+
+    for write in [
+        "DELETE FROM trials",
+        "UPDATE trial_values SET value = 0",
+        "INSERT INTO studies (study_name) VALUES ('x')",
+        "DROP TABLE trials",
+        "CREATE TABLE t (x)",
+    ] {
+        let out = aquabot().args(["sql", "--db"]).arg(&db).arg(write).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{write}: {}", String::from_utf8_lossy(&out.stderr));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("read-only"), "{write}: {err}");
+    }
+    assert_eq!(std::fs::read(&db).unwrap(), before, "the store file changed");
+    let after = listing(dir.path());
+    let wal = dir.path().join("q.db-wal");
+    assert!(!wal.exists() || std::fs::metadata(&wal).unwrap().len() == 0, "a write reached the WAL");
+    let after: Vec<_> = after.into_iter().filter(|(p, _, _)| p != &wal).collect();
+    assert_eq!(after, listing_before, "files appeared or changed beside the store");
+
+    let out = aquabot()
+        .args(["sql", "--db"])
+        .arg(&db)
+        .arg("SELECT study, number, state, surge, yaw, value, success FROM trial_summary")
+        .arg("--csv")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert_eq!(text, "study,number,state,surge,yaw,value,success\nq,0,COMPLETE,1.25,2,21.5,1\n");
+
+    let out = aquabot()
+        .args(["sql", "--db"])
+        .arg(&db)
+        .arg("SELECT complete, success_rate FROM campaign_progress")
+        .output()
+        .unwrap();
+    let table = String::from_utf8(out.stdout).unwrap();
+    assert!(table.contains("complete") && table.contains("(1 row)"), "{table}");
+
+    let missing = aquabot().args(["sql", "--db"]).arg(dir.path().join("nope.db")).arg("SELECT 1").output().unwrap();
+    assert_eq!(missing.status.code(), Some(2));
+    assert!(!dir.path().join("nope.db").exists(), "sql must not create a database");
+}
