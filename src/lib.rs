@@ -2,5 +2,8 @@
 //! manipulation. See ARCHITECTURE.md for the module map and the data path.
 
 pub mod cli;
+pub mod perception;
+pub mod robot;
+pub mod sim;
 pub mod spec;
 pub mod store;

@@ -13,7 +13,8 @@ scene:
     - name: humanoid
       kind: humanoid
       shape: cylinder
-      size_m: [0.16, 0.16, 0.9]
+      size_m: [0.9, 0.16, 0.16]
+      grasp_width_m: 0.05
       mass_kg: 6.8
       volume_m3: 0.0064
       color_rgb: [0.85, 0.45, 0.15]

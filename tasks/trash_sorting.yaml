@@ -15,11 +15,11 @@ scene:
     - {name: toy_car, kind: toy, shape: box, size_m: [0.09, 0.05, 0.04], mass_kg: 0.25, color_rgb: [0.90, 0.15, 0.10], start: *spot}
     - {name: toy_ball, kind: toy, shape: sphere, size_m: [0.06, 0.06, 0.06], mass_kg: 0.15, volume_m3: 0.0001, color_rgb: [0.15, 0.35, 0.90], start: *spot}
     - {name: toy_block, kind: toy, shape: box, size_m: [0.05, 0.05, 0.05], mass_kg: 0.18, color_rgb: [0.20, 0.80, 0.25], start: *spot}
-    - {name: toy_ring, kind: toy, shape: cylinder, size_m: [0.07, 0.07, 0.03], mass_kg: 0.12, color_rgb: [0.85, 0.30, 0.80], start: *spot}
+    - {name: toy_ring, kind: toy, shape: cylinder, size_m: [0.03, 0.07, 0.07], mass_kg: 0.12, color_rgb: [0.85, 0.30, 0.80], start: *spot}
     - {name: toy_fish, kind: toy, shape: box, size_m: [0.10, 0.03, 0.05], mass_kg: 0.16, color_rgb: [1.00, 0.55, 0.10], start: *spot}
     - {name: rock_flat, kind: rock, shape: box, size_m: [0.08, 0.07, 0.03], mass_kg: 0.40, color_rgb: [0.50, 0.48, 0.45], start: *spot}
     - {name: rock_round, kind: rock, shape: sphere, size_m: [0.06, 0.06, 0.06], mass_kg: 0.30, color_rgb: [0.40, 0.38, 0.35], start: *spot}
-    - {name: rock_long, kind: rock, shape: cylinder, size_m: [0.05, 0.05, 0.09], mass_kg: 0.45, color_rgb: [0.58, 0.52, 0.44], start: *spot}
+    - {name: rock_long, kind: rock, shape: cylinder, size_m: [0.09, 0.05, 0.05], mass_kg: 0.45, color_rgb: [0.58, 0.52, 0.44], start: *spot}
     - {name: rock_dark, kind: rock, shape: box, size_m: [0.06, 0.06, 0.05], mass_kg: 0.42, color_rgb: [0.22, 0.21, 0.20], start: *spot}
     - {name: rock_small, kind: rock, shape: sphere, size_m: [0.045, 0.045, 0.045], mass_kg: 0.13, color_rgb: [0.62, 0.60, 0.55], start: *spot}
     - {name: rock_red, kind: rock, shape: box, size_m: [0.07, 0.05, 0.05], mass_kg: 0.38, color_rgb: [0.55, 0.33, 0.25], start: *spot}

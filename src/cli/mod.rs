@@ -3,6 +3,7 @@
 //! Exit codes: 0 success, 1 a failed run or check, 2 bad input (a spec error, a refused query).
 //! Logic lives in the library modules; this module only wires it to the terminal.
 
+mod sim_cmd;
 mod sql;
 
 use std::path::PathBuf;
@@ -55,6 +56,47 @@ enum Command {
     },
     /// Report the native back ends this build links (libtorch, OpenCV, SQLite).
     Doctor,
+    /// Simulator tools.
+    Sim {
+        #[command(subcommand)]
+        command: SimCommand,
+    },
+    /// Benchmarks: a human table, or with --json one JSON object whose keys are the figures.
+    Bench {
+        #[command(subcommand)]
+        which: BenchCommand,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum SimCommand {
+    /// Write the camera images of a task's start state as PNG (same seed, same bytes).
+    Snapshot {
+        task: PathBuf,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        out: PathBuf,
+        /// Onboard camera resolution (square).
+        #[arg(long, default_value_t = crate::robot::sim::SimConfig::default().onboard_resolution)]
+        resolution: usize,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum BenchCommand {
+    /// Real-time factor of the simulator: physics only, and with top + front cameras at the
+    /// default resolution and at 224x224 (keys physics_rtf, cameras_default_rtf, cameras_224_rtf).
+    Sim {
+        #[arg(long)]
+        json: bool,
+        /// Simulated seconds per measurement.
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+        /// The task whose scene is simulated.
+        #[arg(long, default_value = "tasks/grasping.yaml")]
+        task: PathBuf,
+    },
 }
 
 fn init_logging(json: bool) {
@@ -73,6 +115,10 @@ pub fn main() -> ExitCode {
         Command::Schema { out, check } => schema(&out, check),
         Command::Sql { db, query, csv } => sql::run(&db, &query, csv),
         Command::Doctor => doctor(),
+        Command::Sim { command: SimCommand::Snapshot { task, seed, out, resolution } } => {
+            sim_cmd::snapshot(&task, seed, &out, resolution)
+        }
+        Command::Bench { which: BenchCommand::Sim { json, seconds, task } } => sim_cmd::bench(&task, seconds, json),
     }
 }
 

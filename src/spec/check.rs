@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use super::common::{Axis, Region, Vec3};
 use super::experiment::{EpsilonSchedule, ExperimentKind, ExperimentSpec};
-use super::task::{Detector, Policy, ResetStep, TaskSpec, ZoneKind, BIN_FOR_CLASS};
+use super::task::{Detector, Policy, ResetStep, Skill, Spawn, TaskSpec, ZoneKind, BIN_FOR_CLASS};
 use super::yaml::{self, Node};
 use super::{SpecError, SpecErrors};
 
@@ -112,6 +112,8 @@ struct TaskNames {
     objects: Vec<String>,
     zones: Vec<String>,
     has_bins: bool,
+    has_area: bool,
+    one_of: bool,
     pool: Vec3,
 }
 
@@ -121,6 +123,8 @@ impl TaskNames {
             objects: t.scene.objects.iter().map(|o| o.name.clone()).collect(),
             zones: t.scene.zones.iter().map(|z| z.name.clone()).collect(),
             has_bins: t.scene.zones.iter().any(|z| z.kind == ZoneKind::Bin),
+            has_area: t.scene.zones.iter().any(|z| z.kind == ZoneKind::Area),
+            one_of: t.scene.spawn == Spawn::OneOf,
             pool: t.scene.pool.size_m,
         }
     }
@@ -176,6 +180,9 @@ pub fn task(c: &mut Checker, t: &TaskSpec) {
         if let Some(v) = o.volume_m3 {
             c.positive(&format!("{p}.volume_m3"), v);
         }
+        if let Some(w) = o.grasp_width_m {
+            c.positive(&format!("{p}.grasp_width_m"), w);
+        }
         for (k, v) in o.color_rgb.iter().enumerate() {
             c.within(&format!("{p}.color_rgb[{k}]"), *v, 0.0, 1.0);
         }
@@ -209,10 +216,20 @@ pub fn task(c: &mut Checker, t: &TaskSpec) {
             policy(c, &format!("{p}.policy"), pol, &names);
         }
         detector(c, &format!("{p}.success"), &s.success, &names);
+        let stage_policy = s.policy.as_ref().unwrap_or(&t.policy);
+        if uses(&s.success, "classified") && !matches!(stage_policy, Policy::Classifier { .. }) {
+            c.error(&format!("{p}.success"), "`classified` fires only in a stage whose policy is a `classifier`");
+        }
+        if uses(&s.success, "policy_done") && !matches!(stage_policy, Policy::Release { .. }) {
+            c.error(&format!("{p}.success"), "`policy_done` fires only for a policy with a fixed routine (`release`)");
+        }
     }
 
     let super::task::Reward::CompletionTime { timeout_s, failure_value } = t.reward;
     c.positive("reward.timeout_s", timeout_s);
+    if failure_value < timeout_s {
+        c.error("reward.failure_value", format!("must be >= timeout_s ({timeout_s}): a failure may not score better than a slow success, got {failure_value}"));
+    }
     if !failure_value.is_finite() {
         c.error("reward.failure_value", format!("must be a finite number, got {failure_value}"));
     }
@@ -223,12 +240,38 @@ pub fn task(c: &mut Checker, t: &TaskSpec) {
     c.unique(|i| format!("speed.dimensions[{i}]"), t.speed.dimensions.iter().map(|a| a.name()));
     c.positive("speed.base", t.speed.base);
 
-    c.positive("safety.max_depth_m", t.safety.max_depth_m);
+    if let Some(m) = t.safety.max_depth_m {
+        c.positive("safety.max_depth_m", m);
+        if m > pool[2] {
+            c.error("safety.max_depth_m", format!("is deeper than the pool ({} m)", pool[2]));
+        }
+    }
+    let max_depth = t.safety.max_depth(pool[2]);
+    let start = &t.scene.robot_start.region;
+    if pool[2] - start.min[2] > max_depth {
+        c.error(
+            "scene.robot_start.region.min",
+            format!("the robot may start {} m deep, below safety.max_depth_m ({max_depth})", pool[2] - start.min[2]),
+        );
+    }
+    if let Some(g) = &t.safety.geofence {
+        if !(g.contains(start.min) && g.contains(start.max)) {
+            c.error("scene.robot_start.region", "the start region must lie inside safety.geofence");
+        }
+    }
     if let Some(g) = &t.safety.geofence {
         c.region("safety.geofence", g, pool);
     }
     if !(t.safety.thrust_cap > 0.0 && t.safety.thrust_cap <= 1.0) {
         c.error("safety.thrust_cap", format!("must be in (0, 1], got {}", t.safety.thrust_cap));
+    }
+}
+
+/// Whether a detector tree contains a detector of `kind`.
+fn uses(d: &Detector, kind: &str) -> bool {
+    match d {
+        Detector::All { of } | Detector::Any { of } | Detector::Sequence { of } => of.iter().any(|x| uses(x, kind)),
+        other => other.kind() == kind,
     }
 }
 
@@ -240,7 +283,13 @@ fn control_rate(c: &mut Checker, path: &str, hz: f64) {
 
 fn policy(c: &mut Checker, p: &str, pol: &Policy, names: &TaskNames) {
     match pol {
-        Policy::ScriptedExpert { target, cruise_fraction, reaction_delay_s, action_noise, control_hz, .. } => {
+        Policy::ScriptedExpert { skill, target, cruise_fraction, reaction_delay_s, action_noise, control_hz } => {
+            if *skill == Skill::Drag && !names.has_area {
+                c.error(
+                    &format!("{p}.skill"),
+                    "`drag` pulls the object into the scene's area zone: add a zone of kind `area`",
+                );
+            }
             if let Some(t) = target {
                 names.object(c, &format!("{p}.target"), t);
             }
@@ -289,10 +338,19 @@ fn reset_step(c: &mut Checker, p: &str, s: &ResetStep, names: &TaskNames) {
         ResetStep::SceneReset { object_in_gripper } => {
             if let Some(o) = object_in_gripper {
                 names.object(c, &format!("{p}.object_in_gripper"), o);
+                if names.one_of {
+                    c.error(
+                        &format!("{p}.object_in_gripper"),
+                        "cannot be used with `scene.spawn: one_of` (the object may not be placed)",
+                    );
+                }
             }
         }
         ResetStep::NavigateTo { position_m, jitter_m, tolerance_m, yaw_tolerance_deg, timeout_s, .. } => {
-            let r = Region { min: *position_m, max: *position_m };
+            let r = Region {
+                min: std::array::from_fn(|i| position_m[i] - jitter_m[i].abs()),
+                max: std::array::from_fn(|i| position_m[i] + jitter_m[i].abs()),
+            };
             c.region(&format!("{p}.position_m"), &r, names.pool);
             for (i, j) in jitter_m.iter().enumerate() {
                 c.non_negative(&format!("{p}.jitter_m[{i}]"), *j);
@@ -403,7 +461,15 @@ pub fn experiment_alone(c: &mut Checker, e: &ExperimentSpec) {
             (EpsilonSchedule::Fixed, Some(_)) => {
                 c.error("exploration.epsilon_final", "only used with `schedule: linear_decay`")
             }
-            (_, Some(f)) => c.within("exploration.epsilon_final", f, 0.0, 1.0),
+            (_, Some(f)) => {
+                c.within("exploration.epsilon_final", f, 0.0, 1.0);
+                if f > x.epsilon {
+                    c.error(
+                        "exploration.epsilon_final",
+                        format!("a decay ends at or below epsilon ({}), got {f}", x.epsilon),
+                    );
+                }
+            }
             _ => {}
         }
     }
@@ -439,6 +505,9 @@ pub fn experiment_alone(c: &mut Checker, e: &ExperimentSpec) {
         }
         for (i, v) in g.values.iter().enumerate() {
             c.positive(&format!("grid.values[{i}]"), *v);
+            if g.values[..i].contains(v) {
+                c.error(&format!("grid.values[{i}]"), format!("{v} is listed twice"));
+            }
         }
         if let Some(d) = &g.dimensions {
             c.unique(|i| format!("grid.dimensions[{i}]"), d.iter().map(|a| a.name()));

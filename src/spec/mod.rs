@@ -212,6 +212,15 @@ fn load_referenced_task(
 pub fn detect_kind(path: &Path) -> Result<SpecKind, SpecErrors> {
     let text = read(path)?;
     let root = yaml::parse(&text).map_err(|e| located(path, e, None))?;
+    if !matches!(root.value, yaml::Value::Map(_)) {
+        return Err(SpecErrors::one(
+            path,
+            root.mark.line,
+            root.mark.column,
+            "(document)",
+            "a spec file must be a mapping of fields",
+        ));
+    }
     let has = |k: &str| root.get(&yaml::Path::root().key(k)).is_some();
     Ok(if has("scene") || has("stages") {
         SpecKind::Task

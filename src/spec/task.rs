@@ -133,7 +133,8 @@ pub struct SceneObject {
     #[serde(default)]
     pub category: Option<String>,
     pub shape: Shape,
-    /// Extents in metres: box [x, y, z]; sphere [d, d, d]; cylinder [d, d, length].
+    /// Extents in metres: box [x, y, z]; sphere [d, d, d]; cylinder [length, d, d], lying along
+    /// its own x axis.
     pub size_m: Vec3,
     pub mass_kg: f64,
     /// Displaced volume; defaults to the shape's volume. Buoyancy = 1000 kg/m^3 * g * volume.
@@ -147,6 +148,10 @@ pub struct SceneObject {
     /// Quadratic drag coefficient (dimensionless, on the frontal area).
     #[serde(default = "defaults::one")]
     pub drag_coefficient: f64,
+    /// Width between the jaws when held (default: the narrower horizontal extent); e.g. the arm
+    /// of the humanoid.
+    #[serde(default)]
+    pub grasp_width_m: Option<f64>,
     /// The start position is drawn uniformly from this box (z is clamped to rest on the floor).
     pub start: Region,
     #[serde(default = "yaw_any")]
@@ -526,9 +531,9 @@ impl Default for Speed {
 #[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Safety {
-    /// Deepest the robot may go below the surface, metres.
-    #[serde(default = "max_depth")]
-    pub max_depth_m: f64,
+    /// Deepest the robot's centre may go below the surface, metres (default: the pool's depth).
+    #[serde(default)]
+    pub max_depth_m: Option<f64>,
     /// The robot must stay inside this box (default: the pool less 0.1 m).
     #[serde(default)]
     pub geofence: Option<Region>,
@@ -536,11 +541,15 @@ pub struct Safety {
     #[serde(default = "defaults::one")]
     pub thrust_cap: f64,
 }
-fn max_depth() -> f64 {
-    3.0
-}
 impl Default for Safety {
     fn default() -> Self {
-        Safety { max_depth_m: max_depth(), geofence: None, thrust_cap: 1.0 }
+        Safety { max_depth_m: None, geofence: None, thrust_cap: 1.0 }
+    }
+}
+
+impl Safety {
+    /// The depth limit in a pool `pool_depth_m` deep.
+    pub fn max_depth(&self, pool_depth_m: f64) -> f64 {
+        self.max_depth_m.unwrap_or(pool_depth_m)
     }
 }

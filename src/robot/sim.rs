@@ -1,0 +1,328 @@
+//! The simulator as a [`Robot`]: the world stepped at 100 Hz, cameras rendered at their frame
+//! rate and delivered after their latency, proprioception and an emulated localisation fix with
+//! realistic noise, and ground truth on the privileged channel.
+
+use nalgebra::Vector3;
+
+use super::*;
+use crate::sim::render::{CameraModel, Renderer};
+use crate::sim::rng::Rng;
+use crate::sim::{paper_rig, CameraSpec, World, TICK_S};
+
+/// Settings of the simulated robot that are not part of a scene.
+#[derive(Clone, Debug)]
+pub struct SimConfig {
+    /// Square resolution of the onboard cameras (224 is the paper's; smaller is faster on CPU).
+    pub onboard_resolution: usize,
+    /// Resolution of the pool cameras.
+    pub pool_resolution: (usize, usize),
+    /// Standard deviation of the emulated localisation fix, per axis, m.
+    pub fix_noise_m: f64,
+    /// Age of the emulated fix when it arrives, s.
+    pub fix_latency_s: f64,
+    /// IMU attitude noise, rad.
+    pub imu_noise_rad: f64,
+    /// Pressure-sensor depth noise, m.
+    pub depth_noise_m: f64,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            onboard_resolution: 96,
+            pool_resolution: (640, 480),
+            fix_noise_m: 0.01,
+            fix_latency_s: 0.1,
+            imu_noise_rad: 0.3f64.to_radians(),
+            depth_noise_m: 0.005,
+        }
+    }
+}
+
+struct SimCamera {
+    spec: CameraSpec,
+    model: CameraModel,
+    /// Captured frames waiting out their latency; reused, never reallocated.
+    ring: Vec<Frame>,
+    next_slot: usize,
+    next_capture_s: f64,
+    streaming: bool,
+    captures: u64,
+}
+
+/// A simulated FIFISH-class ROV in its pool.
+pub struct SimRobot {
+    config: SimConfig,
+    world: Option<World>,
+    cmd: Command,
+    renderer: Renderer,
+    cameras: Vec<SimCamera>,
+    sensor_rng: Rng,
+    seed: u64,
+    /// Fixes waiting out their latency: (available at, fix).
+    fixes: std::collections::VecDeque<(f64, PoseEstimate)>,
+    fix: PoseEstimate,
+    next_fix_s: f64,
+    pending_dt: f64,
+    /// The cameras asked for, kept across scene resets.
+    streaming: Vec<CameraId>,
+}
+
+impl SimRobot {
+    pub fn new(config: SimConfig) -> Self {
+        SimRobot {
+            config,
+            world: None,
+            cmd: Command::IDLE,
+            renderer: Renderer::new(),
+            cameras: Vec::new(),
+            sensor_rng: Rng::new(0),
+            seed: 0,
+            fixes: std::collections::VecDeque::new(),
+            fix: PoseEstimate { t_s: 0.0, position_m: [0.0; 3], rpy_rad: [0.0; 3], quality: FixQuality::None },
+            next_fix_s: 0.0,
+            pending_dt: 0.0,
+            streaming: Vec::new(),
+        }
+    }
+
+    /// The world, once a scene is set.
+    pub fn world(&self) -> Option<&World> {
+        self.world.as_ref()
+    }
+
+    pub fn world_mut(&mut self) -> Option<&mut World> {
+        self.world.as_mut()
+    }
+
+    /// Renders `camera` now, bypassing latency (for snapshots and benchmarks).
+    pub fn render_now(&mut self, camera: CameraId) -> Option<Frame> {
+        let world = self.world.as_ref()?;
+        let cam = self.cameras.iter().find(|c| c.spec.id == camera)?;
+        let mut frame = Frame {
+            camera,
+            width: cam.model.width,
+            height: cam.model.height,
+            rgb: vec![0; cam.model.width * cam.model.height * 3],
+            captured_s: world.t_s,
+            available_s: world.t_s,
+        };
+        let (eye, rot) = cam.spec.pose(world);
+        let hull = matches!(camera, CameraId::PoolLeft | CameraId::PoolRight);
+        let noise_seed = self.seed ^ ((camera as u64) << 48) ^ cam.captures;
+        self.renderer.render(world, &cam.model, eye, &rot, hull, noise_seed, &mut frame.rgb);
+        Some(frame)
+    }
+
+    /// The intrinsics and pose of a camera now (the sim's exact calibration).
+    pub fn camera_model(&self, camera: CameraId) -> Option<&CameraModel> {
+        self.cameras.iter().find(|c| c.spec.id == camera).map(|c| &c.model)
+    }
+
+    fn build_cameras(&mut self, pool_m: [f64; 3]) {
+        let res = self.config.onboard_resolution;
+        let (pw, ph) = self.config.pool_resolution;
+        let streaming = self.streaming.clone();
+        self.cameras = paper_rig(pool_m)
+            .into_iter()
+            .map(|spec| {
+                let (w, h) = match spec.id {
+                    CameraId::Top | CameraId::Front => (res, res),
+                    _ => (pw, ph),
+                };
+                let model = CameraModel::new(w, h, spec.hfov_deg);
+                let slots = (spec.latency_s * spec.fps).ceil() as usize + 2;
+                let ring = (0..slots)
+                    .map(|_| Frame {
+                        camera: spec.id,
+                        width: w,
+                        height: h,
+                        rgb: vec![0; w * h * 3],
+                        captured_s: f64::NEG_INFINITY,
+                        available_s: f64::INFINITY,
+                    })
+                    .collect();
+                SimCamera {
+                    streaming: streaming.contains(&spec.id),
+                    spec,
+                    model,
+                    ring,
+                    next_slot: 0,
+                    next_capture_s: 0.0,
+                    captures: 0,
+                }
+            })
+            .collect();
+    }
+
+    fn capture_due(&mut self) {
+        let Some(world) = self.world.as_ref() else { return };
+        let t = world.t_s;
+        for cam in self.cameras.iter_mut().filter(|c| c.streaming) {
+            if t + 1e-9 < cam.next_capture_s {
+                continue;
+            }
+            cam.next_capture_s += 1.0 / cam.spec.fps;
+            let (eye, rot) = cam.spec.pose(world);
+            let hull = matches!(cam.spec.id, CameraId::PoolLeft | CameraId::PoolRight);
+            let noise_seed = self.seed ^ ((cam.spec.id as u64) << 48) ^ cam.captures;
+            cam.captures += 1;
+            let slot = &mut cam.ring[cam.next_slot];
+            self.renderer.render(world, &cam.model, eye, &rot, hull, noise_seed, &mut slot.rgb);
+            slot.captured_s = t;
+            slot.available_s = t + cam.spec.latency_s;
+            cam.next_slot = (cam.next_slot + 1) % cam.ring.len();
+        }
+    }
+
+    fn update_fix(&mut self) {
+        let Some(world) = self.world.as_ref() else { return };
+        let t = world.t_s;
+        if t + 1e-9 >= self.next_fix_s {
+            self.next_fix_s += 0.1;
+            let p = world.vehicle.position;
+            let rpy = world.vehicle.rpy();
+            let n = self.config.fix_noise_m;
+            let a = self.config.imu_noise_rad;
+            let r = &mut self.sensor_rng;
+            let fix = PoseEstimate {
+                t_s: t,
+                position_m: [p.x + n * r.normal(), p.y + n * r.normal(), p.z + n * r.normal()],
+                rpy_rad: [rpy[0] + a * r.normal(), rpy[1] + a * r.normal(), rpy[2] + a * r.normal()],
+                quality: FixQuality::Good,
+            };
+            self.fixes.push_back((t + self.config.fix_latency_s, fix));
+        }
+        while self.fixes.front().is_some_and(|(avail, _)| *avail <= t + 1e-9) {
+            if let Some((_, f)) = self.fixes.pop_front() {
+                self.fix = f;
+            }
+        }
+    }
+}
+
+impl Robot for SimRobot {
+    fn backend(&self) -> &'static str {
+        "sim"
+    }
+
+    fn time_s(&self) -> f64 {
+        self.world.as_ref().map_or(0.0, |w| w.t_s)
+    }
+
+    fn send(&mut self, cmd: &Command) -> Result<(), RobotError> {
+        self.cmd = *cmd;
+        let world = self.world.as_mut().ok_or(RobotError::Scene("no scene: call reset_scene first".into()))?;
+        world.command(&cmd.scaled_motion(), cmd.gripper_rate());
+        match &world.fault {
+            Some(f) => Err(RobotError::Faulted(f.clone())),
+            None => Ok(()),
+        }
+    }
+
+    fn advance(&mut self, dt_s: f64) -> Result<(), RobotError> {
+        if self.world.is_none() {
+            return Err(RobotError::Scene("no scene: call reset_scene first".into()));
+        }
+        self.pending_dt += dt_s;
+        while self.pending_dt >= TICK_S - 1e-9 {
+            self.pending_dt -= TICK_S;
+            let world = self.world.as_mut().ok_or(RobotError::Scene("no scene".into()))?;
+            world.tick();
+            if let Some(f) = &world.fault {
+                return Err(RobotError::Faulted(f.clone()));
+            }
+            self.capture_due();
+            self.update_fix();
+        }
+        Ok(())
+    }
+
+    fn proprioception(&mut self) -> Proprioception {
+        let Some(world) = self.world.as_ref() else { return Proprioception::default() };
+        let rpy = world.vehicle.rpy();
+        let a = self.config.imu_noise_rad;
+        let r = &mut self.sensor_rng;
+        Proprioception {
+            t_s: world.t_s,
+            gripper_opening: world.gripper.opening,
+            gripper_rate: world.gripper.rate,
+            rpy_rad: [rpy[0] + a * r.normal(), rpy[1] + a * r.normal(), rpy[2] + a * r.normal()],
+            rates_radps: [world.vehicle.velocity[3], world.vehicle.velocity[4], world.vehicle.velocity[5]],
+            depth_m: world.pool_m.z - world.vehicle.position.z + self.config.depth_noise_m * r.normal(),
+        }
+    }
+
+    fn pose_estimate(&mut self) -> PoseEstimate {
+        self.fix
+    }
+
+    fn frame(&mut self, camera: CameraId) -> Option<&Frame> {
+        let now = self.time_s();
+        let cam = self.cameras.iter().find(|c| c.spec.id == camera && c.streaming)?;
+        cam.ring.iter().filter(|f| f.available_s <= now + 1e-9).max_by(|a, b| a.captured_s.total_cmp(&b.captured_s))
+    }
+
+    fn stream_cameras(&mut self, cameras: &[CameraId]) {
+        self.streaming = cameras.to_vec();
+        for c in &mut self.cameras {
+            c.streaming = cameras.contains(&c.spec.id);
+        }
+    }
+
+    fn privileged(&self) -> Option<GroundTruth> {
+        let w = self.world.as_ref()?;
+        let v = &w.vehicle;
+        let p = v.position;
+        Some(GroundTruth {
+            t_s: w.t_s,
+            position_m: [p.x, p.y, p.z],
+            rpy_rad: v.rpy(),
+            velocity_body: std::array::from_fn(|i| v.velocity[i]),
+            objects: w
+                .objects
+                .iter()
+                .map(|o| ObjectTruth {
+                    name: o.name.clone(),
+                    category: o.category.clone(),
+                    position_m: [o.position.x, o.position.y, o.position.z],
+                    yaw_rad: o.yaw,
+                    velocity_mps: [o.velocity.x, o.velocity.y, o.velocity.z],
+                    resting_on_floor: o.resting_on_floor(),
+                })
+                .collect(),
+            held: w.held().map(|i| w.objects[i].name.clone()),
+            jaw_center_m: {
+                let j: Vector3<f64> = w.jaw_center();
+                [j.x, j.y, j.z]
+            },
+        })
+    }
+
+    fn fault(&self) -> Option<Fault> {
+        self.world.as_ref().and_then(|w| w.fault.clone())
+    }
+
+    fn reset_scene(
+        &mut self,
+        scene: &crate::spec::task::Scene,
+        seed: u64,
+        object_in_gripper: Option<&str>,
+    ) -> Result<(), RobotError> {
+        let world = World::new(scene, seed, object_in_gripper).map_err(RobotError::Scene)?;
+        self.build_cameras(scene.pool.size_m);
+        self.seed = seed;
+        self.sensor_rng = Rng::derive(seed, 3);
+        self.cmd = Command::IDLE;
+        self.pending_dt = 0.0;
+        self.fixes.clear();
+        self.next_fix_s = 0.0;
+        self.world = Some(world);
+        self.update_fix();
+        // The first fix is there at once (the engine waits for localisation before it moves).
+        if let Some((_, f)) = self.fixes.pop_front() {
+            self.fix = f;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,575 @@
+//! The pool world: the vehicle, a mean-reverting current, objects on the floor, the gripper, and
+//! the contacts between them. Stepped at 100 Hz (the control box's rate) with 4 substeps.
+//!
+//! Contacts are penalty springs with damping: the hull and jaws are boxes in the body frame,
+//! objects are chains of spheres (one for a ball, several along a long box or cylinder). Rushing
+//! into an object shoves it across the floor; closing the jaws on it while moving fast knocks it
+//! away and the jaws close fully (a missed grasp); closing gently holds it with the jaws stopped at
+//! its width. A held object adds its mass to the vehicle and its weight, buoyancy, drag and floor
+//! friction to the vehicle's load; too much load and it slips out.
+
+use nalgebra::{UnitQuaternion, Vector3, Vector6};
+
+use super::params::{GripperParams, VehicleParams, G, RHO_WATER};
+use super::rng::Rng;
+use super::vehicle::Vehicle;
+use crate::robot::Fault;
+use crate::spec::task::{ObjectKind, Scene, Shape, Spawn, Zone};
+
+/// Control period of the vehicle's control box, s.
+pub const TICK_S: f64 = 0.01;
+const SUBSTEPS: usize = 4;
+const CONTACT_K: f64 = 3000.0;
+const CONTACT_C: f64 = 60.0;
+
+/// A physical object in the pool.
+#[derive(Clone, Debug)]
+pub struct SimObject {
+    pub name: String,
+    pub category: String,
+    pub kind: ObjectKind,
+    pub shape: Shape,
+    pub size: Vector3<f64>,
+    pub mass_kg: f64,
+    pub volume_m3: f64,
+    pub color: [f32; 3],
+    pub friction: f64,
+    pub drag_coefficient: f64,
+    pub grasp_width_m: f64,
+    pub position: Vector3<f64>,
+    pub velocity: Vector3<f64>,
+    pub yaw: f64,
+    /// Offset of the object's centre from the CG, body frame, while held.
+    pub held_offset: Option<Vector3<f64>>,
+    /// Collision spheres: (centre in the object frame, radius).
+    pub spheres: Vec<(Vector3<f64>, f64)>,
+    /// Half height: the centre rests this far above the floor.
+    pub half_height: f64,
+}
+
+impl SimObject {
+    fn new(spec: &crate::spec::task::SceneObject) -> Self {
+        let size = Vector3::from(spec.size_m);
+        let shape_volume = match spec.shape {
+            Shape::Box => size.x * size.y * size.z,
+            Shape::Sphere => std::f64::consts::PI / 6.0 * size.x * size.y * size.z,
+            Shape::Cylinder => std::f64::consts::PI / 4.0 * size.x * size.y * size.z,
+        };
+        let volume = spec.volume_m3.unwrap_or(shape_volume);
+        // Chain of spheres along the longest horizontal axis.
+        let (long, short) = if size.x >= size.y { (size.x, size.y) } else { (size.y, size.x) };
+        let radius = 0.5 * short.min(size.z).max(0.5 * short);
+        let n = ((long / (2.0 * radius)).ceil() as usize).max(1);
+        let spheres = (0..n)
+            .map(|i| {
+                let f = if n == 1 { 0.0 } else { (i as f64 / (n - 1) as f64 - 0.5) * (long - 2.0 * radius).max(0.0) };
+                let c = if size.x >= size.y { Vector3::new(f, 0.0, 0.0) } else { Vector3::new(0.0, f, 0.0) };
+                (c, radius)
+            })
+            .collect();
+        SimObject {
+            name: spec.name.clone(),
+            category: spec.category.clone().unwrap_or_else(|| spec.kind.name().to_string()),
+            kind: spec.kind,
+            shape: spec.shape,
+            size,
+            mass_kg: spec.mass_kg,
+            volume_m3: volume,
+            color: spec.color_rgb.map(|c| c as f32),
+            friction: spec.friction,
+            drag_coefficient: spec.drag_coefficient,
+            grasp_width_m: spec.grasp_width_m.unwrap_or(short),
+            position: Vector3::zeros(),
+            velocity: Vector3::zeros(),
+            yaw: 0.0,
+            held_offset: None,
+            spheres,
+            half_height: 0.5 * size.z,
+        }
+    }
+
+    /// Net weight minus buoyancy, N (positive sinks).
+    pub fn net_weight_n(&self) -> f64 {
+        (self.mass_kg - RHO_WATER * self.volume_m3) * G
+    }
+
+    fn frontal_area(&self) -> f64 {
+        let s = &self.size;
+        (s.x * s.y).max(s.y * s.z).max(s.x * s.z)
+    }
+
+    /// Mass plus the added mass of the displaced water (half of it, as for a sphere).
+    fn effective_mass(&self) -> f64 {
+        self.mass_kg + 0.5 * RHO_WATER * self.volume_m3
+    }
+
+    pub fn rotation(&self) -> UnitQuaternion<f64> {
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.yaw)
+    }
+
+    pub fn resting_on_floor(&self) -> bool {
+        self.held_offset.is_none() && self.position.z - self.half_height < 0.005 && self.velocity.norm() < 0.02
+    }
+}
+
+/// The jaws: opening 0 (closed) .. 1 (open).
+#[derive(Clone, Debug)]
+pub struct Gripper {
+    pub params: GripperParams,
+    pub opening: f64,
+    /// Measured d opening / dt, 1/s.
+    pub rate: f64,
+    /// Commanded rate in [-1, 1] (+ opens).
+    pub rate_cmd: f64,
+    /// Set when a closing stroke missed, until the jaws open again.
+    missed: bool,
+}
+
+/// An axis-aligned box in the body frame: (centre, half extents).
+pub type BodyBox = (Vector3<f64>, Vector3<f64>);
+
+/// The whole simulated world.
+#[derive(Clone, Debug)]
+pub struct World {
+    pub pool_m: Vector3<f64>,
+    pub vehicle: Vehicle,
+    pub gripper: Gripper,
+    pub objects: Vec<SimObject>,
+    pub zones: Vec<Zone>,
+    pub current: Vector3<f64>,
+    current_mean: Vector3<f64>,
+    current_sigma: f64,
+    current_reversion: f64,
+    pub t_s: f64,
+    rng: Rng,
+    pub fault: Option<Fault>,
+}
+
+impl World {
+    /// Builds the scene for one episode. Placement is drawn from `seed` alone.
+    pub fn new(scene: &Scene, seed: u64, object_in_gripper: Option<&str>) -> Result<World, String> {
+        Self::with_params(scene, seed, object_in_gripper, VehicleParams::default(), GripperParams::default())
+    }
+
+    pub fn with_params(
+        scene: &Scene,
+        seed: u64,
+        object_in_gripper: Option<&str>,
+        vehicle: VehicleParams,
+        gripper: GripperParams,
+    ) -> Result<World, String> {
+        let mut place = Rng::derive(seed, 1);
+        let specs: Vec<_> = match scene.spawn {
+            Spawn::All => scene.objects.iter().collect(),
+            Spawn::OneOf => {
+                let i = place.below(scene.objects.len());
+                vec![&scene.objects[i]]
+            }
+        };
+        let mut vehicle = Vehicle::new(vehicle);
+        let r = &scene.robot_start.region;
+        vehicle.position = Vector3::new(
+            place.range(r.min[0], r.max[0]),
+            place.range(r.min[1], r.max[1]),
+            place.range(r.min[2], r.max[2]),
+        );
+        let yaw = place.range(scene.robot_start.yaw_deg[0], scene.robot_start.yaw_deg[1]).to_radians();
+        vehicle.attitude = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
+        let mut objects = Vec::with_capacity(specs.len());
+        for spec in specs {
+            let mut o = SimObject::new(spec);
+            let s = &spec.start;
+            o.position = Vector3::new(
+                place.range(s.min[0], s.max[0]),
+                place.range(s.min[1], s.max[1]),
+                place.range(s.min[2], s.max[2]).max(o.half_height),
+            );
+            o.yaw = place.range(spec.yaw_deg[0], spec.yaw_deg[1]).to_radians();
+            objects.push(o);
+        }
+        let mut world = World {
+            pool_m: Vector3::from(scene.pool.size_m),
+            vehicle,
+            gripper: Gripper { params: gripper, opening: 1.0, rate: 0.0, rate_cmd: 0.0, missed: false },
+            objects,
+            zones: scene.zones.clone(),
+            current: Vector3::from(scene.current.mean_mps),
+            current_mean: Vector3::from(scene.current.mean_mps),
+            current_sigma: scene.current.sigma_mps,
+            current_reversion: scene.current.reversion_per_s,
+            t_s: 0.0,
+            rng: Rng::derive(seed, 2),
+            fault: None,
+        };
+        if let Some(name) = object_in_gripper {
+            let i = world
+                .objects
+                .iter()
+                .position(|o| o.name == name)
+                .ok_or_else(|| format!("object_in_gripper: no object named `{name}` in the scene"))?;
+            world.grip(i);
+        }
+        Ok(world)
+    }
+
+    /// Puts object `i` between the jaws and closes them on it.
+    fn grip(&mut self, i: usize) {
+        let c = Vector3::from(self.gripper.params.center_m);
+        let o = &mut self.objects[i];
+        o.held_offset = Some(c);
+        o.yaw = 0.0; // relative to the vehicle while held
+        o.position = self.vehicle.position + self.vehicle.attitude * c;
+        o.velocity = Vector3::zeros();
+        self.gripper.opening = (o.grasp_width_m / self.gripper.params.max_gap_m).min(1.0);
+        let (m, r) = (o.effective_mass(), c);
+        self.vehicle.set_payload(Some((m, r)));
+    }
+
+    pub fn held(&self) -> Option<usize> {
+        self.objects.iter().position(|o| o.held_offset.is_some())
+    }
+
+    /// Sets the thruster command (already speed-scaled) and the gripper rate.
+    pub fn command(&mut self, scaled_motion: &[f64; 6], gripper_rate: f64) {
+        if scaled_motion.iter().any(|x| !x.is_finite()) || !gripper_rate.is_finite() {
+            self.fault.get_or_insert(Fault::NonFinite("a non-finite command".into()));
+            return;
+        }
+        self.vehicle.command(scaled_motion);
+        self.gripper.rate_cmd = gripper_rate.clamp(-1.0, 1.0);
+    }
+
+    /// The hull, jaws and palm as boxes in the body frame (jaws move with the opening).
+    pub fn body_boxes(&self) -> [BodyBox; 4] {
+        let g = &self.gripper.params;
+        let h = &self.vehicle.params.hull_half_m;
+        let c = Vector3::from(g.center_m);
+        let gap = self.gripper.opening * g.max_gap_m;
+        let jaw_half = Vector3::new(g.jaw_half_length_m, 0.5 * g.jaw_thickness_m, g.jaw_half_height_m);
+        let off = 0.5 * gap + 0.5 * g.jaw_thickness_m;
+        let palm_x = c.x - g.jaw_half_length_m - 0.01;
+        [
+            (Vector3::zeros(), Vector3::new(h[0], h[1], h[2])),
+            (c + Vector3::new(0.0, off, 0.0), jaw_half),
+            (c - Vector3::new(0.0, off, 0.0), jaw_half),
+            (Vector3::new(palm_x, 0.0, c.z), Vector3::new(0.01, off + 0.5 * g.jaw_thickness_m, g.jaw_half_height_m)),
+        ]
+    }
+
+    /// The centre between the jaws in the pool frame.
+    pub fn jaw_center(&self) -> Vector3<f64> {
+        self.vehicle.position + self.vehicle.attitude * Vector3::from(self.gripper.params.center_m)
+    }
+
+    /// Advances one control tick (10 ms).
+    pub fn tick(&mut self) {
+        // The state is checked before stepping (whatever set it) and after.
+        self.check_faults();
+        if self.fault.is_some() {
+            return;
+        }
+        let dt = TICK_S / SUBSTEPS as f64;
+        for _ in 0..SUBSTEPS {
+            self.substep(dt);
+        }
+        // Mean-reverting current: v' = -mu (v - mean) + sigma sqrt(2 mu) w.
+        let mu = self.current_reversion;
+        let s = self.current_sigma * (2.0 * mu * TICK_S).sqrt();
+        for i in 0..3 {
+            let n = if i == 2 { 0.2 } else { 1.0 } * self.rng.normal();
+            self.current[i] += -mu * (self.current[i] - self.current_mean[i]) * TICK_S + s * n;
+        }
+        self.t_s += TICK_S;
+        self.check_faults();
+    }
+
+    fn substep(&mut self, dt: f64) {
+        let mut external = Vector6::zeros();
+        self.hull_contacts(&mut external);
+        self.object_contacts(dt, &mut external);
+        self.held_load(&mut external);
+        self.vehicle.step(dt, &self.current, &external);
+        self.gripper_step(dt);
+        // Held objects follow the jaws.
+        let (p, q) = (self.vehicle.position, self.vehicle.attitude);
+        for i in 0..self.objects.len() {
+            if let Some(off) = self.objects[i].held_offset {
+                let v = self.vehicle.point_velocity_pool(&off);
+                let o = &mut self.objects[i];
+                o.position = p + q * off;
+                o.velocity = v;
+            }
+        }
+    }
+
+    /// Floor, walls and surface against the hull's corners and the jaw tips.
+    fn hull_contacts(&self, external: &mut Vector6<f64>) {
+        let h = self.vehicle.params.hull_half_m;
+        let g = &self.gripper.params;
+        let mut points = [Vector3::zeros(); 10];
+        let mut k = 0;
+        for sx in [-1.0, 1.0] {
+            for sy in [-1.0, 1.0] {
+                for sz in [-1.0, 1.0] {
+                    points[k] = Vector3::new(sx * h[0], sy * h[1], sz * h[2]);
+                    k += 1;
+                }
+            }
+        }
+        points[8] = Vector3::from(g.center_m) + Vector3::new(g.jaw_half_length_m, 0.0, -g.jaw_half_height_m);
+        points[9] = Vector3::from(g.center_m) + Vector3::new(-g.jaw_half_length_m, 0.0, -g.jaw_half_height_m);
+        let (lx, ly, d) = (0.5 * self.pool_m.x, 0.5 * self.pool_m.y, self.pool_m.z);
+        for r in points {
+            let p = self.vehicle.position + self.vehicle.attitude * r;
+            let v = self.vehicle.point_velocity_pool(&r);
+            let mut f = Vector3::zeros();
+            let mut push = |depth: f64, n: Vector3<f64>| {
+                if depth > 0.0 {
+                    let vn = v.dot(&n);
+                    let fn_ = (CONTACT_K * depth - CONTACT_C * vn).max(0.0);
+                    let vt = v - n * vn;
+                    f += n * fn_ - vt * (0.5 * CONTACT_C).min(fn_ / (vt.norm() + 1e-6));
+                }
+            };
+            push(-p.z, Vector3::z());
+            push(p.z - d, -Vector3::z());
+            push(p.x - lx, -Vector3::x());
+            push(-lx - p.x, Vector3::x());
+            push(p.y - ly, -Vector3::y());
+            push(-ly - p.y, Vector3::y());
+            if f != Vector3::zeros() {
+                add_wrench(external, &self.vehicle.attitude, &r, &f);
+            }
+        }
+    }
+
+    /// Free objects: their own dynamics, and their contacts with the robot (reaction on the hull).
+    fn object_contacts(&mut self, dt: f64, external: &mut Vector6<f64>) {
+        let boxes = self.body_boxes();
+        let (pv, q) = (self.vehicle.position, self.vehicle.attitude);
+        let q_inv = q.inverse();
+        let (lx, ly, depth) = (0.5 * self.pool_m.x, 0.5 * self.pool_m.y, self.pool_m.z);
+        for i in 0..self.objects.len() {
+            if self.objects[i].held_offset.is_some() {
+                continue;
+            }
+            let mut force = Vector3::new(0.0, 0.0, -self.objects[i].net_weight_n());
+            let o = &self.objects[i];
+            let rel = o.velocity - self.current;
+            force -= rel * (0.5 * RHO_WATER * o.drag_coefficient * o.frontal_area() * rel.norm() + 0.05 * o.mass_kg);
+            let rot = o.rotation();
+            for (c_local, radius) in &o.spheres {
+                let c = o.position + rot * c_local;
+                // Against the robot's boxes.
+                let c_body = q_inv * (c - pv);
+                for (bc, bh) in &boxes {
+                    let d = c_body - bc;
+                    let closest = Vector3::new(d.x.clamp(-bh.x, bh.x), d.y.clamp(-bh.y, bh.y), d.z.clamp(-bh.z, bh.z));
+                    let sep = d - closest;
+                    let dist = sep.norm();
+                    if dist < *radius {
+                        let n_body = if dist > 1e-9 {
+                            sep / dist
+                        } else {
+                            // Centre inside the box: push out along the shallowest face.
+                            let pen = bh - d.abs();
+                            let axis = if pen.x < pen.y && pen.x < pen.z {
+                                0
+                            } else if pen.y < pen.z {
+                                1
+                            } else {
+                                2
+                            };
+                            let mut n = Vector3::zeros();
+                            n[axis] = d[axis].signum();
+                            n
+                        };
+                        let contact_body = bc + closest;
+                        let v_robot = self.vehicle.point_velocity_pool(&contact_body);
+                        let n = q * n_body;
+                        let vn = (o.velocity - v_robot).dot(&n);
+                        let fn_ = (CONTACT_K * (radius - dist) - CONTACT_C * vn).max(0.0);
+                        let f = n * fn_;
+                        force += f;
+                        add_wrench(external, &q, &contact_body, &(-f));
+                    }
+                }
+                // Floor and walls.
+                let bottom = c.z - radius;
+                let mut floor_n = 0.0;
+                if bottom < 0.0 {
+                    floor_n = (CONTACT_K * -bottom - CONTACT_C * o.velocity.z).max(0.0);
+                    force.z += floor_n;
+                }
+                for (pen, n) in [
+                    (c.x + radius - lx, -Vector3::x()),
+                    (-lx - (c.x - radius), Vector3::x()),
+                    (c.y + radius - ly, -Vector3::y()),
+                    (-ly - (c.y - radius), Vector3::y()),
+                    (c.z + radius - depth, -Vector3::z()),
+                ] {
+                    if pen > 0.0 {
+                        force += n * (CONTACT_K * pen - CONTACT_C * o.velocity.dot(&n)).max(0.0);
+                    }
+                }
+                // Coulomb friction with the floor, applied below as a velocity change.
+                if floor_n > 0.0 {
+                    let per_sphere = o.friction * floor_n;
+                    let o_vel = o.velocity;
+                    let vh = Vector3::new(o_vel.x, o_vel.y, 0.0);
+                    let speed = vh.norm();
+                    if speed > 1e-9 {
+                        force -= vh / speed * per_sphere;
+                    }
+                }
+            }
+            let m = o.effective_mass();
+            let o = &mut self.objects[i];
+            let old_h = Vector3::new(o.velocity.x, o.velocity.y, 0.0);
+            o.velocity += force / m * dt;
+            // Friction may stop an object, never reverse it.
+            let new_h = Vector3::new(o.velocity.x, o.velocity.y, 0.0);
+            if old_h.dot(&new_h) < 0.0 && o.position.z - o.half_height < 0.01 {
+                o.velocity.x = 0.0;
+                o.velocity.y = 0.0;
+            }
+            o.position += o.velocity * dt;
+        }
+    }
+
+    /// The load a held object puts on the vehicle, and slipping when it is too much.
+    fn held_load(&mut self, external: &mut Vector6<f64>) {
+        let Some(i) = self.held() else { return };
+        let q = self.vehicle.attitude;
+        let o = &self.objects[i];
+        let off = o.held_offset.unwrap_or_default();
+        let rel = o.velocity - self.current;
+        let mut f = Vector3::new(0.0, 0.0, -o.net_weight_n());
+        f -= rel * (0.5 * RHO_WATER * o.drag_coefficient * o.frontal_area() * rel.norm());
+        // A long object (the humanoid) drags on the floor where it reaches down.
+        let rot = q * o.rotation();
+        let mut floor_n = 0.0;
+        for (c_local, radius) in &o.spheres {
+            let c = o.position + rot * c_local;
+            let pen = radius - c.z;
+            if pen > 0.0 {
+                floor_n += (CONTACT_K * pen - CONTACT_C * o.velocity.z).max(0.0);
+            }
+        }
+        if floor_n > 0.0 {
+            f.z += floor_n;
+            let vh = Vector3::new(o.velocity.x, o.velocity.y, 0.0);
+            if vh.norm() > 1e-6 {
+                f -= vh / vh.norm() * (o.friction * floor_n).min(vh.norm() * 200.0);
+            }
+        }
+        if f.norm() > self.gripper.params.grip_force_n {
+            self.release(i);
+            return;
+        }
+        add_wrench(external, &q, &off, &f);
+    }
+
+    fn release(&mut self, i: usize) {
+        let o = &mut self.objects[i];
+        o.held_offset = None;
+        let (_, _, yaw) = (self.vehicle.attitude * o.rotation()).euler_angles();
+        o.yaw = yaw;
+        self.vehicle.set_payload(None);
+    }
+
+    fn gripper_step(&mut self, dt: f64) {
+        let g = self.gripper.params.clone();
+        let before = self.gripper.opening;
+        let mut opening = (before + self.gripper.rate_cmd / g.stroke_s * dt).clamp(0.0, 1.0);
+        if self.gripper.rate_cmd > 0.0 {
+            self.gripper.missed = false;
+        }
+        if let Some(i) = self.held() {
+            let hold_at = (self.objects[i].grasp_width_m / g.max_gap_m).min(1.0);
+            if opening > hold_at + 0.01 / g.max_gap_m {
+                self.release(i);
+            } else {
+                opening = opening.max(hold_at);
+            }
+        } else if self.gripper.rate_cmd < 0.0 && !self.gripper.missed {
+            // Closing: does an object sit between the jaws where they meet it?
+            let gap = opening * g.max_gap_m;
+            let q_inv = self.vehicle.attitude.inverse();
+            let c = Vector3::from(g.center_m);
+            let jaw_v = self.vehicle.point_velocity_pool(&c);
+            let turn =
+                Vector3::new(self.vehicle.velocity[3], self.vehicle.velocity[4], self.vehicle.velocity[5]).norm();
+            for i in 0..self.objects.len() {
+                let o = &self.objects[i];
+                let rel = q_inv * (o.position - self.vehicle.position) - c;
+                let inside = rel.x.abs() < g.jaw_half_length_m + 0.01
+                    && rel.z.abs() < g.jaw_half_height_m + o.half_height
+                    && rel.y.abs() < 0.5 * gap.max(o.grasp_width_m);
+                if !inside || gap > o.grasp_width_m {
+                    continue;
+                }
+                // A grasp needs the vehicle to hold station over the object: jaws slow over the
+                // ground, object slow relative to the jaws, vehicle not turning.
+                let slow = jaw_v.norm() < g.max_grasp_speed_mps
+                    && (o.velocity - jaw_v).norm() < g.max_grasp_speed_mps
+                    && turn < g.max_grasp_turn_radps;
+                if slow {
+                    let hold_at = (o.grasp_width_m / g.max_gap_m).min(1.0);
+                    let (m, r) = (o.effective_mass(), rel + c);
+                    let o = &mut self.objects[i];
+                    o.held_offset = Some(r);
+                    o.yaw -= self.vehicle.rpy()[2];
+                    self.vehicle.set_payload(Some((m, r)));
+                    opening = opening.max(hold_at);
+                } else {
+                    // Knocked out of the jaws: shoved sideways, and the jaws close on nothing.
+                    let side = if rel.y >= 0.0 { 1.0 } else { -1.0 };
+                    let push = self.vehicle.attitude * Vector3::new(0.05, side * 0.25, 0.0);
+                    let o = &mut self.objects[i];
+                    o.velocity += push + 0.5 * (jaw_v - o.velocity);
+                    self.gripper.missed = true;
+                }
+                break;
+            }
+        }
+        self.gripper.opening = opening;
+        self.gripper.rate = (opening - before) / dt;
+    }
+
+    fn check_faults(&mut self) {
+        let v = &self.vehicle;
+        if !v.is_finite() || self.objects.iter().any(|o| !o.position.iter().all(|x| x.is_finite())) {
+            self.fault = Some(Fault::NonFinite("NaN or infinite vehicle or object state".into()));
+            return;
+        }
+        let p = v.position;
+        let (lx, ly, d) = (0.5 * self.pool_m.x, 0.5 * self.pool_m.y, self.pool_m.z);
+        let margin = 0.1;
+        if p.x.abs() > lx + margin || p.y.abs() > ly + margin || p.z < -margin {
+            self.fault =
+                Some(Fault::LeftPool(format!("position ({:.2}, {:.2}, {:.2}) m is outside the pool", p.x, p.y, p.z)));
+        } else if p.z > d + margin {
+            self.fault = Some(Fault::LeftPool(format!("broke the surface (z = {:.2} m, water depth {d} m)", p.z)));
+        }
+        if self.fault.is_some() {
+            return;
+        }
+        let lin = Vector3::new(v.velocity[0], v.velocity[1], v.velocity[2]).norm();
+        let ang = Vector3::new(v.velocity[3], v.velocity[4], v.velocity[5]).norm();
+        if lin > 5.0 || ang > 20.0 {
+            self.fault = Some(Fault::Runaway(format!("speed {lin:.2} m/s, turn rate {ang:.2} rad/s")));
+            return;
+        }
+    }
+}
+
+/// Adds a force `f_pool` acting at body point `r` to a body-frame wrench.
+fn add_wrench(w: &mut Vector6<f64>, q: &UnitQuaternion<f64>, r: &Vector3<f64>, f_pool: &Vector3<f64>) {
+    let fb = q.inverse() * f_pool;
+    let m = r.cross(&fb);
+    for i in 0..3 {
+        w[i] += fb[i];
+        w[i + 3] += m[i];
+    }
+}

@@ -1,0 +1,238 @@
+//! The simulated ROV: determinism, vehicle-class speeds, station keeping, grasp geometry,
+//! camera images, and faults as results.
+
+mod common;
+
+use aquabot::robot::sim::{SimConfig, SimRobot};
+use aquabot::robot::{action, CameraId, Command, Fault, Robot, RobotError};
+use aquabot::spec::task::Scene;
+use common::*;
+use nalgebra::{UnitQuaternion, Vector3};
+
+fn grasping_scene() -> Scene {
+    aquabot::spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap().spec.scene
+}
+
+fn still_scene() -> Scene {
+    let mut s = grasping_scene();
+    s.current.mean_mps = [0.0; 3];
+    s.current.sigma_mps = 0.0;
+    s
+}
+
+fn robot(scene: &Scene, seed: u64, cams: &[CameraId]) -> SimRobot {
+    let mut r = SimRobot::new(SimConfig::default());
+    r.stream_cameras(cams);
+    r.reset_scene(scene, seed, None).unwrap();
+    r
+}
+
+fn weave(t: f64) -> Command {
+    let mut c = Command::IDLE;
+    c.action[action::SURGE] = 0.5 * (0.8 * t).sin();
+    c.action[action::YAW] = 0.3 * (0.5 * t).cos();
+    c.action[action::CLOSE] = if t > 3.0 { 1.0 } else { 0.0 };
+    c
+}
+
+fn run_trace(seed: u64) -> (Vec<[f64; 3]>, Vec<u8>) {
+    let mut r = robot(&grasping_scene(), seed, &[CameraId::Top, CameraId::Front]);
+    let mut trace = Vec::new();
+    for k in 0..60 {
+        r.send(&weave(k as f64 * 0.1)).unwrap();
+        r.advance(0.1).unwrap();
+        trace.push(r.privileged().unwrap().position_m);
+    }
+    let img = r.frame(CameraId::Front).unwrap().rgb.clone();
+    (trace, img)
+}
+
+#[test]
+fn same_seed_same_commands_give_identical_trajectories_and_images() {
+    let (a, ia) = run_trace(5);
+    let (b, ib) = run_trace(5);
+    assert_eq!(a, b);
+    assert_eq!(ia, ib);
+    let (c, _) = run_trace(6);
+    assert_ne!(a[0], c[0], "a different seed must give a different start state");
+}
+
+/// Drives straight ahead for 15 s and returns the final forward speed.
+fn terminal_surge(gain: f64) -> f64 {
+    let mut r = robot(&still_scene(), 1, &[]);
+    // Start in the middle of the pool, facing +x, with room to run.
+    let w = r.world_mut().unwrap();
+    w.vehicle.position = Vector3::new(-1.7, 0.0, 0.7);
+    w.vehicle.attitude = UnitQuaternion::identity();
+    w.objects.clear();
+    let mut cmd = Command::IDLE;
+    cmd.action[action::SURGE] = 1.0;
+    cmd.speed_gains = [gain; 6];
+    r.send(&cmd).unwrap();
+    let mut speed = 0.0;
+    for _ in 0..40 {
+        r.advance(0.1).unwrap();
+        speed = r.privileged().unwrap().velocity_body[0];
+    }
+    speed
+}
+
+#[test]
+fn terminal_surge_speeds_match_the_vehicle_class() {
+    // Documented in src/sim/params.rs: ~0.6 m/s at full thrust (the scaled BlueROV2 model), and a
+    // full stick at the base gain asks for 35 % of the axis' thrust.
+    let full = terminal_surge(10.0);
+    assert!((0.5..=0.7).contains(&full), "full-thrust surge speed {full:.3} m/s");
+    let base = terminal_surge(1.0);
+    assert!((0.25..=0.42).contains(&base), "base-gain surge speed {base:.3} m/s");
+}
+
+#[test]
+fn a_neutral_vehicle_with_no_command_holds_station() {
+    let mut r = robot(&still_scene(), 2, &[]);
+    r.world_mut().unwrap().objects.clear();
+    let start = r.privileged().unwrap().position_m;
+    r.send(&Command::IDLE).unwrap();
+    r.advance(10.0).unwrap();
+    let end = r.privileged().unwrap().position_m;
+    let drift = ((end[0] - start[0]).powi(2) + (end[1] - start[1]).powi(2) + (end[2] - start[2]).powi(2)).sqrt();
+    assert!(drift < 0.03, "drifted {drift:.4} m in 10 s");
+}
+
+/// Puts the scene's rock between the open jaws (resting on the floor), the robot `speed` m/s
+/// forward, then closes the jaws for 1.5 s.
+fn close_on_rock(speed: f64, rock_offset_y: f64) -> (Option<String>, f64) {
+    let mut r = robot(&still_scene(), 3, &[]);
+    let w = r.world_mut().unwrap();
+    w.vehicle.attitude = UnitQuaternion::identity();
+    let jaw = Vector3::from(w.gripper.params.center_m);
+    let rock_half_height = w.objects[0].half_height;
+    // The jaws' centre at the rock's centre height.
+    w.vehicle.position = Vector3::new(0.0, 0.0, rock_half_height - jaw.z);
+    w.objects[0].position = Vector3::new(jaw.x, rock_offset_y, rock_half_height);
+    w.objects[0].velocity = Vector3::zeros();
+    w.vehicle.velocity[0] = speed;
+    let mut cmd = Command::IDLE;
+    cmd.action[action::CLOSE] = 1.0;
+    // Moving means still driving forward while the jaws close.
+    cmd.action[action::SURGE] = if speed > 0.0 { 1.0 } else { 0.0 };
+    r.send(&cmd).unwrap();
+    r.advance(1.5).unwrap();
+    let gt = r.privileged().unwrap();
+    (gt.held, r.world().unwrap().gripper.opening)
+}
+
+#[test]
+fn closing_gently_on_an_object_between_the_jaws_holds_it() {
+    let (held, opening) = close_on_rock(0.0, 0.0);
+    assert_eq!(held.as_deref(), Some("rock"));
+    assert!(opening > 0.3 && opening < 0.8, "jaws stop at the rock's width, opening {opening:.3}");
+}
+
+#[test]
+fn closing_while_moving_fast_or_with_the_object_outside_misses() {
+    let (held, opening) = close_on_rock(0.3, 0.0);
+    assert_eq!(held, None, "a grasp while driving at ~0.3 m/s must not hold");
+    assert!(opening < 0.01, "a missed grasp closes fully, opening {opening:.3}");
+    let (held, opening) = close_on_rock(0.0, 0.2);
+    assert_eq!(held, None);
+    assert!(opening < 0.01);
+}
+
+#[test]
+fn the_object_in_front_shows_in_the_front_camera() {
+    let scene = still_scene();
+    let mut with = robot(&scene, 4, &[]);
+    let mut without = robot(&scene, 4, &[]);
+    for (r, keep) in [(&mut with, true), (&mut without, false)] {
+        let w = r.world_mut().unwrap();
+        w.vehicle.position = Vector3::new(0.0, 0.0, 0.35);
+        w.vehicle.attitude = UnitQuaternion::identity();
+        if keep {
+            let h = w.objects[0].half_height;
+            w.objects[0].position = Vector3::new(0.5, 0.0, h);
+        } else {
+            w.objects.clear();
+        }
+    }
+    let a = with.render_now(CameraId::Front).unwrap();
+    let b = without.render_now(CameraId::Front).unwrap();
+    let dir = repo().join("target/test-artifacts/sim");
+    std::fs::create_dir_all(&dir).unwrap();
+    aquabot::perception::write_png(&dir.join("front_with_rock.png"), &a).unwrap();
+    aquabot::perception::write_png(&dir.join("front_without_rock.png"), &b).unwrap();
+    // Where the rock projects: 0.5 m ahead, 0.35 m below the camera's height.
+    let model = with.camera_model(CameraId::Front).unwrap();
+    let tilt = 20f64.to_radians();
+    let (dx, dz) = (0.5 - 0.19, -(0.35 - 0.035));
+    let (x_cam, z_cam) = (dx * tilt.cos() - dz * tilt.sin(), dx * tilt.sin() + dz * tilt.cos());
+    let v = model.cy - model.fy * (z_cam / x_cam);
+    let (u0, v0) = (model.cx as usize, v as usize);
+    let mut diff = 0.0;
+    let mut n = 0.0;
+    for y in v0.saturating_sub(4)..(v0 + 4).min(a.height) {
+        for x in u0 - 4..u0 + 4 {
+            for ch in 0..3 {
+                let i = 3 * (y * a.width + x) + ch;
+                diff += (a.rgb[i] as f64 - b.rgb[i] as f64).abs();
+                n += 1.0;
+            }
+        }
+    }
+    let mean = diff / n;
+    assert!(mean > 20.0, "mean abs difference in the rock's region is only {mean:.1} (of 255)");
+}
+
+#[test]
+fn faults_are_results_not_crashes() {
+    // A non-finite command.
+    let mut r = robot(&still_scene(), 7, &[]);
+    let mut cmd = Command::IDLE;
+    cmd.action[action::SURGE] = f64::NAN;
+    match r.send(&cmd) {
+        Err(RobotError::Faulted(Fault::NonFinite(_))) => {}
+        other => panic!("expected a non-finite fault, got {other:?}"),
+    }
+    assert!(matches!(r.fault(), Some(Fault::NonFinite(_))));
+    assert!(r.advance(0.1).is_ok() || r.fault().is_some());
+
+    // Leaving the pool.
+    let mut r = robot(&still_scene(), 7, &[]);
+    r.world_mut().unwrap().vehicle.position = Vector3::new(5.0, 0.0, 0.5);
+    match r.advance(0.1) {
+        Err(RobotError::Faulted(Fault::LeftPool(reason))) => assert!(reason.contains("outside the pool"), "{reason}"),
+        other => panic!("expected a left-pool fault, got {other:?}"),
+    }
+
+    // A runaway state.
+    let mut r = robot(&still_scene(), 7, &[]);
+    r.world_mut().unwrap().vehicle.velocity[5] = 100.0;
+    assert!(matches!(r.advance(0.1), Err(RobotError::Faulted(Fault::Runaway(_)))));
+    // Once faulted, further steps keep reporting the fault and never panic or hang.
+    assert!(r.advance(1.0).is_err());
+}
+
+#[test]
+fn snapshot_writes_the_same_pngs_for_the_same_seed() {
+    let dir = tempfile::tempdir().unwrap();
+    let task = repo().join("tasks/grasping.yaml");
+    for (sub, seed) in [("a", "11"), ("b", "11"), ("c", "12")] {
+        let out = aquabot()
+            .args(["sim", "snapshot"])
+            .arg(&task)
+            .args(["--seed", seed, "--out"])
+            .arg(dir.path().join(sub))
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    }
+    for cam in ["top", "front", "pool_left", "pool_right"] {
+        let a = std::fs::read(dir.path().join("a").join(format!("{cam}.png"))).unwrap();
+        let b = std::fs::read(dir.path().join("b").join(format!("{cam}.png"))).unwrap();
+        let c = std::fs::read(dir.path().join("c").join(format!("{cam}.png"))).unwrap();
+        assert_eq!(a, b, "{cam}: same seed, different bytes");
+        assert_ne!(a, c, "{cam}: a different seed gave the same image");
+    }
+    let (w, h, rgb) = aquabot::perception::decode_png(&dir.path().join("a/pool_left.png")).unwrap();
+    assert_eq!((w, h, rgb.len()), (640, 480, 640 * 480 * 3));
+}

@@ -1,0 +1,16 @@
+# expect: 12:35 parameters[2].high: high must be > low
+name: sl_case
+description: A parameter whose low is not below its high.
+kind: self_learning
+task: ../../tasks/grasping.yaml
+episodes: 120
+seed: 1
+store: ../../runs/aquabot.db
+parameters:
+  - {name: surge, low: 0.5, high: 3.0}
+  - {name: sway, low: 0.5, high: 3.0}
+  - {name: heave, low: 3.0, high: 3.0}
+  - {name: yaw, low: 0.5, high: 3.0}
+  - {name: pitch, low: 0.5, high: 3.0}
+exploration: {initial_random: 20, epsilon: 0.1, schedule: fixed}
+surrogate: {variant: aquabot, layers: 3, hidden: 512}
