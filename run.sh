@@ -10,6 +10,8 @@ AQUABOT=target/release/aquabot
 if [ $# -gt 0 ]; then
   exec "$AQUABOT" "$@"
 fi
-# Until the episode engine lands, the main job checks the native back ends and every shipped spec.
-"$AQUABOT" doctor
+# The main job: validate every shipped spec, then the grasping self-learning campaign over the
+# scripted expert on the simulator, stored in runs/aquabot.db (rerunning resumes it; once its
+# budget is met it only prints the summary). With a trained BC policy the full pipeline follows.
 "$AQUABOT" validate tasks/*.yaml experiments/*.yaml
+"$AQUABOT" run experiments/grasping_self_learning_expert.yaml

@@ -2,6 +2,8 @@
 //! manipulation. See ARCHITECTURE.md for the module map and the data path.
 
 pub mod cli;
+pub mod engine;
+pub mod learn;
 pub mod perception;
 pub mod robot;
 pub mod sim;

@@ -3,6 +3,7 @@
 //! Exit codes: 0 success, 1 a failed run or check, 2 bad input (a spec error, a refused query).
 //! Logic lives in the library modules; this module only wires it to the terminal.
 
+mod run_cmd;
 mod sim_cmd;
 mod sql;
 
@@ -54,6 +55,33 @@ enum Command {
         #[arg(long)]
         csv: bool,
     },
+    /// Run (or resume) a campaign: every trial is recorded in the store.
+    Run {
+        experiment: PathBuf,
+        /// The store (default: the experiment's `store`).
+        #[arg(long)]
+        db: Option<PathBuf>,
+        /// Overrides the experiment's `episodes`.
+        #[arg(long)]
+        episodes: Option<u32>,
+        /// Overrides the experiment's `seed`.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Run the simulator at most this many times faster than real time.
+        #[arg(long)]
+        pace: Option<f64>,
+    },
+    /// Run one episode of a task outside any campaign and print its result.
+    Episode {
+        task: PathBuf,
+        /// Speed gains, e.g. surge=1.5,yaw=2 (others: the task's base).
+        #[arg(long, default_value = "")]
+        params: String,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
     /// Report the native back ends this build links (libtorch, OpenCV, SQLite).
     Doctor,
     /// Simulator tools.
@@ -97,6 +125,15 @@ enum BenchCommand {
         #[arg(long, default_value = "tasks/grasping.yaml")]
         task: PathBuf,
     },
+    /// Simulated episodes per second with the scripted expert and cameras on (key episodes_per_s).
+    Engine {
+        #[arg(long)]
+        json: bool,
+        #[arg(long, default_value_t = 20)]
+        episodes: u32,
+        #[arg(long, default_value = "tasks/grasping.yaml")]
+        task: PathBuf,
+    },
 }
 
 fn init_logging(json: bool) {
@@ -115,10 +152,23 @@ pub fn main() -> ExitCode {
         Command::Schema { out, check } => schema(&out, check),
         Command::Sql { db, query, csv } => sql::run(&db, &query, csv),
         Command::Doctor => doctor(),
+        Command::Run { experiment, db, episodes, seed, pace } => {
+            run_cmd::run(run_cmd::RunArgs { experiment, db, episodes, seed, pace })
+        }
+        Command::Episode { task, params, seed, json } => match run_cmd::parse_params(&params) {
+            Ok(params) => run_cmd::episode(run_cmd::EpisodeArgs { task, params, seed, json }),
+            Err(e) => {
+                eprintln!("error: --params: {e}");
+                ExitCode::from(EXIT_BAD_INPUT)
+            }
+        },
         Command::Sim { command: SimCommand::Snapshot { task, seed, out, resolution } } => {
             sim_cmd::snapshot(&task, seed, &out, resolution)
         }
         Command::Bench { which: BenchCommand::Sim { json, seconds, task } } => sim_cmd::bench(&task, seconds, json),
+        Command::Bench { which: BenchCommand::Engine { json, episodes, task } } => {
+            sim_cmd::bench_engine(&task, episodes, json)
+        }
     }
 }
 

@@ -79,3 +79,40 @@ pub fn bench(task: &Path, seconds: f64, json: bool) -> ExitCode {
         }
     }
 }
+
+pub fn bench_engine(task: &Path, episodes: u32, json: bool) -> ExitCode {
+    let task = match crate::spec::load_task(task) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("{e}");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    let rt = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_FAILED);
+        }
+    };
+    match rt.block_on(crate::engine::bench::measure(&task, episodes)) {
+        Ok(b) => {
+            if json {
+                println!("{}", serde_json::to_string(&b).unwrap_or_default());
+            } else {
+                let mut t = comfy_table::Table::new();
+                t.set_header(["measurement", "value"]);
+                t.add_row(["episodes per second".to_string(), format!("{:.2}", b.episodes_per_s)]);
+                t.add_row(["episodes (successes)".to_string(), format!("{} ({})", b.episodes, b.successes)]);
+                t.add_row(["simulated seconds per episode".to_string(), format!("{:.1}", b.mean_sim_s_per_episode)]);
+                t.add_row(["cameras".to_string(), format!("top + front at {0}x{0}, 10 Hz", b.resolution)]);
+                println!("{t}");
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_FAILED)
+        }
+    }
+}

@@ -36,10 +36,13 @@ pub struct Command {
     pub action: [f64; action::DIM],
     /// Per-axis speed gains (surge, sway, heave, roll, pitch, yaw) applied to the motion part.
     pub speed_gains: [f64; 6],
+    /// Largest thrust any thruster may give, as a fraction of its maximum (the task's safety
+    /// limit), enforced by the backend at the thrusters.
+    pub thrust_cap: f64,
 }
 
 impl Command {
-    pub const IDLE: Command = Command { action: [0.0; action::DIM], speed_gains: [1.0; 6] };
+    pub const IDLE: Command = Command { action: [0.0; action::DIM], speed_gains: [1.0; 6], thrust_cap: 1.0 };
 
     /// The motion command after speed scaling: what the thrusters are asked for (may exceed 1,
     /// in which case the thrusters saturate).

@@ -213,7 +213,7 @@ impl Robot for SimRobot {
     fn send(&mut self, cmd: &Command) -> Result<(), RobotError> {
         self.cmd = *cmd;
         let world = self.world.as_mut().ok_or(RobotError::Scene("no scene: call reset_scene first".into()))?;
-        world.command(&cmd.scaled_motion(), cmd.gripper_rate());
+        world.command(&cmd.scaled_motion(), cmd.gripper_rate(), cmd.thrust_cap);
         match &world.fault {
             Some(f) => Err(RobotError::Faulted(f.clone())),
             None => Ok(()),

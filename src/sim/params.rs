@@ -38,9 +38,11 @@ pub struct VehicleParams {
     pub thruster_tau_s: f64,
     /// Thruster positions and unit thrust directions in the body frame.
     pub thrusters: Vec<([f64; 3], [f64; 3])>,
-    /// Fraction of each axis' maximum wrench that a full stick deflection asks for at gain 1.
-    /// Gains above 1/base_fraction saturate the thrusters (the paper's gains reach 3).
-    pub base_fraction: f64,
+    /// Fraction of each axis' maximum wrench (surge, sway, heave, roll, pitch, yaw) that a full
+    /// stick deflection asks for at gain 1, like a pilot's trimmed stick sensitivity: rotations
+    /// are trimmed lower because the thrusters' lever arms make the small hull very quick to turn.
+    /// Gains above 1/fraction saturate the thrusters (the paper's gains reach 3).
+    pub stick_fraction: [f64; 6],
     /// Half extents of the hull box, m (V-EVO: 383 x 331 x 143 mm).
     pub hull_half_m: [f64; 3],
 }
@@ -55,7 +57,7 @@ impl Default for VehicleParams {
             inertia: [0.031, 0.028, 0.045],
             cb_m: [0.0, 0.0, 0.01],
             added_mass: [1.79, 2.00, 5.26, 0.023, 0.016, 0.027],
-            linear_damping: [5.9, 5.9, 14.2, 0.15, 0.15, 0.15],
+            linear_damping: [5.9, 5.9, 14.2, 0.15, 0.15, 0.3],
             quadratic_damping: [60.5, 93.2, 81.6, 0.14, 0.057, 0.18],
             thrust_max_n: 8.6,
             thruster_dead_band: 0.05,
@@ -68,7 +70,7 @@ impl Default for VehicleParams {
                 ([0.15, 0.0, 0.0], [0.0, 0.0, 1.0]),
                 ([-0.15, 0.0, 0.0], [0.0, 0.0, 1.0]),
             ],
-            base_fraction: 0.35,
+            stick_fraction: [0.35, 0.35, 0.35, 0.2, 0.2, 0.1],
             hull_half_m: [0.19, 0.165, 0.07],
         }
     }

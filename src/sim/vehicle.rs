@@ -112,16 +112,18 @@ impl Vehicle {
     }
 
     /// Turns a normalised, speed-scaled motion command into thruster commands: each axis asks for
-    /// `cmd * base_fraction * axis_max`, the allocation spreads it over the thrusters, and a
-    /// thruster asked for more than it can give saturates (so the wrench is clipped).
-    pub fn command(&mut self, scaled_motion: &[f64; 6]) {
+    /// `cmd * stick_fraction * axis_max`, the allocation spreads it over the thrusters, and a
+    /// thruster asked for more than it can give (or than `thrust_cap` allows) saturates, so the
+    /// wrench is clipped.
+    pub fn command(&mut self, scaled_motion: &[f64; 6], thrust_cap: f64) {
+        let cap = thrust_cap.clamp(0.0, 1.0);
         let mut wrench = Vector6::zeros();
         for i in 0..6 {
-            wrench[i] = scaled_motion[i] * self.params.base_fraction * self.axis_max_wrench[i];
+            wrench[i] = scaled_motion[i] * self.params.stick_fraction[i] * self.axis_max_wrench[i];
         }
         let thrust = self.allocation_pinv * wrench;
         for j in 0..6 {
-            let f = (thrust[j] / self.params.thrust_max_n).clamp(-1.0, 1.0);
+            let f = (thrust[j] / self.params.thrust_max_n).clamp(-cap, cap);
             // F = k u|u|  =>  u = sign(F) sqrt(|F| / k)
             let u = f.signum() * f.abs().sqrt();
             self.thruster_cmd[j] = if u.abs() < self.params.thruster_dead_band { 0.0 } else { u };

@@ -230,12 +230,12 @@ impl World {
     }
 
     /// Sets the thruster command (already speed-scaled) and the gripper rate.
-    pub fn command(&mut self, scaled_motion: &[f64; 6], gripper_rate: f64) {
-        if scaled_motion.iter().any(|x| !x.is_finite()) || !gripper_rate.is_finite() {
+    pub fn command(&mut self, scaled_motion: &[f64; 6], gripper_rate: f64, thrust_cap: f64) {
+        if scaled_motion.iter().any(|x| !x.is_finite()) || !gripper_rate.is_finite() || !thrust_cap.is_finite() {
             self.fault.get_or_insert(Fault::NonFinite("a non-finite command".into()));
             return;
         }
-        self.vehicle.command(scaled_motion);
+        self.vehicle.command(scaled_motion, thrust_cap);
         self.gripper.rate_cmd = gripper_rate.clamp(-1.0, 1.0);
     }
 

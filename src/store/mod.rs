@@ -209,6 +209,12 @@ pub trait TrialStore: Send + Sync {
         trial: &NewTrial,
     ) -> impl Future<Output = Result<TrialRef, StoreError>> + Send;
     fn heartbeat(&self, trial: TrialRef) -> impl Future<Output = Result<(), StoreError>> + Send;
+    /// Appends telemetry rows of a RUNNING trial (the engine's batched writer, during the episode).
+    fn append_telemetry(
+        &self,
+        trial: TrialRef,
+        rows: &[TelemetryRow],
+    ) -> impl Future<Output = Result<(), StoreError>> + Send;
     /// Writes the outcome, events and telemetry in one transaction; refuses a trial not RUNNING.
     fn finish_trial(
         &self,

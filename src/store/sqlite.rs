@@ -339,27 +339,14 @@ impl TrialStore for SqliteStore {
                 .execute(&mut *tx)
                 .await?;
         }
-        for (step, r) in o.telemetry.iter().enumerate() {
-            sqlx::query(
-                "INSERT INTO aquabot_telemetry (trial_id, step, t_s, x_m, y_m, z_m, roll_rad, pitch_rad, yaw_rad, u_mps, v_mps, w_mps, gripper_opening, action) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-            )
-            .bind(trial.trial_id)
-            .bind(step as i64)
-            .bind(r.t_s)
-            .bind(r.position_m[0])
-            .bind(r.position_m[1])
-            .bind(r.position_m[2])
-            .bind(r.rpy_rad[0])
-            .bind(r.rpy_rad[1])
-            .bind(r.rpy_rad[2])
-            .bind(r.velocity_body_mps[0])
-            .bind(r.velocity_body_mps[1])
-            .bind(r.velocity_body_mps[2])
-            .bind(r.gripper_opening)
-            .bind(serde_json::to_string(&r.action).unwrap_or_default())
-            .execute(&mut *tx)
-            .await?;
-        }
+        insert_telemetry(&mut tx, trial, &o.telemetry).await?;
+        tx.commit().await?;
+        Ok(())
+    }
+
+    async fn append_telemetry(&self, trial: TrialRef, rows: &[TelemetryRow]) -> Result<(), StoreError> {
+        let mut tx = self.write_tx().await?;
+        insert_telemetry(&mut tx, trial, rows).await?;
         tx.commit().await?;
         Ok(())
     }
@@ -455,6 +442,43 @@ impl TrialStore for SqliteStore {
         }
         Ok(out)
     }
+}
+
+/// Appends rows after the trial's existing telemetry, numbering steps on.
+async fn insert_telemetry(
+    tx: &mut Transaction<'static, Sqlite>,
+    trial: TrialRef,
+    rows: &[TelemetryRow],
+) -> Result<(), StoreError> {
+    if rows.is_empty() {
+        return Ok(());
+    }
+    let first: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM aquabot_telemetry WHERE trial_id = ?")
+        .bind(trial.trial_id)
+        .fetch_one(&mut **tx)
+        .await?;
+    for (k, r) in rows.iter().enumerate() {
+        sqlx::query(
+            "INSERT INTO aquabot_telemetry (trial_id, step, t_s, x_m, y_m, z_m, roll_rad, pitch_rad, yaw_rad, u_mps, v_mps, w_mps, gripper_opening, action) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+        )
+        .bind(trial.trial_id)
+        .bind(first + k as i64)
+        .bind(r.t_s)
+        .bind(r.position_m[0])
+        .bind(r.position_m[1])
+        .bind(r.position_m[2])
+        .bind(r.rpy_rad[0])
+        .bind(r.rpy_rad[1])
+        .bind(r.rpy_rad[2])
+        .bind(r.velocity_body_mps[0])
+        .bind(r.velocity_body_mps[1])
+        .bind(r.velocity_body_mps[2])
+        .bind(r.gripper_opening)
+        .bind(serde_json::to_string(&r.action).unwrap_or_default())
+        .execute(&mut **tx)
+        .await?;
+    }
+    Ok(())
 }
 
 /// Parses a `sqlite:` URL or a plain path.

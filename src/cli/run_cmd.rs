@@ -1,0 +1,273 @@
+//! `aquabot run` (campaigns) and `aquabot episode` (one episode, outside any campaign).
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use indicatif::{ProgressBar, ProgressStyle};
+
+use super::{EXIT_BAD_INPUT, EXIT_FAILED};
+use crate::engine::campaign::{run_campaign, CampaignSummary, Progress, RunOptions, TrialReport};
+use crate::engine::clock::SimClock;
+use crate::engine::episode::{run_episode, EpisodePlan};
+use crate::robot::sim::SimRobot;
+use crate::spec::Axis;
+use crate::store::{SqliteStore, TelemetryRow};
+
+fn runtime() -> Result<tokio::runtime::Runtime, ExitCode> {
+    tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().map_err(|e| {
+        eprintln!("error: cannot start the runtime: {e}");
+        ExitCode::from(EXIT_FAILED)
+    })
+}
+
+/// The progress bar: trial k/N, last and best time, the current speed vector, success rate.
+struct Bar {
+    bar: ProgressBar,
+    best: Option<f64>,
+    done: u64,
+    successes: u64,
+}
+
+impl Progress for Bar {
+    fn begin(&mut self, study: &str, budget: u64, complete: u64) {
+        self.bar.set_length(budget);
+        self.bar.set_position(complete);
+        self.bar.set_prefix(study.to_string());
+    }
+    fn trial_started(&mut self, number: i64, params: &[(Axis, f64)]) {
+        let v: Vec<String> = params.iter().map(|(a, x)| format!("{a} {x:.2}")).collect();
+        self.bar.set_message(format!("trial {number}: [{}]", v.join(", ")));
+    }
+    fn trial_finished(&mut self, r: &TrialReport) {
+        if r.state == crate::store::TrialState::Complete {
+            self.bar.inc(1);
+            self.done += 1;
+            if r.success {
+                self.successes += 1;
+                if let Some(t) = r.completion_time_s {
+                    self.best = Some(self.best.map_or(t, |b: f64| b.min(t)));
+                }
+            }
+        }
+        let last = match (r.success, r.completion_time_s) {
+            (true, Some(t)) => format!("{t:.2} s"),
+            _ => format!("failed ({})", r.failure_reason.as_deref().unwrap_or("?")),
+        };
+        let rate = if self.done > 0 { 100.0 * self.successes as f64 / self.done as f64 } else { 0.0 };
+        self.bar.println(format!(
+            "trial {:>4} {:<8} {}  last {}  best {}  success {:.0}%",
+            r.number,
+            r.mode.as_str(),
+            r.arm.as_deref().unwrap_or(""),
+            last,
+            self.best.map_or("-".into(), |b| format!("{b:.2} s")),
+            rate
+        ));
+    }
+    fn note(&mut self, message: &str) {
+        self.bar.println(message.to_string());
+    }
+}
+
+pub struct RunArgs {
+    pub experiment: PathBuf,
+    pub db: Option<PathBuf>,
+    pub episodes: Option<u32>,
+    pub seed: Option<u64>,
+    pub pace: Option<f64>,
+}
+
+pub fn run(args: RunArgs) -> ExitCode {
+    let exp = match crate::spec::load_experiment(&args.experiment) {
+        Ok(e) => e,
+        Err(e) => {
+            eprintln!("{e}");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    let rt = match runtime() {
+        Ok(rt) => rt,
+        Err(code) => return code,
+    };
+    let db = args.db.unwrap_or_else(|| exp.store_path());
+    let opts = RunOptions { episodes: args.episodes, seed: args.seed, pace: args.pace, ..RunOptions::default() };
+    let stop = Arc::new(AtomicBool::new(false));
+    rt.block_on(async {
+        let store = match SqliteStore::open(&db).await {
+            Ok(s) => s,
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(EXIT_FAILED);
+            }
+        };
+        {
+            let stop = stop.clone();
+            tokio::spawn(async move {
+                if tokio::signal::ctrl_c().await.is_ok() {
+                    eprintln!("\ninterrupted: aborting the current trial, then exiting");
+                    stop.store(true, Ordering::Relaxed);
+                }
+            });
+        }
+        let bar = ProgressBar::new(0);
+        bar.set_style(
+            ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        let mut progress = Bar { bar, best: None, done: 0, successes: 0 };
+        let result = run_campaign(&exp, &store, &opts, &mut progress, stop.clone()).await;
+        progress.bar.finish_and_clear();
+        store.close().await;
+        match result {
+            Ok(summary) => {
+                print_summary(&summary, &db);
+                if summary.interrupted {
+                    eprintln!("stopped before the budget was met; run the same command again to carry on");
+                    ExitCode::from(EXIT_FAILED)
+                } else {
+                    ExitCode::SUCCESS
+                }
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(EXIT_FAILED)
+            }
+        }
+    })
+}
+
+fn fmt_opt(x: Option<f64>) -> String {
+    x.map_or("-".into(), |v| format!("{v:.2}"))
+}
+
+pub fn print_summary(s: &CampaignSummary, db: &Path) {
+    let mut t = comfy_table::Table::new();
+    t.set_header(["setting", "complete", "success", "mean time (s)", "std (s)", "best (s)", "best params"]);
+    for a in &s.arms {
+        let params: Vec<String> = a.best_params.iter().map(|(k, v)| format!("{k} {v:.2}")).collect();
+        t.add_row([
+            a.arm.clone(),
+            a.complete.to_string(),
+            format!("{}/{}", a.successes, a.complete),
+            fmt_opt(a.mean_time_s),
+            fmt_opt(a.std_time_s),
+            fmt_opt(a.best_time_s),
+            params.join(", "),
+        ]);
+    }
+    println!("{} ({}): {}/{} COMPLETE trials, {} FAIL", s.study, s.kind.name(), s.complete, s.budget, s.failed);
+    println!("{t}");
+    println!(
+        "store: {} (query with `aquabot sql --db {} \"SELECT * FROM trial_summary\"`)",
+        db.display(),
+        db.display()
+    );
+}
+
+pub struct EpisodeArgs {
+    pub task: PathBuf,
+    pub params: Vec<(Axis, f64)>,
+    pub seed: u64,
+    pub json: bool,
+}
+
+/// Parses `surge=1.5,yaw=2`.
+pub fn parse_params(s: &str) -> Result<Vec<(Axis, f64)>, String> {
+    s.split(',')
+        .filter(|p| !p.trim().is_empty())
+        .map(|p| {
+            let (k, v) = p.split_once('=').ok_or_else(|| format!("`{p}`: expected AXIS=GAIN"))?;
+            let axis = Axis::from_name(k.trim())
+                .ok_or_else(|| format!("`{k}` is not an axis (surge, sway, heave, roll, pitch, yaw)"))?;
+            let v: f64 = v.trim().parse().map_err(|_| format!("`{v}` is not a number"))?;
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(format!("{axis}: a gain must be > 0, got {v}"));
+            }
+            Ok((axis, v))
+        })
+        .collect()
+}
+
+pub fn episode(args: EpisodeArgs) -> ExitCode {
+    let task = match crate::spec::load_task(&args.task) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("{e}");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    for (a, _) in &args.params {
+        if !task.spec.speed.dimensions.contains(a) {
+            eprintln!("error: --params: `{a}` is not a speed dimension of task `{}`", task.spec.name);
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    }
+    let rt = match runtime() {
+        Ok(rt) => rt,
+        Err(code) => return code,
+    };
+    let mut gains = [1.0; 6];
+    for a in &task.spec.speed.dimensions {
+        gains[a.action_index()] = task.spec.speed.base;
+    }
+    for (a, v) in &args.params {
+        gains[a.action_index()] = *v;
+    }
+    let plan = EpisodePlan {
+        task: &task.spec,
+        task_dir: task.dir(),
+        policy_override: None,
+        gains,
+        seed: args.seed,
+        telemetry_hz: 10.0,
+        record_cameras: Vec::new(),
+    };
+    let stop = AtomicBool::new(false);
+    let mut robot = SimRobot::new(Default::default());
+    let mut clock = SimClock::new();
+    let mut telemetry: Vec<TelemetryRow> = Vec::new();
+    let result = rt.block_on(run_episode(&mut robot, &mut clock, &plan, &mut telemetry, &stop));
+    match result {
+        Ok(r) => {
+            let value = r.value(&task.spec.reward);
+            if args.json {
+                let events: Vec<_> = r
+                    .events
+                    .iter()
+                    .map(|e| serde_json::json!({"t_s": e.t_s, "kind": e.kind, "detail": e.detail}))
+                    .collect();
+                println!(
+                    "{}",
+                    serde_json::json!({
+                        "task": task.spec.name, "seed": args.seed, "success": r.success(),
+                        "outcome": format!("{:?}", r.outcome).to_lowercase(),
+                        "completion_time_s": r.completion_time_s, "value": value,
+                        "failure_reason": r.failure_reason, "duration_s": r.duration_s,
+                        "reset_attempts": r.reset_attempts, "telemetry_rows": telemetry.len(), "events": events,
+                    })
+                );
+            } else {
+                println!("task {} seed {}: {:?}", task.spec.name, args.seed, r.outcome);
+                match r.completion_time_s {
+                    Some(t) => println!("completion time {t:.2} s (value {value:.2})"),
+                    None => println!("failed: {} (value {value:.2})", r.failure_reason.as_deref().unwrap_or("?")),
+                }
+                for e in &r.events {
+                    println!("  {:>7.2} s  {:<16} {}", e.t_s, e.kind, e.detail);
+                }
+            }
+            if r.success() {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(EXIT_FAILED)
+            }
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_FAILED)
+        }
+    }
+}

@@ -1,0 +1,177 @@
+//! The scripted, human-like operator: the demonstrator for behaviour cloning and the "human
+//! operator" baseline.
+//!
+//! It drives the way a careful pilot with a gamepad does: stick deflection proportional to the
+//! remaining distance, counter-steering against its own speed, capped at a conservative cruise
+//! deflection, reacting to what it saw `reaction_delay_s` ago, with a little hand noise. It looks
+//! at the scene through ground truth (as a person looks through the cameras). The trial's speed
+//! gains multiply its stick output like they multiply a learned policy's, so faster gains make it
+//! quicker but, with its reaction delay, prone to overshoot and knock the object away.
+
+use std::collections::VecDeque;
+
+use super::policy::{wrap, ActionChunk, Needs, Observation, Policy};
+use crate::robot::{action, GroundTruth};
+use crate::sim::rng::Rng;
+use crate::spec::task::{Scene, Skill, ZoneKind};
+
+pub struct ScriptedExpert {
+    skill: Skill,
+    target: String,
+    area: Option<[f64; 3]>,
+    cruise: f64,
+    delay_s: f64,
+    noise: f64,
+    control_hz: f64,
+    history: VecDeque<GroundTruth>,
+    rng: Rng,
+    noise_state: [f64; 6],
+    closing: bool,
+    reopening: bool,
+}
+
+impl ScriptedExpert {
+    pub fn new(
+        skill: Skill,
+        target: Option<String>,
+        cruise: f64,
+        delay_s: f64,
+        noise: f64,
+        control_hz: f64,
+        scene: &Scene,
+    ) -> Self {
+        let target = target.or_else(|| scene.objects.first().map(|o| o.name.clone())).unwrap_or_default();
+        let area = scene.zones.iter().find(|z| z.kind == ZoneKind::Area).map(|z| z.region.center());
+        ScriptedExpert {
+            skill,
+            target,
+            area,
+            cruise,
+            delay_s,
+            noise,
+            control_hz,
+            history: VecDeque::new(),
+            rng: Rng::new(0),
+            noise_state: [0.0; 6],
+            closing: false,
+            reopening: false,
+        }
+    }
+
+    /// What the operator perceives now: the scene as it was `delay_s` ago.
+    fn perceived(&mut self, now: &GroundTruth) -> GroundTruth {
+        self.history.push_back(now.clone());
+        while self.history.len() > 1 && self.history[1].t_s <= now.t_s - self.delay_s + 1e-9 {
+            self.history.pop_front();
+        }
+        self.history.front().cloned().unwrap_or_else(|| now.clone())
+    }
+}
+
+/// Pool-frame vector to body frame (yaw, pitch, roll).
+fn to_body(gt: &GroundTruth, v: [f64; 3]) -> [f64; 3] {
+    let [r, p, y] = gt.rpy_rad;
+    let q = nalgebra::UnitQuaternion::from_euler_angles(r, p, y);
+    let b = q.inverse() * nalgebra::Vector3::from(v);
+    [b.x, b.y, b.z]
+}
+
+impl Policy for ScriptedExpert {
+    fn kind(&self) -> &'static str {
+        "scripted_expert"
+    }
+    fn needs(&self) -> Needs {
+        Needs { cameras: Vec::new(), privileged: true }
+    }
+    fn control_hz(&self) -> f64 {
+        self.control_hz
+    }
+    fn start(&mut self, seed: u64) {
+        self.history.clear();
+        self.rng = Rng::derive(seed, 0xE4);
+        self.noise_state = [0.0; 6];
+        self.closing = false;
+        self.reopening = false;
+    }
+
+    fn act(&mut self, obs: &Observation) -> ActionChunk {
+        let mut a = [0.0; action::DIM];
+        let Some(now) = obs.privileged else { return vec![a] };
+        let gt = self.perceived(now);
+        let opening = obs.proprio.gripper_opening;
+        let cruise = self.cruise;
+        let clamp = |x: f64| x.clamp(-cruise, cruise);
+        let v = gt.velocity_body;
+        let Some(obj) = gt.objects.iter().find(|o| o.name == self.target) else { return vec![a] };
+        let holding = gt.held.as_deref() == Some(self.target.as_str());
+
+        if holding {
+            a[action::CLOSE] = 1.0;
+            if let (Skill::Drag, Some(area)) = (self.skill, self.area) {
+                // Pull the object toward the area's centre at its current height.
+                let e = to_body(&gt, [area[0] - obj.position_m[0], area[1] - obj.position_m[1], 0.0]);
+                a[action::SURGE] = clamp(1.0 * e[0] - 2.0 * v[0]);
+                a[action::SWAY] = clamp(1.0 * e[1] - 2.0 * v[1]);
+                a[action::HEAVE] = clamp(0.3 - 2.0 * v[2]);
+            } else {
+                a[action::SURGE] = clamp(-2.5 * v[0]);
+                a[action::SWAY] = clamp(-2.5 * v[1]);
+                a[action::HEAVE] = clamp(-2.5 * v[2]);
+            }
+            a[action::YAW] = clamp(-0.5 * v[5]);
+            return vec![a];
+        }
+
+        // Missed (closed on nothing): open up and back off before trying again.
+        if opening < 0.15 && self.closing {
+            self.closing = false;
+            self.reopening = true;
+        }
+        if self.reopening {
+            a[action::OPEN] = 1.0;
+            a[action::SURGE] = -0.3 * cruise;
+            if opening > 0.9 {
+                self.reopening = false;
+            }
+            return vec![a];
+        }
+
+        let e = to_body(
+            &gt,
+            [
+                obj.position_m[0] - gt.jaw_center_m[0],
+                obj.position_m[1] - gt.jaw_center_m[1],
+                obj.position_m[2] - gt.jaw_center_m[2],
+            ],
+        );
+        let to_obj = to_body(&gt, [obj.position_m[0] - gt.position_m[0], obj.position_m[1] - gt.position_m[1], 0.0]);
+        let bearing = wrap(to_obj[1].atan2(to_obj[0]));
+        let far = e[0] > 0.25;
+        // Line up first: a careful pilot turns toward the object before driving at it.
+        let turn_first = far && bearing.abs() > 0.35;
+        a[action::YAW] = clamp(1.0 * bearing - 1.2 * v[5]);
+        a[action::SURGE] = if turn_first { clamp(-2.0 * v[0]) } else { clamp(1.3 * e[0] - 2.6 * v[0]) };
+        a[action::SWAY] = if far { clamp(-2.0 * v[1]) } else { clamp(1.5 * e[1] - 2.6 * v[1]) };
+        a[action::HEAVE] = clamp(2.0 * e[2] - 2.6 * v[2]);
+        a[action::PITCH] = clamp(-1.0 * gt.rpy_rad[1]);
+
+        let speed = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        let aligned = e[0].abs() < 0.02 && e[1].abs() < 0.015 && e[2].abs() < 0.025;
+        // A pilot who sees the object slide out of line while the jaws are still wide re-opens.
+        if self.closing && opening > 0.7 && (e[1].abs() > 0.03 || e[0].abs() > 0.04) {
+            self.closing = false;
+        }
+        if self.closing || (aligned && speed < 0.05) {
+            self.closing = true;
+            a[action::CLOSE] = 1.0;
+        } else {
+            a[action::OPEN] = 1.0;
+        }
+        // Hand noise, low-pass filtered like a thumb on a stick.
+        for i in 0..6 {
+            self.noise_state[i] = 0.7 * self.noise_state[i] + 0.3 * self.noise * self.rng.normal();
+            a[i] += self.noise_state[i];
+        }
+        vec![a]
+    }
+}

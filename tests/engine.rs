@@ -1,0 +1,219 @@
+//! The episode engine and campaigns on the simulator, with real SQLite files.
+
+mod common;
+
+use std::collections::BTreeSet;
+use std::process::Stdio;
+use std::time::Duration;
+
+use aquabot::store::{SqliteStore, TrialState, TrialStore};
+use common::*;
+
+fn trials(db: &std::path::Path, study: &str) -> Vec<aquabot::store::TrialRecord> {
+    rt().block_on(async {
+        let store = SqliteStore::open_existing(db).await.unwrap();
+        let id = store.find_study(study).await.unwrap().expect("study exists");
+        let t = store.trials(id).await.unwrap();
+        store.close().await;
+        t
+    })
+}
+
+#[test]
+fn a_ten_episode_expert_campaign_records_ten_complete_trials() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("c.db");
+    let out = aquabot()
+        .args(["run"])
+        .arg(repo().join("experiments/grasping_expert_baseline.yaml"))
+        .arg("--db")
+        .arg(&db)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("10/10 COMPLETE"), "{stdout}");
+    let t = trials(&db, "grasping_expert_baseline");
+    assert_eq!(t.len(), 10);
+    assert!(t.iter().all(|t| t.state == TrialState::Complete));
+    let successes = t.iter().filter(|t| t.success == Some(true)).count();
+    assert!(successes >= 9, "the expert succeeded in only {successes}/10 at base speed");
+    for trial in &t {
+        assert_eq!(trial.params.len(), 5, "params of trial {}", trial.number);
+        assert!(trial.params.values().all(|v| *v == 1.0));
+        if trial.success == Some(true) {
+            let ct = trial.completion_time_s.unwrap();
+            assert!(ct > 1.0 && ct < 60.0);
+            assert_eq!(trial.value, Some(ct));
+        }
+    }
+    // Events and telemetry for every trial.
+    rt().block_on(async {
+        let store = SqliteStore::open_existing(&db).await.unwrap();
+        for trial in &t {
+            let r = aquabot::store::TrialRef { trial_id: trial.trial_id, number: trial.number };
+            let events = store.events(r).await.unwrap();
+            let kinds: Vec<&str> = events.iter().map(|e| e.kind.as_str()).collect();
+            assert!(kinds.contains(&"reset_done") && kinds.contains(&"stage_start"), "{kinds:?}");
+            assert!(store.telemetry_len(r).await.unwrap() > 50);
+        }
+        store.close().await;
+    });
+}
+
+#[test]
+fn kill_9_at_random_moments_loses_and_duplicates_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("k.db");
+    let exp = repo().join("experiments/grasping_expert_baseline.yaml");
+    // Paced at 40x real time an episode (~17 simulated s) takes ~0.4 s, so kills land mid-trial.
+    let mut rng = aquabot::sim::rng::Rng::new(2024);
+    for _ in 0..3 {
+        let mut child = aquabot()
+            .arg("run")
+            .arg(&exp)
+            .arg("--db")
+            .arg(&db)
+            .args(["--pace", "40"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(rng.range(600.0, 1800.0) as u64));
+        child.kill().unwrap(); // SIGKILL
+        child.wait().unwrap();
+    }
+    let out = aquabot().arg("run").arg(&exp).arg("--db").arg(&db).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let t = trials(&db, "grasping_expert_baseline");
+    let complete = t.iter().filter(|t| t.state == TrialState::Complete).count();
+    assert_eq!(complete, 10, "the budget of COMPLETE trials");
+    let numbers: BTreeSet<i64> = t.iter().map(|t| t.number).collect();
+    assert_eq!(numbers.len(), t.len(), "trial numbers must be unique");
+    assert_eq!(numbers, (0..t.len() as i64).collect(), "numbers are 0..n without gaps");
+    let aborted: Vec<_> = t.iter().filter(|t| t.state == TrialState::Fail).collect();
+    assert!(!aborted.is_empty(), "three kills mid-campaign should leave at least one aborted trial");
+    for a in &aborted {
+        assert_eq!(a.failure_reason.as_deref(), Some("aborted"), "trial {}", a.number);
+    }
+    assert!(t.iter().all(|t| t.state != TrialState::Running));
+}
+
+#[test]
+fn ctrl_c_aborts_the_current_trial_cleanly_and_a_rerun_finishes() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("i.db");
+    let exp = repo().join("experiments/grasping_expert_baseline.yaml");
+    let child = aquabot()
+        .arg("run")
+        .arg(&exp)
+        .arg("--db")
+        .arg(&db)
+        .args(["--pace", "40"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    let status = std::process::Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(status.success());
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(1), "{}", String::from_utf8_lossy(&out.stderr));
+    let t = trials(&db, "grasping_expert_baseline");
+    assert!(t.iter().all(|t| t.state != TrialState::Running), "no trial may be left RUNNING");
+    let interrupted = t.iter().filter(|t| t.failure_reason.as_deref() == Some("interrupted")).count();
+    assert_eq!(interrupted, 1);
+    let out = aquabot().arg("run").arg(&exp).arg("--db").arg(&db).output().unwrap();
+    assert!(out.status.success());
+    let t = trials(&db, "grasping_expert_baseline");
+    assert_eq!(t.iter().filter(|t| t.state == TrialState::Complete).count(), 10);
+}
+
+#[test]
+fn a_task_written_only_in_yaml_runs_end_to_end() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("y.db");
+    let out = aquabot()
+        .arg("run")
+        .arg(repo().join("tests/fixtures/yaml_only_experiment.yaml"))
+        .arg("--db")
+        .arg(&db)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let t = trials(&db, "block_pickup_eval");
+    assert_eq!(t.len(), 3);
+    assert!(t.iter().all(|t| t.task_name.as_deref() == Some("block_pickup")));
+    assert!(t.iter().filter(|t| t.success == Some(true)).count() >= 2, "{t:?}");
+    // Its speed dimensions are its own: four, not the paper's five.
+    assert_eq!(t[0].params.len(), 4);
+}
+
+#[test]
+fn episode_prints_a_json_result_and_rejects_bad_params() {
+    let task = repo().join("tasks/grasping.yaml");
+    let out = aquabot()
+        .arg("episode")
+        .arg(&task)
+        .args(["--seed", "3", "--json", "--params", "surge=1.2,yaw=0.9"])
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
+    assert_eq!(v["task"], "grasping");
+    assert!(v["success"].is_boolean());
+    assert_eq!(out.status.code(), Some(if v["success"] == true { 0 } else { 1 }));
+    assert!(v["events"].as_array().unwrap().iter().any(|e| e["kind"] == "stage_start"));
+    for bad in ["thrust=2", "surge=-1", "surge", "roll=1.5"] {
+        let out = aquabot().arg("episode").arg(&task).args(["--params", bad]).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "--params {bad}");
+    }
+}
+
+#[test]
+fn safety_limits_end_the_episode_as_a_fault_with_the_reason() {
+    use aquabot::engine::clock::SimClock;
+    use aquabot::engine::episode::{run_episode, EpisodePlan, Outcome};
+    use std::sync::atomic::AtomicBool;
+    let loaded = aquabot::spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap();
+    let run = |task: &aquabot::spec::TaskSpec| {
+        let plan = EpisodePlan {
+            task,
+            task_dir: loaded.dir(),
+            policy_override: None,
+            gains: [1.0; 6],
+            seed: 5,
+            telemetry_hz: 10.0,
+            record_cameras: Vec::new(),
+        };
+        let mut robot = aquabot::robot::sim::SimRobot::new(Default::default());
+        let mut clock = SimClock::new();
+        let mut tel = Vec::new();
+        rt().block_on(run_episode(&mut robot, &mut clock, &plan, &mut tel, &AtomicBool::new(false))).unwrap()
+    };
+    // Depth: the rock lies deeper than this limit allows the robot to go.
+    let mut shallow = loaded.spec.clone();
+    shallow.safety.max_depth_m = Some(1.2);
+    let r = run(&shallow);
+    assert_eq!(r.outcome, Outcome::Fault);
+    assert!(r.failure_reason.as_deref().unwrap().starts_with("safety: depth"), "{:?}", r.failure_reason);
+    assert!(r.events.iter().any(|e| e.kind == "fault"));
+    // Geofence: a box whose floor is above the rock: reaching down for it leaves the fence.
+    let mut fenced = loaded.spec.clone();
+    fenced.safety.geofence = Some(aquabot::spec::Region { min: [-1.9, -1.9, 0.2], max: [1.9, 1.9, 1.5] });
+    let r = run(&fenced);
+    assert_eq!(r.outcome, Outcome::Fault);
+    assert!(r.failure_reason.as_deref().unwrap().contains("geofence"), "{:?}", r.failure_reason);
+    // The thrust cap reaches the thrusters: full stick at gain 3 under a 0.3 cap.
+    use aquabot::robot::{action, Command, Robot};
+    let mut robot = aquabot::robot::sim::SimRobot::new(Default::default());
+    robot.reset_scene(&loaded.spec.scene, 1, None).unwrap();
+    let mut cmd = Command { speed_gains: [3.0; 6], thrust_cap: 0.3, ..Command::IDLE };
+    cmd.action[action::SURGE] = 1.0;
+    cmd.action[action::YAW] = 1.0;
+    robot.send(&cmd).unwrap();
+    robot.advance(2.0).unwrap();
+    let w = robot.world().unwrap();
+    let peak = w.vehicle.thruster_cmd.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+    // Force goes as u|u|: a 0.3 force cap is a sqrt(0.3) input cap.
+    assert!(peak <= 0.3f64.sqrt() + 1e-9 && peak > 0.5, "peak thruster input {peak}");
+}
