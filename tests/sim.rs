@@ -236,3 +236,86 @@ fn snapshot_writes_the_same_pngs_for_the_same_seed() {
     let (w, h, rgb) = aquabot::perception::decode_png(&dir.path().join("a/pool_left.png")).unwrap();
     assert_eq!((w, h, rgb.len()), (640, 480, 640 * 480 * 3));
 }
+
+#[test]
+fn rushing_into_an_object_shoves_it_across_the_floor() {
+    let mut r = robot(&still_scene(), 8, &[]);
+    let w = r.world_mut().unwrap();
+    w.vehicle.attitude = UnitQuaternion::identity();
+    let h = w.objects[0].half_height;
+    let jaw = Vector3::from(w.gripper.params.center_m);
+    // The jaws' bottom just clear of the floor, the palm facing the rock.
+    let jaw_z = w.gripper.params.jaw_half_height_m + 0.005;
+    w.vehicle.position = Vector3::new(-0.6, 0.0, jaw_z - jaw.z);
+    w.objects[0].position = Vector3::new(0.0, 0.0, h);
+    let mut cmd = Command::IDLE;
+    cmd.action[action::SURGE] = 1.0;
+    cmd.speed_gains = [3.0; 6];
+    r.send(&cmd).unwrap();
+    r.advance(2.5).unwrap();
+    let gt = r.privileged().unwrap();
+    assert_eq!(gt.held, None);
+    assert!(gt.objects[0].position_m[0] > 0.15, "the rock moved only to x = {:.3}", gt.objects[0].position_m[0]);
+}
+
+#[test]
+fn the_humanoid_is_draggable_thanks_to_buoyancy_and_too_heavy_a_load_slips() {
+    let task = aquabot::spec::load_task(&repo().join("tasks/rescue_retrieval.yaml")).unwrap();
+    let mut scene = task.spec.scene.clone();
+    scene.current.sigma_mps = 0.0;
+    scene.current.mean_mps = [0.0; 3];
+    let mut r = SimRobot::new(SimConfig::default());
+    r.reset_scene(&scene, 1, Some("humanoid")).unwrap();
+    {
+        let w = r.world_mut().unwrap();
+        // Low over the floor, so the humanoid's body lies on it while held by the arm.
+        w.vehicle.position.z = 0.16;
+        w.vehicle.attitude = UnitQuaternion::identity();
+    }
+    let start = r.privileged().unwrap().objects[0].position_m;
+    let mut cmd = Command::IDLE;
+    cmd.action[action::SURGE] = -1.0;
+    cmd.action[action::CLOSE] = 1.0;
+    cmd.speed_gains = [2.0; 6];
+    r.send(&cmd).unwrap();
+    r.advance(6.0).unwrap();
+    let gt = r.privileged().unwrap();
+    assert_eq!(gt.held.as_deref(), Some("humanoid"), "the grip held while dragging");
+    let moved =
+        ((gt.objects[0].position_m[0] - start[0]).powi(2) + (gt.objects[0].position_m[1] - start[1]).powi(2)).sqrt();
+    assert!(moved > 0.3, "dragged only {moved:.3} m");
+
+    // A 20 kg lump weighs far more than the jaws can carry: it slips out.
+    let mut heavy = scene.clone();
+    heavy.objects[0].mass_kg = 20.0;
+    let mut r = SimRobot::new(SimConfig::default());
+    r.reset_scene(&heavy, 1, Some("humanoid")).unwrap();
+    r.world_mut().unwrap().vehicle.position.z = 0.8;
+    let mut hold = Command::IDLE;
+    hold.action[action::CLOSE] = 1.0;
+    r.send(&hold).unwrap();
+    r.advance(1.0).unwrap();
+    assert_eq!(r.privileged().unwrap().held, None, "20 kg must slip out of the jaws");
+}
+
+#[test]
+fn a_plastic_bag_drifts_with_the_current() {
+    let task = aquabot::spec::load_task(&repo().join("tasks/trash_sorting.yaml")).unwrap();
+    let mut scene = task.spec.scene.clone();
+    scene.spawn = aquabot::spec::task::Spawn::All;
+    scene.current.mean_mps = [0.05, 0.0, 0.0];
+    scene.current.sigma_mps = 0.0;
+    let mut r = SimRobot::new(SimConfig::default());
+    r.reset_scene(&scene, 2, None).unwrap();
+    let before = r.privileged().unwrap();
+    r.send(&Command::IDLE).unwrap();
+    r.advance(20.0).unwrap();
+    let after = r.privileged().unwrap();
+    let dx = |name: &str| {
+        let a = before.objects.iter().find(|o| o.name == name).unwrap().position_m[0];
+        let b = after.objects.iter().find(|o| o.name == name).unwrap().position_m[0];
+        b - a
+    };
+    assert!(dx("bag_white") > 0.1, "the bag moved {:.3} m", dx("bag_white"));
+    assert!(dx("rock_dark").abs() < 0.01, "the rock moved {:.3} m", dx("rock_dark"));
+}

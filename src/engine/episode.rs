@@ -225,19 +225,28 @@ pub async fn run_episode<R: Robot, C: Clock>(
         last_cmd: Command::IDLE,
     };
     let t_start = lp.clock.now_s();
+    let missed_before = lp.clock.missed_ticks();
     let mut ctx = EpisodeContext { pool_m: pool, zones: task.scene.zones.clone(), classified: None };
-    let end = |lp: Loop<'_, R, C>, outcome: Outcome, completion: Option<f64>, reason: Option<String>, attempts: u32| {
-        let dropped = lp.telemetry.dropped();
-        EpisodeResult {
-            outcome,
-            completion_time_s: completion,
-            failure_reason: reason,
-            duration_s: lp.clock.now_s() - t_start,
-            events: lp.rec.events,
-            reset_attempts: attempts,
-            telemetry_dropped: dropped,
-        }
-    };
+    let end =
+        |mut lp: Loop<'_, R, C>, outcome: Outcome, completion: Option<f64>, reason: Option<String>, attempts: u32| {
+            let dropped = lp.telemetry.dropped();
+            // On the wall clock a late tick is a control-loop overrun: count it in the episode's story.
+            let missed = lp.clock.missed_ticks() - missed_before;
+            if missed > 0 {
+                let now = lp.clock.now_s();
+                tracing::warn!(missed, "control ticks came late");
+                lp.rec.event(now, "missed_ticks", serde_json::json!({"count": missed}));
+            }
+            EpisodeResult {
+                outcome,
+                completion_time_s: completion,
+                failure_reason: reason,
+                duration_s: lp.clock.now_s() - t_start,
+                events: lp.rec.events,
+                reset_attempts: attempts,
+                telemetry_dropped: dropped,
+            }
+        };
 
     // ---- reset, with retries
     let mut rng = Rng::derive(plan.seed, 0x7E5E7);

@@ -103,7 +103,7 @@ impl Default for GripperParams {
         GripperParams {
             center_m: [0.25, 0.0, -0.07],
             jaw_half_length_m: 0.045,
-            jaw_half_height_m: 0.03,
+            jaw_half_height_m: 0.045,
             jaw_thickness_m: 0.012,
             max_gap_m: 0.11,
             stroke_s: 1.0,

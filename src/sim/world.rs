@@ -19,8 +19,13 @@ use crate::spec::task::{ObjectKind, Scene, Shape, Spawn, Zone};
 /// Control period of the vehicle's control box, s.
 pub const TICK_S: f64 = 0.01;
 const SUBSTEPS: usize = 4;
+/// Penalty contact of the hull with the pool, N/m and N s/m.
 const CONTACT_K: f64 = 3000.0;
 const CONTACT_C: f64 = 60.0;
+/// Contacts of objects are scaled by the object's mass so the explicit integration stays stable
+/// for a 30 g bag and a 7 kg humanoid alike: natural frequency 120 rad/s, damping ratio 0.7.
+const OBJECT_CONTACT_W: f64 = 120.0;
+const OBJECT_CONTACT_ZETA: f64 = 0.7;
 
 /// A physical object in the pool.
 #[derive(Clone, Debug)]
@@ -355,8 +360,12 @@ impl World {
             }
             let mut force = Vector3::new(0.0, 0.0, -self.objects[i].net_weight_n());
             let o = &self.objects[i];
+            let m = o.effective_mass();
+            let (k_c, c_c) =
+                (m * OBJECT_CONTACT_W * OBJECT_CONTACT_W, 2.0 * OBJECT_CONTACT_ZETA * m * OBJECT_CONTACT_W);
+            // Quadratic drag, applied implicitly below (stable for light, draggy bags).
             let rel = o.velocity - self.current;
-            force -= rel * (0.5 * RHO_WATER * o.drag_coefficient * o.frontal_area() * rel.norm() + 0.05 * o.mass_kg);
+            let drag_per_v = 0.5 * RHO_WATER * o.drag_coefficient * o.frontal_area() * rel.norm() + 0.05 * o.mass_kg;
             let rot = o.rotation();
             for (c_local, radius) in &o.spheres {
                 let c = o.position + rot * c_local;
@@ -388,7 +397,7 @@ impl World {
                         let v_robot = self.vehicle.point_velocity_pool(&contact_body);
                         let n = q * n_body;
                         let vn = (o.velocity - v_robot).dot(&n);
-                        let fn_ = (CONTACT_K * (radius - dist) - CONTACT_C * vn).max(0.0);
+                        let fn_ = (k_c * (radius - dist) - c_c * vn).max(0.0);
                         let f = n * fn_;
                         force += f;
                         add_wrench(external, &q, &contact_body, &(-f));
@@ -398,7 +407,7 @@ impl World {
                 let bottom = c.z - radius;
                 let mut floor_n = 0.0;
                 if bottom < 0.0 {
-                    floor_n = (CONTACT_K * -bottom - CONTACT_C * o.velocity.z).max(0.0);
+                    floor_n = (k_c * -bottom - c_c * o.velocity.z).max(0.0);
                     force.z += floor_n;
                 }
                 for (pen, n) in [
@@ -409,7 +418,7 @@ impl World {
                     (c.z + radius - depth, -Vector3::z()),
                 ] {
                     if pen > 0.0 {
-                        force += n * (CONTACT_K * pen - CONTACT_C * o.velocity.dot(&n)).max(0.0);
+                        force += n * (k_c * pen - c_c * o.velocity.dot(&n)).max(0.0);
                     }
                 }
                 // Coulomb friction with the floor, applied below as a velocity change.
@@ -423,10 +432,12 @@ impl World {
                     }
                 }
             }
-            let m = o.effective_mass();
+            let current = self.current;
             let o = &mut self.objects[i];
             let old_h = Vector3::new(o.velocity.x, o.velocity.y, 0.0);
             o.velocity += force / m * dt;
+            // Implicit drag toward the water's velocity: v = vc + (v* - vc) / (1 + dt k / m).
+            o.velocity = current + (o.velocity - current) / (1.0 + dt * drag_per_v / m);
             // Friction may stop an object, never reverse it.
             let new_h = Vector3::new(o.velocity.x, o.velocity.y, 0.0);
             if old_h.dot(&new_h) < 0.0 && o.position.z - o.half_height < 0.01 {
@@ -446,21 +457,25 @@ impl World {
         let rel = o.velocity - self.current;
         let mut f = Vector3::new(0.0, 0.0, -o.net_weight_n());
         f -= rel * (0.5 * RHO_WATER * o.drag_coefficient * o.frontal_area() * rel.norm());
-        // A long object (the humanoid) drags on the floor where it reaches down.
+        // A long object (the humanoid) lies on the floor where it reaches down: the floor carries
+        // (up to) its weight, and the jaws feel the friction of dragging it. The object pivots
+        // about the grip, so pressing it into the floor does not lift the vehicle.
         let rot = q * o.rotation();
         let mut floor_n = 0.0;
+        let m = o.effective_mass();
         for (c_local, radius) in &o.spheres {
             let c = o.position + rot * c_local;
             let pen = radius - c.z;
             if pen > 0.0 {
-                floor_n += (CONTACT_K * pen - CONTACT_C * o.velocity.z).max(0.0);
+                floor_n += m * OBJECT_CONTACT_W * OBJECT_CONTACT_W * pen;
             }
         }
         if floor_n > 0.0 {
-            f.z += floor_n;
+            let support = floor_n.min(o.net_weight_n().max(0.0));
+            f.z += support;
             let vh = Vector3::new(o.velocity.x, o.velocity.y, 0.0);
             if vh.norm() > 1e-6 {
-                f -= vh / vh.norm() * (o.friction * floor_n).min(vh.norm() * 200.0);
+                f -= vh / vh.norm() * (o.friction * support).min(vh.norm() * 200.0);
             }
         }
         if f.norm() > self.gripper.params.grip_force_n {
