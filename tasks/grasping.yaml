@@ -22,7 +22,7 @@ policy:
   kind: scripted_expert
   skill: grasp
   target: rock
-  cruise_fraction: 0.35
+  cruise_fraction: 0.25
   reaction_delay_s: 0.3
   action_noise: 0.05
 reset:

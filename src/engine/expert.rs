@@ -15,6 +15,10 @@ use crate::robot::{action, GroundTruth};
 use crate::sim::rng::Rng;
 use crate::spec::task::{Scene, Skill, ZoneKind};
 
+/// Stick per metre of remaining distance, and per m/s of the vehicle's own speed.
+const KP: f64 = 1.0;
+const KD: f64 = 0.3;
+
 pub struct ScriptedExpert {
     skill: Skill,
     target: String,
@@ -150,9 +154,11 @@ impl Policy for ScriptedExpert {
         // Line up first: a careful pilot turns toward the object before driving at it.
         let turn_first = far && bearing.abs() > 0.35;
         a[action::YAW] = clamp(1.0 * bearing - 1.2 * v[5]);
-        a[action::SURGE] = if turn_first { clamp(-2.0 * v[0]) } else { clamp(1.3 * e[0] - 2.6 * v[0]) };
-        a[action::SWAY] = if far { clamp(-2.0 * v[1]) } else { clamp(1.5 * e[1] - 2.6 * v[1]) };
-        a[action::HEAVE] = clamp(2.0 * e[2] - 2.6 * v[2]);
+        // Stick proportional to the remaining distance, with only a little counter-steering: the
+        // stick sets a speed the way a pilot thinks of it, so faster gains move the robot faster.
+        a[action::SURGE] = if turn_first { clamp(-1.0 * v[0]) } else { clamp(KP * e[0] - KD * v[0]) };
+        a[action::SWAY] = if far { clamp(-1.0 * v[1]) } else { clamp(KP * e[1] - KD * v[1]) };
+        a[action::HEAVE] = clamp(KP * e[2] - KD * v[2]);
         a[action::PITCH] = clamp(-1.0 * gt.rpy_rad[1]);
 
         let speed = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
