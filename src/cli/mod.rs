@@ -3,6 +3,7 @@
 //! Exit codes: 0 success, 1 a failed run or check, 2 bad input (a spec error, a refused query).
 //! Logic lives in the library modules; this module only wires it to the terminal.
 
+mod learn_cmd;
 mod run_cmd;
 mod sim_cmd;
 mod sql;
@@ -82,6 +83,32 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Ask the study's optimiser for the next params; records a RUNNING trial (ask and tell).
+    Ask {
+        #[arg(long)]
+        db: PathBuf,
+        #[arg(long)]
+        study: String,
+        /// The self_learning experiment whose settings a new study takes.
+        #[arg(long)]
+        experiment: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Complete a trial that `ask` started, with its value or as failed.
+    Tell {
+        #[arg(long)]
+        db: PathBuf,
+        #[arg(long)]
+        study: String,
+        #[arg(long)]
+        trial: i64,
+        #[arg(long)]
+        value: Option<f64>,
+        /// The episode failed, for this reason (value: --value, else the task's failure value).
+        #[arg(long)]
+        failed: Option<String>,
+    },
     /// Report the native back ends this build links (libtorch, OpenCV, SQLite).
     Doctor,
     /// Simulator tools.
@@ -125,6 +152,30 @@ enum BenchCommand {
         #[arg(long, default_value = "tasks/grasping.yaml")]
         task: PathBuf,
     },
+    /// Median time of one surrogate step (fit + inverse optimisation) at 120 trials, per variant
+    /// (key step_s_median: the default variant's).
+    Surrogate {
+        #[arg(long)]
+        json: bool,
+        #[arg(long, default_value_t = 120)]
+        trials: usize,
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+    },
+    /// The surrogate variants and random search on the same seeds, against base speed.
+    SelfLearning {
+        #[arg(long)]
+        json: bool,
+        #[arg(long, default_value = "experiments/grasping_self_learning_expert.yaml")]
+        experiment: PathBuf,
+        #[arg(long, default_value_t = 60)]
+        episodes: u32,
+        #[arg(long, default_value_t = 3)]
+        seeds: u64,
+        /// Keep the store here (default: a temporary file).
+        #[arg(long)]
+        db: Option<PathBuf>,
+    },
     /// Simulated episodes per second with the scripted expert and cameras on (key episodes_per_s).
     Engine {
         #[arg(long)]
@@ -152,6 +203,12 @@ pub fn main() -> ExitCode {
         Command::Schema { out, check } => schema(&out, check),
         Command::Sql { db, query, csv } => sql::run(&db, &query, csv),
         Command::Doctor => doctor(),
+        Command::Ask { db, study, experiment, json } => {
+            learn_cmd::ask(learn_cmd::AskArgs { db, study, experiment, json })
+        }
+        Command::Tell { db, study, trial, value, failed } => {
+            learn_cmd::tell(learn_cmd::TellArgs { db, study, trial, value, failed })
+        }
         Command::Run { experiment, db, episodes, seed, pace } => {
             run_cmd::run(run_cmd::RunArgs { experiment, db, episodes, seed, pace })
         }
@@ -168,6 +225,12 @@ pub fn main() -> ExitCode {
         Command::Bench { which: BenchCommand::Sim { json, seconds, task } } => sim_cmd::bench(&task, seconds, json),
         Command::Bench { which: BenchCommand::Engine { json, episodes, task } } => {
             sim_cmd::bench_engine(&task, episodes, json)
+        }
+        Command::Bench { which: BenchCommand::Surrogate { json, trials, repeats } } => {
+            learn_cmd::bench_surrogate(trials, repeats, json)
+        }
+        Command::Bench { which: BenchCommand::SelfLearning { json, experiment, episodes, seeds, db } } => {
+            learn_cmd::bench_self_learning(&experiment, episodes, seeds, db, json)
         }
     }
 }

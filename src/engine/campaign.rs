@@ -16,9 +16,11 @@ use super::episode::{run_episode, EpisodePlan, EpisodeResult, Outcome};
 use super::telemetry::spawn_writer;
 use super::EngineError;
 use crate::learn::random::RandomSearch;
+use crate::learn::surrogate::{Settings, SurrogateOptimizer};
 use crate::learn::{trial_seed, Optimizer};
 use crate::robot::sim::{SimConfig, SimRobot};
 use crate::spec::experiment::GridMode;
+use crate::spec::experiment::{OptimizerKind, SurrogateVariant};
 use crate::spec::{Axis, ExperimentKind, Loaded, LoadedExperiment, Parameter, TaskSpec};
 use crate::store::{
     NewStudy, NewTrial, ParamValue, SpecText, TrialMode, TrialOutcome, TrialRecord, TrialState, TrialStore,
@@ -37,6 +39,11 @@ pub struct RunOptions {
     /// Give up after this many FAIL trials in a row (reset failures, setup trouble).
     pub max_consecutive_failures: u32,
     pub sim: SimConfig,
+    /// Overrides the experiment's optimiser and surrogate variant (comparisons).
+    pub optimizer: Option<OptimizerKind>,
+    pub variant: Option<SurrogateVariant>,
+    /// Overrides the study name (comparisons in one store).
+    pub study: Option<String>,
 }
 
 impl Default for RunOptions {
@@ -48,6 +55,9 @@ impl Default for RunOptions {
             telemetry_hz: 10.0,
             max_consecutive_failures: 10,
             sim: SimConfig::default(),
+            optimizer: None,
+            variant: None,
+            study: None,
         }
     }
 }
@@ -130,11 +140,11 @@ fn gains(task: &TaskSpec, params: &[(Axis, f64)]) -> [f64; 6] {
     g
 }
 
-fn spec_text<T>(kind: &'static str, l: &Loaded<T>) -> SpecText {
+pub fn spec_text<T>(kind: &'static str, l: &Loaded<T>) -> SpecText {
     SpecText { kind, path: l.path.display().to_string(), text: l.text.clone(), sha256: l.sha256.clone() }
 }
 
-fn param_values(params: &[(Axis, f64)], space: &[Parameter]) -> Vec<ParamValue> {
+pub fn param_values(params: &[(Axis, f64)], space: &[Parameter]) -> Vec<ParamValue> {
     params
         .iter()
         .map(|(a, v)| {
@@ -218,6 +228,34 @@ async fn arms<S: TrialStore>(exp: &LoadedExperiment, store: &S) -> Result<Vec<Ar
     })
 }
 
+/// The optimiser a self-learning experiment asks for (campaigns and ask/tell share it).
+pub fn build_optimizer(
+    exp: &LoadedExperiment,
+    seed: u64,
+    budget: u64,
+    optimizer: Option<OptimizerKind>,
+    variant: Option<SurrogateVariant>,
+) -> Box<dyn Optimizer> {
+    let e = &exp.experiment.spec;
+    let space = exp.parameter_space();
+    match optimizer.or(e.optimizer).unwrap_or_default() {
+        OptimizerKind::Random => Box::new(RandomSearch { space, seed }),
+        OptimizerKind::Surrogate => {
+            let mut s = e.surrogate.clone().unwrap_or_default();
+            if let Some(v) = variant {
+                s.variant = v;
+            }
+            Box::new(SurrogateOptimizer {
+                space,
+                seed,
+                exploration: e.exploration.clone().unwrap_or_default(),
+                settings: Settings::resolve(&s),
+                budget,
+            })
+        }
+    }
+}
+
 /// The params of a study's best successful COMPLETE trial.
 pub async fn best_params<S: TrialStore>(store: &S, study: &str) -> Result<Vec<(Axis, f64)>, EngineError> {
     let id = store
@@ -256,9 +294,10 @@ where
     let budget = per_setting * arms.len() as u64;
     let tasks: Vec<&Loaded<TaskSpec>> = std::iter::once(&exp.task).chain(exp.transfer_tasks.iter()).collect();
 
+    let study_name = opts.study.clone().unwrap_or_else(|| e.name.clone());
     let study = store
         .get_or_create_study(&NewStudy {
-            name: e.name.clone(),
+            name: study_name.clone(),
             kind: e.kind.name().to_string(),
             experiment: Some(spec_text("experiment", &exp.experiment)),
             task: Some(spec_text("task", &exp.task)),
@@ -276,7 +315,7 @@ where
         ));
     }
 
-    let mut optimizer: Box<dyn Optimizer> = Box::new(RandomSearch { space: space.clone(), seed });
+    let mut optimizer = build_optimizer(exp, seed, budget, opts.optimizer, opts.variant);
     let mut robot = SimRobot::new(opts.sim.clone());
     let mut clock = match opts.pace {
         Some(f) => SimClock::paced(f),
@@ -284,7 +323,7 @@ where
     };
     let history = store.trials(study).await?;
     let complete_count = |h: &[TrialRecord]| h.iter().filter(|t| t.state == TrialState::Complete).count() as u64;
-    progress.begin(&e.name, budget, complete_count(&history).min(budget));
+    progress.begin(&study_name, budget, complete_count(&history).min(budget));
 
     let mut consecutive_failures = 0;
     let mut interrupted = false;
@@ -415,7 +454,7 @@ where
         }
     }
     let history = store.trials(study).await?;
-    Ok(summarize(e.name.clone(), e.kind, budget, &history, &arms, aborted, interrupted))
+    Ok(summarize(study_name, e.kind, budget, &history, &arms, aborted, interrupted))
 }
 
 fn fail_outcome(reason: String) -> TrialOutcome {

@@ -13,6 +13,7 @@
 pub mod bench;
 pub mod campaign;
 pub mod clock;
+pub mod compare;
 pub mod detect;
 pub mod episode;
 pub mod expert;

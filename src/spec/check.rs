@@ -421,6 +421,7 @@ pub fn experiment_alone(c: &mut Checker, e: &ExperimentSpec) {
             c.error(field, format!("`{field}` applies to kind {} only, not {}", names.join(" or "), e.kind.name()));
         }
     };
+    only(c, "optimizer", e.optimizer.is_some(), &[SelfLearning]);
     only(c, "exploration", e.exploration.is_some(), &[SelfLearning]);
     only(c, "surrogate", e.surrogate.is_some(), &[SelfLearning]);
     only(c, "parameters", e.parameters.is_some(), &[SelfLearning]);
@@ -474,16 +475,29 @@ pub fn experiment_alone(c: &mut Checker, e: &ExperimentSpec) {
         }
     }
     if let Some(s) = &e.surrogate {
-        c.at_least("surrogate.layers", s.layers, 2);
-        c.at_least("surrogate.hidden", s.hidden, 1);
-        c.positive("surrogate.lr", s.lr);
-        c.non_negative("surrogate.weight_decay", s.weight_decay);
-        c.at_least("surrogate.iterations", s.iterations, 1);
-        c.at_least("surrogate.batch_size", s.batch_size, 1);
-        c.at_least("surrogate.restarts", s.restarts, 1);
-        c.at_least("surrogate.ascent_steps", s.ascent_steps, 1);
-        c.positive("surrogate.ascent_lr", s.ascent_lr);
-        c.at_least("surrogate.ensemble", s.ensemble, 1);
+        let counts = [
+            ("layers", s.layers, 2),
+            ("hidden", s.hidden, 1),
+            ("iterations", s.iterations, 1),
+            ("batch_size", s.batch_size, 1),
+            ("restarts", s.restarts, 1),
+            ("ascent_steps", s.ascent_steps, 1),
+            ("ensemble", s.ensemble, 1),
+        ];
+        for (field, v, lo) in counts {
+            if let Some(v) = v {
+                c.at_least(&format!("surrogate.{field}"), v, lo);
+            }
+        }
+        if let Some(v) = s.lr {
+            c.positive("surrogate.lr", v);
+        }
+        if let Some(v) = s.weight_decay {
+            c.non_negative("surrogate.weight_decay", v);
+        }
+        if let Some(v) = s.ascent_lr {
+            c.positive("surrogate.ascent_lr", v);
+        }
     }
     if let Some(params) = &e.params {
         for (axis, v) in params {

@@ -45,6 +45,9 @@ pub struct ExperimentSpec {
     /// speed dimensions.
     #[serde(default)]
     pub parameters: Option<Vec<Parameter>>,
+    /// self_learning: `surrogate` (the default) or `random` search, for comparison.
+    #[serde(default)]
+    pub optimizer: Option<OptimizerKind>,
     /// self_learning: how often to explore.
     #[serde(default)]
     pub exploration: Option<Exploration>,
@@ -69,6 +72,14 @@ pub struct ExperimentSpec {
 }
 fn store() -> PathBuf {
     PathBuf::from("../runs/aquabot.db")
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum OptimizerKind {
+    #[default]
+    Surrogate,
+    Random,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
@@ -143,87 +154,44 @@ pub enum EpsilonSchedule {
     LinearDecay,
 }
 
-/// The neural surrogate (defaults: the paper's settings).
-#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+/// The neural surrogate and its inverse optimisation. Fields left out take the chosen variant's
+/// defaults: `paper` the paper's (3 layers, hidden 512, AdamW lr 0.01 wd 0.1, Huber, 1000
+/// iterations, batch 8, 32 random starts); `authors_code` the authors' published code (200
+/// iterations, L1, batch max(8, N/5), one start at the centre, 50 SGD steps); `aquabot` ours (an
+/// ensemble of 4, hidden 128, 400 iterations, batch 16, starts at the best trials and at random,
+/// a trust region around the data, and a penalty on the ensemble's spread).
+#[derive(Clone, Debug, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Surrogate {
     /// `aquabot` (ours, the default), `paper` (as written) or `authors_code` (as published).
     #[serde(default)]
     pub variant: SurrogateVariant,
     /// Linear layers in the MLP.
-    #[serde(default = "layers")]
-    pub layers: u32,
-    #[serde(default = "hidden")]
-    pub hidden: u32,
-    #[serde(default = "lr")]
-    pub lr: f64,
-    #[serde(default = "weight_decay")]
-    pub weight_decay: f64,
     #[serde(default)]
-    pub loss: Loss,
-    #[serde(default = "iterations")]
-    pub iterations: u32,
-    #[serde(default = "batch_size")]
-    pub batch_size: u32,
+    pub layers: Option<u32>,
+    #[serde(default)]
+    pub hidden: Option<u32>,
+    #[serde(default)]
+    pub lr: Option<f64>,
+    #[serde(default)]
+    pub weight_decay: Option<f64>,
+    #[serde(default)]
+    pub loss: Option<Loss>,
+    #[serde(default)]
+    pub iterations: Option<u32>,
+    #[serde(default)]
+    pub batch_size: Option<u32>,
     /// Starting points of the inverse optimisation.
-    #[serde(default = "restarts")]
-    pub restarts: u32,
-    /// Gradient-ascent steps per start.
-    #[serde(default = "ascent_steps")]
-    pub ascent_steps: u32,
-    #[serde(default = "ascent_lr")]
-    pub ascent_lr: f64,
-    /// Members of the ensemble (aquabot variant).
-    #[serde(default = "ensemble")]
-    pub ensemble: u32,
-}
-fn layers() -> u32 {
-    3
-}
-fn hidden() -> u32 {
-    512
-}
-fn lr() -> f64 {
-    0.01
-}
-fn weight_decay() -> f64 {
-    0.1
-}
-fn iterations() -> u32 {
-    1000
-}
-fn batch_size() -> u32 {
-    8
-}
-fn restarts() -> u32 {
-    32
-}
-fn ascent_steps() -> u32 {
-    100
-}
-fn ascent_lr() -> f64 {
-    0.02
-}
-fn ensemble() -> u32 {
-    4
-}
-impl Default for Surrogate {
-    fn default() -> Self {
-        Surrogate {
-            variant: SurrogateVariant::default(),
-            layers: layers(),
-            hidden: hidden(),
-            lr: lr(),
-            weight_decay: weight_decay(),
-            loss: Loss::default(),
-            iterations: iterations(),
-            batch_size: batch_size(),
-            restarts: restarts(),
-            ascent_steps: ascent_steps(),
-            ascent_lr: ascent_lr(),
-            ensemble: ensemble(),
-        }
-    }
+    #[serde(default)]
+    pub restarts: Option<u32>,
+    /// Gradient steps per start.
+    #[serde(default)]
+    pub ascent_steps: Option<u32>,
+    #[serde(default)]
+    pub ascent_lr: Option<f64>,
+    /// Members of the ensemble.
+    #[serde(default)]
+    pub ensemble: Option<u32>,
 }
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]

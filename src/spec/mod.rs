@@ -161,6 +161,11 @@ fn sha256_hex(text: &str) -> String {
 /// Loads and checks a task file.
 pub fn load_task(path: &Path) -> Result<Loaded<TaskSpec>, SpecErrors> {
     let text = read(path)?;
+    task_from_text(path, text)
+}
+
+/// Checks a task given as text (e.g. as stored with a study); `path` names it in errors.
+pub fn task_from_text(path: &Path, text: String) -> Result<Loaded<TaskSpec>, SpecErrors> {
     let (spec, root): (TaskSpec, _) = parse_typed(path, &text)?;
     let mut c = check::Checker::new(path, &root);
     check::task(&mut c, &spec);
@@ -206,6 +211,31 @@ fn load_referenced_task(
         ));
     }
     load_task(&full)
+}
+
+/// Re-reads an experiment and its task from their stored texts (a study's record), without
+/// touching the files they came from.
+pub fn experiment_from_texts(
+    experiment_path: &Path,
+    experiment_text: String,
+    task_path: &Path,
+    task_text: String,
+) -> Result<LoadedExperiment, SpecErrors> {
+    let (spec, root): (ExperimentSpec, _) = parse_typed(experiment_path, &experiment_text)?;
+    let experiment = Loaded {
+        spec,
+        path: experiment_path.to_path_buf(),
+        sha256: sha256_hex(&experiment_text),
+        text: experiment_text,
+    };
+    let mut c = check::Checker::new(experiment_path, &root);
+    check::experiment_alone(&mut c, &experiment.spec);
+    c.finish()?;
+    let task = task_from_text(task_path, task_text)?;
+    let mut c = check::Checker::new(experiment_path, &root);
+    check::experiment_with_task(&mut c, &experiment.spec, &task.spec);
+    c.finish()?;
+    Ok(LoadedExperiment { experiment, task, transfer_tasks: Vec::new() })
 }
 
 /// Tells a task file from an experiment file by its top-level fields.

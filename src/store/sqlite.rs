@@ -137,6 +137,22 @@ impl SqliteStore {
             .collect())
     }
 
+    /// The experiment and task texts a study was created with: ((path, text), (path, text)).
+    pub async fn study_specs(
+        &self,
+        study: StudyId,
+    ) -> Result<Option<((String, String), (String, String))>, StoreError> {
+        let row = sqlx::query(
+            "SELECT e.path, e.text, t.path, t.text FROM aquabot_studies s
+             JOIN aquabot_specs e ON e.spec_id = s.experiment_spec_id
+             JOIN aquabot_specs t ON t.spec_id = s.task_spec_id WHERE s.study_id = ?",
+        )
+        .bind(study.0)
+        .fetch_optional(&self.pool)
+        .await?;
+        Ok(row.map(|r| ((r.get(0), r.get(1)), (r.get(2), r.get(3)))))
+    }
+
     /// Number of telemetry rows of one trial.
     pub async fn telemetry_len(&self, trial: TrialRef) -> Result<i64, StoreError> {
         Ok(sqlx::query_scalar("SELECT COUNT(*) FROM aquabot_telemetry WHERE trial_id = ?")
