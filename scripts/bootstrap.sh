@@ -11,7 +11,7 @@ cd "$ROOT"
 
 TORCH_VERSION="2.13.0"   # tch 0.26 expects exactly this libtorch
 OPTUNA_VERSION="5.1.0"   # the Optuna release whose RDB schema migrations/ follows
-DEB_PACKAGES=(libopencv-dev clang libclang-dev libudev-dev pkg-config libfontconfig1-dev libsqlite3-dev)
+DEB_PACKAGES=(libopencv-dev clang libclang-dev libudev-dev pkg-config libfontconfig1-dev libfreetype-dev fonts-dejavu-core libsqlite3-dev)
 
 log() { printf '[bootstrap] %s\n' "$*" >&2; }
 

@@ -5,6 +5,7 @@ pub mod cli;
 pub mod engine;
 pub mod learn;
 pub mod perception;
+pub mod report;
 pub mod robot;
 pub mod sim;
 pub mod spec;

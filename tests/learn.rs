@@ -159,3 +159,47 @@ fn ask_and_tell_drive_the_same_optimiser_as_a_campaign() {
     }
     assert!(exploits >= 5, "only {exploits} exploit trials in 30");
 }
+
+#[test]
+fn a_self_learning_run_draws_its_learning_curve() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("lc.db");
+    let base = aquabot()
+        .arg("run")
+        .arg(repo().join("experiments/grasping_expert_baseline.yaml"))
+        .arg("--db")
+        .arg(&db)
+        .output()
+        .unwrap();
+    assert!(base.status.success());
+    let out = aquabot()
+        .arg("run")
+        .arg(repo().join("experiments/grasping_self_learning_expert.yaml"))
+        .arg("--db")
+        .arg(&db)
+        .args(["--episodes", "24"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let png = dir.path().join("grasping_self_learning_expert_learning_curve.png");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("learning curve:"));
+    let (w, h, rgb) = aquabot::perception::decode_png(&png).unwrap();
+    assert_eq!((w, h), (960, 600));
+    // Not blank: the curve, points and the expert's line put colour on the white page.
+    let coloured = rgb.chunks(3).filter(|p| !(p[0] > 240 && p[1] > 240 && p[2] > 240)).count();
+    assert!(coloured > 5000, "only {coloured} non-white pixels");
+    // Exploit trials record how their params were chosen.
+    let history = rt().block_on(async {
+        use aquabot::store::TrialStore;
+        let store = aquabot::store::SqliteStore::open_existing(&db).await.unwrap();
+        let id = store.find_study("grasping_self_learning_expert").await.unwrap().unwrap();
+        store.trials(id).await.unwrap()
+    });
+    let exploit: Vec<_> = history.iter().filter(|t| t.mode.as_deref() == Some("exploit")).collect();
+    assert!(!exploit.is_empty());
+    for t in exploit {
+        for key in ["aquabot:predicted_value", "aquabot:surrogate_train_loss", "aquabot:variant", "aquabot:mode"] {
+            assert!(t.system_attrs.contains_key(key), "trial {} lacks {key}", t.number);
+        }
+    }
+}

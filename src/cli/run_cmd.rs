@@ -124,6 +124,9 @@ pub fn run(args: RunArgs) -> ExitCode {
         match result {
             Ok(summary) => {
                 print_summary(&summary, &db);
+                if summary.kind == crate::spec::ExperimentKind::SelfLearning {
+                    learning_curve_png(&db, &summary.study).await;
+                }
                 if summary.interrupted {
                     eprintln!("stopped before the budget was met; run the same command again to carry on");
                     ExitCode::from(EXIT_FAILED)
@@ -137,6 +140,41 @@ pub fn run(args: RunArgs) -> ExitCode {
             }
         }
     })
+}
+
+/// Writes `<study>_learning_curve.png` beside the store, with the base-speed and expert
+/// baselines when the store holds them.
+async fn learning_curve_png(db: &Path, study: &str) {
+    use crate::store::TrialStore;
+    let Ok(store) = SqliteStore::open_existing(db).await else { return };
+    let mut refs = Vec::new();
+    for (name, label) in [
+        ("grasping_expert_baseline", "scripted expert (human operator), base speed"),
+        ("bc_evaluation", "BC policy, base speed"),
+    ] {
+        if let Ok(Some(id)) = store.find_study(name).await {
+            if let Ok(t) = store.trials(id).await {
+                let v: Vec<f64> = t
+                    .iter()
+                    .filter(|t| t.state == crate::store::TrialState::Complete)
+                    .filter_map(|t| t.value)
+                    .collect();
+                if let Some((mean, std)) = crate::report::mean_std(&v) {
+                    refs.push(crate::report::Reference { label: label.into(), mean, std });
+                }
+            }
+        }
+    }
+    let trials = match store.find_study(study).await {
+        Ok(Some(id)) => store.trials(id).await.unwrap_or_default(),
+        _ => Vec::new(),
+    };
+    store.close().await;
+    let out = db.parent().unwrap_or(Path::new(".")).join(format!("{study}_learning_curve.png"));
+    match crate::report::learning_curve(study, &trials, 20, &refs, &out) {
+        Ok(()) => println!("learning curve: {}", out.display()),
+        Err(e) => eprintln!("warning: {e}"),
+    }
 }
 
 fn fmt_opt(x: Option<f64>) -> String {

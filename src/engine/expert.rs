@@ -16,7 +16,7 @@ use crate::sim::rng::Rng;
 use crate::spec::task::{Scene, Skill, ZoneKind};
 
 /// Stick per metre of remaining distance, and per m/s of the vehicle's own speed.
-const KP: f64 = 1.0;
+const KP: f64 = 0.7;
 const KD: f64 = 0.3;
 
 pub struct ScriptedExpert {

@@ -425,15 +425,3 @@ pub fn bench_step(variant: SurrogateVariant, trials: usize, repeats: usize) -> f
     times.sort_by(|a, b| a.total_cmp(b));
     times[times.len() / 2]
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    #[test]
-    #[ignore]
-    fn timing() {
-        for v in [SurrogateVariant::Aquabot, SurrogateVariant::Paper, SurrogateVariant::AuthorsCode] {
-            eprintln!("{v:?}: {:.3} s", bench_step(v, 120, 3));
-        }
-    }
-}
