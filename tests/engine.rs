@@ -217,3 +217,26 @@ fn safety_limits_end_the_episode_as_a_fault_with_the_reason() {
     // Force goes as u|u|: a 0.3 force cap is a sqrt(0.3) input cap.
     assert!(peak <= 0.3f64.sqrt() + 1e-9 && peak > 0.5, "peak thruster input {peak}");
 }
+
+#[test]
+fn a_sweep_runs_each_grid_point_for_its_episodes() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("s.db");
+    let out = aquabot()
+        .arg("run")
+        .arg(repo().join("experiments/speed_sweep.yaml"))
+        .arg("--db")
+        .arg(&db)
+        .args(["--episodes", "2"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let t = trials(&db, "speed_sweep");
+    assert_eq!(t.len(), 16, "8 grid points x 2 episodes");
+    for gain in [0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0] {
+        let label = format!("gain={gain}");
+        let at: Vec<_> = t.iter().filter(|t| t.variant.as_deref() == Some(label.as_str())).collect();
+        assert_eq!(at.len(), 2, "{label}");
+        assert!(at.iter().all(|t| t.mode.as_deref() == Some("sweep") && t.params.values().all(|v| *v == gain)));
+    }
+}

@@ -15,7 +15,7 @@ use super::clock::SimClock;
 use super::episode::{run_episode, EpisodePlan, EpisodeResult, Outcome};
 use super::telemetry::spawn_writer;
 use super::EngineError;
-use crate::learn::random::RandomSearch;
+use crate::learn::random::{GridSearch, RandomSearch};
 use crate::learn::surrogate::{Settings, SurrogateOptimizer};
 use crate::learn::{trial_seed, Optimizer};
 use crate::robot::sim::{SimConfig, SimRobot};
@@ -316,6 +316,10 @@ where
     }
 
     let mut optimizer = build_optimizer(exp, seed, budget, opts.optimizer, opts.variant);
+    let mut grid = GridSearch {
+        points: arms.iter().map(|a| (a.label.clone().unwrap_or_default(), a.params.clone())).collect(),
+        per_point: per_setting,
+    };
     let mut robot = SimRobot::new(opts.sim.clone());
     let mut clock = match opts.pace {
         Some(f) => SimClock::paced(f),
@@ -341,6 +345,15 @@ where
             let number = history.len() as i64;
             let s = optimizer.suggest(&history, number)?;
             (arms[0].clone(), s.params, s.mode, s.attrs)
+        } else if e.kind == ExperimentKind::Sweep {
+            let s = grid.suggest(&history, history.len() as i64)?;
+            let label = s.attrs.get("grid_point").and_then(|v| v.as_str()).unwrap_or_default().to_string();
+            let arm = arms
+                .iter()
+                .find(|a| a.label.as_deref() == Some(label.as_str()))
+                .cloned()
+                .ok_or_else(|| EngineError::Setup(format!("grid point {label} unknown")))?;
+            (arm, s.params, s.mode, s.attrs)
         } else {
             let arm = arms
                 .iter()

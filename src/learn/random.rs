@@ -22,3 +22,30 @@ impl Optimizer for RandomSearch {
         Ok(Suggestion { params: self.sample(trial_number, 0x5EED), mode: TrialMode::Explore, attrs: BTreeMap::new() })
     }
 }
+
+/// A grid, for sweeps: each point is run until it has `per_point` COMPLETE trials, in order.
+/// Trials are matched to points by the label recorded as their variant.
+#[derive(Clone, Debug)]
+pub struct GridSearch {
+    /// (label, params) per grid point.
+    pub points: Vec<(String, Vec<(Axis, f64)>)>,
+    pub per_point: u64,
+}
+
+impl Optimizer for GridSearch {
+    fn suggest(&mut self, history: &[TrialRecord], _trial_number: i64) -> Result<Suggestion, LearnError> {
+        let done = |label: &str| {
+            history
+                .iter()
+                .filter(|t| t.state == crate::store::TrialState::Complete && t.variant.as_deref() == Some(label))
+                .count() as u64
+        };
+        let (label, params) = self
+            .points
+            .iter()
+            .find(|(label, _)| done(label) < self.per_point)
+            .ok_or_else(|| LearnError::Invalid("every grid point has its episodes".into()))?;
+        let attrs = BTreeMap::from([("grid_point".to_string(), serde_json::json!(label))]);
+        Ok(Suggestion { params: params.clone(), mode: TrialMode::Sweep, attrs })
+    }
+}
