@@ -134,7 +134,8 @@ fn read(path: &Path) -> Result<String, SpecErrors> {
         .map_err(|e| SpecErrors::one(path, 1, 1, "(document)", format!("cannot read the file: {e}")))
 }
 
-fn parse_typed<T: serde::de::DeserializeOwned>(path: &Path, text: &str) -> Result<(T, yaml::Node), SpecErrors> {
+/// Parses YAML that must be a mapping of fields (every spec file is).
+fn parse_mapping(path: &Path, text: &str) -> Result<yaml::Node, SpecErrors> {
     let root = yaml::parse(text).map_err(|e| located(path, e, None))?;
     if !matches!(root.value, yaml::Value::Map(_)) {
         return Err(SpecErrors::one(
@@ -145,6 +146,11 @@ fn parse_typed<T: serde::de::DeserializeOwned>(path: &Path, text: &str) -> Resul
             "a spec file must be a mapping of fields",
         ));
     }
+    Ok(root)
+}
+
+fn parse_typed<T: serde::de::DeserializeOwned>(path: &Path, text: &str) -> Result<(T, yaml::Node), SpecErrors> {
+    let root = parse_mapping(path, text)?;
     let value: T = yaml::from_node(&root).map_err(|e| located(path, e, Some(&root)))?;
     Ok((value, root))
 }
@@ -176,18 +182,33 @@ pub fn task_from_text(path: &Path, text: String) -> Result<Loaded<TaskSpec>, Spe
 /// Loads and checks an experiment file and every task it references.
 pub fn load_experiment(path: &Path) -> Result<LoadedExperiment, SpecErrors> {
     let text = read(path)?;
-    let (spec, root): (ExperimentSpec, _) = parse_typed(path, &text)?;
-    let experiment = Loaded { spec, path: path.to_path_buf(), sha256: sha256_hex(&text), text };
-    let mut c = check::Checker::new(path, &root);
-    check::experiment_alone(&mut c, &experiment.spec);
-    c.finish()?;
-
+    let (experiment, root) = experiment_checked(path, text)?;
     let task = load_referenced_task(&experiment, &root, "task", &experiment.spec.task)?;
     let mut transfer_tasks = Vec::new();
     for (i, t) in experiment.spec.tasks.iter().flatten().enumerate() {
         transfer_tasks.push(load_referenced_task(&experiment, &root, &format!("tasks[{i}]"), t)?);
     }
+    with_task(experiment, &root, task, transfer_tasks)
+}
+
+/// Parses an experiment and runs the checks that need only the experiment itself.
+fn experiment_checked(path: &Path, text: String) -> Result<(Loaded<ExperimentSpec>, yaml::Node), SpecErrors> {
+    let (spec, root): (ExperimentSpec, _) = parse_typed(path, &text)?;
+    let experiment = Loaded { spec, path: path.to_path_buf(), sha256: sha256_hex(&text), text };
     let mut c = check::Checker::new(path, &root);
+    check::experiment_alone(&mut c, &experiment.spec);
+    c.finish()?;
+    Ok((experiment, root))
+}
+
+/// The checks between an experiment and its task.
+fn with_task(
+    experiment: Loaded<ExperimentSpec>,
+    root: &yaml::Node,
+    task: Loaded<TaskSpec>,
+    transfer_tasks: Vec<Loaded<TaskSpec>>,
+) -> Result<LoadedExperiment, SpecErrors> {
+    let mut c = check::Checker::new(&experiment.path, root);
     check::experiment_with_task(&mut c, &experiment.spec, &task.spec);
     c.finish()?;
     Ok(LoadedExperiment { experiment, task, transfer_tasks })
@@ -221,36 +242,15 @@ pub fn experiment_from_texts(
     task_path: &Path,
     task_text: String,
 ) -> Result<LoadedExperiment, SpecErrors> {
-    let (spec, root): (ExperimentSpec, _) = parse_typed(experiment_path, &experiment_text)?;
-    let experiment = Loaded {
-        spec,
-        path: experiment_path.to_path_buf(),
-        sha256: sha256_hex(&experiment_text),
-        text: experiment_text,
-    };
-    let mut c = check::Checker::new(experiment_path, &root);
-    check::experiment_alone(&mut c, &experiment.spec);
-    c.finish()?;
+    let (experiment, root) = experiment_checked(experiment_path, experiment_text)?;
     let task = task_from_text(task_path, task_text)?;
-    let mut c = check::Checker::new(experiment_path, &root);
-    check::experiment_with_task(&mut c, &experiment.spec, &task.spec);
-    c.finish()?;
-    Ok(LoadedExperiment { experiment, task, transfer_tasks: Vec::new() })
+    with_task(experiment, &root, task, Vec::new())
 }
 
 /// Tells a task file from an experiment file by its top-level fields.
 pub fn detect_kind(path: &Path) -> Result<SpecKind, SpecErrors> {
     let text = read(path)?;
-    let root = yaml::parse(&text).map_err(|e| located(path, e, None))?;
-    if !matches!(root.value, yaml::Value::Map(_)) {
-        return Err(SpecErrors::one(
-            path,
-            root.mark.line,
-            root.mark.column,
-            "(document)",
-            "a spec file must be a mapping of fields",
-        ));
-    }
+    let root = parse_mapping(path, &text)?;
     let has = |k: &str| root.get(&yaml::Path::root().key(k)).is_some();
     Ok(if has("scene") || has("stages") {
         SpecKind::Task
