@@ -3,6 +3,7 @@
 //! Exit codes: 0 success, 1 a failed run or check, 2 bad input (a spec error, a refused query).
 //! Logic lives in the library modules; this module only wires it to the terminal.
 
+mod demos_cmd;
 mod learn_cmd;
 mod run_cmd;
 mod sim_cmd;
@@ -109,6 +110,11 @@ enum Command {
         #[arg(long)]
         failed: Option<String>,
     },
+    /// Demonstration datasets: collect from the scripted expert, list, show, replay.
+    Demos {
+        #[command(subcommand)]
+        command: DemosCommand,
+    },
     /// Report the native back ends this build links (libtorch, OpenCV, SQLite).
     Doctor,
     /// Simulator tools.
@@ -120,6 +126,45 @@ enum Command {
     Bench {
         #[command(subcommand)]
         which: BenchCommand,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum DemosCommand {
+    /// Record the task's scripted expert in the simulator (successful episodes are kept).
+    Collect {
+        #[arg(long)]
+        task: PathBuf,
+        #[arg(long)]
+        episodes: u32,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// The dataset file (default: runs/demos/<task>.db).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// List a dataset's episodes.
+    List {
+        #[arg(long)]
+        dataset: PathBuf,
+    },
+    /// Print an episode's steps; with --out, write its first and last frames as PNG.
+    Show {
+        #[arg(long)]
+        dataset: PathBuf,
+        #[arg(long)]
+        episode: i64,
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Replay an episode's actions through the simulator from its seed and compare trajectories.
+    Replay {
+        #[arg(long)]
+        dataset: PathBuf,
+        #[arg(long)]
+        episode: i64,
+        #[arg(long)]
+        task: PathBuf,
     },
 }
 
@@ -203,6 +248,12 @@ pub fn main() -> ExitCode {
         Command::Schema { out, check } => schema(&out, check),
         Command::Sql { db, query, csv } => sql::run(&db, &query, csv),
         Command::Doctor => doctor(),
+        Command::Demos { command } => match command {
+            DemosCommand::Collect { task, episodes, seed, out } => demos_cmd::collect(&task, episodes, seed, out),
+            DemosCommand::List { dataset } => demos_cmd::list(&dataset),
+            DemosCommand::Show { dataset, episode, out } => demos_cmd::show(&dataset, episode, out),
+            DemosCommand::Replay { dataset, episode, task } => demos_cmd::replay(&dataset, episode, &task),
+        },
         Command::Ask { db, study, experiment, json } => {
             learn_cmd::ask(learn_cmd::AskArgs { db, study, experiment, json })
         }

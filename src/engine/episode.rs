@@ -11,7 +11,7 @@ use super::policy::{self, EpisodeContext, Observation};
 use super::reset::{self, StepStatus};
 use super::telemetry::TelemetryOut;
 use super::EngineError;
-use crate::robot::{action, CameraId, Command, Frame, Robot, RobotError};
+use crate::robot::{action, CameraId, Command, Frame, PoseEstimate, Proprioception, Robot, RobotError};
 use crate::sim::rng::Rng;
 use crate::sim::TICK_S;
 use crate::spec::task::{Policy as PolicySpec, Reward, TaskSpec};
@@ -30,6 +30,17 @@ pub struct EpisodePlan<'a> {
     pub telemetry_hz: f64,
     /// Cameras to stream besides those the policies need (recording demonstrations, benchmarks).
     pub record_cameras: Vec<CameraId>,
+}
+
+/// Makes the policy of every stage instead of the spec (demo replay, external controllers).
+pub type PolicyFactory<'a> = &'a (dyn Fn(usize) -> Box<dyn super::policy::Policy> + Sync);
+
+/// Receives what the policy saw and did during the stages: enough to train on and to replay.
+pub trait EpisodeRecorder: Send {
+    /// Every low-level tick: the command sent (before speed scaling), then what the robot reports.
+    fn tick(&mut self, stage: usize, t_s: f64, cmd: &Command, proprio: &Proprioception, pose: &PoseEstimate);
+    /// Every control step: the newest frames of the recorded cameras.
+    fn frames(&mut self, stage: usize, t_s: f64, frames: &[Frame]);
 }
 
 /// How an episode ended.
@@ -183,14 +194,30 @@ pub async fn run_episode<R: Robot, C: Clock>(
     telemetry: &mut dyn TelemetryOut,
     stop: &AtomicBool,
 ) -> Result<EpisodeResult, EngineError> {
+    run_episode_with(robot, clock, plan, telemetry, stop, None, None).await
+}
+
+/// [`run_episode`] with a recorder and, optionally, policies made by `factory` instead of the spec.
+pub async fn run_episode_with<R: Robot, C: Clock>(
+    robot: &mut R,
+    clock: &mut C,
+    plan: &EpisodePlan<'_>,
+    telemetry: &mut dyn TelemetryOut,
+    stop: &AtomicBool,
+    mut recorder: Option<&mut dyn EpisodeRecorder>,
+    factory: Option<PolicyFactory<'_>>,
+) -> Result<EpisodeResult, EngineError> {
     let task = plan.task;
     let has_truth = robot.backend() == "sim";
     // Build every component first: a bad component is a setup error, not a failed trial.
     let mut stages = Vec::with_capacity(task.stages.len());
-    for stage in &task.stages {
+    for (i, stage) in task.stages.iter().enumerate() {
         let spec = stage.policy.as_ref().or(plan.policy_override).unwrap_or(&task.policy);
-        let pol = policy::build(spec, plan.task_dir, &task.scene)
-            .map_err(|e| EngineError::Setup(format!("stage `{}`: {e}", stage.name)))?;
+        let pol = match factory {
+            Some(f) => f(i),
+            None => policy::build(spec, plan.task_dir, &task.scene)
+                .map_err(|e| EngineError::Setup(format!("stage `{}`: {e}", stage.name)))?,
+        };
         let det = detect::build(&stage.success, has_truth)
             .map_err(|e| EngineError::Setup(format!("stage `{}`: {e}", stage.name)))?;
         stages.push((stage, pol, det));
@@ -280,6 +307,7 @@ pub async fn run_episode<R: Robot, C: Clock>(
     let Reward::CompletionTime { timeout_s: episode_timeout, .. } = task.reward;
     let t0 = lp.clock.now_s();
     let mut frames: Vec<Frame> = Vec::new();
+    let mut recorded: Vec<Frame> = Vec::new();
     for (i, (stage, pol, det)) in stages.iter_mut().enumerate() {
         let stage_t0 = lp.clock.now_s();
         lp.rec.event(stage_t0, "stage_start", serde_json::json!({"stage": stage.name, "policy": pol.kind()}));
@@ -321,6 +349,10 @@ pub async fn run_episode<R: Robot, C: Clock>(
                     cmd.action = sanitize(a);
                 }
                 next += 1;
+                if let Some(r) = recorder.as_deref_mut() {
+                    refresh_frames(lp.robot, &plan.record_cameras, &mut recorded);
+                    r.frames(i, lp.clock.now_s() - t0, &recorded);
+                }
             }
             k += 1;
             if let Err(e) = lp.tick(cmd, true).await {
@@ -336,6 +368,9 @@ pub async fn run_episode<R: Robot, C: Clock>(
             let now = lp.clock.now_s();
             let proprio = lp.robot.proprioception();
             let pose = lp.robot.pose_estimate();
+            if let Some(r) = recorder.as_deref_mut() {
+                r.tick(i, now - t0, &lp.last_cmd, &proprio, &pose);
+            }
             let truth = if det.needs_truth() { lp.robot.privileged() } else { None };
             let decision = pol.decision();
             let input = DetectorInput {

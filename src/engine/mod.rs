@@ -14,6 +14,7 @@ pub mod bench;
 pub mod campaign;
 pub mod clock;
 pub mod compare;
+pub mod demos;
 pub mod detect;
 pub mod episode;
 pub mod expert;

@@ -40,6 +40,27 @@ pub fn encode_png(frame: &Frame) -> Result<Vec<u8>, PerceptionError> {
     Ok(buf.to_vec())
 }
 
+/// JPEG bytes of a frame (demonstration datasets).
+pub fn encode_jpeg(frame: &Frame, quality: i32) -> Result<Vec<u8>, PerceptionError> {
+    let bgr = frame_to_bgr(frame)?;
+    let mut buf = Vector::<u8>::new();
+    let params = Vector::<i32>::from_slice(&[imgcodecs::IMWRITE_JPEG_QUALITY, quality]);
+    imgcodecs::imencode(".jpg", &bgr, &mut buf, &params)?;
+    Ok(buf.to_vec())
+}
+
+/// Decodes JPEG or PNG bytes into (width, height, RGB bytes).
+pub fn decode_image(bytes: &[u8]) -> Result<(usize, usize, Vec<u8>), PerceptionError> {
+    let buf = Vector::<u8>::from_slice(bytes);
+    let bgr = imgcodecs::imdecode(&buf, imgcodecs::IMREAD_COLOR)?;
+    if bgr.empty() {
+        return Err(PerceptionError::Io("not a decodable image".into()));
+    }
+    let mut rgb = Mat::default();
+    imgproc::cvt_color_def(&bgr, &mut rgb, imgproc::COLOR_BGR2RGB)?;
+    Ok((rgb.cols() as usize, rgb.rows() as usize, rgb.data_bytes()?.to_vec()))
+}
+
 /// Writes a frame as PNG, atomically (a temporary file beside it, then a rename).
 pub fn write_png(path: &Path, frame: &Frame) -> Result<(), PerceptionError> {
     let bytes = encode_png(frame)?;

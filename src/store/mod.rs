@@ -5,6 +5,7 @@
 //! embedded backend, and a shared Postgres store for several workers can sit beside it later.
 //! The store records what it is told; it makes no engine decisions.
 
+pub mod demos;
 pub mod query;
 pub mod sqlite;
 

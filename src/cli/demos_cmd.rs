@@ -1,0 +1,201 @@
+//! `aquabot demos collect | list | show | replay`.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use super::{EXIT_BAD_INPUT, EXIT_FAILED};
+use crate::robot::sim::SimRobot;
+use crate::store::demos::DemoStore;
+
+fn runtime() -> Option<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_current_thread().enable_all().build().ok()
+}
+
+fn default_dataset(task: &Path) -> PathBuf {
+    let name = task.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "demos".into());
+    PathBuf::from("runs/demos").join(format!("{name}.db"))
+}
+
+pub fn collect(task: &Path, episodes: u32, seed: u64, out: Option<PathBuf>) -> ExitCode {
+    let loaded = match crate::spec::load_task(task) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("{e}");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    if loaded.spec.policy.kind() != "scripted_expert" {
+        eprintln!(
+            "error: {}: demos are collected from a scripted_expert policy, this task's is `{}`",
+            task.display(),
+            loaded.spec.policy.kind()
+        );
+        return ExitCode::from(EXIT_BAD_INPUT);
+    }
+    let out = out.unwrap_or_else(|| default_dataset(task));
+    let Some(rt) = runtime() else { return ExitCode::from(EXIT_FAILED) };
+    let result = rt.block_on(async {
+        let store = DemoStore::open(&out, true).await?;
+        let mut robot = SimRobot::new(Default::default());
+        let bar = indicatif::ProgressBar::new(episodes as u64);
+        let r = crate::engine::demos::collect(&loaded, &mut robot, &store, episodes, seed, |_, _| bar.inc(1)).await;
+        bar.finish_and_clear();
+        store.close().await;
+        r.map_err(|e| crate::store::StoreError::Invalid(e.to_string()))
+    });
+    match result {
+        Ok(r) => {
+            println!(
+                "{}: saved {} successful demonstrations ({} failed and were not saved), {} frames, {} steps",
+                out.display(),
+                r.saved,
+                r.failed,
+                r.frames,
+                r.steps
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_FAILED)
+        }
+    }
+}
+
+pub fn list(dataset: &Path) -> ExitCode {
+    let Some(rt) = runtime() else { return ExitCode::from(EXIT_FAILED) };
+    rt.block_on(async {
+        let store = match DemoStore::open(dataset, false).await {
+            Ok(s) => s,
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(EXIT_BAD_INPUT);
+            }
+        };
+        let eps = match store.episodes().await {
+            Ok(e) => e,
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(EXIT_FAILED);
+            }
+        };
+        let mut t = comfy_table::Table::new();
+        t.set_header(["episode", "task", "source", "seed", "time (s)", "frames", "steps"]);
+        for e in &eps {
+            t.add_row([
+                e.episode_id.to_string(),
+                e.task_name.clone(),
+                e.source.clone(),
+                e.seed.to_string(),
+                e.completion_time_s.map_or("-".into(), |v| format!("{v:.2}")),
+                e.frames.to_string(),
+                e.steps.to_string(),
+            ]);
+        }
+        println!("{t}");
+        println!("({} episodes)", eps.len());
+        store.close().await;
+        ExitCode::SUCCESS
+    })
+}
+
+/// Prints an episode's steps summary and writes its first and last frames per camera as PNG.
+pub fn show(dataset: &Path, episode: i64, out: Option<PathBuf>) -> ExitCode {
+    let Some(rt) = runtime() else { return ExitCode::from(EXIT_FAILED) };
+    rt.block_on(async {
+        let store = match DemoStore::open(dataset, false).await {
+            Ok(s) => s,
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(EXIT_BAD_INPUT);
+            }
+        };
+        let Ok(steps) = store.steps(episode).await else { return ExitCode::from(EXIT_FAILED) };
+        if steps.is_empty() {
+            eprintln!("error: {} has no episode {episode}", dataset.display());
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+        let last = steps.last().map_or(0.0, |s| s.t_s);
+        println!("episode {episode}: {} steps over {last:.2} s", steps.len());
+        for s in steps.iter().step_by((steps.len() / 10).max(1)) {
+            let a: Vec<String> = s.action.iter().map(|x| format!("{x:+.2}")).collect();
+            println!(
+                "  t {:>6.2} s  stage {}  gripper {:.2}  action [{}]",
+                s.t_s,
+                s.stage,
+                s.gripper_opening,
+                a.join(" ")
+            );
+        }
+        if let Some(dir) = out {
+            if std::fs::create_dir_all(&dir).is_err() {
+                return ExitCode::from(EXIT_FAILED);
+            }
+            for cam in crate::engine::demos::DEMO_CAMERAS {
+                let Ok(frames) = store.frames(episode, cam.name()).await else { continue };
+                for (tag, f) in [("first", frames.first()), ("last", frames.last())] {
+                    let Some(f) = f else { continue };
+                    let Ok((w, h, rgb)) = crate::perception::decode_image(&f.jpeg) else { continue };
+                    let frame = crate::robot::Frame {
+                        camera: cam,
+                        width: w,
+                        height: h,
+                        rgb,
+                        captured_s: f.captured_s,
+                        available_s: f.t_s,
+                    };
+                    let path = dir.join(format!("episode{episode}_{}_{tag}.png", cam.name()));
+                    if crate::perception::write_png(&path, &frame).is_ok() {
+                        println!("wrote {}", path.display());
+                    }
+                }
+            }
+        }
+        store.close().await;
+        ExitCode::SUCCESS
+    })
+}
+
+pub fn replay(dataset: &Path, episode: i64, task: &Path) -> ExitCode {
+    let loaded = match crate::spec::load_task(task) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("{e}");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    let Some(rt) = runtime() else { return ExitCode::from(EXIT_FAILED) };
+    rt.block_on(async {
+        let store = match DemoStore::open(dataset, false).await {
+            Ok(s) => s,
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(EXIT_BAD_INPUT);
+            }
+        };
+        let (Ok(eps), Ok(steps)) = (store.episodes().await, store.steps(episode).await) else {
+            return ExitCode::from(EXIT_FAILED);
+        };
+        store.close().await;
+        let Some(ep) = eps.iter().find(|e| e.episode_id == episode) else {
+            eprintln!("error: {} has no episode {episode}", dataset.display());
+            return ExitCode::from(EXIT_BAD_INPUT);
+        };
+        if ep.task_sha256 != loaded.sha256 {
+            eprintln!("warning: {} differs from the task text the demo was recorded with", task.display());
+        }
+        match crate::engine::demos::replay(&loaded, ep.seed, &steps).await {
+            Ok((dev, success, _)) => {
+                println!(
+                    "replayed episode {episode}: success {success}, largest pose deviation {dev:.4} m over {} steps",
+                    steps.len()
+                );
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(EXIT_FAILED)
+            }
+        }
+    })
+}

@@ -1,0 +1,203 @@
+//! Demonstrations: recording the scripted expert (and, later, a person at the gamepad) through
+//! the engine, and replaying a recorded episode through the simulator to compare trajectories.
+//! Frames are kept at 10 Hz and actions at 30 Hz, as in the paper.
+
+use std::sync::atomic::AtomicBool;
+
+use super::clock::SimClock;
+use super::episode::{run_episode_with, EpisodePlan, EpisodeRecorder};
+use super::policy::{ActionChunk, Needs, Observation, Policy};
+use super::EngineError;
+use crate::learn::trial_seed;
+use crate::robot::sim::SimRobot;
+use crate::robot::{CameraId, Command, Frame, PoseEstimate, Proprioception};
+use crate::spec::{Loaded, TaskSpec};
+use crate::store::demos::{DemoFrame, DemoStep, DemoStore, NewDemo};
+use crate::store::TelemetryRow;
+
+pub const ACTION_HZ: f64 = 30.0;
+pub const FRAME_HZ: f64 = 10.0;
+pub const DEMO_CAMERAS: [CameraId; 2] = [CameraId::Top, CameraId::Front];
+
+/// Collects steps at 30 Hz and each new frame of the recorded cameras.
+#[derive(Default)]
+pub struct DemoRecorder {
+    pub steps: Vec<DemoStep>,
+    pub frames: Vec<DemoFrame>,
+    next_step_s: f64,
+    last_captured: Vec<(CameraId, f64)>,
+    pub encode_errors: usize,
+}
+
+impl EpisodeRecorder for DemoRecorder {
+    fn tick(&mut self, stage: usize, t_s: f64, cmd: &Command, p: &Proprioception, pose: &PoseEstimate) {
+        if t_s + 1e-9 < self.next_step_s {
+            return;
+        }
+        self.next_step_s += 1.0 / ACTION_HZ;
+        self.steps.push(DemoStep {
+            t_s,
+            stage,
+            action: cmd.action,
+            gripper_opening: p.gripper_opening,
+            gripper_rate: p.gripper_rate,
+            rpy_rad: p.rpy_rad,
+            depth_m: p.depth_m,
+            position_m: pose.position_m,
+        });
+    }
+    fn frames(&mut self, _stage: usize, t_s: f64, frames: &[Frame]) {
+        for f in frames {
+            let seen = self.last_captured.iter().find(|(c, _)| *c == f.camera).map(|x| x.1);
+            if seen == Some(f.captured_s) {
+                continue;
+            }
+            self.last_captured.retain(|(c, _)| *c != f.camera);
+            self.last_captured.push((f.camera, f.captured_s));
+            match crate::perception::encode_jpeg(f, 90) {
+                Ok(jpeg) => self.frames.push(DemoFrame {
+                    camera: f.camera.name().to_string(),
+                    t_s,
+                    captured_s: f.captured_s,
+                    width: f.width,
+                    height: f.height,
+                    jpeg,
+                }),
+                Err(_) => self.encode_errors += 1,
+            }
+        }
+    }
+}
+
+/// What `collect` did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CollectReport {
+    pub saved: usize,
+    pub failed: usize,
+    pub frames: usize,
+    pub steps: usize,
+}
+
+/// Runs `episodes` episodes of the task's own policy (the scripted expert) at base speed and
+/// saves the successful ones, each in one transaction.
+pub async fn collect(
+    task: &Loaded<TaskSpec>,
+    robot: &mut SimRobot,
+    store: &DemoStore,
+    episodes: u32,
+    seed: u64,
+    mut progress: impl FnMut(u32, bool),
+) -> Result<CollectReport, EngineError> {
+    let mut report = CollectReport::default();
+    let mut clock = SimClock::new();
+    let stop = AtomicBool::new(false);
+    for k in 0..episodes {
+        let episode_seed = trial_seed(seed, k as i64);
+        let plan = EpisodePlan {
+            task: &task.spec,
+            task_dir: task.dir(),
+            policy_override: None,
+            gains: base_gains(&task.spec),
+            seed: episode_seed,
+            telemetry_hz: 1.0,
+            record_cameras: DEMO_CAMERAS.to_vec(),
+        };
+        let mut rec = DemoRecorder::default();
+        let mut telemetry: Vec<TelemetryRow> = Vec::new();
+        let r = run_episode_with(robot, &mut clock, &plan, &mut telemetry, &stop, Some(&mut rec), None).await?;
+        progress(k, r.success());
+        if !r.success() {
+            report.failed += 1;
+            continue;
+        }
+        report.frames += rec.frames.len();
+        report.steps += rec.steps.len();
+        store
+            .save(&NewDemo {
+                task_name: task.spec.name.clone(),
+                task_sha256: task.sha256.clone(),
+                seed: episode_seed,
+                source: task.spec.policy.kind().to_string(),
+                success: true,
+                completion_time_s: r.completion_time_s,
+                frame_hz: FRAME_HZ,
+                action_hz: ACTION_HZ,
+                frames: rec.frames,
+                steps: rec.steps,
+            })
+            .await?;
+        report.saved += 1;
+    }
+    Ok(report)
+}
+
+fn base_gains(task: &TaskSpec) -> [f64; 6] {
+    let mut g = [1.0; 6];
+    for a in &task.speed.dimensions {
+        g[a.action_index()] = task.speed.base;
+    }
+    g
+}
+
+/// Plays recorded actions back by time (each held until the next).
+struct Replay {
+    steps: Vec<DemoStep>,
+    stage: usize,
+}
+
+impl Policy for Replay {
+    fn kind(&self) -> &'static str {
+        "replay"
+    }
+    fn needs(&self) -> Needs {
+        Needs::default()
+    }
+    fn control_hz(&self) -> f64 {
+        100.0
+    }
+    fn act(&mut self, obs: &Observation) -> ActionChunk {
+        let a = self
+            .steps
+            .iter()
+            .filter(|s| s.stage == self.stage && s.t_s <= obs.t_s + 1e-9)
+            .next_back()
+            .map(|s| s.action)
+            .unwrap_or([0.0; 8]);
+        vec![a]
+    }
+}
+
+/// Replays a recorded episode through the simulator from its seed; returns the largest distance
+/// between the recorded and the replayed pose estimates, and whether the replay succeeded too.
+pub async fn replay(
+    task: &Loaded<TaskSpec>,
+    seed: u64,
+    steps: &[DemoStep],
+) -> Result<(f64, bool, Vec<DemoStep>), EngineError> {
+    let mut robot = SimRobot::new(Default::default());
+    let mut clock = SimClock::new();
+    let stop = AtomicBool::new(false);
+    let plan = EpisodePlan {
+        task: &task.spec,
+        task_dir: task.dir(),
+        policy_override: None,
+        gains: base_gains(&task.spec),
+        seed,
+        telemetry_hz: 1.0,
+        record_cameras: Vec::new(),
+    };
+    let recorded = steps.to_vec();
+    let factory = move |stage: usize| -> Box<dyn Policy> { Box::new(Replay { steps: recorded.clone(), stage }) };
+    let mut rec = DemoRecorder::default();
+    let mut telemetry: Vec<TelemetryRow> = Vec::new();
+    let r =
+        run_episode_with(&mut robot, &mut clock, &plan, &mut telemetry, &stop, Some(&mut rec), Some(&factory)).await?;
+    let n = steps.len().min(rec.steps.len());
+    let dev = (0..n)
+        .map(|i| {
+            let (a, b) = (steps[i].position_m, rec.steps[i].position_m);
+            ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+        })
+        .fold(0.0, f64::max);
+    Ok((dev, r.success(), rec.steps))
+}

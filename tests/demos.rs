@@ -1,0 +1,61 @@
+//! Demonstrations: collected from the scripted expert, stored at 10 Hz frames / 30 Hz actions,
+//! listed, shown and replayed through the simulator.
+
+mod common;
+
+use aquabot::store::demos::DemoStore;
+use common::*;
+
+#[test]
+fn collected_demos_have_frames_and_actions_at_their_rates_and_replay_closely() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("d.db");
+    let task = repo().join("tasks/grasping.yaml");
+    let out = aquabot()
+        .args(["demos", "collect", "--task"])
+        .arg(&task)
+        .args(["--episodes", "3", "--seed", "5", "--out"])
+        .arg(&db)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let (episodes, frames, steps) = rt().block_on(async {
+        let store = DemoStore::open(&db, false).await.unwrap();
+        let eps = store.episodes().await.unwrap();
+        let frames = store.frames(eps[0].episode_id, "front").await.unwrap();
+        let steps = store.steps(eps[0].episode_id).await.unwrap();
+        store.close().await;
+        (eps, frames, steps)
+    });
+    assert_eq!(episodes.len(), 3, "the expert succeeds at base speed: all 3 are kept");
+    let e = &episodes[0];
+    let duration = steps.last().unwrap().t_s;
+    // 30 Hz actions and 10 Hz frames per camera over the episode's stages.
+    let action_rate = steps.len() as f64 / duration;
+    let frame_rate = frames.len() as f64 / duration;
+    assert!((28.0..=32.0).contains(&action_rate), "action rate {action_rate:.1} Hz");
+    assert!((9.0..=11.0).contains(&frame_rate), "frame rate {frame_rate:.1} Hz");
+    assert_eq!(e.frames as usize, 2 * frames.len(), "top and front");
+    let (w, h, rgb) = aquabot::perception::decode_image(&frames[0].jpeg).unwrap();
+    assert_eq!((w, h, rgb.len()), (96, 96, 96 * 96 * 3));
+    assert!(steps.iter().any(|s| s.action[7] > 0.5), "the demo closes the gripper");
+
+    let list = aquabot().args(["demos", "list", "--dataset"]).arg(&db).output().unwrap();
+    assert!(String::from_utf8_lossy(&list.stdout).contains("(3 episodes)"));
+    let shown = dir.path().join("show");
+    let show = aquabot()
+        .args(["demos", "show", "--dataset"])
+        .arg(&db)
+        .args(["--episode", &e.episode_id.to_string(), "--out"])
+        .arg(&shown)
+        .output()
+        .unwrap();
+    assert!(show.status.success());
+    assert!(shown.join(format!("episode{}_front_last.png", e.episode_id)).is_file());
+
+    // Replaying the recorded actions from the same seed reproduces the demo closely.
+    let loaded = aquabot::spec::load_task(&task).unwrap();
+    let (dev, success, _) = rt().block_on(aquabot::engine::demos::replay(&loaded, e.seed, &steps)).unwrap();
+    assert!(success, "the replay should grasp too");
+    assert!(dev < 0.15, "replay drifted {dev:.3} m from the recording");
+}
