@@ -30,6 +30,37 @@ pub fn bench_surrogate(trials: usize, repeats: usize, json: bool) -> ExitCode {
     ExitCode::SUCCESS
 }
 
+pub fn bench_policy(steps: usize, json: bool) -> ExitCode {
+    use crate::learn::bc::{bench_step_ms, BcConfig};
+    let paper = bench_step_ms(BcConfig::paper(), steps);
+    let default = bench_step_ms(BcConfig::cpu(), steps);
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({"paper_step_ms": paper, "default_step_ms": default, "threads": tch::get_num_threads()})
+        );
+    } else {
+        let mut t = comfy_table::Table::new();
+        t.set_header(["policy", "median step (ms)", "target"]);
+        t.add_row([
+            "paper: 2 cameras at 224, ResNet-18 trunk, obs horizon 2".to_string(),
+            format!("{paper:.1}"),
+            "<= 30 ms".into(),
+        ]);
+        t.add_row([
+            "CPU default: 2 cameras at 96, quarter-width trunk".to_string(),
+            format!("{default:.1}"),
+            String::new(),
+        ]);
+        println!("{t}");
+        println!(
+            "(one 10 Hz step: the newest frame per camera encoded, the earlier one from the cache; CPU, {} threads)",
+            tch::get_num_threads()
+        );
+    }
+    ExitCode::SUCCESS
+}
+
 pub fn bench_self_learning(experiment: &Path, episodes: u32, seeds: u64, db: Option<PathBuf>, json: bool) -> ExitCode {
     let exp = match crate::spec::load_experiment(experiment) {
         Ok(e) => e,

@@ -221,6 +221,14 @@ enum BenchCommand {
         #[arg(long)]
         db: Option<PathBuf>,
     },
+    /// One BC inference step at the paper's size (two cameras at 224, ResNet-18 trunk, obs
+    /// horizon 2) and at the CPU default (keys paper_step_ms, default_step_ms).
+    Policy {
+        #[arg(long)]
+        json: bool,
+        #[arg(long, default_value_t = 30)]
+        steps: usize,
+    },
     /// Simulated episodes per second with the scripted expert and cameras on (key episodes_per_s).
     Engine {
         #[arg(long)]
@@ -277,6 +285,7 @@ pub fn main() -> ExitCode {
         Command::Bench { which: BenchCommand::Engine { json, episodes, task } } => {
             sim_cmd::bench_engine(&task, episodes, json)
         }
+        Command::Bench { which: BenchCommand::Policy { json, steps } } => learn_cmd::bench_policy(steps, json),
         Command::Bench { which: BenchCommand::Surrogate { json, trials, repeats } } => {
             learn_cmd::bench_surrogate(trials, repeats, json)
         }

@@ -4,6 +4,7 @@
 //! An [`Optimizer`] sees only the trials of its study (as the store returns them), so resuming a
 //! campaign, or pointing an optimiser at any study, is just reading the store again.
 
+pub mod bc;
 pub mod mlp;
 pub mod random;
 pub mod surrogate;

@@ -1,0 +1,382 @@
+//! Behaviour cloning (tch): per camera a ResNet-18-style trunk with its last residual stage
+//! removed and a spatial-softmax keypoint head; the keypoints of both cameras over the
+//! observation horizon go into a 3-layer MLP (hidden 64, LeakyReLU) that predicts the 8-D action
+//! for the action horizon, trained with MSE on actions normalised by the dataset's statistics.
+//!
+//! `width` 64 at 224x224 is the paper's size; a narrower trunk and smaller images are selectable
+//! for CPU training. Checkpoints are safetensors files; the configuration and the action
+//! statistics travel inside them as extra tensors, so a checkpoint is self-contained.
+
+use std::path::Path;
+
+use tch::nn::{self, OptimizerConfig};
+use tch::{Device, Kind, Tensor};
+
+#[derive(Debug, thiserror::Error)]
+pub enum BcError {
+    #[error("torch: {0}")]
+    Torch(#[from] tch::TchError),
+    #[error("checkpoint {path}: {message}")]
+    Checkpoint { path: String, message: String },
+    #[error("dataset: {0}")]
+    Dataset(String),
+}
+
+/// The policy's shape.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct BcConfig {
+    /// Channels of the trunk's first stage (64 = ResNet-18).
+    pub width: i64,
+    /// Square input size.
+    pub image: i64,
+    pub cameras: i64,
+    pub obs_horizon: i64,
+    pub action_horizon: i64,
+    pub hidden: i64,
+    pub action_dim: i64,
+}
+
+impl BcConfig {
+    /// The paper's policy: ResNet-18 trunk at 224x224, two cameras, observation horizon 2.
+    pub fn paper() -> Self {
+        BcConfig { width: 64, image: 224, cameras: 2, obs_horizon: 2, action_horizon: 1, hidden: 64, action_dim: 8 }
+    }
+    /// The CPU default: a quarter-width trunk at 96x96.
+    pub fn cpu() -> Self {
+        BcConfig { width: 16, image: 96, ..Self::paper() }
+    }
+    fn features_per_image(&self) -> i64 {
+        // Spatial softmax over the third stage's channels: (x, y) per channel.
+        2 * 4 * self.width
+    }
+}
+
+fn conv_bn(p: &nn::Path, cin: i64, cout: i64, k: i64, stride: i64) -> (nn::Conv2D, nn::BatchNorm) {
+    let cfg = nn::ConvConfig { stride, padding: k / 2, bias: false, ..Default::default() };
+    (nn::conv2d(p / "conv", cin, cout, k, cfg), nn::batch_norm2d(p / "bn", cout, Default::default()))
+}
+
+/// A ResNet basic block.
+#[derive(Debug)]
+struct Block {
+    a: (nn::Conv2D, nn::BatchNorm),
+    b: (nn::Conv2D, nn::BatchNorm),
+    down: Option<(nn::Conv2D, nn::BatchNorm)>,
+}
+
+impl Block {
+    fn new(p: &nn::Path, cin: i64, cout: i64, stride: i64) -> Self {
+        let down = (stride != 1 || cin != cout).then(|| conv_bn(&(p / "down"), cin, cout, 1, stride));
+        Block { a: conv_bn(&(p / "a"), cin, cout, 3, stride), b: conv_bn(&(p / "b"), cout, cout, 3, 1), down }
+    }
+    fn forward(&self, x: &Tensor, train: bool) -> Tensor {
+        let y = x.apply(&self.a.0).apply_t(&self.a.1, train).relu();
+        let y = y.apply(&self.b.0).apply_t(&self.b.1, train);
+        let skip = match &self.down {
+            Some((c, bn)) => x.apply(c).apply_t(bn, train),
+            None => x.shallow_clone(),
+        };
+        (y + skip).relu()
+    }
+}
+
+/// The trunk (ResNet-18 less its last stage) and the spatial-softmax head.
+#[derive(Debug)]
+struct Encoder {
+    stem: (nn::Conv2D, nn::BatchNorm),
+    blocks: Vec<Block>,
+}
+
+impl Encoder {
+    fn new(p: &nn::Path, w: i64) -> Self {
+        let stem = {
+            let cfg = nn::ConvConfig { stride: 2, padding: 3, bias: false, ..Default::default() };
+            (nn::conv2d(p / "stem" / "conv", 3, w, 7, cfg), nn::batch_norm2d(p / "stem" / "bn", w, Default::default()))
+        };
+        let plan = [(w, w, 1), (w, w, 1), (w, 2 * w, 2), (2 * w, 2 * w, 1), (2 * w, 4 * w, 2), (4 * w, 4 * w, 1)];
+        let blocks =
+            plan.iter().enumerate().map(|(i, &(a, b, s))| Block::new(&(p / format!("block{i}")), a, b, s)).collect();
+        Encoder { stem, blocks }
+    }
+
+    /// [N, 3, H, W] in [0, 1] -> [N, 2C] keypoints in [-1, 1].
+    fn forward(&self, x: &Tensor, train: bool) -> Tensor {
+        let mut y =
+            x.apply(&self.stem.0).apply_t(&self.stem.1, train).relu().max_pool2d([3, 3], [2, 2], [1, 1], [1, 1], false);
+        for b in &self.blocks {
+            y = b.forward(&y, train);
+        }
+        spatial_softmax(&y)
+    }
+}
+
+/// Expected (x, y) image coordinates of each channel's softmax over its feature map.
+pub fn spatial_softmax(features: &Tensor) -> Tensor {
+    let (n, c, h, w) = features.size4().unwrap_or((1, 1, 1, 1));
+    let attention = features.view([n, c, h * w]).softmax(-1, Kind::Float);
+    let dev = features.device();
+    let xs = Tensor::linspace(-1.0, 1.0, w, (Kind::Float, dev));
+    let ys = Tensor::linspace(-1.0, 1.0, h, (Kind::Float, dev));
+    let grid_x = xs.repeat([h]);
+    let grid_y = ys.repeat_interleave_self_int(w, None, None);
+    let ex = (&attention * grid_x.view([1, 1, h * w])).sum_dim_intlist([-1i64].as_slice(), false, Kind::Float);
+    let ey = (&attention * grid_y.view([1, 1, h * w])).sum_dim_intlist([-1i64].as_slice(), false, Kind::Float);
+    Tensor::cat(&[ex, ey], 1)
+}
+
+/// The policy network with its weights and action statistics.
+pub struct BcNet {
+    pub config: BcConfig,
+    pub vs: nn::VarStore,
+    encoders: Vec<Encoder>,
+    mlp: nn::Sequential,
+    /// Per action component, for normalisation.
+    action_mean: Tensor,
+    action_std: Tensor,
+}
+
+impl BcNet {
+    pub fn new(config: BcConfig, device: Device) -> Self {
+        let vs = nn::VarStore::new(device);
+        let root = vs.root();
+        let encoders =
+            (0..config.cameras).map(|i| Encoder::new(&(&root / format!("encoder{i}")), config.width)).collect();
+        let inp = config.cameras * config.obs_horizon * config.features_per_image();
+        let out = config.action_dim * config.action_horizon;
+        let m = &root / "mlp";
+        let mlp = nn::seq()
+            .add(nn::linear(&m / "l0", inp, config.hidden, Default::default()))
+            .add_fn(|x| x.leaky_relu())
+            .add(nn::linear(&m / "l1", config.hidden, config.hidden, Default::default()))
+            .add_fn(|x| x.leaky_relu())
+            .add(nn::linear(&m / "l2", config.hidden, out, Default::default()));
+        let action_mean = root.zeros_no_train("action_mean", &[config.action_dim]);
+        let action_std = root.ones_no_train("action_std", &[config.action_dim]);
+        BcNet { config, vs, encoders, mlp, action_mean, action_std }
+    }
+
+    /// Device: CUDA when present, else CPU.
+    pub fn default_device() -> Device {
+        Device::cuda_if_available()
+    }
+
+    pub fn set_action_stats(&mut self, mean: &[f32], std: &[f32]) {
+        tch::no_grad(|| {
+            self.action_mean.copy_(&Tensor::from_slice(mean).to_device(self.vs.device()));
+            self.action_std.copy_(&Tensor::from_slice(std).clamp_min(1e-3).to_device(self.vs.device()));
+        });
+    }
+
+    /// images: per camera, [B, obs_horizon, 3, H, W] in [0, 1]. Returns normalised actions
+    /// [B, action_horizon, action_dim].
+    pub fn forward_normalised(&self, images: &[Tensor], train: bool) -> Tensor {
+        let c = &self.config;
+        let feats: Vec<Tensor> = images
+            .iter()
+            .zip(&self.encoders)
+            .map(|(x, enc)| {
+                let (b, t) = (x.size()[0], x.size()[1]);
+                enc.forward(&x.view([b * t, 3, c.image, c.image]), train).view([b, -1])
+            })
+            .collect();
+        let z = Tensor::cat(&feats, 1);
+        let b = z.size()[0];
+        z.apply_t(&self.mlp, train).view([b, c.action_horizon, c.action_dim])
+    }
+
+    /// Actions in the robot's units: [B, action_horizon, action_dim].
+    pub fn act(&self, images: &[Tensor]) -> Tensor {
+        tch::no_grad(|| {
+            let y = self.forward_normalised(images, false);
+            &y * self.action_std.view([1, 1, -1]) + self.action_mean.view([1, 1, -1])
+        })
+    }
+
+    /// MSE between predicted and target normalised actions.
+    pub fn loss(&self, images: &[Tensor], targets: &Tensor, train: bool) -> Tensor {
+        let norm = (targets - self.action_mean.view([1, 1, -1])) / self.action_std.view([1, 1, -1]);
+        self.forward_normalised(images, train).mse_loss(&norm, tch::Reduction::Mean)
+    }
+
+    /// Writes weights, statistics and the config (as a JSON byte tensor) to a safetensors file.
+    pub fn save(&self, path: &Path) -> Result<(), BcError> {
+        let json = serde_json::to_vec(&self.config).unwrap_or_default();
+        let config = Tensor::from_slice(&json);
+        let mut named: Vec<(String, Tensor)> = self.vs.variables().into_iter().collect();
+        named.push(("__config_json".into(), config));
+        named.sort_by(|a, b| a.0.cmp(&b.0));
+        let tmp = path.with_extension("safetensors.tmp");
+        Tensor::write_safetensors(&named, &tmp)?;
+        std::fs::rename(&tmp, path)
+            .map_err(|e| BcError::Checkpoint { path: path.display().to_string(), message: e.to_string() })
+    }
+
+    /// Loads a checkpoint written by [`BcNet::save`].
+    pub fn load(path: &Path, device: Device) -> Result<Self, BcError> {
+        let err = |m: String| BcError::Checkpoint { path: path.display().to_string(), message: m };
+        let tensors = Tensor::read_safetensors(path)?;
+        let json =
+            tensors.iter().find(|(n, _)| n == "__config_json").ok_or_else(|| err("no embedded config".into()))?;
+        let bytes: Vec<u8> = Vec::<u8>::try_from(&json.1).map_err(|e| err(e.to_string()))?;
+        let config: BcConfig = serde_json::from_slice(&bytes).map_err(|e| err(e.to_string()))?;
+        let mut net = BcNet::new(config, device);
+        let mut vars = net.vs.variables();
+        tch::no_grad(|| -> Result<(), BcError> {
+            for (name, t) in &tensors {
+                if name == "__config_json" {
+                    continue;
+                }
+                let v = vars.get_mut(name).ok_or_else(|| err(format!("unexpected tensor {name}")))?;
+                v.copy_(t);
+            }
+            Ok(())
+        })?;
+        net.refresh_stats();
+        Ok(net)
+    }
+
+    fn refresh_stats(&mut self) {
+        let vars = self.vs.variables();
+        if let (Some(m), Some(s)) = (vars.get("action_mean"), vars.get("action_std")) {
+            self.action_mean = m.shallow_clone();
+            self.action_std = s.shallow_clone();
+        }
+    }
+
+    /// An Adam optimiser over the trainable weights (the action statistics are fixed).
+    pub fn optimizer(&self, lr: f64) -> Result<nn::Optimizer, BcError> {
+        let opt = nn::Adam::default().build(&self.vs, lr)?;
+        Ok(opt)
+    }
+
+    /// Keypoint features of one image per camera ([1, 3, H, W] each), for inference.
+    pub fn encode_step(&self, images: &[Tensor]) -> Vec<Tensor> {
+        tch::no_grad(|| images.iter().zip(&self.encoders).map(|(x, e)| e.forward(x, false)).collect())
+    }
+
+    /// One 10 Hz inference step with the observation horizon served from a feature cache: only
+    /// the newest frame of each camera is encoded; earlier frames' features are reused.
+    pub fn step(&self, cache: &mut FeatureCache, newest: &[Tensor]) -> Tensor {
+        let feats = self.encode_step(newest);
+        cache.push(feats, self.config.obs_horizon as usize);
+        tch::no_grad(|| {
+            let per_camera: Vec<Tensor> = (0..self.config.cameras as usize)
+                .map(|c| Tensor::cat(&cache.history.iter().map(|f| f[c].shallow_clone()).collect::<Vec<_>>(), 1))
+                .collect();
+            let z = Tensor::cat(&per_camera, 1);
+            let y = z.apply_t(&self.mlp, false).view([1, self.config.action_horizon, self.config.action_dim]);
+            y * self.action_std.view([1, 1, -1]) + self.action_mean.view([1, 1, -1])
+        })
+    }
+}
+
+/// The last `obs_horizon` steps' features per camera (the first frame is repeated at the start).
+#[derive(Default)]
+pub struct FeatureCache {
+    history: std::collections::VecDeque<Vec<Tensor>>,
+}
+
+impl FeatureCache {
+    fn push(&mut self, feats: Vec<Tensor>, horizon: usize) {
+        if self.history.is_empty() {
+            for _ in 1..horizon {
+                self.history.push_back(feats.iter().map(|t| t.shallow_clone()).collect());
+            }
+        }
+        self.history.push_back(feats);
+        while self.history.len() > horizon {
+            self.history.pop_front();
+        }
+    }
+    pub fn clear(&mut self) {
+        self.history.clear();
+    }
+}
+
+/// Median milliseconds of one inference step at `config` on the CPU (two cameras, the newest
+/// frame of each encoded, the earlier ones from the cache).
+pub fn bench_step_ms(config: BcConfig, steps: usize) -> f64 {
+    let net = BcNet::new(config.clone(), Device::Cpu);
+    let mut cache = FeatureCache::default();
+    let img = Tensor::rand([1, 3, config.image, config.image], (Kind::Float, Device::Cpu));
+    let frames: Vec<Tensor> = (0..config.cameras).map(|_| img.shallow_clone()).collect();
+    for _ in 0..3 {
+        let _ = net.step(&mut cache, &frames);
+    }
+    let mut times: Vec<f64> = (0..steps)
+        .map(|_| {
+            let t = std::time::Instant::now();
+            let a = net.step(&mut cache, &frames);
+            std::hint::black_box(a.double_value(&[0, 0, 0]));
+            t.elapsed().as_secs_f64() * 1000.0
+        })
+        .collect();
+    times.sort_by(|a, b| a.total_cmp(b));
+    times[times.len() / 2]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn batch(net: &BcNet, b: i64, seed: i64) -> (Vec<Tensor>, Tensor) {
+        tch::manual_seed(seed);
+        let c = &net.config;
+        let imgs: Vec<Tensor> = (0..c.cameras)
+            .map(|_| Tensor::rand([b, c.obs_horizon, 3, c.image, c.image], (Kind::Float, Device::Cpu)))
+            .collect();
+        // A target the images determine: the mean brightness of the first camera, per action.
+        let m = imgs[0].mean_dim([1i64, 2, 3, 4].as_slice(), false, Kind::Float);
+        let target = (m.view([b, 1, 1]) - 0.5)
+            * 10.0
+            * Tensor::ones([1, c.action_horizon, c.action_dim], (Kind::Float, Device::Cpu));
+        (imgs, target)
+    }
+
+    #[test]
+    fn training_lowers_the_loss_and_a_saved_checkpoint_acts_the_same() {
+        let cfg =
+            BcConfig { width: 8, image: 32, cameras: 2, obs_horizon: 2, action_horizon: 2, hidden: 64, action_dim: 8 };
+        let mut net = BcNet::new(cfg, Device::Cpu);
+        net.set_action_stats(&[0.1; 8], &[0.5; 8]);
+        let mut opt = net.optimizer(1e-3).unwrap();
+        let (imgs, target) = batch(&net, 16, 1);
+        let first = net.loss(&imgs, &target, false).double_value(&[]);
+        for _ in 0..60 {
+            let loss = net.loss(&imgs, &target, true);
+            opt.backward_step(&loss);
+        }
+        let last = net.loss(&imgs, &target, false).double_value(&[]);
+        assert!(last < 0.5 * first, "loss {first} -> {last}");
+
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bc.safetensors");
+        net.save(&path).unwrap();
+        let back = BcNet::load(&path, Device::Cpu).unwrap();
+        assert_eq!(back.config, net.config);
+        let a = net.act(&imgs);
+        let b = back.act(&imgs);
+        let diff = (a - b).abs().max().double_value(&[]);
+        assert!(diff < 1e-6, "reloaded actions differ by {diff}");
+        // The statistics were loaded, not re-initialised, and stayed fixed during training.
+        assert!((back.action_mean.double_value(&[0]) - 0.1).abs() < 1e-6);
+        // Inference from the feature cache gives the batch forward's first action.
+        let mut cache = FeatureCache::default();
+        let newest: Vec<Tensor> = imgs.iter().map(|x| x.get(0).get(0).unsqueeze(0)).collect();
+        let previous: Vec<Tensor> = imgs.iter().map(|x| x.get(0).get(1).unsqueeze(0)).collect();
+        let _ = back.step(&mut cache, &newest);
+        let stepped = back.step(&mut cache, &previous);
+        let batch_first = back.act(&imgs).get(0).unsqueeze(0);
+        let d = (stepped - batch_first).abs().max().double_value(&[]);
+        assert!(d < 1e-4, "cached step differs from the batch forward by {d}");
+    }
+
+    #[test]
+    fn spatial_softmax_finds_the_bright_spot() {
+        let f = Tensor::zeros([1, 1, 9, 9], (Kind::Float, Device::Cpu));
+        let _ = f.get(0).get(0).get(2).get(6).fill_(50.0);
+        let k = spatial_softmax(&f);
+        let (x, y) = (k.double_value(&[0, 0]), k.double_value(&[0, 1]));
+        assert!((x - 0.5).abs() < 0.02 && (y + 0.5).abs() < 0.02, "({x}, {y})");
+    }
+}
