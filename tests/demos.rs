@@ -59,3 +59,59 @@ fn collected_demos_have_frames_and_actions_at_their_rates_and_replay_closely() {
     assert!(success, "the replay should grasp too");
     assert!(dev < 0.15, "replay drifted {dev:.3} m from the recording");
 }
+
+#[test]
+fn a_policy_trained_on_demos_runs_in_episodes_and_campaigns() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("d.db");
+    let task = repo().join("tasks/grasping.yaml");
+    let out = aquabot()
+        .args(["demos", "collect", "--task"])
+        .arg(&task)
+        .args(["--episodes", "3", "--seed", "9", "--out"])
+        .arg(&db)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let ckpt = dir.path().join("grasping.safetensors");
+    let out = aquabot()
+        .args(["train", "--task"])
+        .arg(&task)
+        .arg("--dataset")
+        .arg(&db)
+        .arg("--out")
+        .arg(&ckpt)
+        .args(["--epochs", "2", "--max-steps-per-epoch", "3", "--lr", "1e-3"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(text.contains("best validation loss"), "{text}");
+    assert!(ckpt.is_file());
+
+    // A task and an experiment that use it, written beside it.
+    let spec = std::fs::read_to_string(&task).unwrap();
+    let i = spec.find("policy:\n  kind: scripted_expert").unwrap();
+    let j = spec.find("reset:").unwrap();
+    let bc_task = format!("{}policy: {{kind: bc, checkpoint: grasping.safetensors}}\n{}", &spec[..i], &spec[j..]);
+    std::fs::write(dir.path().join("grasp_bc.yaml"), bc_task).unwrap();
+    std::fs::write(
+        dir.path().join("eval.yaml"),
+        "name: bc_eval_test\nkind: evaluate\ntask: grasp_bc.yaml\nepisodes: 2\nseed: 4\nstore: e.db\n",
+    )
+    .unwrap();
+    let out = aquabot().arg("run").arg(dir.path().join("eval.yaml")).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let sha = rt().block_on(async {
+        let q = aquabot::store::query::run_read_only(
+            &dir.path().join("e.db"),
+            "SELECT DISTINCT policy_kind, checkpoint_sha256 FROM aquabot_trials",
+        )
+        .await
+        .unwrap();
+        q.rows
+    });
+    assert_eq!(sha.len(), 1);
+    assert_eq!(sha[0][0].as_deref(), Some("bc"));
+    assert_eq!(sha[0][1].as_ref().map(|s| s.len()), Some(64), "the checkpoint's SHA-256 is recorded");
+}

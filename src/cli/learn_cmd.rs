@@ -336,3 +336,86 @@ pub fn tell(args: TellArgs) -> ExitCode {
         }
     })
 }
+
+pub struct TrainArgs {
+    pub task: PathBuf,
+    pub dataset: PathBuf,
+    pub out: Option<PathBuf>,
+    pub epochs: usize,
+    pub batch: usize,
+    pub lr: f64,
+    pub paper_size: bool,
+    pub action_horizon: i64,
+    pub seed: u64,
+    pub max_steps_per_epoch: Option<usize>,
+}
+
+/// Trains BC on a dataset; prints per-epoch train and validation losses; keeps the best.
+pub fn train(args: TrainArgs) -> ExitCode {
+    use crate::learn::bc::BcConfig;
+    use crate::learn::bc_train::{load_dataset, train, TrainConfig};
+    let task = match crate::spec::load_task(&args.task) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("{e}");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    let mut net = if args.paper_size { BcConfig::paper() } else { BcConfig::cpu() };
+    net.action_horizon = args.action_horizon.max(1);
+    let out =
+        args.out.unwrap_or_else(|| PathBuf::from("runs/checkpoints").join(format!("{}.safetensors", task.spec.name)));
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        if let Err(e) = std::fs::create_dir_all(dir) {
+            eprintln!("error: {}: {e}", dir.display());
+            return ExitCode::from(EXIT_FAILED);
+        }
+    }
+    let rt = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_FAILED);
+        }
+    };
+    let ds = match rt.block_on(load_dataset(&args.dataset, &net)) {
+        Ok(d) => d,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    let cfg = TrainConfig {
+        net,
+        epochs: args.epochs,
+        batch: args.batch,
+        lr: args.lr,
+        validation: 0.1,
+        seed: args.seed,
+        max_steps_per_epoch: args.max_steps_per_epoch,
+    };
+    let bar = indicatif::ProgressBar::new(cfg.epochs as u64);
+    let started = std::time::Instant::now();
+    let result = train(&ds, &cfg, &out, |r| {
+        bar.println(format!("epoch {:>3}  train {:.4}  validation {:.4}", r.epoch, r.train_loss, r.validation_loss));
+        bar.inc(1);
+    });
+    bar.finish_and_clear();
+    match result {
+        Ok(reports) => {
+            let best = reports.iter().map(|r| r.validation_loss).fold(f64::INFINITY, f64::min);
+            println!(
+                "{}: best validation loss {best:.4} after {} epochs in {:.1} s (task {})",
+                out.display(),
+                reports.len(),
+                started.elapsed().as_secs_f64(),
+                task.spec.name
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_FAILED)
+        }
+    }
+}

@@ -115,6 +115,32 @@ enum Command {
         #[command(subcommand)]
         command: DemosCommand,
     },
+    /// Train a behaviour-cloning policy on a demonstration dataset.
+    Train {
+        #[arg(long)]
+        task: PathBuf,
+        #[arg(long)]
+        dataset: PathBuf,
+        /// The checkpoint (default: runs/checkpoints/<task>.safetensors).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long, default_value_t = 50)]
+        epochs: usize,
+        #[arg(long, default_value_t = 32)]
+        batch: usize,
+        #[arg(long, default_value_t = 1e-4)]
+        lr: f64,
+        /// The paper's size (ResNet-18 trunk at 224x224) instead of the CPU default.
+        #[arg(long)]
+        paper_size: bool,
+        #[arg(long, default_value_t = 1)]
+        action_horizon: i64,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Cap the optimiser steps per epoch (quick runs).
+        #[arg(long)]
+        max_steps_per_epoch: Option<usize>,
+    },
     /// Report the native back ends this build links (libtorch, OpenCV, SQLite).
     Doctor,
     /// Simulator tools.
@@ -256,6 +282,29 @@ pub fn main() -> ExitCode {
         Command::Schema { out, check } => schema(&out, check),
         Command::Sql { db, query, csv } => sql::run(&db, &query, csv),
         Command::Doctor => doctor(),
+        Command::Train {
+            task,
+            dataset,
+            out,
+            epochs,
+            batch,
+            lr,
+            paper_size,
+            action_horizon,
+            seed,
+            max_steps_per_epoch,
+        } => learn_cmd::train(learn_cmd::TrainArgs {
+            task,
+            dataset,
+            out,
+            epochs,
+            batch,
+            lr,
+            paper_size,
+            action_horizon,
+            seed,
+            max_steps_per_epoch,
+        }),
         Command::Demos { command } => match command {
             DemosCommand::Collect { task, episodes, seed, out } => demos_cmd::collect(&task, episodes, seed, out),
             DemosCommand::List { dataset } => demos_cmd::list(&dataset),

@@ -375,7 +375,16 @@ where
             (None, 0) => e.policy.as_ref(),
             (None, _) => None,
         };
-        let policy_kind = policy_override.unwrap_or(&task.spec.policy).kind().to_string();
+        let policy_spec = policy_override.unwrap_or(&task.spec.policy);
+        let policy_kind = policy_spec.kind().to_string();
+        // Which weights acted: the checkpoint's SHA-256 goes with the trial.
+        let checkpoint_sha256 = match policy_spec {
+            crate::spec::task::Policy::Bc { checkpoint, .. } => std::fs::read(task.resolve(checkpoint)).ok().map(|b| {
+                use sha2::Digest;
+                hex::encode(sha2::Sha256::digest(&b))
+            }),
+            _ => None,
+        };
         let mut system_attrs: BTreeMap<String, serde_json::Value> =
             attrs.into_iter().map(|(k, v)| (format!("aquabot:{k}"), v)).collect();
         system_attrs.insert("aquabot:mode".into(), serde_json::json!(mode.as_str()));
@@ -394,7 +403,7 @@ where
                     task_name: Some(task.spec.name.clone()),
                     task_sha256: Some(task.sha256.clone()),
                     policy_kind: Some(policy_kind),
-                    checkpoint_sha256: None,
+                    checkpoint_sha256,
                     variant: arm.label.clone(),
                     system_attrs,
                 },

@@ -10,6 +10,7 @@
 //! Adding a component kind is one type implementing [`policy::Policy`], [`detect::Detector`] or
 //! [`reset::ResetAction`], plus one line in that module's `build` function.
 
+pub mod bc_policy;
 pub mod bench;
 pub mod campaign;
 pub mod clock;

@@ -96,7 +96,17 @@ pub fn build(spec: &task::Policy, spec_dir: &Path, scene: &task::Scene) -> Resul
         task::Policy::Release { duration_s } => {
             Box::new(Release { duration_s: *duration_s, started_s: None, now_s: 0.0 })
         }
-        task::Policy::Bc { checkpoint, .. } | task::Policy::Classifier { checkpoint, .. } => {
+        task::Policy::Bc { checkpoint, action_horizon, control_hz, .. } => {
+            let path = spec_dir.join(checkpoint);
+            if !path.is_file() {
+                return Err(format!(
+                    "policy kind `bc` needs the checkpoint `{}`, which does not exist: train it with `aquabot train`",
+                    path.display()
+                ));
+            }
+            Box::new(super::bc_policy::BcPolicy::load(&path, *action_horizon, *control_hz)?)
+        }
+        task::Policy::Classifier { checkpoint, .. } => {
             let path = spec_dir.join(checkpoint);
             return Err(if path.is_file() {
                 format!("policy kind `{}` ({}) is not available in this build yet", spec.kind(), path.display())

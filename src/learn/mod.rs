@@ -5,6 +5,7 @@
 //! campaign, or pointing an optimiser at any study, is just reading the store again.
 
 pub mod bc;
+pub mod bc_train;
 pub mod mlp;
 pub mod random;
 pub mod surrogate;

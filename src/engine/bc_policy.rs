@@ -1,0 +1,77 @@
+//! The `bc` policy kind: a trained [`BcNet`] acting at 10 Hz on the top and front cameras, with
+//! the observation horizon served from a feature cache (each frame is encoded once).
+
+use std::path::Path;
+
+use tch::{Kind, Tensor};
+
+use super::policy::{ActionChunk, Needs, Observation, Policy};
+use crate::learn::bc::{BcNet, FeatureCache};
+use crate::robot::{action, CameraId};
+
+pub struct BcPolicy {
+    net: BcNet,
+    cache: FeatureCache,
+    cameras: Vec<CameraId>,
+    action_horizon: usize,
+    control_hz: f64,
+    last_captured: Vec<f64>,
+}
+
+impl BcPolicy {
+    pub fn load(checkpoint: &Path, action_horizon: u32, control_hz: f64) -> Result<Self, String> {
+        let net = BcNet::load(checkpoint, BcNet::default_device()).map_err(|e| e.to_string())?;
+        // The model's camera order is the dataset's: top, then front.
+        let cameras = [CameraId::Top, CameraId::Front].into_iter().take(net.config.cameras as usize).collect();
+        let trained = net.config.action_horizon as usize;
+        Ok(BcPolicy {
+            net,
+            cache: FeatureCache::default(),
+            cameras,
+            action_horizon: (action_horizon as usize).clamp(1, trained.max(1)),
+            control_hz,
+            last_captured: Vec::new(),
+        })
+    }
+}
+
+impl Policy for BcPolicy {
+    fn kind(&self) -> &'static str {
+        "bc"
+    }
+    fn needs(&self) -> Needs {
+        Needs { cameras: self.cameras.clone(), privileged: false }
+    }
+    fn control_hz(&self) -> f64 {
+        self.control_hz
+    }
+    fn start(&mut self, _seed: u64) {
+        self.cache.clear();
+        self.last_captured.clear();
+    }
+    fn act(&mut self, obs: &Observation) -> ActionChunk {
+        let size = self.net.config.image;
+        let mut newest = Vec::with_capacity(self.cameras.len());
+        for cam in &self.cameras {
+            let Some(f) = obs.frames.iter().find(|f| f.camera == *cam) else { return vec![[0.0; action::DIM]] };
+            if f.width as i64 != size || f.height as i64 != size {
+                tracing::warn!(
+                    camera = cam.name(),
+                    width = f.width,
+                    expected = size,
+                    "frame size differs from the policy's input"
+                );
+                return vec![[0.0; action::DIM]];
+            }
+            let t =
+                Tensor::from_slice(&f.rgb).view([1, size, size, 3]).permute([0, 3, 1, 2]).to_kind(Kind::Float) / 255.0;
+            newest.push(t.to_device(self.net.vs.device()));
+        }
+        let out = self.net.step(&mut self.cache, &newest).to_device(tch::Device::Cpu);
+        let flat: Vec<f32> = Vec::<f32>::try_from(out.flatten(0, -1)).unwrap_or_default();
+        flat.chunks(action::DIM)
+            .take(self.action_horizon)
+            .map(|c| std::array::from_fn(|i| c.get(i).copied().unwrap_or(0.0) as f64))
+            .collect()
+    }
+}
