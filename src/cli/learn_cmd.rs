@@ -397,7 +397,10 @@ pub fn train(args: TrainArgs) -> ExitCode {
     let bar = indicatif::ProgressBar::new(cfg.epochs as u64);
     let started = std::time::Instant::now();
     let result = train(&ds, &cfg, &out, |r| {
-        bar.println(format!("epoch {:>3}  train {:.4}  validation {:.4}", r.epoch, r.train_loss, r.validation_loss));
+        super::bar_line(
+            &bar,
+            format!("epoch {:>3}  train {:.4}  validation {:.4}", r.epoch, r.train_loss, r.validation_loss),
+        );
         bar.inc(1);
     });
     bar.finish_and_clear();

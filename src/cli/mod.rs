@@ -266,6 +266,16 @@ enum BenchCommand {
     },
 }
 
+/// Prints a line above a progress bar, or plainly when the bar is hidden (no terminal: CI logs,
+/// pipes), where indicatif would drop it.
+pub(crate) fn bar_line(bar: &indicatif::ProgressBar, line: String) {
+    if bar.is_hidden() {
+        println!("{line}");
+    } else {
+        bar.println(line);
+    }
+}
+
 fn init_logging(json: bool) {
     use tracing_subscriber::EnvFilter;
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));

@@ -56,18 +56,21 @@ impl Progress for Bar {
             _ => format!("failed ({})", r.failure_reason.as_deref().unwrap_or("?")),
         };
         let rate = if self.done > 0 { 100.0 * self.successes as f64 / self.done as f64 } else { 0.0 };
-        self.bar.println(format!(
-            "trial {:>4} {:<8} {}  last {}  best {}  success {:.0}%",
-            r.number,
-            r.mode.as_str(),
-            r.arm.as_deref().unwrap_or(""),
-            last,
-            self.best.map_or("-".into(), |b| format!("{b:.2} s")),
-            rate
-        ));
+        super::bar_line(
+            &self.bar,
+            format!(
+                "trial {:>4} {:<8} {}  last {}  best {}  success {:.0}%",
+                r.number,
+                r.mode.as_str(),
+                r.arm.as_deref().unwrap_or(""),
+                last,
+                self.best.map_or("-".into(), |b| format!("{b:.2} s")),
+                rate
+            ),
+        );
     }
     fn note(&mut self, message: &str) {
-        self.bar.println(message.to_string());
+        super::bar_line(&self.bar, message.to_string());
     }
 }
 
