@@ -2,9 +2,8 @@
 //! episode per transaction, so a dataset never holds half an episode.
 
 use std::path::Path;
-use std::time::Duration;
 
-use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
+use sqlx::sqlite::SqlitePool;
 use sqlx::Row;
 
 use super::sqlite::now_text;
@@ -85,18 +84,7 @@ impl DemoStore {
                 source: sqlx::Error::Configuration("no such dataset file".into()),
             });
         }
-        let opts = SqliteConnectOptions::new()
-            .filename(path)
-            .create_if_missing(create)
-            .journal_mode(SqliteJournalMode::Wal)
-            .synchronous(SqliteSynchronous::Full)
-            .foreign_keys(true)
-            .busy_timeout(Duration::from_secs(30));
-        let pool = SqlitePoolOptions::new()
-            .max_connections(1)
-            .connect_with(opts)
-            .await
-            .map_err(|source| StoreError::Open { path: path.display().to_string(), source })?;
+        let pool = super::sqlite::writer_pool(path, create).await?;
         DEMO_MIGRATOR
             .run(&pool)
             .await

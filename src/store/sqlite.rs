@@ -24,6 +24,24 @@ pub struct SqliteStore {
     path: PathBuf,
 }
 
+/// The one writer connection of a store file: WAL, synchronous = FULL (a commit survives power
+/// loss), foreign keys, a busy timeout for concurrent readers. Shared by trial stores and
+/// demonstration datasets.
+pub(crate) async fn writer_pool(path: &Path, create: bool) -> Result<SqlitePool, StoreError> {
+    let opts = SqliteConnectOptions::new()
+        .filename(path)
+        .create_if_missing(create)
+        .journal_mode(SqliteJournalMode::Wal)
+        .synchronous(SqliteSynchronous::Full)
+        .foreign_keys(true)
+        .busy_timeout(Duration::from_secs(30));
+    SqlitePoolOptions::new()
+        .max_connections(1)
+        .connect_with(opts)
+        .await
+        .map_err(|source| StoreError::Open { path: path.display().to_string(), source })
+}
+
 /// Optuna's DATETIME text form (naive, microseconds), in UTC.
 pub(crate) fn now_text() -> String {
     chrono::Utc::now().format("%Y-%m-%d %H:%M:%S%.6f").to_string()
@@ -68,15 +86,7 @@ impl SqliteStore {
     }
 
     async fn connect(path: &Path, create: bool) -> Result<Self, StoreError> {
-        let err = |source| StoreError::Open { path: path.display().to_string(), source };
-        let opts = SqliteConnectOptions::new()
-            .filename(path)
-            .create_if_missing(create)
-            .journal_mode(SqliteJournalMode::Wal)
-            .synchronous(SqliteSynchronous::Full)
-            .foreign_keys(true)
-            .busy_timeout(Duration::from_secs(30));
-        let pool = SqlitePoolOptions::new().max_connections(1).connect_with(opts).await.map_err(err)?;
+        let pool = writer_pool(path, create).await?;
         MIGRATOR.run(&pool).await.map_err(|source| StoreError::Migrate { path: path.display().to_string(), source })?;
         Ok(SqliteStore { pool, path: path.to_path_buf() })
     }
