@@ -7,10 +7,6 @@ use super::{EXIT_BAD_INPUT, EXIT_FAILED};
 use crate::robot::sim::SimRobot;
 use crate::store::demos::DemoStore;
 
-fn runtime() -> Option<tokio::runtime::Runtime> {
-    tokio::runtime::Builder::new_current_thread().enable_all().build().ok()
-}
-
 fn default_dataset(task: &Path) -> PathBuf {
     let name = task.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "demos".into());
     PathBuf::from("runs/demos").join(format!("{name}.db"))
@@ -33,7 +29,10 @@ pub fn collect(task: &Path, episodes: u32, seed: u64, out: Option<PathBuf>) -> E
         return ExitCode::from(EXIT_BAD_INPUT);
     }
     let out = out.unwrap_or_else(|| default_dataset(task));
-    let Some(rt) = runtime() else { return ExitCode::from(EXIT_FAILED) };
+    let rt = match super::runtime() {
+        Ok(rt) => rt,
+        Err(code) => return code,
+    };
     let result = rt.block_on(async {
         let store = DemoStore::open(&out, true).await?;
         let mut robot = SimRobot::new(Default::default());
@@ -63,7 +62,10 @@ pub fn collect(task: &Path, episodes: u32, seed: u64, out: Option<PathBuf>) -> E
 }
 
 pub fn list(dataset: &Path) -> ExitCode {
-    let Some(rt) = runtime() else { return ExitCode::from(EXIT_FAILED) };
+    let rt = match super::runtime() {
+        Ok(rt) => rt,
+        Err(code) => return code,
+    };
     rt.block_on(async {
         let store = match DemoStore::open(dataset, false).await {
             Ok(s) => s,
@@ -101,7 +103,10 @@ pub fn list(dataset: &Path) -> ExitCode {
 
 /// Prints an episode's steps summary and writes its first and last frames per camera as PNG.
 pub fn show(dataset: &Path, episode: i64, out: Option<PathBuf>) -> ExitCode {
-    let Some(rt) = runtime() else { return ExitCode::from(EXIT_FAILED) };
+    let rt = match super::runtime() {
+        Ok(rt) => rt,
+        Err(code) => return code,
+    };
     rt.block_on(async {
         let store = match DemoStore::open(dataset, false).await {
             Ok(s) => s,
@@ -164,7 +169,10 @@ pub fn replay(dataset: &Path, episode: i64, task: &Path) -> ExitCode {
             return ExitCode::from(EXIT_BAD_INPUT);
         }
     };
-    let Some(rt) = runtime() else { return ExitCode::from(EXIT_FAILED) };
+    let rt = match super::runtime() {
+        Ok(rt) => rt,
+        Err(code) => return code,
+    };
     rt.block_on(async {
         let store = match DemoStore::open(dataset, false).await {
             Ok(s) => s,

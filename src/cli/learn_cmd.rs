@@ -71,12 +71,9 @@ pub fn bench_self_learning(experiment: &Path, episodes: u32, seeds: u64, db: Opt
     };
     let tmp = tempdir_path();
     let db = db.unwrap_or_else(|| tmp.join("compare.db"));
-    let rt = match tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build() {
+    let rt = match super::runtime() {
         Ok(rt) => rt,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_FAILED);
-        }
+        Err(code) => return code,
     };
     let seeds: Vec<u64> = (1..=seeds).collect();
     let result = rt.block_on(async {
@@ -137,12 +134,9 @@ pub struct AskArgs {
 
 /// Records a RUNNING trial with the optimiser's next params and prints its number and params.
 pub fn ask(args: AskArgs) -> ExitCode {
-    let rt = match tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build() {
+    let rt = match super::runtime() {
         Ok(rt) => rt,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_FAILED);
-        }
+        Err(code) => return code,
     };
     rt.block_on(async {
         match ask_inner(&args).await {
@@ -259,12 +253,9 @@ pub struct TellArgs {
 /// Completes a RUNNING trial with its value (or as failed).
 pub fn tell(args: TellArgs) -> ExitCode {
     use crate::store::{TrialOutcome, TrialState, TrialStore};
-    let rt = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
+    let rt = match super::runtime() {
         Ok(rt) => rt,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_FAILED);
-        }
+        Err(code) => return code,
     };
     rt.block_on(async {
         let store = match SqliteStore::open_existing(&args.db).await {
@@ -371,12 +362,9 @@ pub fn train(args: TrainArgs) -> ExitCode {
             return ExitCode::from(EXIT_FAILED);
         }
     }
-    let rt = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
+    let rt = match super::runtime() {
         Ok(rt) => rt,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_FAILED);
-        }
+        Err(code) => return code,
     };
     let ds = match rt.block_on(load_dataset(&args.dataset, &net)) {
         Ok(d) => d,

@@ -266,6 +266,15 @@ enum BenchCommand {
     },
 }
 
+/// The async runtime every command that talks to a store or runs the engine uses (two workers:
+/// this project's machines have two cores). Failing to start it is a failed run, reported once.
+pub(crate) fn runtime() -> Result<tokio::runtime::Runtime, ExitCode> {
+    tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().map_err(|e| {
+        eprintln!("error: cannot start the async runtime: {e}");
+        ExitCode::from(EXIT_FAILED)
+    })
+}
+
 /// Prints a line above a progress bar, or plainly when the bar is hidden (no terminal: CI logs,
 /// pipes), where indicatif would drop it.
 pub(crate) fn bar_line(bar: &indicatif::ProgressBar, line: String) {

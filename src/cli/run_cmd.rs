@@ -15,13 +15,6 @@ use crate::robot::sim::SimRobot;
 use crate::spec::Axis;
 use crate::store::{SqliteStore, TelemetryRow};
 
-fn runtime() -> Result<tokio::runtime::Runtime, ExitCode> {
-    tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().map_err(|e| {
-        eprintln!("error: cannot start the runtime: {e}");
-        ExitCode::from(EXIT_FAILED)
-    })
-}
-
 /// The progress bar: trial k/N, last and best time, the current speed vector, success rate.
 struct Bar {
     bar: ProgressBar,
@@ -90,7 +83,7 @@ pub fn run(args: RunArgs) -> ExitCode {
             return ExitCode::from(EXIT_BAD_INPUT);
         }
     };
-    let rt = match runtime() {
+    let rt = match super::runtime() {
         Ok(rt) => rt,
         Err(code) => return code,
     };
@@ -246,7 +239,7 @@ pub fn episode(args: EpisodeArgs) -> ExitCode {
             return ExitCode::from(EXIT_BAD_INPUT);
         }
     }
-    let rt = match runtime() {
+    let rt = match super::runtime() {
         Ok(rt) => rt,
         Err(code) => return code,
     };

@@ -88,12 +88,9 @@ pub fn bench_engine(task: &Path, episodes: u32, json: bool) -> ExitCode {
             return ExitCode::from(EXIT_BAD_INPUT);
         }
     };
-    let rt = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
+    let rt = match super::runtime() {
         Ok(rt) => rt,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_FAILED);
-        }
+        Err(code) => return code,
     };
     match rt.block_on(crate::engine::bench::measure(&task, episodes)) {
         Ok(b) => {

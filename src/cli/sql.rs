@@ -7,12 +7,9 @@ use crate::store::query::{run_read_only, QueryResult};
 use crate::store::StoreError;
 
 pub fn run(db: &Path, query: &str, csv: bool) -> ExitCode {
-    let rt = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
+    let rt = match super::runtime() {
         Ok(rt) => rt,
-        Err(e) => {
-            eprintln!("error: cannot start the runtime: {e}");
-            return ExitCode::from(super::EXIT_FAILED);
-        }
+        Err(code) => return code,
     };
     match rt.block_on(run_read_only(db, query)) {
         Ok(result) => {
