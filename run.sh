@@ -10,8 +10,21 @@ AQUABOT=target/release/aquabot
 if [ $# -gt 0 ]; then
   exec "$AQUABOT" "$@"
 fi
-# The main job: validate every shipped spec, then the grasping self-learning campaign over the
-# scripted expert on the simulator, stored in runs/aquabot.db (rerunning resumes it; once its
-# budget is met it only prints the summary). With a trained BC policy the full pipeline follows.
+# The main job, on the simulator, every result in runs/aquabot.db:
+#  1. validate every shipped spec;
+#  2. self-learning over the scripted expert (experiments/grasping_self_learning_expert.yaml);
+#  3. behaviour cloning of grasping when no trained policy is present: collect the expert's
+#     demonstrations (runs/demos/grasping.db; an interrupted collection is completed, not
+#     repeated), train at the task's CPU settings (runs/checkpoints/grasping.safetensors);
+#  4. evaluate the BC policy (Table I) and run the self-learning campaign on it (Fig. 5).
+# Rerunning resumes each campaign; a campaign whose budget is met only prints its summary.
 "$AQUABOT" validate tasks/*.yaml experiments/*.yaml
 "$AQUABOT" run experiments/grasping_self_learning_expert.yaml
+if [ ! -f runs/checkpoints/grasping.safetensors ]; then
+  "$AQUABOT" demos collect --task tasks/grasping.yaml --out runs/demos/grasping.db
+  # Trained under another name and moved when done, so an interrupted run trains again.
+  "$AQUABOT" train --task tasks/grasping.yaml --dataset runs/demos/grasping.db --out runs/checkpoints/grasping.partial.safetensors
+  mv runs/checkpoints/grasping.partial.safetensors runs/checkpoints/grasping.safetensors
+fi
+"$AQUABOT" run experiments/bc_evaluation.yaml
+"$AQUABOT" run experiments/grasping_self_learning.yaml

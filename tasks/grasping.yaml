@@ -44,3 +44,13 @@ safety:
   max_depth_m: 1.45
   geofence: {min: [-1.9, -1.9, 0.0], max: [1.9, 1.9, 1.5]}
   thrust_cap: 1.0
+# Behaviour cloning at the CPU default: a quarter-width ResNet-18 trunk at 96x96 (the paper's
+# ResNet-18 at 224x224 is `encoder_width: 64, image: 224`, the defaults), trained in minutes on
+# two cores from the scripted expert's demonstrations.
+training:
+  demos: 100
+  encoder_width: 16
+  image: 64
+  epochs: 24
+  batch: 32
+  lr: 0.001

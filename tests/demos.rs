@@ -40,8 +40,25 @@ fn collected_demos_have_frames_and_actions_at_their_rates_and_replay_closely() {
     assert_eq!((w, h, rgb.len()), (96, 96, 96 * 96 * 3));
     assert!(steps.iter().any(|s| s.action[7] > 0.5), "the demo closes the gripper");
 
+    // Rerunning a collection skips the seeds already stored: asking for 4 adds only the 4th.
+    let again = aquabot()
+        .args(["demos", "collect", "--task"])
+        .arg(&task)
+        .args(["--episodes", "4", "--seed", "5", "--out"])
+        .arg(&db)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&again.stdout).to_string();
+    assert!(again.status.success() && text.contains("saved 1 ") && text.contains("3 were already stored"), "{text}");
     let list = aquabot().args(["demos", "list", "--dataset"]).arg(&db).output().unwrap();
-    assert!(String::from_utf8_lossy(&list.stdout).contains("(3 episodes)"));
+    assert!(String::from_utf8_lossy(&list.stdout).contains("(4 episodes)"));
+    let seeds: std::collections::BTreeSet<u64> = rt().block_on(async {
+        let store = DemoStore::open(&db, false).await.unwrap();
+        let eps = store.episodes().await.unwrap();
+        store.close().await;
+        eps.iter().map(|e| e.seed).collect()
+    });
+    assert_eq!(seeds.len(), 4, "no seed is stored twice");
     let shown = dir.path().join("show");
     let show = aquabot()
         .args(["demos", "show", "--dataset"])

@@ -12,7 +12,7 @@ fn default_dataset(task: &Path) -> PathBuf {
     PathBuf::from("runs/demos").join(format!("{name}.db"))
 }
 
-pub fn collect(task: &Path, episodes: u32, seed: u64, out: Option<PathBuf>) -> ExitCode {
+pub fn collect(task: &Path, episodes: Option<u32>, seed: u64, out: Option<PathBuf>) -> ExitCode {
     let loaded = match crate::spec::load_task(task) {
         Ok(t) => t,
         Err(e) => {
@@ -29,6 +29,7 @@ pub fn collect(task: &Path, episodes: u32, seed: u64, out: Option<PathBuf>) -> E
         return ExitCode::from(EXIT_BAD_INPUT);
     }
     let out = out.unwrap_or_else(|| default_dataset(task));
+    let episodes = episodes.unwrap_or(loaded.spec.training.demos);
     let rt = match super::runtime() {
         Ok(rt) => rt,
         Err(code) => return code,
@@ -45,10 +46,11 @@ pub fn collect(task: &Path, episodes: u32, seed: u64, out: Option<PathBuf>) -> E
     match result {
         Ok(r) => {
             println!(
-                "{}: saved {} successful demonstrations ({} failed and were not saved), {} frames, {} steps",
+                "{}: saved {} successful demonstrations ({} failed and were not saved, {} were already stored), {} frames, {} steps",
                 out.display(),
                 r.saved,
                 r.failed,
+                r.already_stored,
                 r.frames,
                 r.steps
             );

@@ -328,22 +328,22 @@ pub fn tell(args: TellArgs) -> ExitCode {
     })
 }
 
+/// `aquabot train`: the task's `training` settings, each overridable.
 pub struct TrainArgs {
     pub task: PathBuf,
     pub dataset: PathBuf,
     pub out: Option<PathBuf>,
-    pub epochs: usize,
-    pub batch: usize,
-    pub lr: f64,
+    pub epochs: Option<u32>,
+    pub batch: Option<u32>,
+    pub lr: Option<f64>,
     pub paper_size: bool,
-    pub action_horizon: i64,
+    pub action_horizon: Option<u32>,
     pub seed: u64,
     pub max_steps_per_epoch: Option<usize>,
 }
 
 /// Trains BC on a dataset; prints per-epoch train and validation losses; keeps the best.
 pub fn train(args: TrainArgs) -> ExitCode {
-    use crate::learn::bc::BcConfig;
     use crate::learn::bc_train::{load_dataset, train, TrainConfig};
     let task = match crate::spec::load_task(&args.task) {
         Ok(t) => t,
@@ -352,8 +352,17 @@ pub fn train(args: TrainArgs) -> ExitCode {
             return ExitCode::from(EXIT_BAD_INPUT);
         }
     };
-    let mut net = if args.paper_size { BcConfig::paper() } else { BcConfig::cpu() };
-    net.action_horizon = args.action_horizon.max(1);
+    let mut settings = task.spec.training.clone();
+    if args.paper_size {
+        let paper = crate::spec::task::Training::default();
+        (settings.encoder_width, settings.image) = (paper.encoder_width, paper.image);
+    }
+    settings.epochs = args.epochs.unwrap_or(settings.epochs);
+    settings.batch = args.batch.unwrap_or(settings.batch);
+    settings.lr = args.lr.unwrap_or(settings.lr);
+    settings.action_horizon = args.action_horizon.unwrap_or(settings.action_horizon);
+    let mut cfg = TrainConfig::from_spec(&settings, args.seed);
+    cfg.max_steps_per_epoch = args.max_steps_per_epoch;
     let out =
         args.out.unwrap_or_else(|| PathBuf::from("runs/checkpoints").join(format!("{}.safetensors", task.spec.name)));
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -366,21 +375,12 @@ pub fn train(args: TrainArgs) -> ExitCode {
         Ok(rt) => rt,
         Err(code) => return code,
     };
-    let ds = match rt.block_on(load_dataset(&args.dataset, &net)) {
+    let ds = match rt.block_on(load_dataset(&args.dataset, &cfg.net)) {
         Ok(d) => d,
         Err(e) => {
             eprintln!("error: {e}");
             return ExitCode::from(EXIT_BAD_INPUT);
         }
-    };
-    let cfg = TrainConfig {
-        net,
-        epochs: args.epochs,
-        batch: args.batch,
-        lr: args.lr,
-        validation: 0.1,
-        seed: args.seed,
-        max_steps_per_epoch: args.max_steps_per_epoch,
     };
     let bar = indicatif::ProgressBar::new(cfg.epochs as u64);
     let started = std::time::Instant::now();

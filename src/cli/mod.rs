@@ -8,6 +8,7 @@ mod learn_cmd;
 mod run_cmd;
 mod sim_cmd;
 mod sql;
+mod teleop_cmd;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -115,6 +116,23 @@ enum Command {
         #[command(subcommand)]
         command: DemosCommand,
     },
+    /// Drive the simulator in real time with a gamepad or the keyboard and record demonstrations.
+    Teleop {
+        #[arg(long)]
+        task: PathBuf,
+        /// The dataset file (created if missing; saved episodes are added to it).
+        #[arg(long)]
+        out: PathBuf,
+        /// The first episode's seed (episode k uses the same scene as `demos collect --seed`).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// gamepad, keyboard or script:FILE (default: a gamepad if one is connected, else the keyboard).
+        #[arg(long)]
+        input: Option<String>,
+        /// Run the simulator at most this many times faster than real time.
+        #[arg(long, default_value_t = 1.0)]
+        pace: f64,
+    },
     /// Train a behaviour-cloning policy on a demonstration dataset.
     Train {
         #[arg(long)]
@@ -124,17 +142,21 @@ enum Command {
         /// The checkpoint (default: runs/checkpoints/<task>.safetensors).
         #[arg(long)]
         out: Option<PathBuf>,
-        #[arg(long, default_value_t = 50)]
-        epochs: usize,
-        #[arg(long, default_value_t = 32)]
-        batch: usize,
-        #[arg(long, default_value_t = 1e-4)]
-        lr: f64,
-        /// The paper's size (ResNet-18 trunk at 224x224) instead of the CPU default.
+        /// Overrides the task's `training.epochs`.
+        #[arg(long)]
+        epochs: Option<u32>,
+        /// Overrides the task's `training.batch`.
+        #[arg(long)]
+        batch: Option<u32>,
+        /// Overrides the task's `training.lr`.
+        #[arg(long)]
+        lr: Option<f64>,
+        /// The paper's network size (ResNet-18 width at 224x224) whatever the task says.
         #[arg(long)]
         paper_size: bool,
-        #[arg(long, default_value_t = 1)]
-        action_horizon: i64,
+        /// Overrides the task's `training.action_horizon`.
+        #[arg(long)]
+        action_horizon: Option<u32>,
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// Cap the optimiser steps per epoch (quick runs).
@@ -161,8 +183,9 @@ enum DemosCommand {
     Collect {
         #[arg(long)]
         task: PathBuf,
+        /// Episodes to run (default: the task's `training.demos`).
         #[arg(long)]
-        episodes: u32,
+        episodes: Option<u32>,
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// The dataset file (default: runs/demos/<task>.db).
@@ -330,6 +353,9 @@ pub fn main() -> ExitCode {
             DemosCommand::Show { dataset, episode, out } => demos_cmd::show(&dataset, episode, out),
             DemosCommand::Replay { dataset, episode, task } => demos_cmd::replay(&dataset, episode, &task),
         },
+        Command::Teleop { task, out, seed, input, pace } => {
+            teleop_cmd::teleop(teleop_cmd::TeleopArgs { task, out, seed, input, pace })
+        }
         Command::Ask { db, study, experiment, json } => {
             learn_cmd::ask(learn_cmd::AskArgs { db, study, experiment, json })
         }

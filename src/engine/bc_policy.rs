@@ -1,12 +1,12 @@
 //! The `bc` policy kind: a trained [`BcNet`] acting at 10 Hz on the top and front cameras, with
-//! the observation horizon served from a feature cache (each frame is encoded once).
+//! the observation horizon served from a feature cache (each frame is encoded once). Frames of
+//! another size than the network's input (a real camera's) are resized.
 
 use std::path::Path;
 
-use tch::{Kind, Tensor};
 
 use super::policy::{ActionChunk, Needs, Observation, Policy};
-use crate::learn::bc::{BcNet, FeatureCache};
+use crate::learn::bc::{image_input, BcNet, FeatureCache};
 use crate::robot::{action, CameraId};
 
 pub struct BcPolicy {
@@ -54,17 +54,7 @@ impl Policy for BcPolicy {
         let mut newest = Vec::with_capacity(self.cameras.len());
         for cam in &self.cameras {
             let Some(f) = obs.frames.iter().find(|f| f.camera == *cam) else { return vec![[0.0; action::DIM]] };
-            if f.width as i64 != size || f.height as i64 != size {
-                tracing::warn!(
-                    camera = cam.name(),
-                    width = f.width,
-                    expected = size,
-                    "frame size differs from the policy's input"
-                );
-                return vec![[0.0; action::DIM]];
-            }
-            let t =
-                Tensor::from_slice(&f.rgb).view([1, size, size, 3]).permute([0, 3, 1, 2]).to_kind(Kind::Float) / 255.0;
+            let t = image_input(&f.rgb, f.width as i64, f.height as i64, size);
             newest.push(t.to_device(self.net.vs.device()));
         }
         let out = self.net.step(&mut self.cache, &newest).to_device(tch::Device::Cpu);

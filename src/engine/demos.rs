@@ -74,12 +74,16 @@ impl EpisodeRecorder for DemoRecorder {
 pub struct CollectReport {
     pub saved: usize,
     pub failed: usize,
+    /// Episodes whose seed the dataset already held (from an earlier, perhaps interrupted, run).
+    pub already_stored: usize,
     pub frames: usize,
     pub steps: usize,
 }
 
 /// Runs `episodes` episodes of the task's own policy (the scripted expert) at base speed and
-/// saves the successful ones, each in one transaction.
+/// saves the successful ones, each in one transaction. Episode k has the seed
+/// `trial_seed(seed, k)`; an episode whose seed the dataset already holds for this task is
+/// skipped, so rerunning an interrupted collection completes it without duplicates.
 pub async fn collect(
     task: &Loaded<TaskSpec>,
     robot: &mut SimRobot,
@@ -91,8 +95,15 @@ pub async fn collect(
     let mut report = CollectReport::default();
     let mut clock = SimClock::new();
     let stop = AtomicBool::new(false);
+    let stored: std::collections::HashSet<u64> =
+        store.episodes().await?.into_iter().filter(|e| e.task_name == task.spec.name).map(|e| e.seed).collect();
     for k in 0..episodes {
         let episode_seed = trial_seed(seed, k as i64);
+        if stored.contains(&episode_seed) {
+            report.already_stored += 1;
+            progress(k, true);
+            continue;
+        }
         let plan = EpisodePlan {
             task: &task.spec,
             task_dir: task.dir(),
@@ -131,7 +142,8 @@ pub async fn collect(
     Ok(report)
 }
 
-fn base_gains(task: &TaskSpec) -> [f64; 6] {
+/// The task's base speed on its tuned axes (1 elsewhere).
+pub(crate) fn base_gains(task: &TaskSpec) -> [f64; 6] {
     let mut g = [1.0; 6];
     for a in &task.speed.dimensions {
         g[a.action_index()] = task.speed.base;

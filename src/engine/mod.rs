@@ -22,6 +22,7 @@ pub mod expert;
 pub mod policy;
 pub mod reset;
 pub mod telemetry;
+pub mod teleop;
 
 use crate::robot::RobotError;
 

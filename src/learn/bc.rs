@@ -2,6 +2,10 @@
 //! removed and a spatial-softmax keypoint head; the keypoints of both cameras over the
 //! observation horizon go into a 3-layer MLP (hidden 64, LeakyReLU) that predicts the 8-D action
 //! for the action horizon, trained with MSE on actions normalised by the dataset's statistics.
+//! The gripper's open and close components are buttons on the operator's pad (0 or 1), so they
+//! are predicted as logits with a binary cross-entropy loss and act as pressed when p > 0.5: a
+//! regression on a rare binary command averages it away (the close button is held for ~15 % of
+//! a grasping demo, and an MSE head never predicts more than ~0.2 for it).
 //!
 //! `width` 64 at 224x224 is the paper's size; a narrower trunk and smaller images are selectable
 //! for CPU training. Checkpoints are safetensors files; the configuration and the action
@@ -34,16 +38,44 @@ pub struct BcConfig {
     pub action_horizon: i64,
     pub hidden: i64,
     pub action_dim: i64,
+    /// Action components that are buttons (0 or 1), predicted as logits; the rest are regressed.
+    #[serde(default)]
+    pub binary: Vec<i64>,
+    /// The loss on the regressed components.
+    #[serde(default)]
+    pub loss: Loss,
+}
+
+/// The regression loss.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Loss {
+    #[default]
+    Mse,
+    L1,
 }
 
 impl BcConfig {
     /// The paper's policy: ResNet-18 trunk at 224x224, two cameras, observation horizon 2.
     pub fn paper() -> Self {
-        BcConfig { width: 64, image: 224, cameras: 2, obs_horizon: 2, action_horizon: 1, hidden: 64, action_dim: 8 }
+        BcConfig {
+            width: 64,
+            image: 224,
+            cameras: 2,
+            obs_horizon: 2,
+            action_horizon: 1,
+            hidden: 64,
+            action_dim: 8,
+            binary: vec![6, 7],
+            loss: Loss::Mse,
+        }
     }
     /// The CPU default: a quarter-width trunk at 96x96.
     pub fn cpu() -> Self {
         BcConfig { width: 16, image: 96, ..Self::paper() }
+    }
+    fn continuous(&self) -> Vec<i64> {
+        (0..self.action_dim).filter(|k| !self.binary.contains(k)).collect()
     }
     fn features_per_image(&self) -> i64 {
         // Spatial softmax over the third stage's channels: (x, y) per channel.
@@ -167,35 +199,71 @@ impl BcNet {
         });
     }
 
-    /// images: per camera, [B, obs_horizon, 3, H, W] in [0, 1]. Returns normalised actions
-    /// [B, action_horizon, action_dim].
-    pub fn forward_normalised(&self, images: &[Tensor], train: bool) -> Tensor {
+    /// Runs the network over windows of consecutive frames. images: per camera,
+    /// [B, T, 3, H, W] in [0, 1] with T = L + obs_horizon - 1; each frame is encoded once and
+    /// the L observation windows share them. Returns raw outputs [B, L, action_horizon,
+    /// action_dim]: normalised actions for the regressed components, logits for the buttons.
+    pub fn forward_windows(&self, images: &[Tensor], train: bool) -> Tensor {
         let c = &self.config;
+        let h = c.obs_horizon;
         let feats: Vec<Tensor> = images
             .iter()
             .zip(&self.encoders)
             .map(|(x, enc)| {
                 let (b, t) = (x.size()[0], x.size()[1]);
-                enc.forward(&x.view([b * t, 3, c.image, c.image]), train).view([b, -1])
+                let f = enc.forward(&x.view([b * t, 3, c.image, c.image]), train).view([b, t, -1]);
+                // [B, T, F] -> windows [B, L, F, H] -> oldest frame first, [B, L, H * F].
+                f.unfold(1, h, 1).permute([0, 1, 3, 2]).reshape([b, t - h + 1, -1])
             })
             .collect();
-        let z = Tensor::cat(&feats, 1);
-        let b = z.size()[0];
-        z.apply_t(&self.mlp, train).view([b, c.action_horizon, c.action_dim])
+        let z = Tensor::cat(&feats, 2);
+        let (b, l) = (z.size()[0], z.size()[1]);
+        z.apply_t(&self.mlp, train).view([b, l, c.action_horizon, c.action_dim])
     }
 
-    /// Actions in the robot's units: [B, action_horizon, action_dim].
+    /// Raw outputs to actions in the robot's units: regressed components de-normalised, buttons
+    /// pressed (1) when their probability exceeds one half.
+    fn decode(&self, raw: &Tensor) -> Tensor {
+        let shape = [1i64; 1].repeat(raw.dim() - 1).into_iter().chain([-1]).collect::<Vec<_>>();
+        let mut out = raw * self.action_std.view(shape.as_slice()) + self.action_mean.view(shape.as_slice());
+        if !self.config.binary.is_empty() {
+            let idx = Tensor::from_slice(&self.config.binary).to_device(raw.device());
+            let pressed = raw.index_select(-1, &idx).gt(0.0).to_kind(Kind::Float);
+            out = out.index_copy(-1, &idx, &pressed);
+        }
+        out
+    }
+
+    /// Actions in the robot's units for windows of frames (see [`BcNet::forward_windows`]):
+    /// [B, L, action_horizon, action_dim].
     pub fn act(&self, images: &[Tensor]) -> Tensor {
-        tch::no_grad(|| {
-            let y = self.forward_normalised(images, false);
-            &y * self.action_std.view([1, 1, -1]) + self.action_mean.view([1, 1, -1])
-        })
+        tch::no_grad(|| self.decode(&self.forward_windows(images, false)))
     }
 
-    /// MSE between predicted and target normalised actions.
+    /// MSE (or L1) on the normalised regressed components plus binary cross-entropy on the buttons.
+    /// targets: [B, L, action_horizon, action_dim] in the robot's units.
     pub fn loss(&self, images: &[Tensor], targets: &Tensor, train: bool) -> Tensor {
-        let norm = (targets - self.action_mean.view([1, 1, -1])) / self.action_std.view([1, 1, -1]);
-        self.forward_normalised(images, train).mse_loss(&norm, tch::Reduction::Mean)
+        let raw = self.forward_windows(images, train);
+        let dev = raw.device();
+        let cont = Tensor::from_slice(&self.config.continuous()).to_device(dev);
+        let norm = (targets - self.action_mean.view([1, 1, 1, -1])) / self.action_std.view([1, 1, 1, -1]);
+        let (pred, goal) = (raw.index_select(-1, &cont), norm.index_select(-1, &cont));
+        let regression = match self.config.loss {
+            Loss::Mse => pred.mse_loss(&goal, tch::Reduction::Mean),
+            Loss::L1 => pred.l1_loss(&goal, tch::Reduction::Mean),
+        };
+        if self.config.binary.is_empty() {
+            return regression;
+        }
+        let bin = Tensor::from_slice(&self.config.binary).to_device(dev);
+        let pressed = targets.index_select(-1, &bin).gt(0.5).to_kind(Kind::Float);
+        let bce = raw.index_select(-1, &bin).binary_cross_entropy_with_logits::<Tensor>(
+            &pressed,
+            None,
+            None,
+            tch::Reduction::Mean,
+        );
+        regression + bce
     }
 
     /// Writes weights, statistics and the config (as a JSON byte tensor) to a safetensors file.
@@ -264,9 +332,24 @@ impl BcNet {
                 .map(|c| Tensor::cat(&cache.history.iter().map(|f| f[c].shallow_clone()).collect::<Vec<_>>(), 1))
                 .collect();
             let z = Tensor::cat(&per_camera, 1);
-            let y = z.apply_t(&self.mlp, false).view([1, self.config.action_horizon, self.config.action_dim]);
-            y * self.action_std.view([1, 1, -1]) + self.action_mean.view([1, 1, -1])
+            self.decode(&z.apply_t(&self.mlp, false).view([1, self.config.action_horizon, self.config.action_dim]))
         })
+    }
+}
+
+/// An RGB8 image ([H, W, 3] bytes) as the network's input [1, 3, size, size] in [0, 1],
+/// resized (bilinear, antialiased when shrinking) when it is not already `size` square.
+pub fn image_input(rgb: &[u8], width: i64, height: i64, size: i64) -> Tensor {
+    let x = Tensor::from_slice(rgb).view([1, height, width, 3]).permute([0, 3, 1, 2]).to_kind(Kind::Float) / 255.0;
+    if width == size && height == size {
+        x
+    } else {
+        let shrink = width > size || height > size;
+        if shrink {
+            x.internal_upsample_bilinear2d_aa(&[size, size][..], false, None, None)
+        } else {
+            x.upsample_bilinear2d(&[size, size][..], false, None, None)
+        }
     }
 }
 
@@ -327,16 +410,25 @@ mod tests {
             .collect();
         // A target the images determine: the mean brightness of the first camera, per action.
         let m = imgs[0].mean_dim([1i64, 2, 3, 4].as_slice(), false, Kind::Float);
-        let target = (m.view([b, 1, 1]) - 0.5)
+        let target = (m.view([b, 1, 1, 1]) - 0.5)
             * 10.0
-            * Tensor::ones([1, c.action_horizon, c.action_dim], (Kind::Float, Device::Cpu));
+            * Tensor::ones([1, 1, c.action_horizon, c.action_dim], (Kind::Float, Device::Cpu));
         (imgs, target)
     }
 
     #[test]
     fn training_lowers_the_loss_and_a_saved_checkpoint_acts_the_same() {
-        let cfg =
-            BcConfig { width: 8, image: 32, cameras: 2, obs_horizon: 2, action_horizon: 2, hidden: 64, action_dim: 8 };
+        let cfg = BcConfig {
+            width: 8,
+            image: 32,
+            cameras: 2,
+            obs_horizon: 2,
+            action_horizon: 2,
+            hidden: 64,
+            action_dim: 8,
+            binary: vec![6, 7],
+            loss: Loss::Mse,
+        };
         let mut net = BcNet::new(cfg, Device::Cpu);
         net.set_action_stats(&[0.1; 8], &[0.5; 8]);
         let mut opt = net.optimizer(1e-3).unwrap();
@@ -366,9 +458,30 @@ mod tests {
         let previous: Vec<Tensor> = imgs.iter().map(|x| x.get(0).get(1).unsqueeze(0)).collect();
         let _ = back.step(&mut cache, &newest);
         let stepped = back.step(&mut cache, &previous);
-        let batch_first = back.act(&imgs).get(0).unsqueeze(0);
+        let batch_first = back.act(&imgs).get(0);
         let d = (stepped - batch_first).abs().max().double_value(&[]);
         assert!(d < 1e-4, "cached step differs from the batch forward by {d}");
+        // Buttons come out pressed or not, never in between.
+        let a = back.act(&imgs);
+        let buttons = a.narrow(-1, 6, 2);
+        let ok = buttons.eq(0.0).logical_or(&buttons.eq(1.0)).all().int64_value(&[]);
+        assert_eq!(ok, 1, "button outputs must be 0 or 1");
+    }
+
+    #[test]
+    fn windows_share_frames_and_match_single_windows() {
+        let cfg = BcConfig { width: 4, image: 16, cameras: 2, action_horizon: 1, ..BcConfig::cpu() };
+        let net = BcNet::new(cfg, Device::Cpu);
+        tch::manual_seed(3);
+        // Five consecutive frames per camera give four windows of obs_horizon 2.
+        let seq: Vec<Tensor> = (0..2).map(|_| Tensor::rand([1, 5, 3, 16, 16], (Kind::Float, Device::Cpu))).collect();
+        let all = net.act(&seq);
+        assert_eq!(all.size(), vec![1, 4, 1, 8]);
+        for j in 0..4 {
+            let one: Vec<Tensor> = seq.iter().map(|x| x.narrow(1, j, 2)).collect();
+            let d = (net.act(&one).get(0).get(0) - all.get(0).get(j)).abs().max().double_value(&[]);
+            assert!(d < 1e-5, "window {j} differs by {d}");
+        }
     }
 
     #[test]

@@ -2,15 +2,18 @@
 //!
 //! Samples: at each 10 Hz control step of an episode, the last `obs_horizon` frames of each
 //! camera (the first frame repeated at the start) and the next `action_horizon` actions at 10 Hz
-//! spacing. Frames are decoded once into u8 tensors; batches are cast, randomly shifted (a random
-//! crop with 4 px padding) and colour-jittered on the fly. Episodes are split into training and
-//! held-out validation episodes; the checkpoint with the best validation loss is kept.
+//! spacing. A batch is made of clips of `window` consecutive samples, so the frames that
+//! neighbouring samples share go through the encoder once (with obs horizon 2 and window 4, 1.25
+//! encoder passes per sample instead of 2). Frames are decoded once into u8 tensors; clips are
+//! cast, randomly shifted (a random crop with 4 px padding) and colour-jittered on the fly.
+//! Episodes are split into training and held-out validation episodes; the learning rate follows a
+//! cosine schedule after a short warm-up; the checkpoint with the best validation loss is kept.
 
 use std::path::Path;
 
-use tch::{Device, Kind, Tensor};
+use tch::{Kind, Tensor};
 
-use super::bc::{BcConfig, BcError, BcNet};
+use super::bc::{image_input, BcConfig, BcError, BcNet, Loss};
 use crate::sim::rng::Rng;
 use crate::store::demos::DemoStore;
 
@@ -26,6 +29,35 @@ pub struct TrainConfig {
     pub seed: u64,
     /// Stop after this many optimiser steps per epoch (None: a full pass).
     pub max_steps_per_epoch: Option<usize>,
+    /// Consecutive samples per clip (1: independent samples).
+    pub window: usize,
+}
+
+impl TrainConfig {
+    /// The network and schedule a task's `training` section asks for.
+    pub fn from_spec(t: &crate::spec::task::Training, seed: u64) -> Self {
+        let net = BcConfig {
+            width: t.encoder_width as i64,
+            image: t.image as i64,
+            obs_horizon: t.obs_horizon as i64,
+            action_horizon: t.action_horizon as i64,
+            loss: match t.loss {
+                crate::spec::task::BcLoss::Mse => Loss::Mse,
+                crate::spec::task::BcLoss::L1 => Loss::L1,
+            },
+            ..BcConfig::paper()
+        };
+        TrainConfig {
+            net,
+            epochs: t.epochs as usize,
+            batch: t.batch as usize,
+            lr: t.lr,
+            validation: t.validation,
+            seed,
+            max_steps_per_epoch: None,
+            window: t.window as usize,
+        }
+    }
 }
 
 /// One episode's decoded frames (per camera, [T, 3, H, W] u8) and actions at each frame.
@@ -44,7 +76,7 @@ pub struct Dataset {
 
 pub const CAMERAS: [&str; 2] = ["top", "front"];
 
-/// Loads and decodes a dataset for `cfg` (its image size must match the recorded frames).
+/// Loads and decodes a dataset for `cfg`; episodes that lack a camera's frames are skipped.
 pub async fn load_dataset(path: &Path, cfg: &BcConfig) -> Result<Dataset, BcError> {
     let store = DemoStore::open(path, false).await.map_err(|e| BcError::Dataset(e.to_string()))?;
     let headers = store.episodes().await.map_err(|e| BcError::Dataset(e.to_string()))?;
@@ -59,24 +91,21 @@ pub async fn load_dataset(path: &Path, cfg: &BcConfig) -> Result<Dataset, BcErro
             if times.is_empty() {
                 times = frames.iter().map(|f| f.t_s).collect();
             }
-            let mut bytes = Vec::with_capacity(frames.len() * (cfg.image * cfg.image * 3) as usize);
+            let mut images = Vec::with_capacity(frames.len());
             for f in &frames {
                 let (w, hgt, rgb) =
                     crate::perception::decode_image(&f.jpeg).map_err(|e| BcError::Dataset(e.to_string()))?;
-                if w as i64 != cfg.image || hgt as i64 != cfg.image {
-                    return Err(BcError::Dataset(format!(
-                        "episode {}: frames are {w}x{hgt}, the policy expects {}x{}",
-                        h.episode_id, cfg.image, cfg.image
-                    )));
-                }
-                bytes.extend_from_slice(&rgb);
+                // Stored as bytes; frames of another size are resized to the policy's input.
+                let x = image_input(&rgb, w as i64, hgt as i64, cfg.image);
+                images.push((x * 255.0).round().clamp(0.0, 255.0).to_kind(Kind::Uint8));
             }
-            let t = frames.len() as i64;
-            per_cam
-                .push(Tensor::from_slice(&bytes).view([t, cfg.image, cfg.image, 3]).permute([0, 3, 1, 2]).contiguous());
+            if images.is_empty() {
+                continue;
+            }
+            per_cam.push(Tensor::cat(&images, 0));
         }
         let len = per_cam.iter().map(|t| t.size()[0]).min().unwrap_or(0);
-        if len == 0 || steps.is_empty() {
+        if per_cam.len() != cfg.cameras as usize || len == 0 || steps.is_empty() {
             continue;
         }
         // Targets: the actions at each frame's time and the next ones at 10 Hz.
@@ -108,34 +137,65 @@ pub async fn load_dataset(path: &Path, cfg: &BcConfig) -> Result<Dataset, BcErro
     Ok(Dataset { episodes, mean, std })
 }
 
-/// A batch: per camera [B, obs_horizon, 3, H, W] floats in [0, 1], and [B, action_horizon, 8].
-fn batch(ds: &Dataset, picks: &[(usize, i64)], cfg: &BcConfig, augment: bool, rng: &mut Rng) -> (Vec<Tensor>, Tensor) {
+/// A batch of clips, each `window` consecutive samples from `(episode, first sample)`: per camera
+/// [B, window + obs_horizon - 1, 3, H, W] floats in [0, 1], and targets [B, window,
+/// action_horizon, 8]. Indices past either end of the episode repeat its first or last frame.
+fn batch(
+    ds: &Dataset,
+    clips: &[(usize, i64)],
+    cfg: &BcConfig,
+    window: i64,
+    augment: bool,
+    rng: &mut Rng,
+) -> (Vec<Tensor>, Tensor) {
+    let h = cfg.obs_horizon;
     let mut cams = Vec::new();
     for c in 0..cfg.cameras as usize {
-        let imgs: Vec<Tensor> = picks
+        let imgs: Vec<Tensor> = clips
             .iter()
-            .map(|&(e, i)| {
+            .map(|&(e, start)| {
                 let ep = &ds.episodes[e];
-                let idx: Vec<i64> = (0..cfg.obs_horizon).map(|k| (i - (cfg.obs_horizon - 1 - k)).max(0)).collect();
-                ep.frames[c].index_select(0, &Tensor::from_slice(&idx))
+                let idx: Vec<i64> = (start - (h - 1)..start + window).map(|i| i.clamp(0, ep.len - 1)).collect();
+                let x = ep.frames[c].index_select(0, &Tensor::from_slice(&idx)).to_kind(Kind::Float) / 255.0;
+                if augment {
+                    augment_clip(&x, cfg.image, rng)
+                } else {
+                    x
+                }
             })
             .collect();
-        let mut x = Tensor::stack(&imgs, 0).to_kind(Kind::Float) / 255.0;
-        if augment {
-            // Random shift (pad 4, crop back) and brightness/contrast jitter, per batch.
-            let (dx, dy) = (rng.below(9) as i64, rng.below(9) as i64);
-            let s = x.size();
-            let flat = x.view([s[0] * s[1], 3, cfg.image, cfg.image]);
-            let padded = flat.pad([4, 4, 4, 4], "replicate", None);
-            x = padded.narrow(2, dy, cfg.image).narrow(3, dx, cfg.image).view([s[0], s[1], 3, cfg.image, cfg.image]);
-            let brightness = rng.range(-0.1, 0.1);
-            let contrast = rng.range(0.85, 1.15);
-            x = ((x - 0.5) * contrast + 0.5 + brightness).clamp(0.0, 1.0);
-        }
-        cams.push(x);
+        cams.push(Tensor::stack(&imgs, 0));
     }
-    let targets: Vec<Tensor> = picks.iter().map(|&(e, i)| ds.episodes[e].targets.get(i)).collect();
+    let targets: Vec<Tensor> = clips
+        .iter()
+        .map(|&(e, start)| {
+            let ep = &ds.episodes[e];
+            let idx: Vec<i64> = (start..start + window).map(|i| i.clamp(0, ep.len - 1)).collect();
+            ep.targets.index_select(0, &Tensor::from_slice(&idx))
+        })
+        .collect();
     (cams, Tensor::stack(&targets, 0))
+}
+
+/// One clip's augmentation, the same for all its frames (so motion between frames stays
+/// intact): a random shift (pad 4 px, crop back) and brightness/contrast jitter.
+fn augment_clip(x: &Tensor, size: i64, rng: &mut Rng) -> Tensor {
+    let (dx, dy) = (rng.below(9) as i64, rng.below(9) as i64);
+    let shifted = x.pad([4, 4, 4, 4], "replicate", None).narrow(2, dy, size).narrow(3, dx, size);
+    let brightness = rng.range(-0.1, 0.1);
+    let contrast = rng.range(0.85, 1.15);
+    ((shifted - 0.5) * contrast + 0.5 + brightness).clamp(0.0, 1.0)
+}
+
+/// Clip starts covering each episode once, from a per-epoch offset in [0, window).
+fn clips(ds: &Dataset, episodes: std::ops::Range<usize>, window: i64, offset: i64) -> Vec<(usize, i64)> {
+    episodes
+        .flat_map(|e| {
+            let len = ds.episodes[e].len;
+            let first = if offset < len { offset } else { 0 };
+            (first..len).step_by(window as usize).map(move |s| (e, s))
+        })
+        .collect()
 }
 
 /// Per-epoch losses.
@@ -159,39 +219,44 @@ pub fn train(
     let mut net = BcNet::new(cfg.net.clone(), device);
     net.set_action_stats(&ds.mean, &ds.std);
     let mut opt = net.optimizer(cfg.lr)?;
+    let window = cfg.window.max(1) as i64;
+    let clips_per_batch = (cfg.batch / window as usize).max(1);
     let n_val = ((ds.episodes.len() as f64 * cfg.validation).ceil() as usize).clamp(1, ds.episodes.len() - 1);
     let (train_eps, val_eps) = (0..ds.episodes.len() - n_val, ds.episodes.len() - n_val..ds.episodes.len());
-    let samples = |r: std::ops::Range<usize>| -> Vec<(usize, i64)> {
-        r.flat_map(|e| (0..ds.episodes[e].len).map(move |i| (e, i))).collect()
+    let val_clips = clips(ds, val_eps, window, 0);
+    let steps_per_epoch = {
+        let full = clips(ds, train_eps.clone(), window, 0).len().div_ceil(clips_per_batch);
+        cfg.max_steps_per_epoch.map_or(full, |m| m.min(full))
     };
-    let mut train_samples = samples(train_eps);
-    let val_samples = samples(val_eps);
+    let total_steps = (steps_per_epoch * cfg.epochs).max(1);
+    let warmup = (total_steps / 50).max(1);
+    let mut step = 0usize;
     let mut best = f64::INFINITY;
     let mut reports = Vec::new();
     for epoch in 0..cfg.epochs {
-        // Shuffle.
-        for i in (1..train_samples.len()).rev() {
+        let offset = rng.below(window as usize) as i64;
+        let mut train_clips = clips(ds, train_eps.clone(), window, offset);
+        for i in (1..train_clips.len()).rev() {
             let j = rng.below(i + 1);
-            train_samples.swap(i, j);
+            train_clips.swap(i, j);
         }
         let mut total = 0.0;
         let mut count = 0;
-        for (k, chunk) in train_samples.chunks(cfg.batch).enumerate() {
-            if cfg.max_steps_per_epoch.is_some_and(|m| k >= m) {
-                break;
-            }
-            let (x, y) = batch(ds, chunk, &cfg.net, true, &mut rng);
+        for chunk in train_clips.chunks(clips_per_batch).take(steps_per_epoch) {
+            opt.set_lr(cosine_lr(cfg.lr, step, warmup, total_steps));
+            let (x, y) = batch(ds, chunk, &cfg.net, window, true, &mut rng);
             let x: Vec<Tensor> = x.into_iter().map(|t| t.to_device(device)).collect();
             let loss = net.loss(&x, &y.to_device(device), true);
             opt.backward_step(&loss);
             total += loss.double_value(&[]);
             count += 1;
+            step += 1;
         }
         let mut vtotal = 0.0;
         let mut vcount = 0;
         tch::no_grad(|| {
-            for chunk in val_samples.chunks(cfg.batch.max(1)) {
-                let (x, y) = batch(ds, chunk, &cfg.net, false, &mut rng);
+            for chunk in val_clips.chunks(clips_per_batch) {
+                let (x, y) = batch(ds, chunk, &cfg.net, window, false, &mut rng);
                 let x: Vec<Tensor> = x.into_iter().map(|t| t.to_device(device)).collect();
                 vtotal += net.loss(&x, &y.to_device(device), false).double_value(&[]) * chunk.len() as f64;
                 vcount += chunk.len();
@@ -209,6 +274,14 @@ pub fn train(
         on_epoch(&r);
         reports.push(r);
     }
-    let _ = Device::Cpu;
     Ok(reports)
+}
+
+/// Linear warm-up to `lr`, then a cosine decay to a hundredth of it.
+fn cosine_lr(lr: f64, step: usize, warmup: usize, total: usize) -> f64 {
+    if step < warmup {
+        return lr * (step + 1) as f64 / warmup as f64;
+    }
+    let p = (step - warmup) as f64 / (total - warmup).max(1) as f64;
+    lr * (0.01 + 0.99 * 0.5 * (1.0 + (std::f64::consts::PI * p.min(1.0)).cos()))
 }

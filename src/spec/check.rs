@@ -240,6 +240,20 @@ pub fn task(c: &mut Checker, t: &TaskSpec) {
     c.unique(|i| format!("speed.dimensions[{i}]"), t.speed.dimensions.iter().map(|a| a.name()));
     c.positive("speed.base", t.speed.base);
 
+    let tr = &t.training;
+    c.at_least("training.demos", tr.demos, 2);
+    c.at_least("training.encoder_width", tr.encoder_width, 4);
+    c.at_least("training.image", tr.image, 32);
+    c.at_least("training.obs_horizon", tr.obs_horizon, 1);
+    c.at_least("training.action_horizon", tr.action_horizon, 1);
+    c.at_least("training.epochs", tr.epochs, 1);
+    c.at_least("training.batch", tr.batch, 1);
+    c.at_least("training.window", tr.window, 1);
+    c.positive("training.lr", tr.lr);
+    if !(tr.validation > 0.0 && tr.validation < 1.0) {
+        c.error("training.validation", format!("must be a fraction in (0, 1), got {}", tr.validation));
+    }
+
     if let Some(m) = t.safety.max_depth_m {
         c.positive("safety.max_depth_m", m);
         if m > pool[2] {

@@ -41,6 +41,10 @@ pub struct TaskSpec {
     pub speed: Speed,
     #[serde(default)]
     pub safety: Safety,
+    /// Behaviour cloning: how many demonstrations `aquabot demos collect` records and how
+    /// `aquabot train` trains the policy (the paper's settings unless set).
+    #[serde(default)]
+    pub training: Training,
 }
 
 /// What the simulator builds for each episode. A real robot's backend reads the zones (bins, the
@@ -551,5 +555,107 @@ impl Safety {
     /// The depth limit in a pool `pool_depth_m` deep.
     pub fn max_depth(&self, pool_depth_m: f64) -> f64 {
         self.max_depth_m.unwrap_or(pool_depth_m)
+    }
+}
+
+/// Behaviour-cloning settings. Every default is the paper's; a smaller encoder and image make
+/// training practical on a CPU (the shipped tasks use width 16 at 96x96).
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Training {
+    /// Scripted demonstrations `aquabot demos collect` records when `--episodes` is not given.
+    #[serde(default = "training::demos")]
+    pub demos: u32,
+    /// Channels of the encoder's first stage: 64 is ResNet-18's, as in the paper.
+    #[serde(default = "training::encoder_width")]
+    pub encoder_width: u32,
+    /// Side of the square image each camera's frame is resized to (the paper: 224).
+    #[serde(default = "training::image")]
+    pub image: u32,
+    /// Frames per camera the policy sees: the newest and the ones before it, at 10 Hz.
+    #[serde(default = "training::obs_horizon")]
+    pub obs_horizon: u32,
+    /// Actions predicted per observation, at 10 Hz.
+    #[serde(default = "training::action_horizon")]
+    pub action_horizon: u32,
+    #[serde(default = "training::epochs")]
+    pub epochs: u32,
+    #[serde(default = "training::batch")]
+    pub batch: u32,
+    /// Adam's peak learning rate (warm-up, then cosine decay).
+    #[serde(default = "training::lr")]
+    pub lr: f64,
+    /// The loss on the continuous action components (the gripper's buttons always use binary
+    /// cross-entropy).
+    #[serde(default)]
+    pub loss: BcLoss,
+    /// Consecutive samples per clip in a batch: frames that neighbouring samples share are
+    /// encoded once (1: independent samples).
+    #[serde(default = "training::window")]
+    pub window: u32,
+    /// Fraction of episodes held out for validation.
+    #[serde(default = "training::validation")]
+    pub validation: f64,
+}
+
+impl Default for Training {
+    fn default() -> Self {
+        Training {
+            demos: training::demos(),
+            encoder_width: training::encoder_width(),
+            image: training::image(),
+            obs_horizon: training::obs_horizon(),
+            action_horizon: training::action_horizon(),
+            epochs: training::epochs(),
+            batch: training::batch(),
+            lr: training::lr(),
+            loss: BcLoss::default(),
+            window: training::window(),
+            validation: training::validation(),
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum BcLoss {
+    /// Mean squared error on the normalised actions (the paper).
+    #[default]
+    Mse,
+    /// Mean absolute error on the normalised actions.
+    L1,
+}
+
+mod training {
+    //! The paper's behaviour-cloning settings, one function each because serde wants a path.
+    pub fn demos() -> u32 {
+        100
+    }
+    pub fn encoder_width() -> u32 {
+        64
+    }
+    pub fn image() -> u32 {
+        224
+    }
+    pub fn obs_horizon() -> u32 {
+        2
+    }
+    pub fn action_horizon() -> u32 {
+        1
+    }
+    pub fn epochs() -> u32 {
+        50
+    }
+    pub fn batch() -> u32 {
+        32
+    }
+    pub fn lr() -> f64 {
+        1e-4
+    }
+    pub fn window() -> u32 {
+        4
+    }
+    pub fn validation() -> f64 {
+        0.1
     }
 }
