@@ -50,7 +50,7 @@ safety:
 training:
   demos: 100
   encoder_width: 16
-  image: 64
-  epochs: 24
+  image: 96
+  epochs: 12
   batch: 32
   lr: 0.001

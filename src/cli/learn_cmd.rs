@@ -31,30 +31,49 @@ pub fn bench_surrogate(trials: usize, repeats: usize, json: bool) -> ExitCode {
 }
 
 pub fn bench_policy(steps: usize, json: bool) -> ExitCode {
-    use crate::learn::bc::{bench_step_ms, BcConfig};
-    let paper = bench_step_ms(BcConfig::paper(), steps);
-    let default = bench_step_ms(BcConfig::cpu(), steps);
+    use crate::learn::bc::{bench_step_ms, cpu_has_bf16, prefers_bf16, BcConfig};
+    // Each size as the `bc` policy runs it here (bf16 encoders where that is faster), and fp32.
+    let (paper_cfg, default_cfg) = (BcConfig::paper(), BcConfig::cpu());
+    let paper_fp32 = bench_step_ms(paper_cfg.clone(), steps, false);
+    let default_fp32 = bench_step_ms(default_cfg.clone(), steps, false);
+    let paper_bf16 = cpu_has_bf16().then(|| bench_step_ms(paper_cfg.clone(), steps, true));
+    let default_bf16 = cpu_has_bf16().then(|| bench_step_ms(default_cfg.clone(), steps, true));
+    let pick = |cfg: &BcConfig, fp32: f64, bf16: Option<f64>| match bf16 {
+        Some(b) if prefers_bf16(cfg) => (b, "bf16"),
+        _ => (fp32, "fp32"),
+    };
+    let (paper, paper_precision) = pick(&paper_cfg, paper_fp32, paper_bf16);
+    let (default, default_precision) = pick(&default_cfg, default_fp32, default_bf16);
     if json {
         println!(
             "{}",
-            serde_json::json!({"paper_step_ms": paper, "default_step_ms": default, "threads": tch::get_num_threads()})
+            serde_json::json!({
+                "paper_step_ms": paper,
+                "default_step_ms": default,
+                "paper_fp32_step_ms": paper_fp32,
+                "default_fp32_step_ms": default_fp32,
+                "paper_bf16_step_ms": paper_bf16,
+                "default_bf16_step_ms": default_bf16,
+                "paper_precision": paper_precision,
+                "default_precision": default_precision,
+                "threads": tch::get_num_threads(),
+            })
         );
     } else {
         let mut t = comfy_table::Table::new();
-        t.set_header(["policy", "median step (ms)", "target"]);
-        t.add_row([
-            "paper: 2 cameras at 224, ResNet-18 trunk, obs horizon 2".to_string(),
-            format!("{paper:.1}"),
-            "<= 30 ms".into(),
-        ]);
-        t.add_row([
-            "CPU default: 2 cameras at 96, quarter-width trunk".to_string(),
-            format!("{default:.1}"),
-            String::new(),
-        ]);
+        t.set_header(["policy", "encoders", "median step (ms)", "target"]);
+        let paper_name = "paper: 2 cameras at 224, ResNet-18 trunk, obs horizon 2".to_string();
+        let default_name = format!("CPU default: 2 cameras at {}, quarter-width trunk", default_cfg.image);
+        let ms = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.1}"));
+        t.add_row([paper_name.clone(), "fp32".into(), ms(Some(paper_fp32)), "<= 30 ms".into()]);
+        t.add_row([paper_name, "bf16".into(), ms(paper_bf16), "<= 30 ms".into()]);
+        t.add_row([default_name.clone(), "fp32".into(), ms(Some(default_fp32)), String::new()]);
+        t.add_row([default_name, "bf16".into(), ms(default_bf16), String::new()]);
         println!("{t}");
         println!(
-            "(one 10 Hz step: the newest frame per camera encoded, the earlier one from the cache; CPU, {} threads)",
+            "(one 10 Hz step: the newest frame per camera encoded, the earlier one from the cache; CPU, {} threads. \
+             The bc policy runs the paper size in {paper_precision} ({paper:.1} ms) and the CPU default in \
+             {default_precision} ({default:.1} ms) here; bf16 is measured only where the CPU computes it natively)",
             tch::get_num_threads()
         );
     }

@@ -6,7 +6,7 @@ use std::path::Path;
 
 
 use super::policy::{ActionChunk, Needs, Observation, Policy};
-use crate::learn::bc::{image_input, BcNet, FeatureCache};
+use crate::learn::bc::{image_input, prefers_bf16, BcNet, FeatureCache};
 use crate::robot::{action, CameraId};
 
 pub struct BcPolicy {
@@ -20,7 +20,11 @@ pub struct BcPolicy {
 
 impl BcPolicy {
     pub fn load(checkpoint: &Path, action_horizon: u32, control_hz: f64) -> Result<Self, String> {
-        let net = BcNet::load(checkpoint, BcNet::default_device()).map_err(|e| e.to_string())?;
+        let mut net = BcNet::load(checkpoint, BcNet::default_device()).map_err(|e| e.to_string())?;
+        // Wide encoders run in bf16 where the CPU computes it natively (AMX, AVX-512 BF16).
+        if net.vs.device() == tch::Device::Cpu && prefers_bf16(&net.config) {
+            net.bf16_encoders();
+        }
         // The model's camera order is the dataset's: top, then front.
         let cameras = [CameraId::Top, CameraId::Front].into_iter().take(net.config.cameras as usize).collect();
         let trained = net.config.action_horizon as usize;
