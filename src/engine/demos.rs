@@ -95,6 +95,13 @@ pub async fn collect(
     let mut report = CollectReport::default();
     let mut clock = SimClock::new();
     let stop = AtomicBool::new(false);
+    // The demonstrator's hand noise while recording, if the task's training section sets it.
+    let mut spec = task.spec.clone();
+    if let (Some(n), crate::spec::task::Policy::ScriptedExpert { action_noise, .. }) =
+        (spec.training.demo_action_noise, &mut spec.policy)
+    {
+        *action_noise = n;
+    }
     let stored: std::collections::HashSet<u64> =
         store.episodes().await?.into_iter().filter(|e| e.task_name == task.spec.name).map(|e| e.seed).collect();
     for k in 0..episodes {
@@ -105,10 +112,10 @@ pub async fn collect(
             continue;
         }
         let plan = EpisodePlan {
-            task: &task.spec,
+            task: &spec,
             task_dir: task.dir(),
             policy_override: None,
-            gains: base_gains(&task.spec),
+            gains: base_gains(&spec),
             seed: episode_seed,
             telemetry_hz: 1.0,
             record_cameras: DEMO_CAMERAS.to_vec(),

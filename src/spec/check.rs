@@ -242,6 +242,9 @@ pub fn task(c: &mut Checker, t: &TaskSpec) {
 
     let tr = &t.training;
     c.at_least("training.demos", tr.demos, 2);
+    if let Some(n) = tr.demo_action_noise {
+        c.non_negative("training.demo_action_noise", n);
+    }
     c.at_least("training.encoder_width", tr.encoder_width, 4);
     c.at_least("training.image", tr.image, 32);
     c.at_least("training.obs_horizon", tr.obs_horizon, 1);

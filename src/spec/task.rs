@@ -566,6 +566,11 @@ pub struct Training {
     /// Scripted demonstrations `aquabot demos collect` records when `--episodes` is not given.
     #[serde(default = "training::demos")]
     pub demos: u32,
+    /// The scripted expert's hand noise while demonstrations are recorded (default: its
+    /// policy's `action_noise`). More noise takes the demonstrator off its own path and records
+    /// how it recovers, the states a cloned policy drifts into (DART, Laskey et al. 2017).
+    #[serde(default)]
+    pub demo_action_noise: Option<f64>,
     /// Channels of the encoder's first stage: 64 is ResNet-18's, as in the paper.
     #[serde(default = "training::encoder_width")]
     pub encoder_width: u32,
@@ -602,6 +607,7 @@ impl Default for Training {
     fn default() -> Self {
         Training {
             demos: training::demos(),
+            demo_action_noise: None,
             encoder_width: training::encoder_width(),
             image: training::image(),
             obs_horizon: training::obs_horizon(),
