@@ -132,3 +132,41 @@ fn a_policy_trained_on_demos_runs_in_episodes_and_campaigns() {
     assert_eq!(sha[0][0].as_deref(), Some("bc"));
     assert_eq!(sha[0][1].as_ref().map(|s| s.len()), Some(64), "the checkpoint's SHA-256 is recorded");
 }
+
+/// Mean absolute step-to-step change of the motion commands: the demonstrator's hand jitter.
+fn jitter(steps: &[aquabot::store::demos::DemoStep]) -> f64 {
+    let n = steps.len().saturating_sub(1).max(1) as f64;
+    steps.windows(2).map(|w| (0..6).map(|k| (w[1].action[k] - w[0].action[k]).abs()).sum::<f64>()).sum::<f64>() / n
+}
+
+#[test]
+fn demo_action_noise_makes_the_recorded_demonstrator_noisier() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = std::fs::read_to_string(repo().join("tasks/grasping.yaml")).unwrap();
+    let mut jitters = Vec::new();
+    for noise in [0.0, 0.3] {
+        let task = dir.path().join(format!("grasping_{noise}.yaml"));
+        let text = spec.replace("training:\n", &format!("training:\n  demo_action_noise: {noise}\n"));
+        assert_ne!(text, spec, "the task has a training section to extend");
+        std::fs::write(&task, text).unwrap();
+        let db = dir.path().join(format!("d{noise}.db"));
+        let out = aquabot()
+            .args(["demos", "collect", "--task"])
+            .arg(&task)
+            .args(["--episodes", "1", "--seed", "3", "--out"])
+            .arg(&db)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let steps = rt().block_on(async {
+            let store = DemoStore::open(&db, false).await.unwrap();
+            let eps = store.episodes().await.unwrap();
+            assert_eq!(eps.len(), 1, "noise {noise}: the expert still succeeds");
+            let steps = store.steps(eps[0].episode_id).await.unwrap();
+            store.close().await;
+            steps
+        });
+        jitters.push(jitter(&steps));
+    }
+    assert!(jitters[1] > 3.0 * jitters[0], "hand jitter without and with noise: {jitters:?}");
+}
