@@ -4,7 +4,6 @@
 
 use std::path::Path;
 
-
 use super::policy::{ActionChunk, Needs, Observation, Policy};
 use crate::learn::bc::{image_input, prefers_bf16, BcNet, FeatureCache};
 use crate::robot::{action, CameraId};
