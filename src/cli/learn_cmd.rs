@@ -348,16 +348,34 @@ pub fn tell(args: TellArgs) -> ExitCode {
 }
 
 /// `aquabot train`: the task's `training` settings, each overridable.
+#[derive(clap::Args, Debug)]
 pub struct TrainArgs {
+    #[arg(long)]
     pub task: PathBuf,
+    #[arg(long)]
     pub dataset: PathBuf,
+    /// The checkpoint (default: runs/checkpoints/<task>.safetensors).
+    #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Overrides the task's `training.epochs`.
+    #[arg(long)]
     pub epochs: Option<u32>,
+    /// Overrides the task's `training.batch`.
+    #[arg(long)]
     pub batch: Option<u32>,
+    /// Overrides the task's `training.lr`.
+    #[arg(long)]
     pub lr: Option<f64>,
+    /// The paper's network size (ResNet-18 width at 224x224) whatever the task says.
+    #[arg(long)]
     pub paper_size: bool,
+    /// Overrides the task's `training.action_horizon`.
+    #[arg(long)]
     pub action_horizon: Option<u32>,
+    #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Cap the optimiser steps per epoch (quick runs).
+    #[arg(long)]
     pub max_steps_per_epoch: Option<usize>,
 }
 

@@ -134,35 +134,7 @@ enum Command {
         pace: f64,
     },
     /// Train a behaviour-cloning policy on a demonstration dataset.
-    Train {
-        #[arg(long)]
-        task: PathBuf,
-        #[arg(long)]
-        dataset: PathBuf,
-        /// The checkpoint (default: runs/checkpoints/<task>.safetensors).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Overrides the task's `training.epochs`.
-        #[arg(long)]
-        epochs: Option<u32>,
-        /// Overrides the task's `training.batch`.
-        #[arg(long)]
-        batch: Option<u32>,
-        /// Overrides the task's `training.lr`.
-        #[arg(long)]
-        lr: Option<f64>,
-        /// The paper's network size (ResNet-18 width at 224x224) whatever the task says.
-        #[arg(long)]
-        paper_size: bool,
-        /// Overrides the task's `training.action_horizon`.
-        #[arg(long)]
-        action_horizon: Option<u32>,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Cap the optimiser steps per epoch (quick runs).
-        #[arg(long)]
-        max_steps_per_epoch: Option<usize>,
-    },
+    Train(learn_cmd::TrainArgs),
     /// Report the native back ends this build links (libtorch, OpenCV, SQLite).
     Doctor,
     /// Simulator tools.
@@ -324,29 +296,7 @@ pub fn main() -> ExitCode {
         Command::Schema { out, check } => schema(&out, check),
         Command::Sql { db, query, csv } => sql::run(&db, &query, csv),
         Command::Doctor => doctor(),
-        Command::Train {
-            task,
-            dataset,
-            out,
-            epochs,
-            batch,
-            lr,
-            paper_size,
-            action_horizon,
-            seed,
-            max_steps_per_epoch,
-        } => learn_cmd::train(learn_cmd::TrainArgs {
-            task,
-            dataset,
-            out,
-            epochs,
-            batch,
-            lr,
-            paper_size,
-            action_horizon,
-            seed,
-            max_steps_per_epoch,
-        }),
+        Command::Train(args) => learn_cmd::train(args),
         Command::Demos { command } => match command {
             DemosCommand::Collect { task, episodes, seed, out } => demos_cmd::collect(&task, episodes, seed, out),
             DemosCommand::List { dataset } => demos_cmd::list(&dataset),

@@ -14,6 +14,8 @@
 use std::path::Path;
 
 use tch::nn::{self, OptimizerConfig};
+
+use crate::spec::task::BcLoss;
 use tch::{Device, Kind, Tensor};
 
 #[derive(Debug, thiserror::Error)]
@@ -43,16 +45,7 @@ pub struct BcConfig {
     pub binary: Vec<i64>,
     /// The loss on the regressed components.
     #[serde(default)]
-    pub loss: Loss,
-}
-
-/// The regression loss.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Loss {
-    #[default]
-    Mse,
-    L1,
+    pub loss: BcLoss,
 }
 
 impl BcConfig {
@@ -67,7 +60,7 @@ impl BcConfig {
             hidden: 64,
             action_dim: 8,
             binary: vec![6, 7],
-            loss: Loss::Mse,
+            loss: BcLoss::Mse,
         }
     }
     /// The CPU default: a quarter-width trunk at 96x96.
@@ -292,8 +285,8 @@ impl BcNet {
         let norm = (targets - self.action_mean.view([1, 1, 1, -1])) / self.action_std.view([1, 1, 1, -1]);
         let (pred, goal) = (raw.index_select(-1, &cont), norm.index_select(-1, &cont));
         let regression = match self.config.loss {
-            Loss::Mse => pred.mse_loss(&goal, tch::Reduction::Mean),
-            Loss::L1 => pred.l1_loss(&goal, tch::Reduction::Mean),
+            BcLoss::Mse => pred.mse_loss(&goal, tch::Reduction::Mean),
+            BcLoss::L1 => pred.l1_loss(&goal, tch::Reduction::Mean),
         };
         if self.config.binary.is_empty() {
             return regression;
@@ -482,7 +475,7 @@ mod tests {
             hidden: 64,
             action_dim: 8,
             binary: vec![6, 7],
-            loss: Loss::Mse,
+            loss: BcLoss::Mse,
         };
         let mut net = BcNet::new(cfg, Device::Cpu);
         net.set_action_stats(&[0.1; 8], &[0.5; 8]);

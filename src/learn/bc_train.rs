@@ -13,7 +13,7 @@ use std::path::Path;
 
 use tch::{Kind, Tensor};
 
-use super::bc::{image_input, BcConfig, BcError, BcNet, Loss};
+use super::bc::{image_input, BcConfig, BcError, BcNet};
 use crate::sim::rng::Rng;
 use crate::store::demos::DemoStore;
 
@@ -41,10 +41,7 @@ impl TrainConfig {
             image: t.image as i64,
             obs_horizon: t.obs_horizon as i64,
             action_horizon: t.action_horizon as i64,
-            loss: match t.loss {
-                crate::spec::task::BcLoss::Mse => Loss::Mse,
-                crate::spec::task::BcLoss::L1 => Loss::L1,
-            },
+            loss: t.loss,
             ..BcConfig::paper()
         };
         TrainConfig {
