@@ -69,12 +69,9 @@ pub fn list(dataset: &Path) -> ExitCode {
         Err(code) => return code,
     };
     rt.block_on(async {
-        let store = match DemoStore::open(dataset, false).await {
+        let store = match open_dataset(dataset).await {
             Ok(s) => s,
-            Err(e) => {
-                eprintln!("error: {e}");
-                return ExitCode::from(EXIT_BAD_INPUT);
-            }
+            Err(code) => return code,
         };
         let eps = match store.episodes().await {
             Ok(e) => e,
@@ -110,12 +107,9 @@ pub fn show(dataset: &Path, episode: i64, out: Option<PathBuf>) -> ExitCode {
         Err(code) => return code,
     };
     rt.block_on(async {
-        let store = match DemoStore::open(dataset, false).await {
+        let store = match open_dataset(dataset).await {
             Ok(s) => s,
-            Err(e) => {
-                eprintln!("error: {e}");
-                return ExitCode::from(EXIT_BAD_INPUT);
-            }
+            Err(code) => return code,
         };
         let Ok(steps) = store.steps(episode).await else { return ExitCode::from(EXIT_FAILED) };
         if steps.is_empty() {
@@ -176,12 +170,9 @@ pub fn replay(dataset: &Path, episode: i64, task: &Path) -> ExitCode {
         Err(code) => return code,
     };
     rt.block_on(async {
-        let store = match DemoStore::open(dataset, false).await {
+        let store = match open_dataset(dataset).await {
             Ok(s) => s,
-            Err(e) => {
-                eprintln!("error: {e}");
-                return ExitCode::from(EXIT_BAD_INPUT);
-            }
+            Err(code) => return code,
         };
         let (Ok(eps), Ok(steps)) = (store.episodes().await, store.steps(episode).await) else {
             return ExitCode::from(EXIT_FAILED);
@@ -207,5 +198,13 @@ pub fn replay(dataset: &Path, episode: i64, task: &Path) -> ExitCode {
                 ExitCode::from(EXIT_FAILED)
             }
         }
+    })
+}
+
+/// Opens an existing dataset read-only; a missing or unreadable file is bad input (exit 2).
+async fn open_dataset(dataset: &Path) -> Result<DemoStore, ExitCode> {
+    DemoStore::open(dataset, false).await.map_err(|e| {
+        eprintln!("error: {e}");
+        ExitCode::from(EXIT_BAD_INPUT)
     })
 }
