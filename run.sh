@@ -14,16 +14,27 @@ fi
 #  1. validate every shipped spec;
 #  2. self-learning over the scripted expert (experiments/grasping_self_learning_expert.yaml);
 #  3. behaviour cloning of grasping when no trained policy is present: collect the expert's
-#     demonstrations (runs/demos/grasping.db; an interrupted collection is completed, not
-#     repeated), train at the task's CPU settings (runs/checkpoints/grasping.safetensors);
+#     demonstrations (runs/demos/grasping.db), train at the task's CPU settings, then one DAgger
+#     round: that policy drives 60 episodes while the expert labels them, and the policy is
+#     fine-tuned on the grown dataset (runs/checkpoints/grasping.safetensors). Interrupted
+#     collections are completed, not repeated; checkpoints are moved into place when complete;
 #  4. evaluate the BC policy (Table I) and run the self-learning campaign on it (Fig. 5).
 # Rerunning resumes each campaign; a campaign whose budget is met only prints its summary.
 "$AQUABOT" validate tasks/*.yaml experiments/*.yaml
 "$AQUABOT" run experiments/grasping_self_learning_expert.yaml
 if [ ! -f runs/checkpoints/grasping.safetensors ]; then
-  "$AQUABOT" demos collect --task tasks/grasping.yaml --out runs/demos/grasping.db
-  # Trained under another name and moved when done, so an interrupted run trains again.
-  "$AQUABOT" train --task tasks/grasping.yaml --dataset runs/demos/grasping.db --out runs/checkpoints/grasping.partial.safetensors
+  DEMOS=runs/demos/grasping.db
+  ROUND0=runs/checkpoints/grasping.round0.safetensors
+  "$AQUABOT" demos collect --task tasks/grasping.yaml --out "$DEMOS"
+  if [ ! -f "$ROUND0" ]; then
+    "$AQUABOT" train --task tasks/grasping.yaml --dataset "$DEMOS" --out runs/checkpoints/grasping.partial.safetensors
+    mv runs/checkpoints/grasping.partial.safetensors "$ROUND0"
+  fi
+  # DAgger on seeds the demonstrations and the evaluation do not use.
+  "$AQUABOT" demos collect --task tasks/grasping.yaml --episodes 60 --seed 5000 --stage-timeout 25 \
+    --dagger "$ROUND0" --out "$DEMOS"
+  "$AQUABOT" train --task tasks/grasping.yaml --dataset "$DEMOS" --init "$ROUND0" --epochs 4 \
+    --out runs/checkpoints/grasping.partial.safetensors
   mv runs/checkpoints/grasping.partial.safetensors runs/checkpoints/grasping.safetensors
 fi
 "$AQUABOT" run experiments/bc_evaluation.yaml

@@ -131,6 +131,74 @@ fn a_policy_trained_on_demos_runs_in_episodes_and_campaigns() {
     assert_eq!(sha.len(), 1);
     assert_eq!(sha[0][0].as_deref(), Some("bc"));
     assert_eq!(sha[0][1].as_ref().map(|s| s.len()), Some(64), "the checkpoint's SHA-256 is recorded");
+
+    // DAgger: the barely trained policy drives (with a short stage so the test stays quick), the
+    // expert labels; both episodes are kept whether or not they succeed.
+    let out = aquabot()
+        .args(["demos", "collect", "--task"])
+        .arg(&task)
+        .args(["--episodes", "2", "--seed", "77", "--stage-timeout", "6", "--out"])
+        .arg(&db)
+        .arg("--dagger")
+        .arg(&ckpt)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        out.status.success() && text.contains("saved 2 DAgger episodes"),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let dagger_steps = rt().block_on(async {
+        let store = DemoStore::open(&db, false).await.unwrap();
+        let eps = store.episodes().await.unwrap();
+        assert_eq!(eps.len(), 5, "3 demonstrations and 2 DAgger episodes");
+        let mut steps = Vec::new();
+        for e in eps.iter().filter(|e| e.source.starts_with("dagger:")) {
+            steps.extend(store.steps(e.episode_id).await.unwrap());
+        }
+        let demo = store.steps(eps[0].episode_id).await.unwrap();
+        assert!(demo.iter().all(|s| s.label.is_none()), "the expert's own demos need no label");
+        store.close().await;
+        steps
+    });
+    let in_stage: Vec<_> = dagger_steps.iter().filter(|s| s.label.is_some()).collect();
+    assert!(in_stage.len() > 100, "{} labelled steps", in_stage.len());
+    // The labels are the expert's: its gripper buttons are always one or the other while it
+    // approaches; the driver's actions are the policy's, which differ from them.
+    assert!(in_stage.iter().all(|s| s.label.unwrap()[6] + s.label.unwrap()[7] == 1.0));
+    let differ = in_stage.iter().filter(|s| s.label.unwrap() != s.action).count();
+    assert!(differ > in_stage.len() / 2, "{differ} of {} labels differ from the driver's actions", in_stage.len());
+    // Training reads the aggregated dataset, labels and all, starting from the driver's weights.
+    let again = dir.path().join("again.safetensors");
+    let train_again = |extra: &[&str]| {
+        aquabot()
+            .args(["train", "--task"])
+            .arg(&task)
+            .arg("--dataset")
+            .arg(&db)
+            .arg("--out")
+            .arg(&again)
+            .arg("--init")
+            .arg(&ckpt)
+            .args(["--epochs", "1", "--max-steps-per-epoch", "2"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let out = train_again(&[]);
+    assert!(out.status.success() && again.is_file(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(text.contains("5 episodes"), "{text}");
+    // A checkpoint of another network size is refused, naming it.
+    std::fs::remove_file(&again).unwrap();
+    let out = train_again(&["--paper-size"]);
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(
+        !out.status.success() && err.contains("grasping.safetensors") && err.contains("not the one asked for"),
+        "{err}"
+    );
+    assert!(!again.exists(), "nothing is written when the start checkpoint does not fit");
 }
 
 /// Mean absolute step-to-step change of the motion commands: the demonstrator's hand jitter.

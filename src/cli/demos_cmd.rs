@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use super::{EXIT_BAD_INPUT, EXIT_FAILED};
+use crate::engine::demos::Demonstrator;
 use crate::robot::sim::SimRobot;
 use crate::store::demos::DemoStore;
 
@@ -12,7 +13,14 @@ fn default_dataset(task: &Path) -> PathBuf {
     PathBuf::from("runs/demos").join(format!("{name}.db"))
 }
 
-pub fn collect(task: &Path, episodes: Option<u32>, seed: u64, out: Option<PathBuf>) -> ExitCode {
+/// `dagger`: the driving checkpoint and an optional stage timeout (see [`Demonstrator::Dagger`]).
+pub fn collect(
+    task: &Path,
+    episodes: Option<u32>,
+    seed: u64,
+    out: Option<PathBuf>,
+    dagger: Option<(&Path, Option<f64>)>,
+) -> ExitCode {
     let loaded = match crate::spec::load_task(task) {
         Ok(t) => t,
         Err(e) => {
@@ -38,18 +46,26 @@ pub fn collect(task: &Path, episodes: Option<u32>, seed: u64, out: Option<PathBu
         let store = DemoStore::open(&out, true).await?;
         let mut robot = SimRobot::new(Default::default());
         let bar = indicatif::ProgressBar::new(episodes as u64);
-        let r = crate::engine::demos::collect(&loaded, &mut robot, &store, episodes, seed, |_, _| bar.inc(1)).await;
+        let who = match dagger {
+            Some((checkpoint, stage_timeout_s)) => Demonstrator::Dagger { checkpoint, stage_timeout_s },
+            None => Demonstrator::Expert,
+        };
+        let r =
+            crate::engine::demos::collect(&loaded, &mut robot, &store, episodes, seed, who, |_, _| bar.inc(1)).await;
         bar.finish_and_clear();
         store.close().await;
         r.map_err(|e| crate::store::StoreError::Invalid(e.to_string()))
     });
     match result {
         Ok(r) => {
+            let saved = if dagger.is_some() {
+                format!("{} DAgger episodes ({} of them failed)", r.saved, r.failed)
+            } else {
+                format!("{} successful demonstrations ({} failed and were not saved)", r.saved, r.failed)
+            };
             println!(
-                "{}: saved {} successful demonstrations ({} failed and were not saved, {} were already stored), {} frames, {} steps",
+                "{}: saved {saved}, {} were already stored, {} frames, {} steps",
                 out.display(),
-                r.saved,
-                r.failed,
                 r.already_stored,
                 r.frames,
                 r.steps

@@ -377,6 +377,10 @@ pub struct TrainArgs {
     /// Cap the optimiser steps per epoch (quick runs).
     #[arg(long)]
     pub max_steps_per_epoch: Option<usize>,
+    /// Start from this checkpoint's weights and action statistics (e.g. a DAgger round's
+    /// policy, fine-tuned on the grown dataset); its network must match the task's settings.
+    #[arg(long)]
+    pub init: Option<PathBuf>,
 }
 
 /// Trains BC on a dataset; prints per-epoch train and validation losses; keeps the best.
@@ -400,6 +404,7 @@ pub fn train(args: TrainArgs) -> ExitCode {
     settings.action_horizon = args.action_horizon.unwrap_or(settings.action_horizon);
     let mut cfg = TrainConfig::from_spec(&settings, args.seed);
     cfg.max_steps_per_epoch = args.max_steps_per_epoch;
+    cfg.init = args.init.clone();
     let out =
         args.out.unwrap_or_else(|| PathBuf::from("runs/checkpoints").join(format!("{}.safetensors", task.spec.name)));
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -412,6 +417,7 @@ pub fn train(args: TrainArgs) -> ExitCode {
         Ok(rt) => rt,
         Err(code) => return code,
     };
+    let loading = std::time::Instant::now();
     let ds = match rt.block_on(load_dataset(&args.dataset, &cfg.net)) {
         Ok(d) => d,
         Err(e) => {
@@ -419,6 +425,13 @@ pub fn train(args: TrainArgs) -> ExitCode {
             return ExitCode::from(EXIT_BAD_INPUT);
         }
     };
+    println!(
+        "{}: {} episodes, {} samples, decoded in {:.1} s",
+        args.dataset.display(),
+        ds.episodes(),
+        ds.samples(),
+        loading.elapsed().as_secs_f64()
+    );
     let bar = indicatif::ProgressBar::new(cfg.epochs as u64);
     let started = std::time::Instant::now();
     let result = train(&ds, &cfg, &out, |r| {

@@ -5,6 +5,7 @@
 
 mod demos_cmd;
 mod learn_cmd;
+mod perception_cmd;
 mod run_cmd;
 mod sim_cmd;
 mod sql;
@@ -142,6 +143,11 @@ enum Command {
         #[command(subcommand)]
         command: SimCommand,
     },
+    /// Camera calibration, saved as OpenCV YAML that rig configs reference.
+    Calibrate {
+        #[command(subcommand)]
+        which: CalibrateCommand,
+    },
     /// Benchmarks: a human table, or with --json one JSON object whose keys are the figures.
     Bench {
         #[command(subcommand)]
@@ -163,6 +169,13 @@ enum DemosCommand {
         /// The dataset file (default: runs/demos/<task>.db).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// DAgger: this BC checkpoint drives and the scripted expert labels each step; every
+        /// episode is kept, failures included. Use a --seed other than the demonstrations'.
+        #[arg(long)]
+        dagger: Option<PathBuf>,
+        /// With --dagger: end each stage after at most this many seconds.
+        #[arg(long, requires = "dagger")]
+        stage_timeout: Option<f64>,
     },
     /// List a dataset's episodes.
     List {
@@ -186,6 +199,24 @@ enum DemosCommand {
         episode: i64,
         #[arg(long)]
         task: PathBuf,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum CalibrateCommand {
+    /// Camera matrix and distortion from chessboard images (PNG or JPEG, all from one camera).
+    Intrinsics {
+        /// Inner corners per row and per column, e.g. 9x6 for a board of 10 x 7 squares.
+        #[arg(long)]
+        pattern: String,
+        /// Side of a square, m.
+        #[arg(long)]
+        square_m: f64,
+        /// The calibration file to write (OpenCV YAML).
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(required = true)]
+        images: Vec<PathBuf>,
     },
 }
 
@@ -250,6 +281,20 @@ enum BenchCommand {
         #[arg(long, default_value_t = 30)]
         steps: usize,
     },
+    /// Pool-camera localisation on sim renders of both pool cameras over a trajectory: position
+    /// RMSE against ground truth and time per fix on one core (keys rmse_m, fix_ms).
+    Localisation {
+        #[arg(long)]
+        json: bool,
+        /// Fixes (one per 0.1 s of the trajectory).
+        #[arg(long, default_value_t = 300)]
+        fixes: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// The task whose scene is simulated.
+        #[arg(long, default_value = "tasks/grasping.yaml")]
+        task: PathBuf,
+    },
     /// Simulated episodes per second with the scripted expert and cameras on (key episodes_per_s).
     Engine {
         #[arg(long)]
@@ -298,7 +343,10 @@ pub fn main() -> ExitCode {
         Command::Doctor => doctor(),
         Command::Train(args) => learn_cmd::train(args),
         Command::Demos { command } => match command {
-            DemosCommand::Collect { task, episodes, seed, out } => demos_cmd::collect(&task, episodes, seed, out),
+            DemosCommand::Collect { task, episodes, seed, out, dagger, stage_timeout } => {
+                let dagger = dagger.as_deref().map(|checkpoint| (checkpoint, stage_timeout));
+                demos_cmd::collect(&task, episodes, seed, out, dagger)
+            }
             DemosCommand::List { dataset } => demos_cmd::list(&dataset),
             DemosCommand::Show { dataset, episode, out } => demos_cmd::show(&dataset, episode, out),
             DemosCommand::Replay { dataset, episode, task } => demos_cmd::replay(&dataset, episode, &task),
@@ -325,11 +373,17 @@ pub fn main() -> ExitCode {
         Command::Sim { command: SimCommand::Snapshot { task, seed, out, resolution } } => {
             sim_cmd::snapshot(&task, seed, &out, resolution)
         }
+        Command::Calibrate { which: CalibrateCommand::Intrinsics { pattern, square_m, out, images } } => {
+            perception_cmd::calibrate_intrinsics(&pattern, square_m, &out, &images)
+        }
         Command::Bench { which: BenchCommand::Sim { json, seconds, task } } => sim_cmd::bench(&task, seconds, json),
         Command::Bench { which: BenchCommand::Engine { json, episodes, task } } => {
             sim_cmd::bench_engine(&task, episodes, json)
         }
         Command::Bench { which: BenchCommand::Policy { json, steps } } => learn_cmd::bench_policy(steps, json),
+        Command::Bench { which: BenchCommand::Localisation { json, fixes, seed, task } } => {
+            perception_cmd::bench_localisation(&task, fixes, seed, json)
+        }
         Command::Bench { which: BenchCommand::Surrogate { json, trials, repeats } } => {
             learn_cmd::bench_surrogate(trials, repeats, json)
         }

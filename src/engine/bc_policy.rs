@@ -1,5 +1,6 @@
-//! The `bc` policy kind: a trained [`BcNet`] acting at 10 Hz on the top and front cameras, with
-//! the observation horizon served from a feature cache (each frame is encoded once). Frames of
+//! The `bc` policy kind: a trained [`BcNet`] acting at 10 Hz on the top and front cameras (and
+//! the proprioception its checkpoint was trained with), with the observation horizon served
+//! from a feature cache (each frame is encoded once). Frames of
 //! another size than the network's input (a real camera's) are resized.
 
 use std::path::Path;
@@ -60,7 +61,16 @@ impl Policy for BcPolicy {
             let t = image_input(&f.rgb, f.width as i64, f.height as i64, size);
             newest.push(t.to_device(self.net.vs.device()));
         }
-        let out = self.net.step(&mut self.cache, &newest).to_device(tch::Device::Cpu);
+        let signals = &self.net.config.proprio;
+        let reading = (!signals.is_empty()).then(|| {
+            let p = &obs.proprio;
+            let values: Vec<f32> = signals
+                .iter()
+                .map(|k| k.read(p.gripper_opening, p.gripper_rate, p.rpy_rad, p.depth_m) as f32)
+                .collect();
+            tch::Tensor::from_slice(&values).to_device(self.net.vs.device())
+        });
+        let out = self.net.step(&mut self.cache, &newest, reading.as_ref()).to_device(tch::Device::Cpu);
         let flat: Vec<f32> = Vec::<f32>::try_from(out.flatten(0, -1)).unwrap_or_default();
         flat.chunks(action::DIM)
             .take(self.action_horizon)

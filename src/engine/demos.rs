@@ -1,8 +1,11 @@
-//! Demonstrations: recording the scripted expert (and, later, a person at the gamepad) through
-//! the engine, and replaying a recorded episode through the simulator to compare trajectories.
-//! Frames are kept at 10 Hz and actions at 30 Hz, as in the paper.
+//! Demonstrations: recording the scripted expert (or a person at the gamepad, see `teleop`)
+//! through the engine, DAgger episodes in which a trained policy drives and the expert labels,
+//! and replaying a recorded episode through the simulator to compare trajectories. Frames are
+//! kept at 10 Hz and actions at 30 Hz, as in the paper.
 
+use std::path::Path;
 use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, Mutex};
 
 use super::clock::SimClock;
 use super::episode::{run_episode_with, EpisodePlan, EpisodeRecorder};
@@ -19,6 +22,9 @@ pub const ACTION_HZ: f64 = 30.0;
 pub const FRAME_HZ: f64 = 10.0;
 pub const DEMO_CAMERAS: [CameraId; 2] = [CameraId::Top, CameraId::Front];
 
+/// The demonstrator's newest action, shared by a labelling policy and the recorder.
+pub type SharedLabel = Arc<Mutex<Option<[f64; 8]>>>;
+
 /// Collects steps at 30 Hz and each new frame of the recorded cameras.
 #[derive(Default)]
 pub struct DemoRecorder {
@@ -27,6 +33,8 @@ pub struct DemoRecorder {
     next_step_s: f64,
     last_captured: Vec<(CameraId, f64)>,
     pub encode_errors: usize,
+    /// Where the label comes from when the executed action is not the demonstrator's (DAgger).
+    pub label: Option<SharedLabel>,
 }
 
 impl EpisodeRecorder for DemoRecorder {
@@ -39,6 +47,7 @@ impl EpisodeRecorder for DemoRecorder {
             t_s,
             stage,
             action: cmd.action,
+            label: self.label.as_ref().and_then(|l| *l.lock().unwrap_or_else(|e| e.into_inner())),
             gripper_opening: p.gripper_opening,
             gripper_rate: p.gripper_rate,
             rpy_rad: p.rpy_rad,
@@ -80,16 +89,67 @@ pub struct CollectReport {
     pub steps: usize,
 }
 
-/// Runs `episodes` episodes of the task's own policy (the scripted expert) at base speed and
-/// saves the successful ones, each in one transaction. Episode k has the seed
-/// `trial_seed(seed, k)`; an episode whose seed the dataset already holds for this task is
-/// skipped, so rerunning an interrupted collection completes it without duplicates.
+/// DAgger (Ross, Gordon and Bagnell 2011): the policy being trained drives, and the scripted
+/// expert, shown the same observation, says what it would have done. Recording those labels on
+/// the states the policy itself reaches teaches it to recover from its own mistakes, which
+/// demonstrations alone never show.
+pub struct Dagger {
+    driver: Box<dyn Policy>,
+    expert: Box<dyn Policy>,
+    label: SharedLabel,
+}
+
+impl Dagger {
+    pub fn new(driver: Box<dyn Policy>, expert: Box<dyn Policy>, label: SharedLabel) -> Self {
+        Dagger { driver, expert, label }
+    }
+}
+
+impl Policy for Dagger {
+    fn kind(&self) -> &'static str {
+        "dagger"
+    }
+    fn needs(&self) -> Needs {
+        Needs { cameras: self.driver.needs().cameras, privileged: true }
+    }
+    fn control_hz(&self) -> f64 {
+        self.driver.control_hz()
+    }
+    fn start(&mut self, seed: u64) {
+        self.driver.start(seed);
+        self.expert.start(seed);
+        *self.label.lock().unwrap_or_else(|e| e.into_inner()) = None;
+    }
+    fn act(&mut self, obs: &Observation) -> ActionChunk {
+        let label = self.expert.act(obs).first().copied();
+        *self.label.lock().unwrap_or_else(|e| e.into_inner()) = label;
+        self.driver.act(obs)
+    }
+}
+
+/// Who acts while demonstrations are collected.
+#[derive(Clone, Copy, Debug)]
+pub enum Demonstrator<'a> {
+    /// The task's scripted expert; only successful episodes are kept.
+    Expert,
+    /// DAgger: this BC checkpoint drives, the expert labels; every episode is kept, failures
+    /// included, as those hold the states the policy needs to learn to leave. A stage timeout
+    /// shorter than the task's keeps a stuck policy from filling the dataset with one state.
+    Dagger { checkpoint: &'a Path, stage_timeout_s: Option<f64> },
+}
+
+/// Runs `episodes` episodes at base speed and saves them, each in one transaction: the
+/// successful ones of the task's own policy (the scripted expert), or every DAgger episode.
+/// Episode k has the seed `trial_seed(seed, k)`; an episode whose seed the dataset already holds
+/// for this task is skipped, so rerunning an interrupted collection completes it without
+/// duplicates.
 pub async fn collect(
     task: &Loaded<TaskSpec>,
     robot: &mut SimRobot,
     store: &DemoStore,
     episodes: u32,
     seed: u64,
+    demonstrator: Demonstrator<'_>,
     mut progress: impl FnMut(u32, bool),
 ) -> Result<CollectReport, EngineError> {
     let mut report = CollectReport::default();
@@ -104,6 +164,38 @@ pub async fn collect(
     }
     let stored: std::collections::HashSet<u64> =
         store.episodes().await?.into_iter().filter(|e| e.task_name == task.spec.name).map(|e| e.seed).collect();
+    let label: SharedLabel = Arc::new(Mutex::new(None));
+    let dagger_factory = match demonstrator {
+        Demonstrator::Expert => None,
+        Demonstrator::Dagger { checkpoint, stage_timeout_s } => {
+            if let Some(t) = stage_timeout_s {
+                for stage in &mut spec.stages {
+                    stage.timeout_s = stage.timeout_s.min(t);
+                }
+            }
+            let driver_spec = crate::spec::task::Policy::Bc {
+                checkpoint: checkpoint.to_path_buf(),
+                cameras: vec![crate::spec::task::CameraName::Top, crate::spec::task::CameraName::Front],
+                obs_horizon: 2,
+                action_horizon: 1,
+                control_hz: 10.0,
+            };
+            // Fail before the first episode when the checkpoint does not load.
+            super::policy::build(&driver_spec, Path::new("."), &spec.scene).map_err(EngineError::Setup)?;
+            Some((driver_spec, label.clone()))
+        }
+    };
+    let spec_ref = &spec;
+    let dir = task.dir();
+    let factory = dagger_factory.as_ref().map(|(driver_spec, label)| {
+        move |stage: usize| -> Box<dyn Policy> {
+            let expert_spec = spec_ref.stages[stage].policy.as_ref().unwrap_or(&spec_ref.policy);
+            // The checkpoint path is the caller's (relative to the working directory), the
+            // expert's components are the task file's.
+            let build = |p, d: &Path| super::policy::build(p, d, &spec_ref.scene).expect("built once already");
+            Box::new(Dagger::new(build(driver_spec, Path::new(".")), build(expert_spec, dir), label.clone()))
+        }
+    });
     for k in 0..episodes {
         let episode_seed = trial_seed(seed, k as i64);
         if stored.contains(&episode_seed) {
@@ -120,13 +212,16 @@ pub async fn collect(
             telemetry_hz: 1.0,
             record_cameras: DEMO_CAMERAS.to_vec(),
         };
-        let mut rec = DemoRecorder::default();
+        let mut rec = DemoRecorder { label: factory.is_some().then(|| label.clone()), ..Default::default() };
         let mut telemetry: Vec<TelemetryRow> = Vec::new();
-        let r = run_episode_with(robot, &mut clock, &plan, &mut telemetry, &stop, Some(&mut rec), None).await?;
+        let f = factory.as_ref().map(|f| f as super::episode::PolicyFactory<'_>);
+        let r = run_episode_with(robot, &mut clock, &plan, &mut telemetry, &stop, Some(&mut rec), f).await?;
         progress(k, r.success());
         if !r.success() {
             report.failed += 1;
-            continue;
+            if factory.is_none() {
+                continue;
+            }
         }
         report.frames += rec.frames.len();
         report.steps += rec.steps.len();
@@ -135,8 +230,11 @@ pub async fn collect(
                 task_name: task.spec.name.clone(),
                 task_sha256: task.sha256.clone(),
                 seed: episode_seed,
-                source: task.spec.policy.kind().to_string(),
-                success: true,
+                source: match demonstrator {
+                    Demonstrator::Expert => task.spec.policy.kind().to_string(),
+                    Demonstrator::Dagger { checkpoint, .. } => format!("dagger:{}", checkpoint.display()),
+                },
+                success: r.success(),
                 completion_time_s: r.completion_time_s,
                 frame_hz: FRAME_HZ,
                 action_hz: ACTION_HZ,

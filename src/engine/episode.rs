@@ -109,6 +109,8 @@ struct Loop<'a, R: Robot, C: Clock> {
     max_depth_m: f64,
     geofence: crate::spec::Region,
     last_cmd: Command,
+    /// The localisation fix's quality at the last tick; each change is an event.
+    fix_quality: crate::robot::FixQuality,
 }
 
 enum TickEnd {
@@ -127,6 +129,14 @@ impl<R: Robot, C: Clock> Loop<'_, R, C> {
         let sent = self.robot.send(&cmd).and_then(|_| self.robot.advance(TICK_S));
         self.clock.tick(TICK_S).await;
         self.ticks += 1;
+        let quality = self.robot.pose_estimate().quality;
+        if quality != self.fix_quality {
+            // Losing the fix (a pool camera, or both) and getting it back are part of the story.
+            let now = self.clock.now_s();
+            let detail = serde_json::json!({"quality": quality.name(), "was": self.fix_quality.name()});
+            self.rec.event(now, "localisation", detail);
+            self.fix_quality = quality;
+        }
         if let Err(e) = sent {
             let reason = match e {
                 RobotError::Faulted(f) => format!("fault: {f}"),
@@ -250,6 +260,7 @@ pub async fn run_episode_with<R: Robot, C: Clock>(
         max_depth_m: task.safety.max_depth(pool[2]),
         geofence,
         last_cmd: Command::IDLE,
+        fix_quality: crate::robot::FixQuality::Good,
     };
     let t_start = lp.clock.now_s();
     let missed_before = lp.clock.missed_ticks();

@@ -107,7 +107,9 @@ impl ResetAction for NavigateTo {
     fn step(&mut self, t_s: f64, pose: &PoseEstimate, _p: &Proprioception) -> StepStatus {
         let d: f64 = (0..3).map(|i| (self.goal[i] - pose.position_m[i]).powi(2)).sum::<f64>().sqrt();
         let yaw_ok = self.yaw_rad.is_none_or(|y| wrap(y - pose.rpy_rad[2]).abs() < self.yaw_tolerance_rad);
-        if d < self.tolerance_m && yaw_ok {
+        // Without a fix the position means nothing: not settled, and pose_pd gives no thrust.
+        let fixed = pose.quality != crate::robot::FixQuality::None;
+        if fixed && d < self.tolerance_m && yaw_ok {
             let since = *self.settled_since.get_or_insert(t_s);
             if t_s - since >= 0.5 {
                 return StepStatus::Done;

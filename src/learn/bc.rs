@@ -15,7 +15,7 @@ use std::path::Path;
 
 use tch::nn::{self, OptimizerConfig};
 
-use crate::spec::task::BcLoss;
+use crate::spec::task::{BcLoss, ProprioSignal};
 use tch::{Device, Kind, Tensor};
 
 #[derive(Debug, thiserror::Error)]
@@ -46,6 +46,10 @@ pub struct BcConfig {
     /// The loss on the regressed components.
     #[serde(default)]
     pub loss: BcLoss,
+    /// Proprioceptive inputs beside the images (the newest reading, normalised by the
+    /// dataset's statistics); empty in the paper.
+    #[serde(default)]
+    pub proprio: Vec<ProprioSignal>,
 }
 
 impl BcConfig {
@@ -61,6 +65,7 @@ impl BcConfig {
             action_dim: 8,
             binary: vec![6, 7],
             loss: BcLoss::Mse,
+            proprio: Vec::new(),
         }
     }
     /// The CPU default: a quarter-width trunk at 96x96.
@@ -159,6 +164,8 @@ pub struct BcNet {
     /// Per action component, for normalisation.
     action_mean: Tensor,
     action_std: Tensor,
+    /// Per proprioceptive input, for normalisation (`None` without proprioception).
+    proprio_stats: Option<(Tensor, Tensor)>,
     /// The encoders' precision: fp32, or bf16 after [`BcNet::bf16_encoders`].
     encoder_kind: Kind,
 }
@@ -192,7 +199,8 @@ impl BcNet {
         let root = vs.root();
         let encoders =
             (0..config.cameras).map(|i| Encoder::new(&(&root / format!("encoder{i}")), config.width)).collect();
-        let inp = config.cameras * config.obs_horizon * config.features_per_image();
+        let proprio = config.proprio.len() as i64;
+        let inp = config.cameras * config.obs_horizon * config.features_per_image() + proprio;
         let out = config.action_dim * config.action_horizon;
         let m = &root / "mlp";
         let mlp = nn::seq()
@@ -203,7 +211,9 @@ impl BcNet {
             .add(nn::linear(&m / "l2", config.hidden, out, Default::default()));
         let action_mean = root.zeros_no_train("action_mean", &[config.action_dim]);
         let action_std = root.ones_no_train("action_std", &[config.action_dim]);
-        BcNet { config, vs, encoders, mlp, action_mean, action_std, encoder_kind: Kind::Float }
+        let proprio_stats = (proprio > 0)
+            .then(|| (root.zeros_no_train("proprio_mean", &[proprio]), root.ones_no_train("proprio_std", &[proprio])));
+        BcNet { config, vs, encoders, mlp, action_mean, action_std, proprio_stats, encoder_kind: Kind::Float }
     }
 
     /// For inference only: the encoders' weights become bfloat16, convolution kernels
@@ -235,11 +245,36 @@ impl BcNet {
         });
     }
 
+    pub fn set_proprio_stats(&mut self, mean: &[f32], std: &[f32]) {
+        if let Some((m, s)) = &mut self.proprio_stats {
+            tch::no_grad(|| {
+                m.copy_(&Tensor::from_slice(mean).to_device(m.device()));
+                s.copy_(&Tensor::from_slice(std).clamp_min(1e-3).to_device(s.device()));
+            });
+        }
+    }
+
+    /// Proprioception in the robot's units [..., P] -> the MLP's normalised inputs.
+    fn proprio_input(&self, proprio: Option<&Tensor>, lead: &[i64]) -> Option<Tensor> {
+        let (m, s) = self.proprio_stats.as_ref()?;
+        let p = self.config.proprio.len() as i64;
+        let shape: Vec<i64> = lead.iter().copied().chain([p]).collect();
+        let raw = match proprio {
+            Some(x) => x.view(shape.as_slice()),
+            // A caller without readings gets the dataset's mean (zero after normalisation).
+            None => m.expand(shape.as_slice(), false),
+        };
+        let view: Vec<i64> = lead.iter().map(|_| 1).chain([p]).collect();
+        Some((raw - m.view(view.as_slice())) / s.view(view.as_slice()))
+    }
+
     /// Runs the network over windows of consecutive frames. images: per camera,
     /// [B, T, 3, H, W] in [0, 1] with T = L + obs_horizon - 1; each frame is encoded once and
-    /// the L observation windows share them. Returns raw outputs [B, L, action_horizon,
-    /// action_dim]: normalised actions for the regressed components, logits for the buttons.
-    pub fn forward_windows(&self, images: &[Tensor], train: bool) -> Tensor {
+    /// the L observation windows share them. proprio: [B, L, P] in the robot's units, the
+    /// reading at each window's newest frame (ignored without configured proprioception).
+    /// Returns raw outputs [B, L, action_horizon, action_dim]: normalised actions for the
+    /// regressed components, logits for the buttons.
+    pub fn forward_windows(&self, images: &[Tensor], proprio: Option<&Tensor>, train: bool) -> Tensor {
         let c = &self.config;
         let h = c.obs_horizon;
         let feats: Vec<Tensor> = images
@@ -252,8 +287,11 @@ impl BcNet {
                 f.unfold(1, h, 1).permute([0, 1, 3, 2]).reshape([b, t - h + 1, -1])
             })
             .collect();
-        let z = Tensor::cat(&feats, 2);
+        let mut z = Tensor::cat(&feats, 2);
         let (b, l) = (z.size()[0], z.size()[1]);
+        if let Some(p) = self.proprio_input(proprio, &[b, l]) {
+            z = Tensor::cat(&[z, p], 2);
+        }
         z.apply_t(&self.mlp, train).view([b, l, c.action_horizon, c.action_dim])
     }
 
@@ -272,14 +310,14 @@ impl BcNet {
 
     /// Actions in the robot's units for windows of frames (see [`BcNet::forward_windows`]):
     /// [B, L, action_horizon, action_dim].
-    pub fn act(&self, images: &[Tensor]) -> Tensor {
-        tch::no_grad(|| self.decode(&self.forward_windows(images, false)))
+    pub fn act(&self, images: &[Tensor], proprio: Option<&Tensor>) -> Tensor {
+        tch::no_grad(|| self.decode(&self.forward_windows(images, proprio, false)))
     }
 
     /// MSE (or L1) on the normalised regressed components plus binary cross-entropy on the buttons.
     /// targets: [B, L, action_horizon, action_dim] in the robot's units.
-    pub fn loss(&self, images: &[Tensor], targets: &Tensor, train: bool) -> Tensor {
-        let raw = self.forward_windows(images, train);
+    pub fn loss(&self, images: &[Tensor], proprio: Option<&Tensor>, targets: &Tensor, train: bool) -> Tensor {
+        let raw = self.forward_windows(images, proprio, train);
         let dev = raw.device();
         let cont = Tensor::from_slice(&self.config.continuous()).to_device(dev);
         let norm = (targets - self.action_mean.view([1, 1, 1, -1])) / self.action_std.view([1, 1, 1, -1]);
@@ -345,6 +383,9 @@ impl BcNet {
             self.action_mean = m.shallow_clone();
             self.action_std = s.shallow_clone();
         }
+        if let (Some(m), Some(s)) = (vars.get("proprio_mean"), vars.get("proprio_std")) {
+            self.proprio_stats = Some((m.shallow_clone(), s.shallow_clone()));
+        }
     }
 
     /// An Adam optimiser over the trainable weights (the action statistics are fixed).
@@ -369,14 +410,18 @@ impl BcNet {
 
     /// One 10 Hz inference step with the observation horizon served from a feature cache: only
     /// the newest frame of each camera is encoded; earlier frames' features are reused.
-    pub fn step(&self, cache: &mut FeatureCache, newest: &[Tensor]) -> Tensor {
+    /// proprio: the newest reading of the configured signals, in the robot's units.
+    pub fn step(&self, cache: &mut FeatureCache, newest: &[Tensor], proprio: Option<&Tensor>) -> Tensor {
         let feats = self.encode_step(newest);
         cache.push(feats, self.config.obs_horizon as usize);
         tch::no_grad(|| {
             let per_camera: Vec<Tensor> = (0..self.config.cameras as usize)
                 .map(|c| Tensor::cat(&cache.history.iter().map(|f| f[c].shallow_clone()).collect::<Vec<_>>(), 1))
                 .collect();
-            let z = Tensor::cat(&per_camera, 1);
+            let mut z = Tensor::cat(&per_camera, 1);
+            if let Some(p) = self.proprio_input(proprio, &[1]) {
+                z = Tensor::cat(&[z, p], 1);
+            }
             self.decode(&z.apply_t(&self.mlp, false).view([1, self.config.action_horizon, self.config.action_dim]))
         })
     }
@@ -432,12 +477,12 @@ pub fn bench_step_ms(config: BcConfig, steps: usize, bf16: bool) -> f64 {
     let img = Tensor::rand([1, 3, config.image, config.image], (Kind::Float, Device::Cpu));
     let frames: Vec<Tensor> = (0..config.cameras).map(|_| img.shallow_clone()).collect();
     for _ in 0..3 {
-        let _ = net.step(&mut cache, &frames);
+        let _ = net.step(&mut cache, &frames, None);
     }
     let mut times: Vec<f64> = (0..steps)
         .map(|_| {
             let t = std::time::Instant::now();
-            let a = net.step(&mut cache, &frames);
+            let a = net.step(&mut cache, &frames, None);
             std::hint::black_box(a.double_value(&[0, 0, 0]));
             t.elapsed().as_secs_f64() * 1000.0
         })
@@ -450,18 +495,20 @@ pub fn bench_step_ms(config: BcConfig, steps: usize, bf16: bool) -> f64 {
 mod tests {
     use super::*;
 
-    fn batch(net: &BcNet, b: i64, seed: i64) -> (Vec<Tensor>, Tensor) {
+    fn batch(net: &BcNet, b: i64, seed: i64) -> (Vec<Tensor>, Tensor, Tensor) {
         tch::manual_seed(seed);
         let c = &net.config;
         let imgs: Vec<Tensor> = (0..c.cameras)
             .map(|_| Tensor::rand([b, c.obs_horizon, 3, c.image, c.image], (Kind::Float, Device::Cpu)))
             .collect();
-        // A target the images determine: the mean brightness of the first camera, per action.
+        let proprio = Tensor::rand([b, 1, c.proprio.len() as i64], (Kind::Float, Device::Cpu)) * 2.0;
+        // A target the inputs determine: the mean brightness of the first camera plus the first
+        // proprioceptive reading, per action.
         let m = imgs[0].mean_dim([1i64, 2, 3, 4].as_slice(), false, Kind::Float);
-        let target = (m.view([b, 1, 1, 1]) - 0.5)
-            * 10.0
+        let p0 = proprio.narrow(2, 0, 1).view([b]);
+        let target = ((m - 0.5) * 10.0 + (p0 - 1.0) * 2.0).view([b, 1, 1, 1])
             * Tensor::ones([1, 1, c.action_horizon, c.action_dim], (Kind::Float, Device::Cpu));
-        (imgs, target)
+        (imgs, proprio, target)
     }
 
     #[test]
@@ -476,17 +523,20 @@ mod tests {
             action_dim: 8,
             binary: vec![6, 7],
             loss: BcLoss::Mse,
+            proprio: vec![ProprioSignal::Depth, ProprioSignal::GripperOpening],
         };
         let mut net = BcNet::new(cfg, Device::Cpu);
         net.set_action_stats(&[0.1; 8], &[0.5; 8]);
+        net.set_proprio_stats(&[1.0, 1.0], &[0.6, 0.6]);
         let mut opt = net.optimizer(1e-3).unwrap();
-        let (imgs, target) = batch(&net, 16, 1);
-        let first = net.loss(&imgs, &target, false).double_value(&[]);
+        let (imgs, proprio, target) = batch(&net, 16, 1);
+        let p = Some(&proprio);
+        let first = net.loss(&imgs, p, &target, false).double_value(&[]);
         for _ in 0..60 {
-            let loss = net.loss(&imgs, &target, true);
+            let loss = net.loss(&imgs, p, &target, true);
             opt.backward_step(&loss);
         }
-        let last = net.loss(&imgs, &target, false).double_value(&[]);
+        let last = net.loss(&imgs, p, &target, false).double_value(&[]);
         assert!(last < 0.5 * first, "loss {first} -> {last}");
 
         let dir = tempfile::tempdir().unwrap();
@@ -494,23 +544,29 @@ mod tests {
         net.save(&path).unwrap();
         let back = BcNet::load(&path, Device::Cpu).unwrap();
         assert_eq!(back.config, net.config);
-        let a = net.act(&imgs);
-        let b = back.act(&imgs);
+        let a = net.act(&imgs, p);
+        let b = back.act(&imgs, p);
         let diff = (a - b).abs().max().double_value(&[]);
         assert!(diff < 1e-6, "reloaded actions differ by {diff}");
         // The statistics were loaded, not re-initialised, and stayed fixed during training.
         assert!((back.action_mean.double_value(&[0]) - 0.1).abs() < 1e-6);
+        let (_, pstd) = back.proprio_stats.as_ref().expect("proprioception statistics reloaded");
+        assert!((pstd.double_value(&[1]) - 0.6).abs() < 1e-6);
+        // The proprioceptive input matters: another reading gives other actions.
+        let other = back.act(&imgs, Some(&(&proprio + 1.0)));
+        assert!((back.act(&imgs, p) - other).abs().max().double_value(&[]) > 1e-3);
         // Inference from the feature cache gives the batch forward's first action.
         let mut cache = FeatureCache::default();
         let newest: Vec<Tensor> = imgs.iter().map(|x| x.get(0).get(0).unsqueeze(0)).collect();
         let previous: Vec<Tensor> = imgs.iter().map(|x| x.get(0).get(1).unsqueeze(0)).collect();
-        let _ = back.step(&mut cache, &newest);
-        let stepped = back.step(&mut cache, &previous);
-        let batch_first = back.act(&imgs).get(0);
+        let reading = proprio.get(0);
+        let _ = back.step(&mut cache, &newest, Some(&reading));
+        let stepped = back.step(&mut cache, &previous, Some(&reading));
+        let batch_first = back.act(&imgs, p).get(0);
         let d = (stepped - batch_first).abs().max().double_value(&[]);
         assert!(d < 1e-4, "cached step differs from the batch forward by {d}");
         // Buttons come out pressed or not, never in between.
-        let a = back.act(&imgs);
+        let a = back.act(&imgs, p);
         let buttons = a.narrow(-1, 6, 2);
         let ok = buttons.eq(0.0).logical_or(&buttons.eq(1.0)).all().int64_value(&[]);
         assert_eq!(ok, 1, "button outputs must be 0 or 1");
@@ -523,11 +579,11 @@ mod tests {
         tch::manual_seed(5);
         let frames: Vec<Tensor> = (0..2).map(|_| Tensor::rand([1, 3, 32, 32], (Kind::Float, Device::Cpu))).collect();
         let feats32 = net.encode_step(&frames);
-        let a32 = net.step(&mut FeatureCache::default(), &frames);
+        let a32 = net.step(&mut FeatureCache::default(), &frames, None);
         net.bf16_encoders();
         let feats16 = net.encode_step(&frames);
         assert_eq!(feats16[0].kind(), Kind::Float, "keypoints come out in fp32");
-        let a16 = net.step(&mut FeatureCache::default(), &frames);
+        let a16 = net.step(&mut FeatureCache::default(), &frames, None);
         let df = (&feats32[0] - &feats16[0]).abs().max().double_value(&[]);
         let da = (&a32 - &a16).abs().max().double_value(&[]);
         let scale = a32.abs().max().double_value(&[]).max(1e-3);
@@ -543,11 +599,11 @@ mod tests {
         tch::manual_seed(3);
         // Five consecutive frames per camera give four windows of obs_horizon 2.
         let seq: Vec<Tensor> = (0..2).map(|_| Tensor::rand([1, 5, 3, 16, 16], (Kind::Float, Device::Cpu))).collect();
-        let all = net.act(&seq);
+        let all = net.act(&seq, None);
         assert_eq!(all.size(), vec![1, 4, 1, 8]);
         for j in 0..4 {
             let one: Vec<Tensor> = seq.iter().map(|x| x.narrow(1, j, 2)).collect();
-            let d = (net.act(&one).get(0).get(0) - all.get(0).get(j)).abs().max().double_value(&[]);
+            let d = (net.act(&one, None).get(0).get(0) - all.get(0).get(j)).abs().max().double_value(&[]);
             assert!(d < 1e-5, "window {j} differs by {d}");
         }
     }

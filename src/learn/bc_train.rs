@@ -31,6 +31,8 @@ pub struct TrainConfig {
     pub max_steps_per_epoch: Option<usize>,
     /// Consecutive samples per clip (1: independent samples).
     pub window: usize,
+    /// Start from this checkpoint instead of fresh weights (its statistics are kept).
+    pub init: Option<std::path::PathBuf>,
 }
 
 impl TrainConfig {
@@ -42,6 +44,7 @@ impl TrainConfig {
             obs_horizon: t.obs_horizon as i64,
             action_horizon: t.action_horizon as i64,
             loss: t.loss,
+            proprio: t.proprioception.clone(),
             ..BcConfig::paper()
         };
         TrainConfig {
@@ -53,6 +56,7 @@ impl TrainConfig {
             seed,
             max_steps_per_epoch: None,
             window: t.window as usize,
+            init: None,
         }
     }
 }
@@ -62,6 +66,8 @@ struct Episode {
     frames: Vec<Tensor>,
     /// [T, action_horizon, 8]
     targets: Tensor,
+    /// [T, P]: the configured proprioception at each frame, in the robot's units.
+    proprio: Tensor,
     len: i64,
 }
 
@@ -69,6 +75,27 @@ pub struct Dataset {
     episodes: Vec<Episode>,
     pub mean: Vec<f32>,
     pub std: Vec<f32>,
+    pub proprio_mean: Vec<f32>,
+    pub proprio_std: Vec<f32>,
+}
+
+impl Dataset {
+    pub fn episodes(&self) -> usize {
+        self.episodes.len()
+    }
+    /// Training samples (one per 10 Hz frame) over all episodes.
+    pub fn samples(&self) -> i64 {
+        self.episodes.iter().map(|e| e.len).sum()
+    }
+}
+
+/// Mean and standard deviation (at least `floor`) of each component of `rows`.
+fn stats(rows: &[Vec<f64>], dim: usize, floor: f64) -> (Vec<f32>, Vec<f32>) {
+    let n = rows.len().max(1) as f64;
+    let mean: Vec<f64> = (0..dim).map(|k| rows.iter().map(|a| a[k]).sum::<f64>() / n).collect();
+    let std =
+        (0..dim).map(|k| ((rows.iter().map(|a| (a[k] - mean[k]).powi(2)).sum::<f64>() / n).sqrt().max(floor)) as f32);
+    (mean.iter().map(|m| *m as f32).collect(), std.collect())
 }
 
 pub const CAMERAS: [&str; 2] = ["top", "front"];
@@ -78,7 +105,8 @@ pub async fn load_dataset(path: &Path, cfg: &BcConfig) -> Result<Dataset, BcErro
     let store = DemoStore::open(path, false).await.map_err(|e| BcError::Dataset(e.to_string()))?;
     let headers = store.episodes().await.map_err(|e| BcError::Dataset(e.to_string()))?;
     let mut episodes = Vec::new();
-    let mut all_actions: Vec<[f64; 8]> = Vec::new();
+    let mut all_actions: Vec<Vec<f64>> = Vec::new();
+    let mut all_proprio: Vec<Vec<f64>> = Vec::new();
     for h in &headers {
         let steps = store.steps(h.episode_id).await.map_err(|e| BcError::Dataset(e.to_string()))?;
         let mut per_cam = Vec::new();
@@ -106,45 +134,65 @@ pub async fn load_dataset(path: &Path, cfg: &BcConfig) -> Result<Dataset, BcErro
             continue;
         }
         // Targets: the actions at each frame's time and the next ones at 10 Hz.
+        // and the proprioception reported at the frame's time.
+        let at = |t: f64| steps.iter().find(|s| s.t_s >= t - 1e-6).or(steps.last());
         let mut targets = Vec::with_capacity((len * cfg.action_horizon * 8) as usize);
+        let mut proprio = Vec::with_capacity(len as usize * cfg.proprio.len());
         for i in 0..len as usize {
+            if let Some(s) = at(times[i]) {
+                let p: Vec<f64> = cfg
+                    .proprio
+                    .iter()
+                    .map(|k| k.read(s.gripper_opening, s.gripper_rate, s.rpy_rad, s.depth_m))
+                    .collect();
+                proprio.extend(p.iter().map(|x| *x as f32));
+                all_proprio.push(p);
+            }
             for j in 0..cfg.action_horizon as usize {
-                let t = times[i] + 0.1 * j as f64;
-                let s = steps.iter().find(|s| s.t_s >= t - 1e-6).or(steps.last()).map(|s| s.action).unwrap_or([0.0; 8]);
+                let a = at(times[i] + 0.1 * j as f64).map(|s| s.label.unwrap_or(s.action)).unwrap_or([0.0; 8]);
                 if j == 0 {
-                    all_actions.push(s);
+                    all_actions.push(a.to_vec());
                 }
-                targets.extend(s.iter().map(|x| *x as f32));
+                targets.extend(a.iter().map(|x| *x as f32));
             }
         }
         let targets = Tensor::from_slice(&targets).view([len, cfg.action_horizon, 8]);
-        episodes.push(Episode { frames: per_cam, targets, len });
+        let proprio = Tensor::from_slice(&proprio).view([len, cfg.proprio.len() as i64]);
+        episodes.push(Episode { frames: per_cam, targets, proprio, len });
     }
     store.close().await;
     if episodes.len() < 2 {
         return Err(BcError::Dataset(format!("{}: needs at least 2 episodes, has {}", path.display(), episodes.len())));
     }
-    let n = all_actions.len() as f64;
-    let mean: Vec<f32> = (0..8).map(|k| (all_actions.iter().map(|a| a[k]).sum::<f64>() / n) as f32).collect();
-    let std: Vec<f32> = (0..8)
-        .map(|k| {
-            ((all_actions.iter().map(|a| (a[k] - mean[k] as f64).powi(2)).sum::<f64>() / n).sqrt() as f32).max(1e-2)
-        })
-        .collect();
-    Ok(Dataset { episodes, mean, std })
+    let (mean, std) = stats(&all_actions, 8, 1e-2);
+    let (proprio_mean, proprio_std) = stats(&all_proprio, cfg.proprio.len(), 1e-3);
+    Ok(Dataset { episodes, mean, std, proprio_mean, proprio_std })
 }
 
-/// A batch of clips, each `window` consecutive samples from `(episode, first sample)`: per camera
-/// [B, window + obs_horizon - 1, 3, H, W] floats in [0, 1], and targets [B, window,
-/// action_horizon, 8]. Indices past either end of the episode repeat its first or last frame.
-fn batch(
-    ds: &Dataset,
-    clips: &[(usize, i64)],
-    cfg: &BcConfig,
-    window: i64,
-    augment: bool,
-    rng: &mut Rng,
-) -> (Vec<Tensor>, Tensor) {
+/// One batch: per camera [B, window + obs_horizon - 1, 3, H, W] floats in [0, 1], the
+/// proprioception [B, window, P] and the targets [B, window, action_horizon, 8].
+struct Batch {
+    images: Vec<Tensor>,
+    proprio: Tensor,
+    targets: Tensor,
+}
+
+impl Batch {
+    fn to_device(self, device: tch::Device) -> Batch {
+        Batch {
+            images: self.images.into_iter().map(|t| t.to_device(device)).collect(),
+            proprio: self.proprio.to_device(device),
+            targets: self.targets.to_device(device),
+        }
+    }
+    fn loss(&self, net: &BcNet, train: bool) -> Tensor {
+        net.loss(&self.images, Some(&self.proprio), &self.targets, train)
+    }
+}
+
+/// A batch of clips, each `window` consecutive samples from `(episode, first sample)`. Indices
+/// past either end of the episode repeat its first or last frame.
+fn batch(ds: &Dataset, clips: &[(usize, i64)], cfg: &BcConfig, window: i64, augment: bool, rng: &mut Rng) -> Batch {
     let h = cfg.obs_horizon;
     let mut cams = Vec::new();
     for c in 0..cfg.cameras as usize {
@@ -163,15 +211,18 @@ fn batch(
             .collect();
         cams.push(Tensor::stack(&imgs, 0));
     }
-    let targets: Vec<Tensor> = clips
-        .iter()
-        .map(|&(e, start)| {
-            let ep = &ds.episodes[e];
-            let idx: Vec<i64> = (start..start + window).map(|i| i.clamp(0, ep.len - 1)).collect();
-            ep.targets.index_select(0, &Tensor::from_slice(&idx))
-        })
-        .collect();
-    (cams, Tensor::stack(&targets, 0))
+    let per_sample = |pick: fn(&Episode) -> &Tensor| -> Tensor {
+        let rows: Vec<Tensor> = clips
+            .iter()
+            .map(|&(e, start)| {
+                let ep = &ds.episodes[e];
+                let idx: Vec<i64> = (start..start + window).map(|i| i.clamp(0, ep.len - 1)).collect();
+                pick(ep).index_select(0, &Tensor::from_slice(&idx))
+            })
+            .collect();
+        Tensor::stack(&rows, 0)
+    };
+    Batch { images: cams, proprio: per_sample(|ep| &ep.proprio), targets: per_sample(|ep| &ep.targets) }
 }
 
 /// One clip's augmentation, the same for all its frames (so motion between frames stays
@@ -213,8 +264,24 @@ pub fn train(
     tch::manual_seed(cfg.seed as i64);
     let mut rng = Rng::new(cfg.seed);
     let device = BcNet::default_device();
-    let mut net = BcNet::new(cfg.net.clone(), device);
-    net.set_action_stats(&ds.mean, &ds.std);
+    let net = match &cfg.init {
+        Some(path) => {
+            let net = BcNet::load(path, device)?;
+            if net.config != cfg.net {
+                return Err(BcError::Checkpoint {
+                    path: path.display().to_string(),
+                    message: format!("its network {:?} is not the one asked for, {:?}", net.config, cfg.net),
+                });
+            }
+            net
+        }
+        None => {
+            let mut net = BcNet::new(cfg.net.clone(), device);
+            net.set_action_stats(&ds.mean, &ds.std);
+            net.set_proprio_stats(&ds.proprio_mean, &ds.proprio_std);
+            net
+        }
+    };
     let mut opt = net.optimizer(cfg.lr)?;
     let window = cfg.window.max(1) as i64;
     let clips_per_batch = (cfg.batch / window as usize).max(1);
@@ -241,9 +308,7 @@ pub fn train(
         let mut count = 0;
         for chunk in train_clips.chunks(clips_per_batch).take(steps_per_epoch) {
             opt.set_lr(cosine_lr(cfg.lr, step, warmup, total_steps));
-            let (x, y) = batch(ds, chunk, &cfg.net, window, true, &mut rng);
-            let x: Vec<Tensor> = x.into_iter().map(|t| t.to_device(device)).collect();
-            let loss = net.loss(&x, &y.to_device(device), true);
+            let loss = batch(ds, chunk, &cfg.net, window, true, &mut rng).to_device(device).loss(&net, true);
             opt.backward_step(&loss);
             total += loss.double_value(&[]);
             count += 1;
@@ -253,9 +318,8 @@ pub fn train(
         let mut vcount = 0;
         tch::no_grad(|| {
             for chunk in val_clips.chunks(clips_per_batch) {
-                let (x, y) = batch(ds, chunk, &cfg.net, window, false, &mut rng);
-                let x: Vec<Tensor> = x.into_iter().map(|t| t.to_device(device)).collect();
-                vtotal += net.loss(&x, &y.to_device(device), false).double_value(&[]) * chunk.len() as f64;
+                let b = batch(ds, chunk, &cfg.net, window, false, &mut rng).to_device(device);
+                vtotal += b.loss(&net, false).double_value(&[]) * chunk.len() as f64;
                 vcount += chunk.len();
             }
         });

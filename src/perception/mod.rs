@@ -1,5 +1,13 @@
-//! Perception with OpenCV: image encoding now; camera streams and pool-camera localisation
-//! follow (issue "Perception with OpenCV"). Nothing here controls the robot.
+//! Perception with OpenCV: image encoding, camera streams ([`source`]), pool-camera
+//! localisation ([`localise`]) and camera calibration ([`calib`]).
+//!
+//! Nothing here controls the robot: localisation turns images and the IMU into a pose estimate,
+//! and what to do without one is the engine's decision.
+
+pub mod bench;
+pub mod calib;
+pub mod localise;
+pub mod source;
 
 use std::path::Path;
 
@@ -26,7 +34,7 @@ pub fn frame_to_bgr(frame: &Frame) -> Result<Mat, PerceptionError> {
     Ok(bgr)
 }
 
-fn bytemuck_rgb(bytes: &[u8]) -> &[Vec3b] {
+pub(crate) fn bytemuck_rgb(bytes: &[u8]) -> &[Vec3b] {
     // Vec3b is #[repr(C)] [u8; 3]: reinterpreting a byte slice of length 3n is sound.
     let n = bytes.len() / 3;
     unsafe { std::slice::from_raw_parts(bytes.as_ptr() as *const Vec3b, n) }

@@ -127,6 +127,16 @@ pub enum FixQuality {
     None,
 }
 
+impl FixQuality {
+    pub fn name(self) -> &'static str {
+        match self {
+            FixQuality::Good => "good",
+            FixQuality::Degraded => "degraded",
+            FixQuality::None => "none",
+        }
+    }
+}
+
 /// The pose estimate from pool-camera localisation fused with IMU attitude and compass.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PoseEstimate {

@@ -1,13 +1,38 @@
 //! The simulator as a [`Robot`]: the world stepped at 100 Hz, cameras rendered at their frame
-//! rate and delivered after their latency, proprioception and an emulated localisation fix with
-//! realistic noise, and ground truth on the privileged channel.
+//! rate and delivered after their latency, proprioception, a localisation fix, and ground truth
+//! on the privileged channel.
+//!
+//! The fix is either emulated (ground truth plus calibrated noise, cheap) or computed by the real
+//! pipeline, `perception::localise`, on the rendered pool cameras ([`Localisation`]).
 
 use nalgebra::Vector3;
 
 use super::*;
-use crate::sim::render::{CameraModel, Renderer};
+use crate::perception::localise::{ArucoHullDetector, Intrinsics, Localiser, PoolCamera};
+use crate::perception::PerceptionError;
+use crate::sim::render::{CameraModel, Renderer, HULL_MARKER_ID, HULL_MARKER_SIDE_M, HULL_MARKER_THICKNESS_M};
 use crate::sim::rng::Rng;
-use crate::sim::{paper_rig, CameraSpec, World, TICK_S};
+use crate::sim::{paper_rig, CameraSpec, Mount, World, TICK_S};
+
+/// Where the simulated robot's localisation fix comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Localisation {
+    /// Ground truth plus Gaussian noise (`fix_noise_m`, `imu_noise_rad`), after `fix_latency_s`.
+    #[default]
+    Emulated,
+    /// The pool cameras rendered at their rate and localised by `perception::localise`, as on the
+    /// real rig (a fix per frame pair, available after the cameras' latency).
+    Cameras,
+}
+
+impl Localisation {
+    pub fn name(self) -> &'static str {
+        match self {
+            Localisation::Emulated => "emulated",
+            Localisation::Cameras => "cameras",
+        }
+    }
+}
 
 /// Settings of the simulated robot that are not part of a scene.
 #[derive(Clone, Debug)]
@@ -24,6 +49,7 @@ pub struct SimConfig {
     pub imu_noise_rad: f64,
     /// Pressure-sensor depth noise, m.
     pub depth_noise_m: f64,
+    pub localisation: Localisation,
 }
 
 impl Default for SimConfig {
@@ -35,6 +61,7 @@ impl Default for SimConfig {
             fix_latency_s: 0.1,
             imu_noise_rad: 0.3f64.to_radians(),
             depth_noise_m: 0.005,
+            localisation: Localisation::Emulated,
         }
     }
 }
@@ -66,6 +93,13 @@ pub struct SimRobot {
     pending_dt: f64,
     /// The cameras asked for, kept across scene resets.
     streaming: Vec<CameraId>,
+    /// With `Localisation::Cameras`: the pipeline, and the capture time of the last pair it used.
+    localiser: Option<Localiser>,
+    localised_capture_s: f64,
+    /// Pool cameras switched off (a failure to test: a lost camera delivers nothing).
+    pool_cameras_lost: [bool; 2],
+    /// The localisation pipeline's error, if it failed (reported as a lost link).
+    localisation_error: Option<String>,
 }
 
 impl SimRobot {
@@ -83,6 +117,56 @@ impl SimRobot {
             next_fix_s: 0.0,
             pending_dt: 0.0,
             streaming: Vec::new(),
+            localiser: None,
+            localised_capture_s: f64::NEG_INFINITY,
+            pool_cameras_lost: [false; 2],
+            localisation_error: None,
+        }
+    }
+
+    pub fn config(&self) -> &SimConfig {
+        &self.config
+    }
+
+    /// The two pool cameras' exact calibration (intrinsics in OpenCV's convention and pose in
+    /// the pool frame), in the order the localiser takes them: `pool_left`, `pool_right`.
+    pub fn pool_calibration(&self) -> Option<[PoolCamera; 2]> {
+        let world = self.world.as_ref()?;
+        let one = |id: CameraId| -> Option<PoolCamera> {
+            let cam = self.cameras.iter().find(|c| c.spec.id == id)?;
+            if !matches!(cam.spec.mount, Mount::Fixed { .. }) {
+                return None;
+            }
+            let (eye, rot) = cam.spec.pose(world);
+            Some(PoolCamera {
+                name: id.name().to_string(),
+                intrinsics: Intrinsics {
+                    width: cam.model.width,
+                    height: cam.model.height,
+                    camera_matrix: cam.model.k_opencv(),
+                    dist_coeffs: [0.0; 5],
+                },
+                eye_m: eye,
+                pool_from_cam: rot,
+            })
+        };
+        Some([one(CameraId::PoolLeft)?, one(CameraId::PoolRight)?])
+    }
+
+    /// A localiser for this robot's pool cameras with the default detector (the hull's marker).
+    pub fn localiser(&self) -> Result<Option<Localiser>, PerceptionError> {
+        let (Some(world), Some(cameras)) = (self.world.as_ref(), self.pool_calibration()) else { return Ok(None) };
+        let h = world.vehicle.params.hull_half_m;
+        let marker_centre = Vector3::new(0.0, 0.0, h[2] + 2.0 * HULL_MARKER_THICKNESS_M);
+        let detector = ArucoHullDetector::new(HULL_MARKER_ID, HULL_MARKER_SIDE_M, marker_centre)?;
+        Ok(Some(Localiser::new(cameras, Box::new(detector), world.pool_m.z)?))
+    }
+
+    /// Switches pool camera `index` (0 `pool_left`, 1 `pool_right`) off or back on: a lost camera
+    /// delivers no frames.
+    pub fn set_pool_camera_lost(&mut self, index: usize, lost: bool) {
+        if let Some(l) = self.pool_cameras_lost.get_mut(index) {
+            *l = lost;
         }
     }
 
@@ -158,7 +242,14 @@ impl SimRobot {
     fn capture_due(&mut self) {
         let Some(world) = self.world.as_ref() else { return };
         let t = world.t_s;
-        for cam in self.cameras.iter_mut().filter(|c| c.streaming) {
+        let localising = self.config.localisation == Localisation::Cameras;
+        let lost = self.pool_cameras_lost;
+        let wanted = |c: &SimCamera| match c.spec.id {
+            CameraId::PoolLeft => !lost[0] && (c.streaming || localising),
+            CameraId::PoolRight => !lost[1] && (c.streaming || localising),
+            _ => c.streaming,
+        };
+        for cam in self.cameras.iter_mut().filter(|c| wanted(c)) {
             if t + 1e-9 < cam.next_capture_s {
                 continue;
             }
@@ -176,6 +267,10 @@ impl SimRobot {
     }
 
     fn update_fix(&mut self) {
+        if self.config.localisation == Localisation::Cameras {
+            self.update_camera_fix();
+            return;
+        }
         let Some(world) = self.world.as_ref() else { return };
         let t = world.t_s;
         if t + 1e-9 >= self.next_fix_s {
@@ -197,6 +292,71 @@ impl SimRobot {
             if let Some((_, f)) = self.fixes.pop_front() {
                 self.fix = f;
             }
+        }
+    }
+}
+
+impl SimRobot {
+    /// The newest pool-camera pair that has arrived, through the localiser, once per pair.
+    fn update_camera_fix(&mut self) {
+        let Some(world) = self.world.as_ref() else { return };
+        let now = world.t_s;
+        // Per pool camera: (camera index, ring slot, capture time) of its newest arrived frame,
+        // if that is newer than the pair localised last.
+        let newest = |id: CameraId| -> Option<(usize, usize, f64)> {
+            let cam = self.cameras.iter().position(|c| c.spec.id == id)?;
+            let ring = &self.cameras[cam].ring;
+            let slot = (0..ring.len())
+                .filter(|&k| ring[k].available_s <= now + 1e-9)
+                .max_by(|&a, &b| ring[a].captured_s.total_cmp(&ring[b].captured_s))?;
+            let t = ring[slot].captured_s;
+            (t > self.localised_capture_s).then_some((cam, slot, t))
+        };
+        let mut pair = [newest(CameraId::PoolLeft), newest(CameraId::PoolRight)];
+        let Some(capture_s) = pair.iter().flatten().map(|p| p.2).reduce(f64::max) else {
+            // The next pair is overdue (a frame period after the last one arrived, and a tick of
+            // grace): both cameras are lost, and there is no fix.
+            let Some(spec) = self.cameras.iter().find(|c| c.spec.id == CameraId::PoolLeft).map(|c| &c.spec) else {
+                return;
+            };
+            let overdue_s = self.localised_capture_s + spec.latency_s + 1.0 / spec.fps + TICK_S;
+            if self.fix.quality != FixQuality::None && now >= overdue_s - 1e-9 {
+                self.fix = PoseEstimate { t_s: now, quality: FixQuality::None, ..self.fix };
+            }
+            return;
+        };
+        // Both frames of a pair are exposed on the same tick: a camera behind the other is out.
+        for p in &mut pair {
+            if p.is_some_and(|p| (p.2 - capture_s).abs() > 1e-9) {
+                *p = None;
+            }
+        }
+        let imu = self.imu_reading();
+        let Some(mut localiser) = self.localiser.take() else { return };
+        let frame = |p: Option<(usize, usize, f64)>| p.map(|(c, k, _)| &self.cameras[c].ring[k]);
+        match localiser.fix([frame(pair[0]), frame(pair[1])], &imu) {
+            Ok(fix) => self.fix = fix.pose,
+            Err(e) => {
+                self.localisation_error.get_or_insert_with(|| format!("pool-camera localisation: {e}"));
+            }
+        }
+        self.localiser = Some(localiser);
+        self.localised_capture_s = capture_s;
+    }
+
+    /// What the IMU, compass and depth sensor read now (with their noise).
+    fn imu_reading(&mut self) -> Proprioception {
+        let Some(world) = self.world.as_ref() else { return Proprioception::default() };
+        let rpy = world.vehicle.rpy();
+        let a = self.config.imu_noise_rad;
+        let r = &mut self.sensor_rng;
+        Proprioception {
+            t_s: world.t_s,
+            gripper_opening: world.gripper.opening,
+            gripper_rate: world.gripper.rate,
+            rpy_rad: [rpy[0] + a * r.normal(), rpy[1] + a * r.normal(), rpy[2] + a * r.normal()],
+            rates_radps: [world.vehicle.velocity[3], world.vehicle.velocity[4], world.vehicle.velocity[5]],
+            depth_m: world.pool_m.z - world.vehicle.position.z + self.config.depth_noise_m * r.normal(),
         }
     }
 }
@@ -234,23 +394,15 @@ impl Robot for SimRobot {
             }
             self.capture_due();
             self.update_fix();
+            if let Some(e) = &self.localisation_error {
+                return Err(RobotError::Faulted(Fault::LinkLost(e.clone())));
+            }
         }
         Ok(())
     }
 
     fn proprioception(&mut self) -> Proprioception {
-        let Some(world) = self.world.as_ref() else { return Proprioception::default() };
-        let rpy = world.vehicle.rpy();
-        let a = self.config.imu_noise_rad;
-        let r = &mut self.sensor_rng;
-        Proprioception {
-            t_s: world.t_s,
-            gripper_opening: world.gripper.opening,
-            gripper_rate: world.gripper.rate,
-            rpy_rad: [rpy[0] + a * r.normal(), rpy[1] + a * r.normal(), rpy[2] + a * r.normal()],
-            rates_radps: [world.vehicle.velocity[3], world.vehicle.velocity[4], world.vehicle.velocity[5]],
-            depth_m: world.pool_m.z - world.vehicle.position.z + self.config.depth_noise_m * r.normal(),
-        }
+        self.imu_reading()
     }
 
     fn pose_estimate(&mut self) -> PoseEstimate {
@@ -300,7 +452,8 @@ impl Robot for SimRobot {
     }
 
     fn fault(&self) -> Option<Fault> {
-        self.world.as_ref().and_then(|w| w.fault.clone())
+        let world = self.world.as_ref().and_then(|w| w.fault.clone());
+        world.or_else(|| self.localisation_error.clone().map(Fault::LinkLost))
     }
 
     fn reset_scene(
@@ -318,6 +471,15 @@ impl Robot for SimRobot {
         self.fixes.clear();
         self.next_fix_s = 0.0;
         self.world = Some(world);
+        self.localisation_error = None;
+        self.localised_capture_s = f64::NEG_INFINITY;
+        self.fix = PoseEstimate { t_s: 0.0, position_m: [0.0; 3], rpy_rad: [0.0; 3], quality: FixQuality::None };
+        if self.config.localisation == Localisation::Cameras {
+            // The cameras' first pair arrives after their latency; until then there is no fix.
+            self.localiser =
+                self.localiser().map_err(|e| RobotError::Scene(format!("pool-camera localisation: {e}")))?;
+            return Ok(());
+        }
         self.update_fix();
         // The first fix is there at once (the engine waits for localisation before it moves).
         if let Some((_, f)) = self.fixes.pop_front() {

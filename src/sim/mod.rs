@@ -59,7 +59,11 @@ impl CameraSpec {
 }
 
 /// The paper's rig: a top camera (~100 ms) and the front camera (~700 ms) on the robot, both at
-/// 10 Hz, and two pool cameras at corners of the pool for localisation.
+/// 10 Hz, and two pool cameras for localisation, just below the surface at the middle of two
+/// adjacent walls (-x and -y), both aimed at the pool's centre. Mid-wall rather than corners: the
+/// cameras are ~2.3 m from the centre instead of ~2.9 m and look down at ~30 deg instead of
+/// ~19 deg, which is what it takes for 640x480 cameras to resolve the cells of the hull's 30 cm
+/// ArUco marker; and their lines of sight cross at 90 deg, the best case for triangulation.
 pub fn paper_rig(pool_m: [f64; 3]) -> Vec<CameraSpec> {
     let (lx, ly, d) = (0.5 * pool_m[0], 0.5 * pool_m[1], pool_m[2]);
     vec![
@@ -79,14 +83,14 @@ pub fn paper_rig(pool_m: [f64; 3]) -> Vec<CameraSpec> {
         },
         CameraSpec {
             id: CameraId::PoolLeft,
-            mount: Mount::Fixed { eye_m: [-lx + 0.05, -ly + 0.05, d - 0.05], target_m: [0.0, 0.0, 0.3] },
+            mount: Mount::Fixed { eye_m: [-lx + 0.05, 0.0, d - 0.05], target_m: [0.0, 0.0, 0.3] },
             hfov_deg: 75.0,
             latency_s: 0.1,
             fps: 10.0,
         },
         CameraSpec {
             id: CameraId::PoolRight,
-            mount: Mount::Fixed { eye_m: [lx - 0.05, -ly + 0.05, d - 0.05], target_m: [0.0, 0.0, 0.3] },
+            mount: Mount::Fixed { eye_m: [0.0, -ly + 0.05, d - 0.05], target_m: [0.0, 0.0, 0.3] },
             hfov_deg: 75.0,
             latency_s: 0.1,
             fps: 10.0,

@@ -44,6 +44,13 @@ impl CameraModel {
     pub fn k(&self) -> Matrix3<f64> {
         Matrix3::new(self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0)
     }
+
+    /// K in OpenCV's pixel convention, where pixel (u, v) covers [u - 0.5, u + 0.5): the ray of
+    /// pixel u passes through u + 0.5 here, so the principal point is half a pixel less than
+    /// (`cx`, `cy`). This is the calibration a perfect `calibrateCamera` run would return.
+    pub fn k_opencv(&self) -> Matrix3<f64> {
+        Matrix3::new(self.fx, 0.0, self.cx - 0.5, 0.0, self.fy, self.cy - 0.5, 0.0, 0.0, 1.0)
+    }
 }
 
 /// world_from_cam rotation looking along `forward` with world z up (columns: right, down, forward).
@@ -67,6 +74,13 @@ enum Prim {
         rot: Matrix3<f32>,
         half: Vector3<f32>,
         color: [f32; 3],
+    },
+    /// The hull's marker: a thin box whose top face (local +z) carries [`HULL_MARKER_CELLS`],
+    /// row 0 toward local +x and column 0 toward local +y; its other faces are black.
+    Marker {
+        c: Vector3<f32>,
+        rot: Matrix3<f32>,
+        half: Vector3<f32>,
     },
     /// A cylinder along its local x axis.
     Cylinder {
@@ -106,6 +120,28 @@ pub struct Renderer {
     gamma_lut: Vec<u8>,
 }
 
+/// The ArUco marker on the hull's top: id [`HULL_MARKER_ID`] of OpenCV's `DICT_4X4_50`, its
+/// 6x6 cells (the black border included) row by row as OpenCV draws it, 1 white. Seen from
+/// above, the marker's top edge points forward (body +x) and its left edge to the left (+y).
+/// `tests/perception.rs` checks these cells against `aruco::draw_marker`.
+pub const HULL_MARKER_CELLS: [[u8; 6]; 6] = [
+    [0, 0, 0, 0, 0, 0],
+    [0, 1, 0, 1, 1, 0],
+    [0, 0, 1, 0, 1, 0],
+    [0, 0, 0, 1, 1, 0],
+    [0, 0, 0, 1, 0, 0],
+    [0, 0, 0, 0, 0, 0],
+];
+/// Id of the hull's marker in `DICT_4X4_50`.
+pub const HULL_MARKER_ID: i32 = 0;
+/// Side of the hull's marker (black border included), m: nearly the hull's width, so the pool
+/// cameras resolve its cells from across the pool.
+pub const HULL_MARKER_SIDE_M: f64 = 0.30;
+/// Half thickness of the marker plate on the hull's top, m; its face is twice this above the hull.
+pub const HULL_MARKER_THICKNESS_M: f64 = 0.001;
+const MARKER_BLACK: [f32; 3] = [0.04, 0.04, 0.04];
+const MARKER_WHITE: [f32; 3] = [0.95, 0.95, 0.95];
+
 const ATT_STEP_M: f32 = 0.004;
 const ATT_MAX_M: f32 = 12.0;
 const GAMMA_STEPS: usize = 4096;
@@ -143,7 +179,7 @@ impl Renderer {
     fn bound(prim: &Prim, e: &Vector3<f32>) -> (Vector3<f32>, f32) {
         let (c, r2) = match prim {
             Prim::Sphere { c, r2, .. } => (*c, *r2),
-            Prim::Box { c, half, .. } => (*c, half.norm_squared()),
+            Prim::Box { c, half, .. } | Prim::Marker { c, half, .. } => (*c, half.norm_squared()),
             Prim::Cylinder { c, half_len, r, .. } => (*c, half_len * half_len + r * r),
         };
         let oc = e - c;
@@ -204,11 +240,13 @@ impl Renderer {
             self.prims.push(Prim::Box { c, rot: local_from_world, half: bh.cast(), color });
         }
         if with_hull {
-            // A dark marker plate on the hull's top, for the pool cameras.
+            // The ArUco marker on the hull's top, for the pool cameras (the onboard cameras never
+            // render the hull, so their images do not change with it).
             let h = world.vehicle.params.hull_half_m;
-            let c = (p + q * Vector3::new(0.0, 0.0, h[2] + 0.002)).cast::<f32>();
-            let half = Vector3::new(0.07f32, 0.07, 0.002);
-            self.prims.push(Prim::Box { c, rot: local_from_world, half, color: [0.05, 0.05, 0.05] });
+            let c = (p + q * Vector3::new(0.0, 0.0, h[2] + HULL_MARKER_THICKNESS_M)).cast::<f32>();
+            let s = 0.5 * HULL_MARKER_SIDE_M as f32;
+            let half = Vector3::new(s, s, HULL_MARKER_THICKNESS_M as f32);
+            self.prims.push(Prim::Marker { c, rot: local_from_world, half });
         }
     }
 
@@ -355,34 +393,13 @@ fn intersect(prim: &Prim, e: &Vector3<f32>, dir: &Vector3<f32>) -> Option<(f32, 
             Some((t, *color, n))
         }
         Prim::Box { c, rot, half, color } => {
-            let o = rot * (e - c);
-            let d = rot * dir;
-            let mut t_near = f32::NEG_INFINITY;
-            let mut t_far = f32::INFINITY;
-            let mut axis = 0;
-            for k in 0..3 {
-                if d[k].abs() < 1e-9 {
-                    if o[k].abs() > half[k] {
-                        return None;
-                    }
-                    continue;
-                }
-                let t1 = (-half[k] - o[k]) / d[k];
-                let t2 = (half[k] - o[k]) / d[k];
-                let (a, b) = if t1 < t2 { (t1, t2) } else { (t2, t1) };
-                if a > t_near {
-                    t_near = a;
-                    axis = k;
-                }
-                t_far = t_far.min(b);
-            }
-            if t_near > t_far || t_near <= 1e-4 {
-                return None;
-            }
-            let mut n_local = Vector3::zeros();
-            n_local[axis] = -d[axis].signum();
-            Some((t_near, *color, rot.transpose() * n_local))
+            intersect_box(c, rot, half, e, dir).map(|(t, n_local, _)| (t, *color, rot.transpose() * n_local))
         }
+        Prim::Marker { c, rot, half } => intersect_box(c, rot, half, e, dir).map(|(t, n_local, p_local)| {
+            let color =
+                if n_local.z > 0.5 { marker_color(p_local.x / half.x, p_local.y / half.y) } else { MARKER_BLACK };
+            (t, color, rot.transpose() * n_local)
+        }),
         Prim::Cylinder { c, rot, half_len, r, color } => {
             let o = rot * (e - c);
             let d = rot * dir;
@@ -415,6 +432,57 @@ fn intersect(prim: &Prim, e: &Vector3<f32>, dir: &Vector3<f32>) -> Option<(f32, 
     }
 }
 
+/// Slab test of a ray against an oriented box (`rot` is local_from_world): the distance, the
+/// hit face's normal and the hit point, both in the box's frame.
+fn intersect_box(
+    c: &Vector3<f32>,
+    rot: &Matrix3<f32>,
+    half: &Vector3<f32>,
+    e: &Vector3<f32>,
+    dir: &Vector3<f32>,
+) -> Option<(f32, Vector3<f32>, Vector3<f32>)> {
+    let o = rot * (e - c);
+    let d = rot * dir;
+    let mut t_near = f32::NEG_INFINITY;
+    let mut t_far = f32::INFINITY;
+    let mut axis = 0;
+    for k in 0..3 {
+        if d[k].abs() < 1e-9 {
+            if o[k].abs() > half[k] {
+                return None;
+            }
+            continue;
+        }
+        let t1 = (-half[k] - o[k]) / d[k];
+        let t2 = (half[k] - o[k]) / d[k];
+        let (a, b) = if t1 < t2 { (t1, t2) } else { (t2, t1) };
+        if a > t_near {
+            t_near = a;
+            axis = k;
+        }
+        t_far = t_far.min(b);
+    }
+    if t_near > t_far || t_near <= 1e-4 {
+        return None;
+    }
+    let mut n_local = Vector3::zeros();
+    n_local[axis] = -d[axis].signum();
+    Some((t_near, n_local, o + d * t_near))
+}
+
+/// The marker's colour at (u, v) in [-1, 1]^2 of its top face (u along local x, v along y).
+fn marker_color(u: f32, v: f32) -> [f32; 3] {
+    let n = HULL_MARKER_CELLS.len();
+    // Row 0 is at +x (u = 1), column 0 at +y (v = 1).
+    let row = (((1.0 - u) * 0.5 * n as f32) as usize).min(n - 1);
+    let col = (((1.0 - v) * 0.5 * n as f32) as usize).min(n - 1);
+    if HULL_MARKER_CELLS[row][col] == 1 {
+        MARKER_WHITE
+    } else {
+        MARKER_BLACK
+    }
+}
+
 /// Zero-mean noise in about [-1.7, 1.7] (std ~1), from a hash: repeatable and allocation-free.
 fn hash_noise(seed: u64, i: u64) -> f32 {
     let mut x = seed ^ i.wrapping_mul(0x9E37_79B9_7F4A_7C15);
@@ -426,4 +494,69 @@ fn hash_noise(seed: u64, i: u64) -> f32 {
     let a = (x & 0xFFFF) as f32 / 65535.0;
     let b = ((x >> 16) & 0xFFFF) as f32 / 65535.0;
     (a + b - 1.0) * 2.45
+}
+
+/// A printed chessboard for calibration: `squares` (columns, rows) of `square_m`, with a white
+/// margin one square wide; its frame has x along the columns, y along the rows, z into the board.
+#[derive(Clone, Copy, Debug)]
+pub struct Chessboard {
+    pub squares: (usize, usize),
+    pub square_m: f64,
+}
+
+impl Chessboard {
+    /// The inner corners OpenCV finds, (columns - 1) x (rows - 1).
+    pub fn inner_corners(&self) -> (usize, usize) {
+        (self.squares.0 - 1, self.squares.1 - 1)
+    }
+
+    /// Reflectance at board point (x, y), or `None` off the board.
+    fn albedo(&self, x: f64, y: f64) -> Option<f32> {
+        let (i, j) = ((x / self.square_m).floor(), (y / self.square_m).floor());
+        let (nx, ny) = (self.squares.0 as f64, self.squares.1 as f64);
+        if i < -1.0 || j < -1.0 || i > nx || j > ny {
+            return None;
+        }
+        let inside = i >= 0.0 && j >= 0.0 && i < nx && j < ny;
+        Some(if inside && (i as i64 + j as i64) % 2 == 0 { 0.08 } else { 0.92 })
+    }
+}
+
+/// Renders `board` in front of camera `cam` (in air: calibration happens on the bench), placed by
+/// `cam_from_board` (rotation) and `board_origin_cam_m` (the board's first corner in the camera
+/// frame). Each pixel averages 4x4 rays, as a lens and sensor integrate over the pixel, then gets
+/// sensor noise; what is not board is a grey wall. Writes `width * height * 3` RGB bytes.
+pub fn render_chessboard(
+    cam: &CameraModel,
+    board: &Chessboard,
+    cam_from_board: &Matrix3<f64>,
+    board_origin_cam_m: &Vector3<f64>,
+    noise_seed: u64,
+    rgb: &mut [u8],
+) {
+    const SUB: usize = 4;
+    let board_from_cam = cam_from_board.transpose();
+    let o = board_from_cam * -board_origin_cam_m;
+    for v in 0..cam.height {
+        for u in 0..cam.width {
+            let mut sum = 0.0f32;
+            for sv in 0..SUB {
+                for su in 0..SUB {
+                    let px = u as f64 + (su as f64 + 0.5) / SUB as f64;
+                    let py = v as f64 + (sv as f64 + 0.5) / SUB as f64;
+                    let d = board_from_cam * Vector3::new((px - cam.cx) / cam.fx, (py - cam.cy) / cam.fy, 1.0);
+                    let hit = if d.z.abs() > 1e-12 { Some(-o.z / d.z) } else { None };
+                    let a = hit
+                        .filter(|t| *t > 0.0)
+                        .and_then(|t| board.albedo(o.x + t * d.x, o.y + t * d.y))
+                        .unwrap_or(0.45);
+                    sum += a;
+                }
+            }
+            let i = v * cam.width + u;
+            let value = sum / (SUB * SUB) as f32 + (1.5 / 255.0) * hash_noise(noise_seed, i as u64);
+            let byte = (value.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
+            rgb[3 * i..3 * i + 3].fill(byte);
+        }
+    }
 }

@@ -253,6 +253,7 @@ pub fn task(c: &mut Checker, t: &TaskSpec) {
     c.at_least("training.batch", tr.batch, 1);
     c.at_least("training.window", tr.window, 1);
     c.positive("training.lr", tr.lr);
+    c.unique(|i| format!("training.proprioception[{i}]"), tr.proprioception.iter().map(|k| k.name()));
     if !(tr.validation > 0.0 && tr.validation < 1.0) {
         c.error("training.validation", format!("must be a fraction in (0, 1), got {}", tr.validation));
     }

@@ -601,6 +601,11 @@ pub struct Training {
     /// Fraction of episodes held out for validation.
     #[serde(default = "training::validation")]
     pub validation: f64,
+    /// Proprioceptive signals the policy takes beside the images, normalised with the dataset's
+    /// statistics (the paper: none). Depth tells the height above a pool floor that images show
+    /// only through perspective; the gripper's opening tells whether it is already closing.
+    #[serde(default)]
+    pub proprioception: Vec<ProprioSignal>,
 }
 
 impl Default for Training {
@@ -618,6 +623,7 @@ impl Default for Training {
             loss: BcLoss::default(),
             window: training::window(),
             validation: training::validation(),
+            proprioception: Vec::new(),
         }
     }
 }
@@ -630,6 +636,45 @@ pub enum BcLoss {
     Mse,
     /// Mean absolute error on the normalised actions.
     L1,
+}
+
+/// A proprioceptive signal a robot reports, as an input of the BC policy.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ProprioSignal {
+    /// Depth below the surface from the pressure sensor, metres.
+    Depth,
+    /// The gripper's opening, 0 closed .. 1 open.
+    GripperOpening,
+    /// The gripper's opening rate, 1/s.
+    GripperRate,
+    /// Roll from the IMU, radians.
+    Roll,
+    /// Pitch from the IMU, radians.
+    Pitch,
+}
+
+impl ProprioSignal {
+    /// The name YAML spells it with.
+    pub fn name(self) -> &'static str {
+        match self {
+            ProprioSignal::Depth => "depth",
+            ProprioSignal::GripperOpening => "gripper_opening",
+            ProprioSignal::GripperRate => "gripper_rate",
+            ProprioSignal::Roll => "roll",
+            ProprioSignal::Pitch => "pitch",
+        }
+    }
+    /// This signal's value among a robot's readings.
+    pub fn read(self, gripper_opening: f64, gripper_rate: f64, rpy_rad: [f64; 3], depth_m: f64) -> f64 {
+        match self {
+            ProprioSignal::Depth => depth_m,
+            ProprioSignal::GripperOpening => gripper_opening,
+            ProprioSignal::GripperRate => gripper_rate,
+            ProprioSignal::Roll => rpy_rad[0],
+            ProprioSignal::Pitch => rpy_rad[1],
+        }
+    }
 }
 
 mod training {

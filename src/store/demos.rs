@@ -28,6 +28,9 @@ pub struct DemoStep {
     pub t_s: f64,
     pub stage: usize,
     pub action: [f64; 8],
+    /// The demonstrator's action when another one was executed (DAgger: the policy drove, the
+    /// expert labelled); `None`: the executed action is the label.
+    pub label: Option<[f64; 8]>,
     pub gripper_opening: f64,
     pub gripper_rate: f64,
     pub rpy_rad: [f64; 3],
@@ -131,13 +134,14 @@ impl DemoStore {
         }
         for (k, s) in d.steps.iter().enumerate() {
             sqlx::query(
-                "INSERT INTO demo_steps (episode_id, idx, t_s, stage, action, gripper_opening, gripper_rate, roll_rad, pitch_rad, yaw_rad, depth_m, x_m, y_m, z_m) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                "INSERT INTO demo_steps (episode_id, idx, t_s, stage, action, label, gripper_opening, gripper_rate, roll_rad, pitch_rad, yaw_rad, depth_m, x_m, y_m, z_m) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
             )
             .bind(id)
             .bind(k as i64)
             .bind(s.t_s)
             .bind(s.stage as i64)
             .bind(serde_json::to_string(&s.action).unwrap_or_default())
+            .bind(s.label.map(|l| serde_json::to_string(&l).unwrap_or_default()))
             .bind(s.gripper_opening)
             .bind(s.gripper_rate)
             .bind(s.rpy_rad[0])
@@ -185,7 +189,7 @@ impl DemoStore {
     /// The steps of one episode, in order.
     pub async fn steps(&self, episode_id: i64) -> Result<Vec<DemoStep>, StoreError> {
         let rows = sqlx::query(
-            "SELECT t_s, stage, action, gripper_opening, gripper_rate, roll_rad, pitch_rad, yaw_rad, depth_m, x_m, y_m, z_m FROM demo_steps WHERE episode_id = ? ORDER BY idx",
+            "SELECT t_s, stage, action, gripper_opening, gripper_rate, roll_rad, pitch_rad, yaw_rad, depth_m, x_m, y_m, z_m, label FROM demo_steps WHERE episode_id = ? ORDER BY idx",
         )
         .bind(episode_id)
         .fetch_all(&self.pool)
@@ -196,6 +200,7 @@ impl DemoStore {
                 t_s: r.get(0),
                 stage: r.get::<i64, _>(1) as usize,
                 action: serde_json::from_str(r.get::<&str, _>(2)).unwrap_or([0.0; 8]),
+                label: r.get::<Option<&str>, _>(12).and_then(|l| serde_json::from_str(l).ok()),
                 gripper_opening: r.get(3),
                 gripper_rate: r.get(4),
                 rpy_rad: [r.get(5), r.get(6), r.get(7)],

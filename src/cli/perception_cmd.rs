@@ -1,0 +1,132 @@
+//! `aquabot bench localisation` and `aquabot calibrate`.
+
+use std::path::Path;
+use std::process::ExitCode;
+
+use super::{EXIT_BAD_INPUT, EXIT_FAILED};
+
+pub fn bench_localisation(task: &Path, fixes: usize, seed: u64, json: bool) -> ExitCode {
+    let task = match crate::spec::load_task(task) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("{e}");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    if fixes == 0 {
+        eprintln!("error: --fixes must be > 0");
+        return ExitCode::from(EXIT_BAD_INPUT);
+    }
+    match crate::perception::bench::measure(&task.spec.scene, fixes, seed) {
+        Ok(b) => {
+            if json {
+                println!("{}", serde_json::to_string(&b).unwrap_or_default());
+            } else {
+                let mut t = comfy_table::Table::new();
+                t.set_header(["measurement", "value", "target"]);
+                t.add_row(["position RMSE".to_string(), format!("{:.4} m", b.rmse_m), "<= 0.03 m".into()]);
+                t.add_row(["largest error".to_string(), format!("{:.4} m", b.max_error_m), String::new()]);
+                t.add_row([
+                    format!("time per fix (two {}x{} frames, one core)", b.width, b.height),
+                    format!("{:.2} ms (p95 {:.2})", b.fix_ms, b.fix_ms_p95),
+                    "<= 10 ms".into(),
+                ]);
+                if let Some(cpu) = b.fix_cpu_ms {
+                    t.add_row(["CPU time per fix".to_string(), format!("{cpu:.2} ms"), "<= 10 ms".into()]);
+                }
+                t.add_row([
+                    "time per fix searching both full images".to_string(),
+                    format!("{:.2} ms", b.full_search_fix_ms),
+                    String::new(),
+                ]);
+                t.add_row([
+                    "fixes good / degraded / none".to_string(),
+                    format!("{} / {} / {}", b.good, b.degraded, b.none),
+                    String::new(),
+                ]);
+                println!("{t}");
+                println!("({} fixes over {:.0} simulated seconds)", b.fixes, b.sim_seconds);
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_FAILED)
+        }
+    }
+}
+
+/// Reads `9x6` as (9, 6).
+fn parse_pattern(s: &str) -> Option<(usize, usize)> {
+    let (a, b) = s.split_once(['x', 'X'])?;
+    let (a, b) = (a.trim().parse().ok()?, b.trim().parse().ok()?);
+    (a >= 2 && b >= 2).then_some((a, b))
+}
+
+pub fn calibrate_intrinsics(pattern: &str, square_m: f64, out: &Path, images: &[std::path::PathBuf]) -> ExitCode {
+    use crate::perception::calib::{calibrate_intrinsics, find_chessboard, save_intrinsics, BoardGeometry};
+    let Some(inner_corners) = parse_pattern(pattern) else {
+        eprintln!("error: --pattern: expected inner corners as COLSxROWS (each >= 2), e.g. 9x6, got `{pattern}`");
+        return ExitCode::from(EXIT_BAD_INPUT);
+    };
+    if !(square_m.is_finite() && square_m > 0.0) {
+        eprintln!("error: --square-m must be > 0, got {square_m}");
+        return ExitCode::from(EXIT_BAD_INPUT);
+    }
+    let board = BoardGeometry { inner_corners, square_m };
+    let mut views = Vec::new();
+    let mut size = None;
+    for path in images {
+        let bytes = match std::fs::read(path) {
+            Ok(b) => b,
+            Err(e) => {
+                eprintln!("error: {}: {e}", path.display());
+                return ExitCode::from(EXIT_BAD_INPUT);
+            }
+        };
+        let (w, h, rgb) = match crate::perception::decode_image(&bytes) {
+            Ok(img) => img,
+            Err(e) => {
+                eprintln!("error: {}: {e}", path.display());
+                return ExitCode::from(EXIT_BAD_INPUT);
+            }
+        };
+        if *size.get_or_insert((w, h)) != (w, h) {
+            eprintln!("error: {}: {w}x{h}, the first image is {:?}: one camera at a time", path.display(), size);
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+        match find_chessboard(w, h, &rgb, &board) {
+            Ok(Some(corners)) => views.push(corners),
+            Ok(None) => println!("no {pattern} board in {}", path.display()),
+            Err(e) => {
+                eprintln!("error: {}: {e}", path.display());
+                return ExitCode::from(EXIT_FAILED);
+            }
+        }
+    }
+    println!("found the board in {} of {} images", views.len(), images.len());
+    let Some((w, h)) = size else { return ExitCode::from(EXIT_BAD_INPUT) };
+    let calib = match calibrate_intrinsics(&views, &board, w, h) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_FAILED);
+        }
+    };
+    if let Err(e) = save_intrinsics(out, &calib) {
+        eprintln!("error: {e}");
+        return ExitCode::from(EXIT_FAILED);
+    }
+    let k = &calib.intrinsics.camera_matrix;
+    println!(
+        "fx {:.2} fy {:.2} cx {:.2} cy {:.2} px, distortion {:?}, RMS reprojection {:.3} px",
+        k[(0, 0)],
+        k[(1, 1)],
+        k[(0, 2)],
+        k[(1, 2)],
+        calib.intrinsics.dist_coeffs.map(|d| (d * 1e4).round() / 1e4),
+        calib.rms_px
+    );
+    println!("wrote {}", out.display());
+    ExitCode::SUCCESS
+}
