@@ -105,6 +105,12 @@ fn a_policy_trained_on_demos_runs_in_episodes_and_campaigns() {
     let text = String::from_utf8_lossy(&out.stdout).to_string();
     assert!(text.contains("best validation loss"), "{text}");
     assert!(ckpt.is_file());
+    // The checkpoint names the dataset it was trained on.
+    let net = aquabot::learn::bc::BcNet::load(&ckpt, tch::Device::Cpu).unwrap();
+    let p = net.provenance.expect("provenance saved with the weights");
+    assert_eq!(p["episodes"], 3);
+    assert_eq!(p["dataset"], db.display().to_string());
+    assert_eq!(p["dataset_sha256"].as_str().map(str::len), Some(64));
 
     // A task and an experiment that use it, written beside it.
     let spec = std::fs::read_to_string(&task).unwrap();

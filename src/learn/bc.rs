@@ -168,6 +168,9 @@ pub struct BcNet {
     proprio_stats: Option<(Tensor, Tensor)>,
     /// The encoders' precision: fp32, or bf16 after [`BcNet::bf16_encoders`].
     encoder_kind: Kind,
+    /// Where the weights came from (the dataset, its SHA-256, a start checkpoint), saved with
+    /// them as JSON.
+    pub provenance: Option<serde_json::Value>,
 }
 
 /// The same NCHW tensor laid out channels-last (NHWC in memory), the layout oneDNN's fast
@@ -213,7 +216,17 @@ impl BcNet {
         let action_std = root.ones_no_train("action_std", &[config.action_dim]);
         let proprio_stats = (proprio > 0)
             .then(|| (root.zeros_no_train("proprio_mean", &[proprio]), root.ones_no_train("proprio_std", &[proprio])));
-        BcNet { config, vs, encoders, mlp, action_mean, action_std, proprio_stats, encoder_kind: Kind::Float }
+        BcNet {
+            config,
+            vs,
+            encoders,
+            mlp,
+            action_mean,
+            action_std,
+            proprio_stats,
+            encoder_kind: Kind::Float,
+            provenance: None,
+        }
     }
 
     /// For inference only: the encoders' weights become bfloat16, convolution kernels
@@ -346,6 +359,9 @@ impl BcNet {
         let config = Tensor::from_slice(&json);
         let mut named: Vec<(String, Tensor)> = self.vs.variables().into_iter().collect();
         named.push(("__config_json".into(), config));
+        if let Some(p) = &self.provenance {
+            named.push(("__provenance_json".into(), Tensor::from_slice(&serde_json::to_vec(p).unwrap_or_default())));
+        }
         named.sort_by(|a, b| a.0.cmp(&b.0));
         let tmp = path.with_extension("safetensors.tmp");
         Tensor::write_safetensors(&named, &tmp)?;
@@ -366,6 +382,11 @@ impl BcNet {
         tch::no_grad(|| -> Result<(), BcError> {
             for (name, t) in &tensors {
                 if name == "__config_json" {
+                    continue;
+                }
+                if name == "__provenance_json" {
+                    let bytes = Vec::<u8>::try_from(t).map_err(|e| err(e.to_string()))?;
+                    net.provenance = serde_json::from_slice(&bytes).ok();
                     continue;
                 }
                 let v = vars.get_mut(name).ok_or_else(|| err(format!("unexpected tensor {name}")))?;

@@ -77,6 +77,9 @@ pub struct Dataset {
     pub std: Vec<f32>,
     pub proprio_mean: Vec<f32>,
     pub proprio_std: Vec<f32>,
+    /// The dataset file and the SHA-256 of its bytes when it was loaded.
+    pub path: std::path::PathBuf,
+    pub sha256: String,
 }
 
 impl Dataset {
@@ -161,12 +164,18 @@ pub async fn load_dataset(path: &Path, cfg: &BcConfig) -> Result<Dataset, BcErro
         episodes.push(Episode { frames: per_cam, targets, proprio, len });
     }
     store.close().await;
+    // The file's bytes once the store is closed (its write-ahead log folded in).
+    let sha256 = {
+        use sha2::Digest;
+        let bytes = std::fs::read(path).map_err(|e| BcError::Dataset(format!("{}: {e}", path.display())))?;
+        hex::encode(sha2::Sha256::digest(&bytes))
+    };
     if episodes.len() < 2 {
         return Err(BcError::Dataset(format!("{}: needs at least 2 episodes, has {}", path.display(), episodes.len())));
     }
     let (mean, std) = stats(&all_actions, 8, 1e-2);
     let (proprio_mean, proprio_std) = stats(&all_proprio, cfg.proprio.len(), 1e-3);
-    Ok(Dataset { episodes, mean, std, proprio_mean, proprio_std })
+    Ok(Dataset { episodes, mean, std, proprio_mean, proprio_std, path: path.to_path_buf(), sha256 })
 }
 
 /// One batch: per camera [B, window + obs_horizon - 1, 3, H, W] floats in [0, 1], the
@@ -264,7 +273,7 @@ pub fn train(
     tch::manual_seed(cfg.seed as i64);
     let mut rng = Rng::new(cfg.seed);
     let device = BcNet::default_device();
-    let net = match &cfg.init {
+    let mut net = match &cfg.init {
         Some(path) => {
             let net = BcNet::load(path, device)?;
             if net.config != cfg.net {
@@ -282,6 +291,15 @@ pub fn train(
             net
         }
     };
+    net.provenance = Some(serde_json::json!({
+        "dataset": ds.path.display().to_string(),
+        "dataset_sha256": ds.sha256,
+        "episodes": ds.episodes(),
+        "samples": ds.samples(),
+        "init": cfg.init.as_ref().map(|p| p.display().to_string()),
+        "seed": cfg.seed,
+        "epochs": cfg.epochs,
+    }));
     let mut opt = net.optimizer(cfg.lr)?;
     let window = cfg.window.max(1) as i64;
     let clips_per_batch = (cfg.batch / window as usize).max(1);
