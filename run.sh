@@ -18,7 +18,8 @@ fi
 #     round: that policy drives 60 episodes while the expert labels them, and the policy is
 #     fine-tuned on the grown dataset (runs/checkpoints/grasping.safetensors). Interrupted
 #     collections are completed, not repeated; checkpoints are moved into place when complete;
-#  4. evaluate the BC policy (Table I) and run the self-learning campaign on it (Fig. 5).
+#  4. evaluate the BC policy (Table I) and the expert at base speed, and run the self-learning
+#     campaign on the BC policy (Fig. 5, with both as reference lines).
 # Rerunning resumes each campaign; a campaign whose budget is met only prints its summary.
 "$AQUABOT" validate tasks/*.yaml experiments/*.yaml
 "$AQUABOT" run experiments/grasping_self_learning_expert.yaml
@@ -38,4 +39,6 @@ if [ ! -f runs/checkpoints/grasping.safetensors ]; then
   mv runs/checkpoints/grasping.partial.safetensors runs/checkpoints/grasping.safetensors
 fi
 "$AQUABOT" run experiments/bc_evaluation.yaml
+# The expert at base speed: the human-operator line of the learning curve.
+"$AQUABOT" run experiments/grasping_expert_baseline.yaml
 "$AQUABOT" run experiments/grasping_self_learning.yaml
