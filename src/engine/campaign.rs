@@ -379,10 +379,9 @@ where
         let policy_kind = policy_spec.kind().to_string();
         // Which weights acted: the checkpoint's SHA-256 goes with the trial.
         let checkpoint_sha256 = match policy_spec {
-            crate::spec::task::Policy::Bc { checkpoint, .. } => std::fs::read(task.resolve(checkpoint)).ok().map(|b| {
-                use sha2::Digest;
-                hex::encode(sha2::Sha256::digest(&b))
-            }),
+            crate::spec::task::Policy::Bc { checkpoint, .. } => {
+                crate::learn::sha256_file(&task.resolve(checkpoint)).ok()
+            }
             _ => None,
         };
         let mut system_attrs: BTreeMap<String, serde_json::Value> =

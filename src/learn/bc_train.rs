@@ -165,11 +165,7 @@ pub async fn load_dataset(path: &Path, cfg: &BcConfig) -> Result<Dataset, BcErro
     }
     store.close().await;
     // The file's bytes once the store is closed (its write-ahead log folded in).
-    let sha256 = {
-        use sha2::Digest;
-        let bytes = std::fs::read(path).map_err(|e| BcError::Dataset(format!("{}: {e}", path.display())))?;
-        hex::encode(sha2::Sha256::digest(&bytes))
-    };
+    let sha256 = super::sha256_file(path).map_err(|e| BcError::Dataset(format!("{}: {e}", path.display())))?;
     if episodes.len() < 2 {
         return Err(BcError::Dataset(format!("{}: needs at least 2 episodes, has {}", path.display(), episodes.len())));
     }

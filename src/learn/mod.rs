@@ -36,6 +36,15 @@ pub trait Optimizer: Send {
 }
 
 /// A deterministic per-trial seed from a campaign seed and a trial number.
+/// The SHA-256 of a file's bytes, hex, read in a stream: how a checkpoint or a dataset is
+/// identified in what was recorded about it.
+pub fn sha256_file(path: &std::path::Path) -> std::io::Result<String> {
+    use sha2::Digest;
+    let mut hasher = sha2::Sha256::new();
+    std::io::copy(&mut std::fs::File::open(path)?, &mut hasher)?;
+    Ok(hex::encode(hasher.finalize()))
+}
+
 pub fn trial_seed(campaign_seed: u64, trial_number: i64) -> u64 {
     let mut x = campaign_seed ^ (trial_number as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
     x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
