@@ -22,7 +22,8 @@ fn yaml_files(dir: &Path) -> Vec<PathBuf> {
 fn shipped_tasks_and_experiments_validate() {
     let mut files = yaml_files(&repo().join("tasks"));
     files.extend(yaml_files(&repo().join("experiments")));
-    assert!(files.len() >= 10, "expected the paper's 3 tasks and 7 experiments, found {files:?}");
+    files.extend(yaml_files(&repo().join("rigs")));
+    assert!(files.len() >= 13, "expected the paper's 3 tasks and 7 experiments, and 3 rigs, found {files:?}");
     let out = aquabot().arg("validate").args(&files).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
 }
@@ -32,7 +33,7 @@ fn committed_json_schemas_are_current() {
     let out = aquabot().args(["schema", "--check", "--out"]).arg(repo().join("schema")).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     // Every shipped spec points editors at the schema.
-    for dir in ["tasks", "experiments"] {
+    for dir in ["tasks", "experiments", "rigs"] {
         for f in yaml_files(&repo().join(dir)) {
             let first = std::fs::read_to_string(&f).unwrap().lines().next().unwrap_or("").to_string();
             assert!(first.contains("$schema=../schema/"), "{} does not reference its JSON Schema", f.display());
@@ -75,8 +76,13 @@ fn fixtures_give_the_stated_location_field_and_message() {
     let invalid = cases.iter().filter(|c| c.expect.is_some()).count();
     assert!(invalid >= 30, "need >= 30 invalid fixtures, have {invalid}");
     let cwd = tempfile::tempdir().unwrap();
-    let watched =
-        [repo().join("tests/spec-cases"), repo().join("tasks"), repo().join("experiments"), cwd.path().to_path_buf()];
+    let watched = [
+        repo().join("tests/spec-cases"),
+        repo().join("tasks"),
+        repo().join("experiments"),
+        repo().join("rigs"),
+        cwd.path().to_path_buf(),
+    ];
     let before: Vec<_> = watched.iter().map(|d| snapshot(d)).collect();
 
     for case in &cases {

@@ -35,6 +35,7 @@ fn new_trial(surge: f64, yaw: f64) -> NewTrial {
         policy_kind: Some("scripted_expert".into()),
         checkpoint_sha256: None,
         variant: None,
+        localisation: None,
         system_attrs: BTreeMap::from([("aquabot:mode".to_string(), serde_json::json!("explore"))]),
     }
 }

@@ -244,6 +244,7 @@ async fn ask_inner(args: &AskArgs) -> Result<String, (u8, String)> {
                 policy_kind: None,
                 checkpoint_sha256: None,
                 variant: None,
+                localisation: None,
                 system_attrs: attrs,
             },
         )

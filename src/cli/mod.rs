@@ -42,7 +42,7 @@ enum Command {
         #[arg(required = true)]
         files: Vec<PathBuf>,
     },
-    /// Write the JSON Schemas of both spec kinds (task.schema.json, experiment.schema.json).
+    /// Write the JSON Schemas of the spec kinds (task, experiment and rig .schema.json).
     Schema {
         #[arg(long, default_value = "schema")]
         out: PathBuf,
@@ -74,6 +74,10 @@ enum Command {
         /// Run the simulator at most this many times faster than real time.
         #[arg(long)]
         pace: Option<f64>,
+        /// Where the simulated robot's pose comes from (default: the experiment's rig, else
+        /// `emulated`): `cameras` runs the pool-camera pipeline on rendered views.
+        #[arg(long, value_parser = ["cameras", "emulated"])]
+        localisation: Option<String>,
     },
     /// Run one episode of a task outside any campaign and print its result.
     Episode {
@@ -218,10 +222,30 @@ enum CalibrateCommand {
         #[arg(required = true)]
         images: Vec<PathBuf>,
     },
+    /// Each pool camera's pose in the pool frame from a survey: a marker at measured poses, seen
+    /// by the cameras (a views file; `aquabot sim survey` writes one). Writes `<camera>.yaml`
+    /// (intrinsics, rvec, tvec) per camera into --out-dir, for a rig's `calibration:`.
+    Rig {
+        /// The views file (YAML): target marker, cameras' intrinsics files, surveyed views.
+        views: PathBuf,
+        #[arg(long)]
+        out_dir: PathBuf,
+    },
 }
 
 #[derive(Subcommand, Debug)]
 enum SimCommand {
+    /// Write a survey of the simulator's pool cameras for `aquabot calibrate rig`: the robot at
+    /// measured poses, a PNG per camera and pose, the exact intrinsics, and views.yaml.
+    Survey {
+        task: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 24)]
+        views: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
     /// Write the camera images of a task's start state as PNG (same seed, same bytes).
     Snapshot {
         task: PathBuf,
@@ -360,8 +384,11 @@ pub fn main() -> ExitCode {
         Command::Tell { db, study, trial, value, failed } => {
             learn_cmd::tell(learn_cmd::TellArgs { db, study, trial, value, failed })
         }
-        Command::Run { experiment, db, episodes, seed, pace } => {
-            run_cmd::run(run_cmd::RunArgs { experiment, db, episodes, seed, pace })
+        Command::Run { experiment, db, episodes, seed, pace, localisation } => {
+            use crate::robot::sim::Localisation;
+            let localisation =
+                localisation.map(|l| if l == "cameras" { Localisation::Cameras } else { Localisation::Emulated });
+            run_cmd::run(run_cmd::RunArgs { experiment, db, episodes, seed, pace, localisation })
         }
         Command::Episode { task, params, seed, json } => match run_cmd::parse_params(&params) {
             Ok(params) => run_cmd::episode(run_cmd::EpisodeArgs { task, params, seed, json }),
@@ -375,6 +402,12 @@ pub fn main() -> ExitCode {
         }
         Command::Calibrate { which: CalibrateCommand::Intrinsics { pattern, square_m, out, images } } => {
             perception_cmd::calibrate_intrinsics(&pattern, square_m, &out, &images)
+        }
+        Command::Calibrate { which: CalibrateCommand::Rig { views, out_dir } } => {
+            perception_cmd::calibrate_rig(&views, &out_dir)
+        }
+        Command::Sim { command: SimCommand::Survey { task, out, views, seed } } => {
+            perception_cmd::sim_survey(&task, &out, views, seed)
         }
         Command::Bench { which: BenchCommand::Sim { json, seconds, task } } => sim_cmd::bench(&task, seconds, json),
         Command::Bench { which: BenchCommand::Engine { json, episodes, task } } => {
@@ -397,11 +430,7 @@ fn validate(files: &[PathBuf]) -> ExitCode {
     let mut bad = 0usize;
     for f in files {
         match crate::spec::validate_file(f) {
-            Ok(kind) => println!(
-                "ok   {} ({})",
-                f.display(),
-                if kind == crate::spec::SpecKind::Task { "task" } else { "experiment" }
-            ),
+            Ok(kind) => println!("ok   {} ({})", f.display(), kind.name()),
             Err(errors) => {
                 bad += 1;
                 eprintln!("{errors}");

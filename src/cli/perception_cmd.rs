@@ -130,3 +130,88 @@ pub fn calibrate_intrinsics(pattern: &str, square_m: f64, out: &Path, images: &[
     println!("wrote {}", out.display());
     ExitCode::SUCCESS
 }
+
+pub fn calibrate_rig(views: &Path, out_dir: &Path) -> ExitCode {
+    use crate::perception::rig::{calibrate_rig, save_pool_camera, Survey};
+    let survey: Survey = match crate::spec::load_data(views) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("{e}");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    if let Some(problem) = survey_problem(&survey) {
+        eprintln!("{}: {problem}", views.display());
+        return ExitCode::from(EXIT_BAD_INPUT);
+    }
+    let dir = views.parent().unwrap_or(Path::new("."));
+    let fits = match calibrate_rig(&survey, dir) {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_FAILED);
+        }
+    };
+    if let Err(e) = std::fs::create_dir_all(out_dir) {
+        eprintln!("error: cannot create {}: {e}", out_dir.display());
+        return ExitCode::from(EXIT_FAILED);
+    }
+    for (cam, fit) in &fits {
+        let path = out_dir.join(format!("{}.yaml", cam.name));
+        if let Err(e) = save_pool_camera(&path, cam, fit) {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_FAILED);
+        }
+        println!(
+            "{}: eye at [{:.3}, {:.3}, {:.3}] m, {} corners from {} views, RMS reprojection {:.3} px -> {}",
+            cam.name,
+            cam.eye_m.x,
+            cam.eye_m.y,
+            cam.eye_m.z,
+            fit.points,
+            fit.views,
+            fit.rms_px,
+            path.display()
+        );
+    }
+    ExitCode::SUCCESS
+}
+
+/// What is wrong with a survey beyond its types, if anything.
+fn survey_problem(s: &crate::perception::rig::Survey) -> Option<String> {
+    if !(s.target.side_m > 0.0 && s.target.side_m.is_finite()) {
+        return Some(format!("target.side_m must be > 0, got {}", s.target.side_m));
+    }
+    if s.target.id >= crate::spec::rig::MARKER_IDS {
+        return Some(format!("target.id: DICT_4X4_50 has ids 0..49, got {}", s.target.id));
+    }
+    if s.cameras.is_empty() {
+        return Some("cameras: name at least one camera".into());
+    }
+    for (i, v) in s.views.iter().enumerate() {
+        if let Some(unknown) = v.images.keys().find(|k| !s.cameras.contains_key(*k)) {
+            return Some(format!("views[{i}].images: camera `{unknown}` is not under `cameras`"));
+        }
+    }
+    None
+}
+
+pub fn sim_survey(task: &Path, out: &Path, views: usize, seed: u64) -> ExitCode {
+    let task = match crate::spec::load_task(task) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("{e}");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    match crate::perception::rig::write_sim_survey(&task.spec.scene, out, views, seed) {
+        Ok(path) => {
+            println!("wrote {views} views of 2 cameras; next: aquabot calibrate rig {} --out-dir DIR", path.display());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_FAILED)
+        }
+    }
+}

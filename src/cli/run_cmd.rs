@@ -73,6 +73,7 @@ pub struct RunArgs {
     pub episodes: Option<u32>,
     pub seed: Option<u64>,
     pub pace: Option<f64>,
+    pub localisation: Option<crate::robot::sim::Localisation>,
 }
 
 pub fn run(args: RunArgs) -> ExitCode {
@@ -88,7 +89,13 @@ pub fn run(args: RunArgs) -> ExitCode {
         Err(code) => return code,
     };
     let db = args.db.unwrap_or_else(|| exp.store_path());
-    let opts = RunOptions { episodes: args.episodes, seed: args.seed, pace: args.pace, ..RunOptions::default() };
+    let opts = RunOptions {
+        episodes: args.episodes,
+        seed: args.seed,
+        pace: args.pace,
+        localisation: args.localisation,
+        ..RunOptions::default()
+    };
     let stop = Arc::new(AtomicBool::new(false));
     rt.block_on(async {
         let store = match SqliteStore::open(&db).await {

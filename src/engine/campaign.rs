@@ -39,6 +39,8 @@ pub struct RunOptions {
     /// Give up after this many FAIL trials in a row (reset failures, setup trouble).
     pub max_consecutive_failures: u32,
     pub sim: SimConfig,
+    /// Overrides the rig's localisation (`aquabot run --localisation`).
+    pub localisation: Option<crate::robot::sim::Localisation>,
     /// Overrides the experiment's optimiser and surrogate variant (comparisons).
     pub optimizer: Option<OptimizerKind>,
     pub variant: Option<SurrogateVariant>,
@@ -55,11 +57,38 @@ impl Default for RunOptions {
             telemetry_hz: 10.0,
             max_consecutive_failures: 10,
             sim: SimConfig::default(),
+            localisation: None,
             optimizer: None,
             variant: None,
             study: None,
         }
     }
+}
+
+/// The simulator's settings for a campaign: the options', then the experiment's rig (its
+/// localisation and calibration files), then `--localisation`.
+pub fn sim_config(exp: &LoadedExperiment, opts: &RunOptions) -> Result<SimConfig, EngineError> {
+    use crate::spec::rig::RigBackend;
+    let mut sim = opts.sim.clone();
+    if let Some(rig) = &exp.rig {
+        if rig.spec.backend == RigBackend::External {
+            return Err(EngineError::Setup(format!(
+                "{}: backend `external`: no backend connects a real vehicle yet (MAVLink and vendor \
+                 bridges are planned); campaigns run on `backend: sim`",
+                rig.path.display()
+            )));
+        }
+        sim.localisation = rig.spec.localisation;
+        if rig.spec.pool_cameras.iter().all(|c| c.calibration.is_some()) {
+            let cameras = crate::perception::rig::rig_cameras(rig, None)
+                .map_err(|e| EngineError::Setup(format!("rig {}: {e}", rig.path.display())))?;
+            sim.pool_calibration = Some(cameras);
+        }
+    }
+    if let Some(l) = opts.localisation {
+        sim.localisation = l;
+    }
+    Ok(sim)
 }
 
 /// One finished trial, as progress reporting sees it.
@@ -320,7 +349,9 @@ where
         points: arms.iter().map(|a| (a.label.clone().unwrap_or_default(), a.params.clone())).collect(),
         per_point: per_setting,
     };
-    let mut robot = SimRobot::new(opts.sim.clone());
+    let sim = sim_config(exp, opts)?;
+    let localisation = sim.localisation.name();
+    let mut robot = SimRobot::new(sim);
     let mut clock = match opts.pace {
         Some(f) => SimClock::paced(f),
         None => SimClock::new(),
@@ -404,6 +435,7 @@ where
                     policy_kind: Some(policy_kind),
                     checkpoint_sha256,
                     variant: arm.label.clone(),
+                    localisation: Some(localisation.to_string()),
                     system_attrs,
                 },
             )

@@ -298,6 +298,14 @@ pub async fn run_episode_with<R: Robot, C: Clock>(
             Ok(()) => {
                 let now = lp.clock.now_s();
                 lp.rec.event(now, "reset_done", serde_json::json!({"attempt": attempts}));
+                // The scene this episode meets (which object a `one_of` spawn chose, by name and
+                // category), so results can be grouped by object from the store alone. Only a
+                // backend with ground truth (the simulator) knows it.
+                if let Some(truth) = lp.robot.privileged() {
+                    let objects: Vec<_> =
+                        truth.objects.iter().map(|o| serde_json::json!({"name": o.name, "kind": o.category})).collect();
+                    lp.rec.event(now, "scene", serde_json::json!({"objects": objects}));
+                }
                 break;
             }
             Err(TickEnd::Interrupted) => {

@@ -134,15 +134,20 @@ pub fn save_intrinsics(path: &Path, calib: &IntrinsicsCalibration) -> Result<(),
     if !fs.is_opened()? {
         return Err(PerceptionError::Io(format!("{}: cannot write", tmp.display())));
     }
-    let i = &calib.intrinsics;
-    fs.write_i32("image_width", i.width as i32)?;
-    fs.write_i32("image_height", i.height as i32)?;
-    fs.write_mat("camera_matrix", &to_mat(&i.camera_matrix)?)?;
-    fs.write_mat("distortion_coefficients", &Mat::from_slice_2d(&[i.dist_coeffs])?)?;
+    write_intrinsics_fields(&mut fs, &calib.intrinsics)?;
     fs.write_f64("rms_px", calib.rms_px)?;
     fs.write_i32("views", calib.views as i32)?;
     fs.release()?;
     std::fs::rename(&tmp, path).map_err(io)
+}
+
+/// The intrinsics' fields of a calibration file (shared with the rig's pool-camera files).
+pub(crate) fn write_intrinsics_fields(fs: &mut FileStorage, i: &Intrinsics) -> Result<(), PerceptionError> {
+    fs.write_i32("image_width", i.width as i32)?;
+    fs.write_i32("image_height", i.height as i32)?;
+    fs.write_mat("camera_matrix", &to_mat(&i.camera_matrix)?)?;
+    fs.write_mat("distortion_coefficients", &Mat::from_slice_2d(&[i.dist_coeffs])?)?;
+    Ok(())
 }
 
 /// Reads a calibration written by [`save_intrinsics`] (or by OpenCV's own calibration tools).

@@ -1,5 +1,6 @@
 //! Perception with OpenCV: image encoding, camera streams ([`source`]), pool-camera
-//! localisation ([`localise`]) and camera calibration ([`calib`]).
+//! localisation ([`localise`]), camera calibration ([`calib`]) and the rig's cameras and their
+//! survey ([`rig`]).
 //!
 //! Nothing here controls the robot: localisation turns images and the IMU into a pose estimate,
 //! and what to do without one is the engine's decision.
@@ -7,6 +8,7 @@
 pub mod bench;
 pub mod calib;
 pub mod localise;
+pub mod rig;
 pub mod source;
 
 use std::path::Path;

@@ -14,25 +14,11 @@ use crate::sim::render::{CameraModel, Renderer, HULL_MARKER_ID, HULL_MARKER_SIDE
 use crate::sim::rng::Rng;
 use crate::sim::{paper_rig, CameraSpec, Mount, World, TICK_S};
 
-/// Where the simulated robot's localisation fix comes from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-pub enum Localisation {
-    /// Ground truth plus Gaussian noise (`fix_noise_m`, `imu_noise_rad`), after `fix_latency_s`.
-    #[default]
-    Emulated,
-    /// The pool cameras rendered at their rate and localised by `perception::localise`, as on the
-    /// real rig (a fix per frame pair, available after the cameras' latency).
-    Cameras,
-}
-
-impl Localisation {
-    pub fn name(self) -> &'static str {
-        match self {
-            Localisation::Emulated => "emulated",
-            Localisation::Cameras => "cameras",
-        }
-    }
-}
+/// Where the simulated robot's localisation fix comes from: `Emulated` (ground truth plus
+/// Gaussian noise, `fix_noise_m` and `imu_noise_rad`, after `fix_latency_s`) or `Cameras` (the
+/// pool cameras rendered at their rate and localised by `perception::localise`, as on the real
+/// rig: a fix per frame pair, available after the cameras' latency). The rig file's setting.
+pub use crate::spec::rig::LocalisationMode as Localisation;
 
 /// Settings of the simulated robot that are not part of a scene.
 #[derive(Clone, Debug)]
@@ -50,6 +36,9 @@ pub struct SimConfig {
     /// Pressure-sensor depth noise, m.
     pub depth_noise_m: f64,
     pub localisation: Localisation,
+    /// The pool cameras' calibration the localiser uses (a rig's calibration files, in the order
+    /// `pool_left`, `pool_right`); `None`: the simulator's exact cameras.
+    pub pool_calibration: Option<[PoolCamera; 2]>,
 }
 
 impl Default for SimConfig {
@@ -62,6 +51,7 @@ impl Default for SimConfig {
             imu_noise_rad: 0.3f64.to_radians(),
             depth_noise_m: 0.005,
             localisation: Localisation::Emulated,
+            pool_calibration: None,
         }
     }
 }
@@ -153,13 +143,23 @@ impl SimRobot {
         Some([one(CameraId::PoolLeft)?, one(CameraId::PoolRight)?])
     }
 
-    /// A localiser for this robot's pool cameras with the default detector (the hull's marker).
+    /// A localiser for this robot's pool cameras (the configured calibration, else the exact one)
+    /// with the default detector (the hull's marker).
     pub fn localiser(&self) -> Result<Option<Localiser>, PerceptionError> {
-        let (Some(world), Some(cameras)) = (self.world.as_ref(), self.pool_calibration()) else { return Ok(None) };
-        let h = world.vehicle.params.hull_half_m;
-        let marker_centre = Vector3::new(0.0, 0.0, h[2] + 2.0 * HULL_MARKER_THICKNESS_M);
+        let exact = self.config.pool_calibration.clone().or_else(|| self.pool_calibration());
+        let (Some(world), Some(cameras), Some(marker_centre)) =
+            (self.world.as_ref(), exact, self.hull_marker_centre_body_m())
+        else {
+            return Ok(None);
+        };
         let detector = ArucoHullDetector::new(HULL_MARKER_ID, HULL_MARKER_SIDE_M, marker_centre)?;
         Ok(Some(Localiser::new(cameras, Box::new(detector), world.pool_m.z)?))
+    }
+
+    /// Where the centre of the hull's marker is in the body frame (it lies on the hull's top).
+    pub fn hull_marker_centre_body_m(&self) -> Option<Vector3<f64>> {
+        let h = self.world.as_ref()?.vehicle.params.hull_half_m;
+        Some(Vector3::new(0.0, 0.0, h[2] + 2.0 * HULL_MARKER_THICKNESS_M))
     }
 
     /// Switches pool camera `index` (0 `pool_left`, 1 `pool_right`) off or back on: a lost camera

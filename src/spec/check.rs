@@ -589,3 +589,67 @@ pub fn experiment_with_task(c: &mut Checker, e: &ExperimentSpec, t: &TaskSpec) {
         policy(c, &format!("variants[{i}].policy"), &v.policy, &names);
     }
 }
+
+/// Checks of a rig on its own (calibration files are checked when the rig is loaded).
+pub fn rig(c: &mut Checker<'_>, r: &super::rig::RigSpec) {
+    use super::rig::{LocalisationMode, MarkerSpec, RigBackend, MARKER_IDS, SIM_POOL_CAMERAS};
+    c.identifier("name", &r.name);
+    if r.pool_cameras.len() != 2 {
+        c.error(
+            "pool_cameras",
+            format!("needs exactly 2 cameras (the localiser triangulates a pair), got {}", r.pool_cameras.len()),
+        );
+    }
+    c.unique(|i| format!("pool_cameras[{i}].name"), r.pool_cameras.iter().map(|p| p.name.as_str()));
+    if r.marker.id >= MARKER_IDS {
+        c.error("marker.id", format!("DICT_4X4_50 has ids 0..{}, got {}", MARKER_IDS - 1, r.marker.id));
+    }
+    c.positive("marker.side_m", r.marker.side_m);
+    if r.backend == RigBackend::Sim && r.marker != MarkerSpec::default() {
+        let d = MarkerSpec::default();
+        c.error("marker", format!("the simulator renders marker id {} with side {} m on the hull", d.id, d.side_m));
+    }
+    if r.backend == RigBackend::External && r.localisation == LocalisationMode::Emulated {
+        c.error("localisation", "`emulated` needs the simulator's ground truth: a real rig localises with `cameras`");
+    }
+    let calibrated = r.pool_cameras.iter().filter(|c| c.calibration.is_some()).count();
+    if r.backend == RigBackend::Sim && calibrated != 0 && calibrated != r.pool_cameras.len() {
+        c.error("pool_cameras", "give every camera a calibration file or none (none: the simulator's exact cameras)");
+    }
+    for (i, cam) in r.pool_cameras.iter().enumerate() {
+        let p = format!("pool_cameras[{i}]");
+        c.identifier(&format!("{p}.name"), &cam.name);
+        if cam.source.trim().is_empty() {
+            c.error(&format!("{p}.source"), "must be `sim`, a device number, a URL or a video file");
+        }
+        match (cam.is_sim(), r.backend) {
+            (true, RigBackend::Sim) => {
+                if !SIM_POOL_CAMERAS.contains(&cam.name.as_str()) {
+                    c.error(
+                        &format!("{p}.name"),
+                        format!("the simulator's pool cameras are {SIM_POOL_CAMERAS:?}, got `{}`", cam.name),
+                    );
+                }
+            }
+            (true, RigBackend::External) => {
+                c.error(&format!("{p}.source"), "`sim` is the simulator's camera: it needs `backend: sim`")
+            }
+            (false, RigBackend::Sim) => c.error(
+                &format!("{p}.source"),
+                "the simulator renders its own pool cameras: use `source: sim` with `backend: sim`",
+            ),
+            (false, RigBackend::External) => {}
+        }
+        if !cam.is_sim() && cam.calibration.is_none() {
+            c.error(
+                &format!("{p}.calibration"),
+                "a real camera needs a calibration file (`aquabot calibrate rig` writes one)",
+            );
+        }
+        if let Some([w, h]) = cam.size {
+            if w == 0 || h == 0 {
+                c.error(&format!("{p}.size"), format!("width and height must be > 0, got [{w}, {h}]"));
+            }
+        }
+    }
+}

@@ -69,6 +69,10 @@ pub struct ExperimentSpec {
     /// transfer: the tasks to evaluate at base speed and at the learned speed.
     #[serde(default)]
     pub tasks: Option<Vec<PathBuf>>,
+    /// The rig (backend, localisation, pool cameras and their calibrations), relative to this
+    /// file. Default: the simulator's built-in rig with emulated localisation.
+    #[serde(default)]
+    pub rig: Option<PathBuf>,
 }
 fn store() -> PathBuf {
     PathBuf::from("../runs/aquabot.db")

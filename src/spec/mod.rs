@@ -1,4 +1,4 @@
-//! The spec language: serde types of task and experiment YAML, their validation, JSON Schema.
+//! The spec language: serde types of task, experiment and rig YAML, their validation, JSON Schema.
 //!
 //! Loading runs in phases and stops at the first that fails, before anything moves or is written:
 //! 1. parse: YAML syntax and types, with unknown fields rejected ([`yaml`]);
@@ -14,6 +14,7 @@
 pub mod check;
 pub mod common;
 pub mod experiment;
+pub mod rig;
 pub mod task;
 pub mod yaml;
 
@@ -24,6 +25,7 @@ use sha2::{Digest, Sha256};
 
 pub use common::{Axis, Region, Vec3};
 pub use experiment::{ExperimentKind, ExperimentSpec, Parameter};
+pub use rig::RigSpec;
 pub use task::TaskSpec;
 
 /// One problem in a spec file, located.
@@ -104,6 +106,8 @@ pub struct LoadedExperiment {
     pub task: Loaded<TaskSpec>,
     /// The tasks of a transfer experiment.
     pub transfer_tasks: Vec<Loaded<TaskSpec>>,
+    /// The rig it names (`rig:`), if any; without one the simulator's built-in rig is used.
+    pub rig: Option<Loaded<RigSpec>>,
 }
 
 impl LoadedExperiment {
@@ -127,6 +131,17 @@ impl LoadedExperiment {
 pub enum SpecKind {
     Task,
     Experiment,
+    Rig,
+}
+
+impl SpecKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            SpecKind::Task => "task",
+            SpecKind::Experiment => "experiment",
+            SpecKind::Rig => "rig",
+        }
+    }
 }
 
 fn read(path: &Path) -> Result<String, SpecErrors> {
@@ -164,6 +179,13 @@ fn sha256_hex(text: &str) -> String {
     hex::encode(Sha256::digest(text.as_bytes()))
 }
 
+/// Reads a YAML data file (not a spec: e.g. a rig survey) into `T`, with the same located
+/// errors as specs.
+pub fn load_data<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, SpecErrors> {
+    let text = read(path)?;
+    parse_typed(path, &text).map(|(v, _)| v)
+}
+
 /// Loads and checks a task file.
 pub fn load_task(path: &Path) -> Result<Loaded<TaskSpec>, SpecErrors> {
     let text = read(path)?;
@@ -188,7 +210,39 @@ pub fn load_experiment(path: &Path) -> Result<LoadedExperiment, SpecErrors> {
     for (i, t) in experiment.spec.tasks.iter().flatten().enumerate() {
         transfer_tasks.push(load_referenced_task(&experiment, &root, &format!("tasks[{i}]"), t)?);
     }
-    with_task(experiment, &root, task, transfer_tasks)
+    let rig = match &experiment.spec.rig {
+        Some(rel) => Some(load_referenced(&experiment, &root, "rig", rel, "rig", load_rig)?),
+        None => None,
+    };
+    let mut loaded = with_task(experiment, &root, task, transfer_tasks)?;
+    loaded.rig = rig;
+    Ok(loaded)
+}
+
+/// Loads and checks a rig file; its calibration files must exist (their content is read by
+/// `perception::rig` when the rig is opened).
+pub fn load_rig(path: &Path) -> Result<Loaded<RigSpec>, SpecErrors> {
+    let text = read(path)?;
+    let (spec, root): (RigSpec, _) = parse_typed(path, &text)?;
+    let rig = Loaded { spec, path: path.to_path_buf(), sha256: sha256_hex(&text), text };
+    let mut c = check::Checker::new(path, &root);
+    check::rig(&mut c, &rig.spec);
+    for (i, cam) in rig.spec.pool_cameras.iter().enumerate() {
+        if let Some(f) = &cam.calibration {
+            let full = rig.resolve(f);
+            if !full.is_file() {
+                c.error(
+                    &format!("pool_cameras[{i}].calibration"),
+                    format!(
+                        "calibration file `{}` does not exist (paths are relative to this file's folder)",
+                        full.display()
+                    ),
+                );
+            }
+        }
+    }
+    c.finish()?;
+    Ok(rig)
 }
 
 /// Parses an experiment and runs the checks that need only the experiment itself.
@@ -211,7 +265,7 @@ fn with_task(
     let mut c = check::Checker::new(&experiment.path, root);
     check::experiment_with_task(&mut c, &experiment.spec, &task.spec);
     c.finish()?;
-    Ok(LoadedExperiment { experiment, task, transfer_tasks })
+    Ok(LoadedExperiment { experiment, task, transfer_tasks, rig: None })
 }
 
 fn load_referenced_task(
@@ -220,6 +274,18 @@ fn load_referenced_task(
     field: &str,
     rel: &Path,
 ) -> Result<Loaded<TaskSpec>, SpecErrors> {
+    load_referenced(exp, root, field, rel, "task", load_task)
+}
+
+/// Loads a file an experiment names in `field`; a missing file is an error at that field.
+fn load_referenced<T>(
+    exp: &Loaded<ExperimentSpec>,
+    root: &yaml::Node,
+    field: &str,
+    rel: &Path,
+    what: &str,
+    load: impl Fn(&Path) -> Result<T, SpecErrors>,
+) -> Result<T, SpecErrors> {
     let full = exp.resolve(rel);
     if !full.is_file() {
         let m = root.locate(&yaml::Path::parse(field));
@@ -228,10 +294,10 @@ fn load_referenced_task(
             m.line,
             m.column,
             field,
-            format!("task file `{}` does not exist (paths are relative to this file's folder)", full.display()),
+            format!("{what} file `{}` does not exist (paths are relative to this file's folder)", full.display()),
         ));
     }
-    load_task(&full)
+    load(&full)
 }
 
 /// Re-reads an experiment and its task from their stored texts (a study's record), without
@@ -252,7 +318,9 @@ pub fn detect_kind(path: &Path) -> Result<SpecKind, SpecErrors> {
     let text = read(path)?;
     let root = parse_mapping(path, &text)?;
     let has = |k: &str| root.get(&yaml::Path::root().key(k)).is_some();
-    Ok(if has("scene") || has("stages") {
+    Ok(if has("pool_cameras") {
+        SpecKind::Rig
+    } else if has("scene") || has("stages") {
         SpecKind::Task
     } else if has("task") || has("episodes") || has("tasks") {
         SpecKind::Experiment
@@ -262,7 +330,7 @@ pub fn detect_kind(path: &Path) -> Result<SpecKind, SpecErrors> {
             root.mark.line,
             root.mark.column,
             "(document)",
-            "neither a task (has `scene`, `stages`) nor an experiment (has `task`, `episodes`)",
+            "neither a task (has `scene`, `stages`), an experiment (has `task`, `episodes`) nor a rig (has `pool_cameras`)",
         ));
     })
 }
@@ -272,6 +340,7 @@ pub fn validate_file(path: &Path) -> Result<SpecKind, SpecErrors> {
     match detect_kind(path)? {
         SpecKind::Task => load_task(path).map(|_| SpecKind::Task),
         SpecKind::Experiment => load_experiment(path).map(|_| SpecKind::Experiment),
+        SpecKind::Rig => load_rig(path).map(|_| SpecKind::Rig),
     }
 }
 
@@ -279,8 +348,13 @@ pub fn validate_file(path: &Path) -> Result<SpecKind, SpecErrors> {
 pub fn json_schemas() -> Vec<(&'static str, String)> {
     let task = schemars::schema_for!(TaskSpec);
     let exp = schemars::schema_for!(ExperimentSpec);
+    let rig = schemars::schema_for!(RigSpec);
     let pretty = |s: &schemars::Schema| serde_json::to_string_pretty(s).unwrap_or_default() + "\n";
-    vec![("task.schema.json", pretty(&task)), ("experiment.schema.json", pretty(&exp))]
+    vec![
+        ("task.schema.json", pretty(&task)),
+        ("experiment.schema.json", pretty(&exp)),
+        ("rig.schema.json", pretty(&rig)),
+    ]
 }
 
 #[cfg(test)]

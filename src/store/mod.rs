@@ -140,6 +140,8 @@ pub struct NewTrial {
     pub policy_kind: Option<String>,
     pub checkpoint_sha256: Option<String>,
     pub variant: Option<String>,
+    /// Where the robot's pose came from: `cameras`, `emulated` (sim), or the backend's own.
+    pub localisation: Option<String>,
     /// How the params were chosen (predicted value, surrogate loss, ...): trial system attributes.
     pub system_attrs: BTreeMap<String, serde_json::Value>,
 }

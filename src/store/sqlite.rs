@@ -285,7 +285,7 @@ impl TrialStore for SqliteStore {
             None => None,
         };
         sqlx::query(
-            "INSERT INTO aquabot_trials (trial_id, mode, seed, backend, task_name, task_spec_id, policy_kind, checkpoint_sha256, variant) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            "INSERT INTO aquabot_trials (trial_id, mode, seed, backend, task_name, task_spec_id, policy_kind, checkpoint_sha256, variant, localisation) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(trial_id)
         .bind(trial.mode.as_str())
@@ -296,6 +296,7 @@ impl TrialStore for SqliteStore {
         .bind(&trial.policy_kind)
         .bind(&trial.checkpoint_sha256)
         .bind(&trial.variant)
+        .bind(&trial.localisation)
         .execute(&mut *tx)
         .await?;
         tx.commit().await?;
