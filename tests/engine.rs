@@ -184,6 +184,7 @@ fn safety_limits_end_the_episode_as_a_fault_with_the_reason() {
             seed: 5,
             telemetry_hz: 10.0,
             record_cameras: Vec::new(),
+            jaw_gauge: None,
         };
         let mut robot = aquabot::robot::sim::SimRobot::new(Default::default());
         let mut clock = SimClock::new();

@@ -355,6 +355,7 @@ fn a_grasping_episode_runs_on_camera_localisation_and_losing_both_cameras_stops_
         seed: 7,
         telemetry_hz: 10.0,
         record_cameras: vec![],
+        jaw_gauge: None,
     };
     let mut telemetry = Vec::new();
     let r = rt().block_on(run_episode(&mut robot, &mut clock, &plan, &mut telemetry, &stop)).unwrap();
@@ -611,4 +612,186 @@ fn a_grasping_campaign_runs_with_camera_localisation_and_records_it_per_trial() 
     let out = aquabot().args(["sql", "--csv", "--db"]).arg(&db).arg(q).output().unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("reset_done,2") && !stdout.contains("reset_failed"), "{stdout}");
+}
+
+fn front_at(robot: &mut SimRobot, opening: Option<f64>) -> aquabot::robot::Frame {
+    if let Some(o) = opening {
+        robot.world_mut().unwrap().gripper.opening = o;
+    }
+    robot.render_now(CameraId::Front).unwrap()
+}
+
+#[test]
+fn the_jaw_gauge_reads_the_opening_from_the_front_camera() {
+    use aquabot::perception::gripper::JawGauge;
+    let scene = aquabot::spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap().spec.scene;
+    let gauge = JawGauge::for_sim(&scene, 96).unwrap();
+    assert!(gauge.rms < 0.03, "{gauge:?}");
+    // Another scene (the rock in view), openings between the fit's.
+    let mut robot = SimRobot::new(SimConfig::default());
+    robot.reset_scene(&scene, 11, None).unwrap();
+    for k in 0..10 {
+        let o = 0.05 + 0.1 * k as f64;
+        let read = gauge.opening(&front_at(&mut robot, Some(o))).unwrap();
+        assert!((read - o).abs() < 0.05, "opening {o}: read {read}");
+    }
+    // Holding the rock: the jaws stopped on it, partly hidden by it.
+    let mut holding = SimRobot::new(SimConfig::default());
+    holding.reset_scene(&scene, 11, Some("rock")).unwrap();
+    let truth = holding.world().unwrap().gripper.opening;
+    let held = front_at(&mut holding, None);
+    let read = gauge.opening(&held).unwrap();
+    assert!(truth > 0.2 && (read - truth).abs() < 0.08, "holding: true {truth}, read {read}, {gauge:?}");
+
+    // The command line fits the same from PNGs, and the file reads back.
+    let dir = tempfile::tempdir().unwrap();
+    let mut args = Vec::new();
+    for o in [0.0, 0.25, 0.5, 0.75, 1.0] {
+        let p = dir.path().join(format!("jaws_{o}.png"));
+        aquabot::perception::write_png(&p, &front_at(&mut robot, Some(o))).unwrap();
+        args.push(format!("{}={o}", p.display()));
+    }
+    let out_file = dir.path().join("gauge.yaml");
+    let out = aquabot().args(["calibrate", "jaws", "--out"]).arg(&out_file).args(&args).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let loaded = JawGauge::load(&out_file).unwrap();
+    let read = loaded.opening(&held).unwrap();
+    assert!((read - truth).abs() < 0.08, "CLI gauge on the held rock: true {truth}, read {read}");
+    // Bad input is named and writes nothing.
+    let bad = aquabot()
+        .args(["calibrate", "jaws", "--out"])
+        .arg(dir.path().join("b.yaml"))
+        .arg(&args[0])
+        .arg("x.png")
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("x.png"));
+    assert!(!dir.path().join("b.yaml").exists());
+}
+
+#[test]
+fn a_grasp_is_detected_from_the_front_camera_alone_one_latency_later() {
+    use aquabot::engine::clock::SimClock;
+    use aquabot::engine::episode::{run_episode, EpisodePlan};
+    let stall = "success: {kind: gripper_stall, hold_s: 1.0, closed_below: 0.05, moving_above: 0.05}";
+    let text = std::fs::read_to_string(repo().join("tasks/grasping.yaml")).unwrap();
+    assert!(text.contains(stall));
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("grasping_camera_stall.yaml");
+    std::fs::write(&path, text.replace(stall, &stall.replace("}", ", opening: front_camera}"))).unwrap();
+    let proprio_task = aquabot::spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap();
+    let camera_task = aquabot::spec::load_task(&path).unwrap();
+    let gauge = aquabot::engine::jaw_gauge(&camera_task.spec, None, 96).unwrap();
+    assert!(gauge.is_some() && aquabot::engine::jaw_gauge(&proprio_task.spec, None, 96).unwrap().is_none());
+    let run = |task: &aquabot::spec::Loaded<aquabot::spec::TaskSpec>, gauge| {
+        let plan = EpisodePlan {
+            task: &task.spec,
+            task_dir: task.dir(),
+            policy_override: None,
+            gains: [1.0; 6],
+            seed: 3,
+            telemetry_hz: 10.0,
+            record_cameras: vec![],
+            jaw_gauge: gauge,
+        };
+        let mut robot = SimRobot::new(SimConfig::default());
+        let stop = std::sync::atomic::AtomicBool::new(false);
+        let mut telemetry = Vec::new();
+        rt().block_on(run_episode(&mut robot, &mut SimClock::new(), &plan, &mut telemetry, &stop))
+    };
+    let a = run(&proprio_task, None).unwrap();
+    let b = run(&camera_task, gauge.as_ref()).unwrap();
+    assert!(a.success() && b.success(), "{:?} / {:?}", a.failure_reason, b.failure_reason);
+    let (ta, tb) = (a.completion_time_s.unwrap(), b.completion_time_s.unwrap());
+    // The same grasp (same seed, same expert), seen through the front camera's 0.7 s latency.
+    assert!(tb > ta + 0.3 && tb < ta + 3.0, "proprioception {ta} s, front camera {tb} s");
+    // Without a gauge the task is refused before anything moves.
+    let err = run(&camera_task, None).unwrap_err();
+    assert!(err.to_string().contains("jaw gauge"), "{err}");
+}
+
+/// `frame` as a lens with distortion `dist` (OpenCV's k1, k2, p1, p2, k3) and the same K would
+/// have seen it: each distorted pixel samples the ideal image where `undistortPoints` puts it.
+fn distort(frame: &aquabot::robot::Frame, k: &nalgebra::Matrix3<f64>, dist: &[f64; 5]) -> aquabot::robot::Frame {
+    use opencv::core::{Point2f, Vector, CV_32FC1};
+    let (w, h) = (frame.width as i32, frame.height as i32);
+    let pts: Vector<Point2f> = (0..h).flat_map(|y| (0..w).map(move |x| Point2f::new(x as f32, y as f32))).collect();
+    let kmat =
+        Mat::from_slice_2d(&[[k[(0, 0)], k[(0, 1)], k[(0, 2)]], [k[(1, 0)], k[(1, 1)], k[(1, 2)]], [0.0, 0.0, 1.0]])
+            .unwrap();
+    let dmat = Mat::from_slice(dist).unwrap();
+    let mut ideal = Vector::<Point2f>::new();
+    opencv::calib3d::undistort_points(&pts, &mut ideal, &kmat, &dmat, &opencv::core::no_array(), &kmat).unwrap();
+    let mut map_x = Mat::new_rows_cols_with_default(h, w, CV_32FC1, Scalar::all(0.0)).unwrap();
+    let mut map_y = map_x.clone();
+    for (i, p) in ideal.iter().enumerate() {
+        let (x, y) = (i as i32 % w, i as i32 / w);
+        *map_x.at_2d_mut::<f32>(y, x).unwrap() = p.x;
+        *map_y.at_2d_mut::<f32>(y, x).unwrap() = p.y;
+    }
+    let pixels: Vec<opencv::core::Vec3b> =
+        frame.rgb.chunks(3).map(|c| opencv::core::Vec3b::from([c[0], c[1], c[2]])).collect();
+    let src = Mat::new_rows_cols_with_data(h, w, &pixels).unwrap();
+    let mut dst = Mat::default();
+    opencv::imgproc::remap(
+        &src,
+        &mut dst,
+        &map_x,
+        &map_y,
+        opencv::imgproc::INTER_LINEAR,
+        opencv::core::BORDER_REPLICATE,
+        Scalar::all(0.0),
+    )
+    .unwrap();
+    aquabot::robot::Frame { rgb: dst.data_bytes().unwrap().to_vec(), ..frame.clone() }
+}
+
+#[test]
+fn the_localiser_undoes_lens_distortion_given_in_the_calibration() {
+    use aquabot::perception::localise::{ArucoHullDetector, Localiser};
+    // Strong barrel distortion, as on a wide pool camera: tens of pixels at the image's edges.
+    let dist = [-0.25, 0.08, 0.0, 0.0, 0.0];
+    let mut robot = camera_robot(8);
+    let exact = robot.pool_calibration().unwrap();
+    let centre = robot.hull_marker_centre_body_m().unwrap();
+    let with = |d: [f64; 5]| {
+        let cams = exact.clone().map(|mut c| {
+            c.intrinsics.dist_coeffs = d;
+            c
+        });
+        let det = ArucoHullDetector::new(
+            aquabot::sim::render::HULL_MARKER_ID,
+            aquabot::sim::render::HULL_MARKER_SIDE_M,
+            centre,
+        )
+        .unwrap();
+        Localiser::new(cams, Box::new(det), robot.world().unwrap().pool_m.z).unwrap()
+    };
+    let (mut aware, mut blind) = (with(dist), with([0.0; 5]));
+    let mut cmd = aquabot::robot::Command::IDLE;
+    cmd.action[1] = 0.4;
+    cmd.action[5] = 0.3;
+    robot.send(&cmd).unwrap();
+    let (mut err_aware, mut err_blind, mut n) = (0.0f64, 0.0f64, 0);
+    for _ in 0..8 {
+        robot.advance(0.4).unwrap();
+        let frames = [(CameraId::PoolLeft, 0), (CameraId::PoolRight, 1)].map(|(c, i)| {
+            let f = robot.render_now(c).unwrap();
+            distort(&f, &exact[i].intrinsics.camera_matrix, &dist)
+        });
+        let imu = robot.proprioception();
+        let truth = nalgebra::Vector3::from(robot.privileged().unwrap().position_m);
+        let a = aware.fix([Some(&frames[0]), Some(&frames[1])], &imu).unwrap();
+        let b = blind.fix([Some(&frames[0]), Some(&frames[1])], &imu).unwrap();
+        if a.pose.quality == FixQuality::Good && b.pose.quality == FixQuality::Good {
+            err_aware = err_aware.max((nalgebra::Vector3::from(a.pose.position_m) - truth).norm());
+            err_blind = err_blind.max((nalgebra::Vector3::from(b.pose.position_m) - truth).norm());
+            n += 1;
+        }
+    }
+    eprintln!("{n} fixes through distorted lenses: worst error {err_aware:.4} m with the distortion, {err_blind:.4} m without");
+    assert!(n >= 5, "only {n} good fixes through the distorted lenses");
+    assert!(err_aware < 0.03, "with the distortion in the calibration: worst {err_aware} m");
+    assert!(err_blind > err_aware, "ignoring distortion should cost accuracy: {err_blind} vs {err_aware} m");
 }

@@ -222,6 +222,21 @@ enum CalibrateCommand {
         #[arg(required = true)]
         images: Vec<PathBuf>,
     },
+    /// A jaw gauge (the gripper's opening read from the front camera) from front images at
+    /// known openings, given as IMAGE=OPENING (0 closed .. 1 open), e.g. open.png=1 shut.png=0.
+    Jaws {
+        /// The gauge file to write (OpenCV YAML), for a rig's `jaw_gauge:`.
+        #[arg(long)]
+        out: PathBuf,
+        /// A jaw pixel: every channel at most this (0..255).
+        #[arg(long, default_value_t = crate::perception::gripper::DEFAULT_MAX_VALUE)]
+        max_value: u8,
+        /// A jaw pixel: channels within this of each other (0..255).
+        #[arg(long, default_value_t = crate::perception::gripper::DEFAULT_MAX_CHROMA)]
+        max_chroma: u8,
+        #[arg(required = true)]
+        samples: Vec<String>,
+    },
     /// Each pool camera's pose in the pool frame from a survey: a marker at measured poses, seen
     /// by the cameras (a views file; `aquabot sim survey` writes one). Writes `<camera>.yaml`
     /// (intrinsics, rvec, tvec) per camera into --out-dir, for a rig's `calibration:`.
@@ -402,6 +417,9 @@ pub fn main() -> ExitCode {
         }
         Command::Calibrate { which: CalibrateCommand::Intrinsics { pattern, square_m, out, images } } => {
             perception_cmd::calibrate_intrinsics(&pattern, square_m, &out, &images)
+        }
+        Command::Calibrate { which: CalibrateCommand::Jaws { out, max_value, max_chroma, samples } } => {
+            perception_cmd::calibrate_jaws(&out, max_value, max_chroma, &samples)
         }
         Command::Calibrate { which: CalibrateCommand::Rig { views, out_dir } } => {
             perception_cmd::calibrate_rig(&views, &out_dir)

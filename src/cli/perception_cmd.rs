@@ -215,3 +215,56 @@ pub fn sim_survey(task: &Path, out: &Path, views: usize, seed: u64) -> ExitCode 
         }
     }
 }
+
+pub fn calibrate_jaws(out: &Path, max_value: u8, max_chroma: u8, samples: &[String]) -> ExitCode {
+    use crate::perception::gripper::JawGauge;
+    let mut frames = Vec::with_capacity(samples.len());
+    for s in samples {
+        let parsed = s.rsplit_once('=').and_then(|(p, o)| o.trim().parse::<f64>().ok().map(|o| (p, o)));
+        let Some((path, opening)) = parsed.filter(|(_, o)| (0.0..=1.0).contains(o)) else {
+            eprintln!("error: `{s}`: expected IMAGE=OPENING with the opening in [0, 1], e.g. open.png=1");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        };
+        let decoded = std::fs::read(path)
+            .map_err(|e| e.to_string())
+            .and_then(|b| crate::perception::decode_image(&b).map_err(|e| e.to_string()));
+        let (width, height, rgb) = match decoded {
+            Ok(img) => img,
+            Err(e) => {
+                eprintln!("error: {path}: {e}");
+                return ExitCode::from(EXIT_BAD_INPUT);
+            }
+        };
+        let frame = crate::robot::Frame {
+            camera: crate::robot::CameraId::Front,
+            width,
+            height,
+            rgb,
+            captured_s: 0.0,
+            available_s: 0.0,
+        };
+        frames.push((frame, opening));
+    }
+    let refs: Vec<(&crate::robot::Frame, f64)> = frames.iter().map(|(f, o)| (f, *o)).collect();
+    let gauge = match JawGauge::calibrate(&refs, max_value, max_chroma) {
+        Ok(g) => g,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_FAILED);
+        }
+    };
+    if let Err(e) = gauge.save(out) {
+        eprintln!("error: {e}");
+        return ExitCode::from(EXIT_FAILED);
+    }
+    println!(
+        "{} images, {} rows, opening = {:.3} + {:.3} x gap, RMS {:.3}; wrote {}",
+        frames.len(),
+        gauge.rows.len(),
+        gauge.offset,
+        gauge.gain,
+        gauge.rms,
+        out.display()
+    );
+    ExitCode::SUCCESS
+}

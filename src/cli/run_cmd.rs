@@ -257,6 +257,14 @@ pub fn episode(args: EpisodeArgs) -> ExitCode {
     for (a, v) in &args.params {
         gains[a.action_index()] = *v;
     }
+    let config = crate::robot::sim::SimConfig::default();
+    let jaw_gauge = match crate::engine::jaw_gauge(&task.spec, None, config.onboard_resolution) {
+        Ok(g) => g,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_FAILED);
+        }
+    };
     let plan = EpisodePlan {
         task: &task.spec,
         task_dir: task.dir(),
@@ -265,9 +273,10 @@ pub fn episode(args: EpisodeArgs) -> ExitCode {
         seed: args.seed,
         telemetry_hz: 10.0,
         record_cameras: Vec::new(),
+        jaw_gauge: jaw_gauge.as_ref(),
     };
     let stop = AtomicBool::new(false);
-    let mut robot = SimRobot::new(Default::default());
+    let mut robot = SimRobot::new(config);
     let mut clock = SimClock::new();
     let mut telemetry: Vec<TelemetryRow> = Vec::new();
     let result = rt.block_on(run_episode(&mut robot, &mut clock, &plan, &mut telemetry, &stop));

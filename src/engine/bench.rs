@@ -39,6 +39,7 @@ pub async fn measure(task: &Loaded<TaskSpec>, episodes: u32) -> Result<EngineBen
             seed: 10_000 + k as u64,
             telemetry_hz: 10.0,
             record_cameras: vec![CameraId::Top, CameraId::Front],
+            jaw_gauge: None,
         };
         let mut telemetry: Vec<TelemetryRow> = Vec::new();
         let r = run_episode(&mut robot, &mut clock, &plan, &mut telemetry, &stop).await?;

@@ -351,6 +351,10 @@ where
     };
     let sim = sim_config(exp, opts)?;
     let localisation = sim.localisation.name();
+    let jaw_gauges = tasks
+        .iter()
+        .map(|t| super::jaw_gauge(&t.spec, exp.rig.as_ref(), sim.onboard_resolution))
+        .collect::<Result<Vec<_>, _>>()?;
     let mut robot = SimRobot::new(sim);
     let mut clock = match opts.pace {
         Some(f) => SimClock::paced(f),
@@ -462,6 +466,7 @@ where
             seed: trial_seed_value,
             telemetry_hz: opts.telemetry_hz,
             record_cameras: Vec::new(),
+            jaw_gauge: jaw_gauges[arm.task].as_ref(),
         };
         let result = run_episode(&mut robot, &mut clock, &plan, &mut sink, &stop).await;
         drop(sink);

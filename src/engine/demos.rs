@@ -211,6 +211,7 @@ pub async fn collect(
             seed: episode_seed,
             telemetry_hz: 1.0,
             record_cameras: DEMO_CAMERAS.to_vec(),
+            jaw_gauge: None,
         };
         let mut rec = DemoRecorder { label: factory.is_some().then(|| label.clone()), ..Default::default() };
         let mut telemetry: Vec<TelemetryRow> = Vec::new();
@@ -302,6 +303,7 @@ pub async fn replay(
         seed,
         telemetry_hz: 1.0,
         record_cameras: Vec::new(),
+        jaw_gauge: None,
     };
     let recorded = steps.to_vec();
     let factory = move |stage: usize| -> Box<dyn Policy> { Box::new(Replay { steps: recorded.clone(), stage }) };

@@ -2,7 +2,10 @@
 //! estimate) or, for objects, from what the backend can tell about them (ground truth in the sim).
 
 use super::policy::EpisodeContext;
-use crate::robot::{action, Command, GroundTruth, PoseEstimate, Proprioception};
+use std::collections::VecDeque;
+
+use crate::perception::gripper::JawGauge;
+use crate::robot::{action, Command, Frame, GroundTruth, PoseEstimate, Proprioception};
 use crate::spec::task;
 
 /// What detectors look at, every low-level tick.
@@ -16,6 +19,17 @@ pub struct DetectorInput<'a> {
     pub policy_done: bool,
     pub decision: Option<&'a str>,
     pub context: &'a EpisodeContext,
+    /// The newest front-camera frame, for detectors that read the image (`needs_front`).
+    pub front: Option<&'a Frame>,
+}
+
+/// What detectors may be built with besides their spec.
+#[derive(Clone, Copy, Default)]
+pub struct DetectorEnv<'a> {
+    /// The backend can report object positions (the simulator).
+    pub has_truth: bool,
+    /// Reads the jaw opening from the front camera (gripper_stall with `opening: front_camera`).
+    pub jaw_gauge: Option<&'a JawGauge>,
 }
 
 pub trait Detector: Send {
@@ -28,16 +42,27 @@ pub trait Detector: Send {
     fn needs_truth(&self) -> bool {
         false
     }
+    /// Whether `update` reads the front camera's image.
+    fn needs_front(&self) -> bool {
+        false
+    }
 }
 
-/// Builds a detector tree from its spec. `has_truth`: the backend can report object positions.
-pub fn build(spec: &task::Detector, has_truth: bool) -> Result<Box<dyn Detector>, String> {
+/// Builds a detector tree from its spec.
+pub fn build(spec: &task::Detector, env: &DetectorEnv) -> Result<Box<dyn Detector>, String> {
+    let has_truth = env.has_truth;
     Ok(match spec {
-        task::Detector::GripperStall { hold_s, closed_below, moving_above } => Box::new(GripperStall {
-            hold: Hold::new(*hold_s),
-            closed_below: *closed_below,
-            moving_above: *moving_above,
-        }),
+        task::Detector::GripperStall { hold_s, closed_below, moving_above, opening } => {
+            let mut d = GripperStall::new(*hold_s, *closed_below, *moving_above);
+            if *opening == task::OpeningSource::FrontCamera {
+                let gauge = env.jaw_gauge.ok_or(
+                    "gripper_stall with `opening: front_camera` needs a jaw gauge (the rig's `jaw_gauge:`; \
+                     on the simulator, its own)",
+                )?;
+                d.camera = Some(CameraOpening { gauge: gauge.clone(), readings: VecDeque::new(), last_s: f64::NAN });
+            }
+            Box::new(d)
+        }
         task::Detector::ObjectInRegion { object, zone, hold_s, released } => {
             if !has_truth {
                 return Err("object_in_region needs object positions, which this backend cannot report yet".into());
@@ -54,16 +79,16 @@ pub fn build(spec: &task::Detector, has_truth: bool) -> Result<Box<dyn Detector>
         }
         task::Detector::Classified {} => Box::new(Classified),
         task::Detector::PolicyDone {} => Box::new(PolicyDone),
-        task::Detector::All { of } => Box::new(Combine { mode: Mode::All, parts: build_all(of, has_truth)?, next: 0 }),
-        task::Detector::Any { of } => Box::new(Combine { mode: Mode::Any, parts: build_all(of, has_truth)?, next: 0 }),
+        task::Detector::All { of } => Box::new(Combine { mode: Mode::All, parts: build_all(of, env)?, next: 0 }),
+        task::Detector::Any { of } => Box::new(Combine { mode: Mode::Any, parts: build_all(of, env)?, next: 0 }),
         task::Detector::Sequence { of } => {
-            Box::new(Combine { mode: Mode::Sequence, parts: build_all(of, has_truth)?, next: 0 })
+            Box::new(Combine { mode: Mode::Sequence, parts: build_all(of, env)?, next: 0 })
         }
     })
 }
 
-fn build_all(of: &[task::Detector], has_truth: bool) -> Result<Vec<Box<dyn Detector>>, String> {
-    of.iter().map(|d| build(d, has_truth)).collect()
+fn build_all(of: &[task::Detector], env: &DetectorEnv) -> Result<Vec<Box<dyn Detector>>, String> {
+    of.iter().map(|d| build(d, env)).collect()
 }
 
 /// A condition that must hold continuously for `hold_s`.
@@ -91,15 +116,55 @@ impl Hold {
 }
 
 /// The paper's grasp detector: close commanded AND not fully closed AND not moving, for hold_s.
+/// The opening comes from proprioception, or from the front camera through a [`JawGauge`].
 pub struct GripperStall {
     hold: Hold,
     closed_below: f64,
     moving_above: f64,
+    camera: Option<CameraOpening>,
+}
+
+/// The opening read from front frames: one reading per new frame, kept for [`STILL_WINDOW_S`].
+struct CameraOpening {
+    gauge: JawGauge,
+    /// (capture time, opening), oldest first.
+    readings: VecDeque<(f64, f64)>,
+    last_s: f64,
+}
+
+/// From the camera, "moving" is judged over this window: the change between the highest and
+/// lowest reading in it, per second (a pixel of quantisation is no motion at 10 Hz this way).
+pub const STILL_WINDOW_S: f64 = 0.6;
+
+impl CameraOpening {
+    /// (opening, |rate|) from the readings so far, once they span most of the window.
+    fn update(&mut self, front: Option<&Frame>) -> Option<(f64, f64)> {
+        if let Some(f) = front {
+            if f.captured_s != self.last_s {
+                self.last_s = f.captured_s;
+                match self.gauge.opening(f) {
+                    Some(o) => self.readings.push_back((f.captured_s, o)),
+                    // Jaws not found: what was read before says nothing about now.
+                    None => self.readings.clear(),
+                }
+                while self.readings.front().is_some_and(|(t, _)| f.captured_s - t > STILL_WINDOW_S + 1e-9) {
+                    self.readings.pop_front();
+                }
+            }
+        }
+        let (&(t0, _), &(t1, latest)) = (self.readings.front()?, self.readings.back()?);
+        if t1 - t0 < 0.8 * STILL_WINDOW_S {
+            return None;
+        }
+        let (lo, hi) =
+            self.readings.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), r| (a.min(r.1), b.max(r.1)));
+        Some((latest, (hi - lo) / STILL_WINDOW_S))
+    }
 }
 
 impl GripperStall {
     pub fn new(hold_s: f64, closed_below: f64, moving_above: f64) -> Self {
-        GripperStall { hold: Hold::new(hold_s), closed_below, moving_above }
+        GripperStall { hold: Hold::new(hold_s), closed_below, moving_above, camera: None }
     }
 }
 
@@ -109,12 +174,26 @@ impl Detector for GripperStall {
     }
     fn reset(&mut self) {
         self.hold.reset();
+        if let Some(c) = &mut self.camera {
+            c.readings.clear();
+            c.last_s = f64::NAN;
+        }
+    }
+    fn needs_front(&self) -> bool {
+        self.camera.is_some()
     }
     fn update(&mut self, i: &DetectorInput) -> bool {
         let closing =
             i.command.action[action::CLOSE] > 0.5 && i.command.action[action::CLOSE] > i.command.action[action::OPEN];
-        let not_closed = i.proprio.gripper_opening > self.closed_below;
-        let still = i.proprio.gripper_rate.abs() < self.moving_above;
+        let (opening, rate) = match &mut self.camera {
+            None => (i.proprio.gripper_opening, i.proprio.gripper_rate.abs()),
+            Some(c) => match c.update(i.front) {
+                Some(r) => r,
+                None => return self.hold.update(false, i.t_s),
+            },
+        };
+        let not_closed = opening > self.closed_below;
+        let still = rate < self.moving_above;
         self.hold.update(closing && not_closed && still, i.t_s)
     }
 }
@@ -220,6 +299,9 @@ impl Detector for Combine {
     }
     fn needs_truth(&self) -> bool {
         self.parts.iter().any(|p| p.needs_truth())
+    }
+    fn needs_front(&self) -> bool {
+        self.parts.iter().any(|p| p.needs_front())
     }
     fn reset(&mut self) {
         self.next = 0;

@@ -30,6 +30,9 @@ pub struct EpisodePlan<'a> {
     pub telemetry_hz: f64,
     /// Cameras to stream besides those the policies need (recording demonstrations, benchmarks).
     pub record_cameras: Vec<CameraId>,
+    /// Reads the jaw opening from the front camera, for gripper_stall with `opening:
+    /// front_camera` (see [`super::jaw_gauge`]).
+    pub jaw_gauge: Option<&'a crate::perception::gripper::JawGauge>,
 }
 
 /// Makes the policy of every stage instead of the spec (demo replay, external controllers).
@@ -228,7 +231,8 @@ pub async fn run_episode_with<R: Robot, C: Clock>(
             None => policy::build(spec, plan.task_dir, &task.scene)
                 .map_err(|e| EngineError::Setup(format!("stage `{}`: {e}", stage.name)))?,
         };
-        let det = detect::build(&stage.success, has_truth)
+        let env = detect::DetectorEnv { has_truth, jaw_gauge: plan.jaw_gauge };
+        let det = detect::build(&stage.success, &env)
             .map_err(|e| EngineError::Setup(format!("stage `{}`: {e}", stage.name)))?;
         stages.push((stage, pol, det));
     }
@@ -238,6 +242,9 @@ pub async fn run_episode_with<R: Robot, C: Clock>(
         robot.reset_scene(&task.scene, plan.seed, None)?;
     }
     let mut cameras: Vec<CameraId> = stages.iter().flat_map(|(_, p, _)| p.needs().cameras).collect();
+    if stages.iter().any(|(_, _, d)| d.needs_front()) {
+        cameras.push(CameraId::Front);
+    }
     cameras.extend(plan.record_cameras.iter().copied());
     cameras.sort();
     cameras.dedup();
@@ -391,6 +398,7 @@ pub async fn run_episode_with<R: Robot, C: Clock>(
                 r.tick(i, now - t0, &lp.last_cmd, &proprio, &pose);
             }
             let truth = if det.needs_truth() { lp.robot.privileged() } else { None };
+            let front = if det.needs_front() { lp.robot.frame(CameraId::Front) } else { None };
             let decision = pol.decision();
             let input = DetectorInput {
                 t_s: now - t0,
@@ -401,6 +409,7 @@ pub async fn run_episode_with<R: Robot, C: Clock>(
                 policy_done: pol.done(),
                 decision: decision.as_deref(),
                 context: &ctx,
+                front,
             };
             if det.update(&input) {
                 lp.rec.event(

@@ -41,5 +41,38 @@ pub enum EngineError {
     Interrupted,
 }
 
+/// Whether a detector tree reads the jaw opening from the front camera.
+fn reads_front_camera(d: &crate::spec::task::Detector) -> bool {
+    use crate::spec::task::{Detector, OpeningSource};
+    match d {
+        Detector::GripperStall { opening, .. } => *opening == OpeningSource::FrontCamera,
+        Detector::All { of } | Detector::Any { of } | Detector::Sequence { of } => of.iter().any(reads_front_camera),
+        _ => false,
+    }
+}
+
+/// The jaw gauge a task needs (a gripper_stall with `opening: front_camera`), if it needs one:
+/// the rig's `jaw_gauge` file, else on the simulator its own, fitted at `onboard_resolution`.
+pub fn jaw_gauge(
+    task: &crate::spec::TaskSpec,
+    rig: Option<&crate::spec::Loaded<crate::spec::RigSpec>>,
+    onboard_resolution: usize,
+) -> Result<Option<crate::perception::gripper::JawGauge>, EngineError> {
+    use crate::perception::gripper::JawGauge;
+    if !task.stages.iter().any(|s| reads_front_camera(&s.success)) {
+        return Ok(None);
+    }
+    let setup = |e: crate::perception::PerceptionError| EngineError::Setup(format!("jaw gauge: {e}"));
+    match (rig, rig.and_then(|r| r.spec.jaw_gauge.as_ref().map(|f| r.resolve(f)))) {
+        (_, Some(path)) => JawGauge::load(&path).map(Some).map_err(setup),
+        (Some(r), None) if r.spec.backend != crate::spec::rig::RigBackend::Sim => Err(EngineError::Setup(format!(
+            "{}: task `{}` reads the jaws from the front camera: give the rig a `jaw_gauge:` (aquabot calibrate jaws)",
+            r.path.display(),
+            task.name
+        ))),
+        (_, None) => JawGauge::for_sim(&task.scene, onboard_resolution).map(Some).map_err(setup),
+    }
+}
+
 #[cfg(test)]
 mod tests;

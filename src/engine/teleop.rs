@@ -802,6 +802,7 @@ pub async fn teleop_session<R: Robot, C: Clock>(
             seed: episode_seed,
             telemetry_hz: 1.0,
             record_cameras: DEMO_CAMERAS.to_vec(),
+            jaw_gauge: None,
         };
         let mut rec = DemoRecorder::default();
         let mut telemetry: Vec<TelemetryRow> = Vec::new();

@@ -24,13 +24,28 @@ fn input<'a>(
     truth: Option<&'a GroundTruth>,
     ctx: &'a EpisodeContext,
 ) -> DetectorInput<'a> {
-    DetectorInput { t_s: t, proprio, pose, command: cmd, truth, policy_done: false, decision: None, context: ctx }
+    DetectorInput {
+        t_s: t,
+        proprio,
+        pose,
+        command: cmd,
+        truth,
+        policy_done: false,
+        decision: None,
+        context: ctx,
+        front: None,
+    }
 }
 
 #[test]
 fn gripper_stall_fires_only_after_hold_and_resets_when_the_gripper_moves() {
-    let spec = task::Detector::GripperStall { hold_s: 1.0, closed_below: 0.05, moving_above: 0.05 };
-    let mut d = detect::build(&spec, true).unwrap();
+    let spec = task::Detector::GripperStall {
+        hold_s: 1.0,
+        closed_below: 0.05,
+        moving_above: 0.05,
+        opening: task::OpeningSource::Proprioception,
+    };
+    let mut d = detect::build(&spec, &detect::DetectorEnv { has_truth: true, jaw_gauge: None }).unwrap();
     let ctx = EpisodeContext::default();
     let p = pose([0.0; 3]);
     let cmd = closing();
@@ -106,8 +121,11 @@ fn object_in_region_needs_the_object_inside_released_for_the_hold_time() {
         hold_s: 0.5,
         released: true,
     };
-    let mut d = detect::build(&spec, true).unwrap();
-    assert!(detect::build(&spec, false).is_err(), "without object positions it must refuse to build");
+    let mut d = detect::build(&spec, &detect::DetectorEnv { has_truth: true, jaw_gauge: None }).unwrap();
+    assert!(
+        detect::build(&spec, &detect::DetectorEnv::default()).is_err(),
+        "without object positions it must refuse to build"
+    );
     let ctx = EpisodeContext {
         zones: vec![zone("bin_rock", [1.0, 1.0, 0.0], [1.6, 1.6, 0.3])],
         classified: Some("rock".into()),
@@ -136,7 +154,7 @@ fn object_in_region_needs_the_object_inside_released_for_the_hold_time() {
 #[test]
 fn sequence_fires_with_its_last_detector_in_order() {
     let spec = task::Detector::Sequence { of: vec![task::Detector::PolicyDone {}, task::Detector::Classified {}] };
-    let mut d = detect::build(&spec, true).unwrap();
+    let mut d = detect::build(&spec, &detect::DetectorEnv { has_truth: true, jaw_gauge: None }).unwrap();
     let ctx = EpisodeContext::default();
     let (pr, p, cmd) = (Proprioception::default(), pose([0.0; 3]), Command::IDLE);
     let mut i = input(0.0, &pr, &p, &cmd, None, &ctx);

@@ -1,12 +1,13 @@
 //! Perception with OpenCV: image encoding, camera streams ([`source`]), pool-camera
-//! localisation ([`localise`]), camera calibration ([`calib`]) and the rig's cameras and their
-//! survey ([`rig`]).
+//! localisation ([`localise`]), camera calibration ([`calib`]), the rig's cameras and their
+//! survey ([`rig`]), and the jaw opening read from the front camera ([`gripper`]).
 //!
 //! Nothing here controls the robot: localisation turns images and the IMU into a pose estimate,
 //! and what to do without one is the engine's decision.
 
 pub mod bench;
 pub mod calib;
+pub mod gripper;
 pub mod localise;
 pub mod rig;
 pub mod source;

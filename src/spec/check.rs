@@ -394,7 +394,7 @@ fn reset_step(c: &mut Checker, p: &str, s: &ResetStep, names: &TaskNames) {
 
 fn detector(c: &mut Checker, p: &str, d: &Detector, names: &TaskNames) {
     match d {
-        Detector::GripperStall { hold_s, closed_below, moving_above } => {
+        Detector::GripperStall { hold_s, closed_below, moving_above, .. } => {
             c.positive(&format!("{p}.hold_s"), *hold_s);
             if !(*closed_below > 0.0 && *closed_below < 1.0) {
                 c.error(&format!("{p}.closed_below"), format!("must be in (0, 1), got {closed_below}"));

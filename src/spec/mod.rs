@@ -241,6 +241,18 @@ pub fn load_rig(path: &Path) -> Result<Loaded<RigSpec>, SpecErrors> {
             }
         }
     }
+    if let Some(f) = &rig.spec.jaw_gauge {
+        let full = rig.resolve(f);
+        if !full.is_file() {
+            c.error(
+                "jaw_gauge",
+                format!(
+                    "jaw gauge file `{}` does not exist (paths are relative to this file's folder)",
+                    full.display()
+                ),
+            );
+        }
+    }
     c.finish()?;
     Ok(rig)
 }

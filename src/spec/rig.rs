@@ -40,6 +40,11 @@ pub struct RigSpec {
     pub marker: MarkerSpec,
     /// Exactly two: the localiser triangulates from a pair.
     pub pool_cameras: Vec<PoolCameraSpec>,
+    /// The front camera's jaw gauge (`aquabot calibrate jaws`), for tasks whose gripper_stall
+    /// reads `opening: front_camera`; relative to the rig file. The simulator fits its own when
+    /// this is not given.
+    #[serde(default)]
+    pub jaw_gauge: Option<PathBuf>,
 }
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]

@@ -440,6 +440,12 @@ pub enum Detector {
         /// |d opening / dt| (1/s) above which the jaws count as moving.
         #[serde(default = "moving_above")]
         moving_above: f64,
+        /// Where the opening is read: the robot's gripper position (`proprioception`, the
+        /// default) or the front camera's image (`front_camera`, for robots that report none;
+        /// the rig's `jaw_gauge`, or on the simulator its own). From the camera the opening
+        /// arrives with the camera's latency, and "moving" is the change over the last 0.6 s.
+        #[serde(default)]
+        opening: OpeningSource,
     },
     /// An object rests inside a zone for `hold_s`.
     ObjectInRegion {
@@ -477,6 +483,16 @@ pub enum Detector {
         of: Vec<Detector>,
     },
 }
+
+/// Where gripper_stall reads the jaw opening.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum OpeningSource {
+    #[default]
+    Proprioception,
+    FrontCamera,
+}
+
 fn closed_below() -> f64 {
     0.05
 }
