@@ -795,3 +795,44 @@ fn the_localiser_undoes_lens_distortion_given_in_the_calibration() {
     assert!(err_aware < 0.03, "with the distortion in the calibration: worst {err_aware} m");
     assert!(err_blind > err_aware, "ignoring distortion should cost accuracy: {err_blind} vs {err_aware} m");
 }
+
+#[test]
+fn rig_check_localises_the_marker_in_a_rigs_video_streams_with_its_calibration_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut robot = camera_robot(9);
+    let truth = robot.privileged().unwrap();
+    let q = nalgebra::UnitQuaternion::from_euler_angles(truth.rpy_rad[0], truth.rpy_rad[1], truth.rpy_rad[2]);
+    let marker = nalgebra::Vector3::from(truth.position_m) + q * robot.hull_marker_centre_body_m().unwrap();
+    // The pool cameras' views as two video files: "real" streams for a rig with backend external.
+    for (cam, file) in [(CameraId::PoolLeft, "left.avi"), (CameraId::PoolRight, "right.avi")] {
+        let fourcc = videoio::VideoWriter::fourcc('M', 'J', 'P', 'G').unwrap();
+        let mut w = videoio::VideoWriter::new(dir.path().join(file), fourcc, 10.0, Size::new(640, 480), true).unwrap();
+        assert!(w.is_opened().unwrap());
+        let bgr = aquabot::perception::frame_to_bgr(&robot.render_now(cam).unwrap()).unwrap();
+        for _ in 0..15 {
+            w.write(&bgr).unwrap();
+        }
+        w.release().unwrap();
+    }
+    let calib = repo().join("rigs/calib");
+    let rig = format!(
+        "name: video_rig\nbackend: external\nlocalisation: cameras\npool_cameras:\n  \
+         - {{name: pool_left, source: left.avi, calibration: {0}/pool_left.yaml}}\n  \
+         - {{name: pool_right, source: right.avi, calibration: {0}/pool_right.yaml}}\n",
+        calib.display()
+    );
+    let rig_file = dir.path().join("rig.yaml");
+    std::fs::write(&rig_file, rig).unwrap();
+    let out = aquabot().args(["rig", "check", "--json", "--seconds", "20"]).arg(&rig_file).output().unwrap();
+    assert!(out.status.success(), "{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    let check: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(check["good"].as_u64().unwrap() >= 10, "{check}");
+    for cam in check["cameras"].as_array().unwrap() {
+        assert_eq!(cam["frames"].as_u64(), Some(15), "{cam}");
+    }
+    for f in check["fixes"].as_array().unwrap().iter().filter(|f| f["quality"] == "good") {
+        let p: Vec<f64> = f["position_m"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        let err = (nalgebra::Vector3::new(p[0], p[1], p[2]) - marker).norm();
+        assert!(err < 0.03, "fix {p:?} is {err} m from the marker at {marker:?}");
+    }
+}

@@ -147,6 +147,11 @@ enum Command {
         #[command(subcommand)]
         command: SimCommand,
     },
+    /// Rigs: open a rig's pool-camera streams and localise the marker in them.
+    Rig {
+        #[command(subcommand)]
+        which: RigCommand,
+    },
     /// Camera calibration, saved as OpenCV YAML that rig configs reference.
     Calibrate {
         #[command(subcommand)]
@@ -203,6 +208,20 @@ enum DemosCommand {
         episode: i64,
         #[arg(long)]
         task: PathBuf,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum RigCommand {
+    /// Open both pool cameras' sources (devices, URLs, files), read them for --seconds and
+    /// localise the rig's marker with the rig's calibrations: frames, drops, latency, fixes.
+    Check {
+        rig: PathBuf,
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// One JSON object (with every fix) instead of the summary.
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -417,6 +436,9 @@ pub fn main() -> ExitCode {
         }
         Command::Calibrate { which: CalibrateCommand::Intrinsics { pattern, square_m, out, images } } => {
             perception_cmd::calibrate_intrinsics(&pattern, square_m, &out, &images)
+        }
+        Command::Rig { which: RigCommand::Check { rig, seconds, json } } => {
+            perception_cmd::rig_check(&rig, seconds, json)
         }
         Command::Calibrate { which: CalibrateCommand::Jaws { out, max_value, max_chroma, samples } } => {
             perception_cmd::calibrate_jaws(&out, max_value, max_chroma, &samples)

@@ -268,3 +268,39 @@ pub fn calibrate_jaws(out: &Path, max_value: u8, max_chroma: u8, samples: &[Stri
     );
     ExitCode::SUCCESS
 }
+
+pub fn rig_check(rig: &Path, seconds: f64, json: bool) -> ExitCode {
+    let rig = match crate::spec::load_rig(rig) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("{e}");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    let check = match crate::perception::rig::check_rig(&rig, seconds) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_FAILED);
+        }
+    };
+    if json {
+        println!("{}", serde_json::to_string(&check).unwrap_or_default());
+    } else {
+        for c in &check.cameras {
+            println!(
+                "{}: {} ({} frames, {} dropped, {:.1} ms decode latency, marker in {})",
+                c.name, c.source, c.frames, c.dropped, c.mean_latency_ms, c.marker_seen
+            );
+        }
+        if let Some(p) = check.fixes.iter().rev().find_map(|f| f.position_m) {
+            println!("last fix: marker at [{:.3}, {:.3}, {:.3}] m", p[0], p[1], p[2]);
+        }
+        println!("{} fixes: {} good, {} degraded, {} none", check.fixes.len(), check.good, check.degraded, check.none);
+    }
+    if check.good > 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(EXIT_FAILED)
+    }
+}

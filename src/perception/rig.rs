@@ -338,3 +338,117 @@ pub fn write_sim_survey(
     std::fs::write(&path, text + "\n").map_err(|e| io_err(&path, e))?;
     Ok(path)
 }
+
+/// What `aquabot rig check` saw: per camera the stream's statistics, and the fixes.
+#[derive(Clone, Debug, Serialize)]
+pub struct RigCheck {
+    pub rig: String,
+    pub cameras: Vec<CameraCheck>,
+    pub fixes: Vec<CheckFix>,
+    pub good: usize,
+    pub degraded: usize,
+    pub none: usize,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct CameraCheck {
+    pub name: String,
+    pub source: String,
+    pub frames: u64,
+    pub dropped: u64,
+    pub mean_latency_ms: f64,
+    pub marker_seen: u64,
+}
+
+/// One fix of the check: the marker's centre in the pool frame (no IMU: the robot is taken as
+/// level and heading 0, so the position is the marker's, not the body's).
+#[derive(Clone, Debug, Serialize)]
+pub struct CheckFix {
+    pub t_s: f64,
+    pub quality: &'static str,
+    pub position_m: Option<[f64; 3]>,
+}
+
+/// Opens a rig's pool-camera streams (its `source:`s), reads them for up to `seconds` (or until
+/// they end) and localises the marker in every pair of frames with the rig's calibrations. A rig
+/// whose sources are `sim` is checked through `aquabot run` instead.
+pub fn check_rig(rig: &Loaded<RigSpec>, seconds: f64) -> Result<RigCheck, PerceptionError> {
+    use super::localise::Localiser;
+    use super::source::{CaptureOptions, FrameSource, StreamLocation, VideoCaptureSource};
+    use crate::robot::{CameraId, FixQuality, Proprioception};
+    use std::time::{Duration, Instant};
+    if rig.spec.pool_cameras.iter().any(|c| c.is_sim()) {
+        return Err(io_err(&rig.path, "its cameras are the simulator's (`source: sim`): nothing to open"));
+    }
+    let cameras = rig_cameras(rig, None)?;
+    let mut sources = Vec::with_capacity(2);
+    for (cam, id) in cameras.iter().zip([CameraId::PoolLeft, CameraId::PoolRight]) {
+        let spec =
+            rig.spec.pool_cameras.iter().find(|c| c.name == cam.name).ok_or_else(|| io_err(&rig.path, "camera"))?;
+        let mut location = StreamLocation::parse(&spec.source);
+        if let StreamLocation::File(p) = &location {
+            location = StreamLocation::File(rig.resolve(p));
+        }
+        let options = CaptureOptions { size: spec.size.map(|[w, h]| (w, h)), realtime: true, camera: id };
+        sources.push((spec.source.clone(), VideoCaptureSource::open(&cam.name, &location, options)?));
+    }
+    let m = &rig.spec.marker;
+    let detector = ArucoHullDetector::new(m.id as i32, m.side_m, Vector3::zeros())?;
+    // The pool's depth is not needed: a one-camera fix, which needs the depth sensor, is not
+    // attempted without the robot.
+    let mut localiser = Localiser::new(cameras.clone(), Box::new(detector), 0.0)?;
+    let level = Proprioception {
+        t_s: 0.0,
+        gripper_opening: f64::NAN,
+        gripper_rate: 0.0,
+        rpy_rad: [0.0; 3],
+        rates_radps: [0.0; 3],
+        depth_m: f64::NAN,
+    };
+    let (mut fixes, mut seen) = (Vec::new(), [0u64; 2]);
+    let start = Instant::now();
+    while start.elapsed().as_secs_f64() < seconds {
+        let Some(a) = sources[0].1.wait_latest(Duration::from_millis(500))? else {
+            if sources[0].1.stats().ended {
+                break;
+            }
+            continue;
+        };
+        // The other camera's newest frame, waiting at most one frame period for it.
+        let b = match sources[1].1.latest()? {
+            Some(b) => Some(b),
+            None => sources[1].1.wait_latest(Duration::from_millis(150))?,
+        };
+        let fix = localiser.fix([Some(&a.frame), b.as_ref().map(|b| &b.frame)], &level)?;
+        for (k, s) in fix.seen.iter().enumerate() {
+            seen[k] += *s as u64;
+        }
+        let p = fix.pose.position_m;
+        let finite = p.iter().all(|v| v.is_finite());
+        let quality = match fix.pose.quality {
+            FixQuality::Good if finite => "good",
+            FixQuality::Degraded if finite => "degraded",
+            _ => "none",
+        };
+        fixes.push(CheckFix { t_s: a.frame.captured_s, quality, position_m: (quality != "none").then_some(p) });
+    }
+    let count = |q: &str| fixes.iter().filter(|f| f.quality == q).count();
+    let (good, degraded, none) = (count("good"), count("degraded"), count("none"));
+    let cameras = sources
+        .iter()
+        .zip(&cameras)
+        .zip(seen)
+        .map(|(((source, s), cam), marker_seen)| {
+            let st = s.stats();
+            CameraCheck {
+                name: cam.name.clone(),
+                source: source.clone(),
+                frames: st.decoded,
+                dropped: st.dropped,
+                mean_latency_ms: st.mean_latency_ms,
+                marker_seen,
+            }
+        })
+        .collect();
+    Ok(RigCheck { rig: rig.spec.name.clone(), cameras, fixes, good, degraded, none })
+}
