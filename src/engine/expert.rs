@@ -44,7 +44,8 @@ impl ScriptedExpert {
         control_hz: f64,
         scene: &Scene,
     ) -> Self {
-        let target = target.or_else(|| scene.objects.first().map(|o| o.name.clone())).unwrap_or_default();
+        // Without a named target: the scene's object (with `spawn: one_of`, whichever was drawn).
+        let target = target.unwrap_or_default();
         let area = scene.zones.iter().find(|z| z.kind == ZoneKind::Area).map(|z| z.region.center());
         ScriptedExpert {
             skill,
@@ -106,8 +107,13 @@ impl Policy for ScriptedExpert {
         let cruise = self.cruise;
         let clamp = |x: f64| x.clamp(-cruise, cruise);
         let v = gt.velocity_body;
-        let Some(obj) = gt.objects.iter().find(|o| o.name == self.target) else { return vec![a] };
-        let holding = gt.held.as_deref() == Some(self.target.as_str());
+        let found = if self.target.is_empty() {
+            gt.objects.first()
+        } else {
+            gt.objects.iter().find(|o| o.name == self.target)
+        };
+        let Some(obj) = found.cloned() else { return vec![a] };
+        let holding = gt.held.as_deref() == Some(obj.name.as_str());
 
         if holding {
             a[action::CLOSE] = 1.0;
