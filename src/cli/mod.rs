@@ -3,6 +3,7 @@
 //! Exit codes: 0 success, 1 a failed run or check, 2 bad input (a spec error, a refused query).
 //! Logic lives in the library modules; this module only wires it to the terminal.
 
+mod classifier_cmd;
 mod demos_cmd;
 mod learn_cmd;
 mod perception_cmd;
@@ -147,6 +148,11 @@ enum Command {
         #[command(subcommand)]
         command: SimCommand,
     },
+    /// Trash sorting's object classifier: collect frames of held objects, train.
+    Classifier {
+        #[command(subcommand)]
+        which: ClassifierCommand,
+    },
     /// Rigs: open a rig's pool-camera streams and localise the marker in them.
     Rig {
         #[command(subcommand)]
@@ -208,6 +214,37 @@ enum DemosCommand {
         episode: i64,
         #[arg(long)]
         task: PathBuf,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum ClassifierCommand {
+    /// Front-camera frames of held objects in the simulator, labelled with their category, as an
+    /// image folder (`OUT/<category>/<object>_<seed>_<k>.png`).
+    Collect {
+        #[arg(long)]
+        task: PathBuf,
+        /// Episodes: one held object each (spawn one_of: the object the seed draws).
+        #[arg(long, default_value_t = 180)]
+        episodes: usize,
+        /// Frames per episode (5 Hz, the robot hovering and turning).
+        #[arg(long, default_value_t = 12)]
+        frames: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Train the classifier on an image folder; the best held-out epoch is kept.
+    Train {
+        #[arg(long)]
+        data: PathBuf,
+        #[arg(long, default_value_t = 15)]
+        epochs: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: i64,
+        #[arg(long)]
+        out: PathBuf,
     },
 }
 
@@ -436,6 +473,12 @@ pub fn main() -> ExitCode {
         }
         Command::Calibrate { which: CalibrateCommand::Intrinsics { pattern, square_m, out, images } } => {
             perception_cmd::calibrate_intrinsics(&pattern, square_m, &out, &images)
+        }
+        Command::Classifier { which: ClassifierCommand::Collect { task, episodes, frames, seed, out } } => {
+            classifier_cmd::collect(&task, episodes, frames, seed, &out)
+        }
+        Command::Classifier { which: ClassifierCommand::Train { data, epochs, seed, out } } => {
+            classifier_cmd::train(&data, epochs, seed, &out)
         }
         Command::Rig { which: RigCommand::Check { rig, seconds, json } } => {
             perception_cmd::rig_check(&rig, seconds, json)

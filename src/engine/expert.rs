@@ -107,11 +107,8 @@ impl Policy for ScriptedExpert {
         let cruise = self.cruise;
         let clamp = |x: f64| x.clamp(-cruise, cruise);
         let v = gt.velocity_body;
-        let found = if self.target.is_empty() {
-            gt.objects.first()
-        } else {
-            gt.objects.iter().find(|o| o.name == self.target)
-        };
+        let found =
+            if self.target.is_empty() { gt.objects.first() } else { gt.objects.iter().find(|o| o.name == self.target) };
         let Some(obj) = found.cloned() else { return vec![a] };
         let holding = gt.held.as_deref() == Some(obj.name.as_str());
 

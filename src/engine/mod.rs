@@ -13,6 +13,7 @@
 pub mod bc_policy;
 pub mod bench;
 pub mod campaign;
+pub mod classify;
 pub mod clock;
 pub mod compare;
 pub mod demos;

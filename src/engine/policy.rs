@@ -106,17 +106,21 @@ pub fn build(spec: &task::Policy, spec_dir: &Path, scene: &task::Scene) -> Resul
             }
             Box::new(super::bc_policy::BcPolicy::load(&path, *action_horizon, *control_hz)?)
         }
-        task::Policy::Classifier { checkpoint, .. } => {
+        task::Policy::Classifier { checkpoint, frames } => {
             let path = spec_dir.join(checkpoint);
-            return Err(if path.is_file() {
-                format!("policy kind `{}` ({}) is not available in this build yet", spec.kind(), path.display())
-            } else {
-                format!(
-                    "policy kind `{}` needs the checkpoint `{}`, which does not exist: train it first",
-                    spec.kind(),
+            if !path.is_file() {
+                return Err(format!(
+                    "policy kind `classifier` needs the checkpoint `{}`, which does not exist: \
+                     `aquabot classifier collect` then `aquabot classifier train`",
                     path.display()
-                )
-            });
+                ));
+            }
+            let model = crate::learn::classifier::Classifier::load(&path).map_err(|e| e.to_string())?;
+            let bins: Vec<&str> = scene.zones.iter().filter_map(|z| z.category.as_deref()).collect();
+            if let Some(c) = model.classes.iter().find(|c| !bins.contains(&c.as_str())) {
+                return Err(format!("{}: class `{c}` has no bin in the scene (bins: {bins:?})", path.display()));
+            }
+            Box::new(super::classify::ClassifierPolicy::new(model, *frames))
         }
     })
 }

@@ -6,6 +6,7 @@
 
 pub mod bc;
 pub mod bc_train;
+pub mod classifier;
 pub mod mlp;
 pub mod random;
 pub mod surrogate;
