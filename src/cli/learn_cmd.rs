@@ -419,7 +419,10 @@ pub fn train(args: TrainArgs) -> ExitCode {
         Err(code) => return code,
     };
     let loading = std::time::Instant::now();
-    let ds = match rt.block_on(load_dataset(&args.dataset, &cfg.net)) {
+    // The stages the cloned policy drives: those without a policy of their own.
+    let driven: Vec<usize> =
+        task.spec.stages.iter().enumerate().filter(|(_, s)| s.policy.is_none()).map(|(i, _)| i).collect();
+    let ds = match rt.block_on(load_dataset(&args.dataset, &cfg.net, Some(&driven))) {
         Ok(d) => d,
         Err(e) => {
             eprintln!("error: {e}");

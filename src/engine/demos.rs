@@ -157,6 +157,9 @@ pub async fn collect(
     let stop = AtomicBool::new(false);
     // The demonstrator's hand noise while recording, if the task's training section sets it.
     let mut spec = task.spec.clone();
+    if let Some(d) = &spec.training.demonstrator {
+        spec.policy = d.clone();
+    }
     if let (Some(n), crate::spec::task::Policy::ScriptedExpert { action_noise, .. }) =
         (spec.training.demo_action_noise, &mut spec.policy)
     {
@@ -232,7 +235,7 @@ pub async fn collect(
                 task_sha256: task.sha256.clone(),
                 seed: episode_seed,
                 source: match demonstrator {
-                    Demonstrator::Expert => task.spec.policy.kind().to_string(),
+                    Demonstrator::Expert => spec.policy.kind().to_string(),
                     Demonstrator::Dagger { checkpoint, .. } => format!("dagger:{}", checkpoint.display()),
                 },
                 success: r.success(),

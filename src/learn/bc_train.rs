@@ -104,7 +104,9 @@ fn stats(rows: &[Vec<f64>], dim: usize, floor: f64) -> (Vec<f32>, Vec<f32>) {
 pub const CAMERAS: [&str; 2] = ["top", "front"];
 
 /// Loads and decodes a dataset for `cfg`; episodes that lack a camera's frames are skipped.
-pub async fn load_dataset(path: &Path, cfg: &BcConfig) -> Result<Dataset, BcError> {
+/// With `stages`, only the frames of those stages are samples (the stages the cloned policy
+/// drives; in trash sorting the grasp, not the navigation and release that follow it).
+pub async fn load_dataset(path: &Path, cfg: &BcConfig, stages: Option<&[usize]>) -> Result<Dataset, BcError> {
     let store = DemoStore::open(path, false).await.map_err(|e| BcError::Dataset(e.to_string()))?;
     let headers = store.episodes().await.map_err(|e| BcError::Dataset(e.to_string()))?;
     let mut episodes = Vec::new();
@@ -132,13 +134,27 @@ pub async fn load_dataset(path: &Path, cfg: &BcConfig) -> Result<Dataset, BcErro
             }
             per_cam.push(Tensor::cat(&images, 0));
         }
-        let len = per_cam.iter().map(|t| t.size()[0]).min().unwrap_or(0);
+        let mut len = per_cam.iter().map(|t| t.size()[0]).min().unwrap_or(0);
         if per_cam.len() != cfg.cameras as usize || len == 0 || steps.is_empty() {
             continue;
         }
         // Targets: the actions at each frame's time and the next ones at 10 Hz.
         // and the proprioception reported at the frame's time.
         let at = |t: f64| steps.iter().find(|s| s.t_s >= t - 1e-6).or(steps.last());
+        if let Some(keep) = stages {
+            // The driven stages come first (they are the episode's opening stages): cut the
+            // episode at the first frame of another stage.
+            let first_other = (0..len as usize).find(|&i| at(times[i]).is_some_and(|s| !keep.contains(&s.stage)));
+            if let Some(n) = first_other {
+                len = n as i64;
+                for t in per_cam.iter_mut() {
+                    *t = t.narrow(0, 0, len);
+                }
+            }
+            if len == 0 {
+                continue;
+            }
+        }
         let mut targets = Vec::with_capacity((len * cfg.action_horizon * 8) as usize);
         let mut proprio = Vec::with_capacity(len as usize * cfg.proprio.len());
         for i in 0..len as usize {

@@ -245,6 +245,14 @@ pub fn task(c: &mut Checker, t: &TaskSpec) {
     if let Some(n) = tr.demo_action_noise {
         c.non_negative("training.demo_action_noise", n);
     }
+    if let Some(d) = &tr.demonstrator {
+        if !matches!(d, Policy::ScriptedExpert { .. }) {
+            c.error(
+                "training.demonstrator",
+                format!("must be a `scripted_expert`, got `{}` (a person records with `aquabot teleop`)", d.kind()),
+            );
+        }
+    }
     c.at_least("training.encoder_width", tr.encoder_width, 4);
     c.at_least("training.image", tr.image, 32);
     c.at_least("training.obs_horizon", tr.obs_horizon, 1);

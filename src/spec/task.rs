@@ -587,6 +587,12 @@ pub struct Training {
     /// how it recovers, the states a cloned policy drifts into (DART, Laskey et al. 2017).
     #[serde(default)]
     pub demo_action_noise: Option<f64>,
+    /// Who records the demonstrations (`demos collect`): by default the task's own policy, which
+    /// must then be a scripted expert. A task whose policy is the learned one (`bc`, as trash
+    /// sorting and rescue, so that campaigns and transfer run the learned policy) names its
+    /// demonstrator here.
+    #[serde(default)]
+    pub demonstrator: Option<Policy>,
     /// Channels of the encoder's first stage: 64 is ResNet-18's, as in the paper.
     #[serde(default = "training::encoder_width")]
     pub encoder_width: u32,
@@ -629,6 +635,7 @@ impl Default for Training {
         Training {
             demos: training::demos(),
             demo_action_noise: None,
+            demonstrator: None,
             encoder_width: training::encoder_width(),
             image: training::image(),
             obs_horizon: training::obs_horizon(),
