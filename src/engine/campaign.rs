@@ -404,8 +404,16 @@ where
             (arm, p, mode, BTreeMap::new())
         };
         let task = tasks[arm.task];
-        let policy_override = match (arm.variant, arm.task) {
-            (Some(i), _) => e.variants.as_ref().and_then(|v| v.get(i)).map(|x| &x.policy),
+        let variant = arm.variant.and_then(|i| e.variants.as_ref().and_then(|v| v.get(i)));
+        // A variant that keeps only some categories runs on the task with only their objects.
+        let filtered = variant.and_then(|v| v.categories.as_ref()).map(|cats| {
+            let mut t = task.spec.clone();
+            t.scene.objects.retain(|o| cats.contains(&o.category_name()));
+            t
+        });
+        let task_spec = filtered.as_ref().unwrap_or(&task.spec);
+        let policy_override = match (variant, arm.task) {
+            (Some(v), _) => v.policy.as_ref().or(e.policy.as_ref()),
             // The experiment's policy replaces its own task's, not a transfer task's.
             (None, 0) => e.policy.as_ref(),
             (None, _) => None,
@@ -459,7 +467,7 @@ where
         };
         let (mut sink, writer) = spawn_writer(store.clone(), trial, 4096, 256);
         let plan = EpisodePlan {
-            task: &task.spec,
+            task: task_spec,
             task_dir: task.dir(),
             policy_override,
             gains: gains(&task.spec, &params),

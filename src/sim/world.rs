@@ -74,7 +74,7 @@ impl SimObject {
             .collect();
         SimObject {
             name: spec.name.clone(),
-            category: spec.category.clone().unwrap_or_else(|| spec.kind.name().to_string()),
+            category: spec.category_name(),
             kind: spec.kind,
             shape: spec.shape,
             size,

@@ -593,8 +593,24 @@ pub fn experiment_with_task(c: &mut Checker, e: &ExperimentSpec, t: &TaskSpec) {
     if let Some(p) = &e.policy {
         policy(c, "policy", p, &names);
     }
+    let mut categories: Vec<String> = t.scene.objects.iter().map(|o| o.category_name()).collect();
+    categories.sort();
+    categories.dedup();
     for (i, v) in e.variants.iter().flatten().enumerate() {
-        policy(c, &format!("variants[{i}].policy"), &v.policy, &names);
+        if let Some(p) = &v.policy {
+            policy(c, &format!("variants[{i}].policy"), p, &names);
+        }
+        if v.policy.is_none() && v.categories.is_none() {
+            c.error(&format!("variants[{i}]"), "a variant changes the `policy`, the objects (`categories`), or both");
+        }
+        for (j, cat) in v.categories.iter().flatten().enumerate() {
+            if !categories.contains(cat) {
+                c.error(
+                    &format!("variants[{i}].categories[{j}]"),
+                    format!("no object of category `{cat}` in the task (categories: {categories:?})"),
+                );
+            }
+        }
     }
 }
 

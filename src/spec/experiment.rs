@@ -216,12 +216,19 @@ pub enum Loss {
     Mse,
 }
 
-/// A named policy variant of an evaluate campaign.
+/// A named variant of an evaluate campaign: another policy (the action-horizon ablation), or
+/// only some of the task's objects (trash sorting per category, Table II), or both.
 #[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Variant {
     pub name: String,
-    pub policy: Policy,
+    /// Default: the experiment's `policy`, else the task's.
+    #[serde(default)]
+    pub policy: Option<Policy>,
+    /// Keep only the objects of these categories in the scene (with `spawn: one_of`, each
+    /// episode draws among them).
+    #[serde(default)]
+    pub categories: Option<Vec<String>>,
 }
 
 /// A sweep grid: every listed dimension takes the same gain at each point (`tied`), or the

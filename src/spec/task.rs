@@ -161,6 +161,13 @@ pub struct SceneObject {
     #[serde(default = "yaw_any")]
     pub yaw_deg: Range2,
 }
+
+impl SceneObject {
+    /// The sorting category: `category`, else the kind's name.
+    pub fn category_name(&self) -> String {
+        self.category.clone().unwrap_or_else(|| self.kind.name().to_string())
+    }
+}
 fn friction() -> f64 {
     0.6
 }
