@@ -6,6 +6,7 @@
 mod demos_cmd;
 mod learn_cmd;
 mod perception_cmd;
+mod report_cmd;
 mod run_cmd;
 mod sim_cmd;
 mod sql;
@@ -59,6 +60,9 @@ enum Command {
         #[arg(long)]
         csv: bool,
     },
+    /// Tables I-V and Figs. 5-6 from a store alone: report.md, PNG and SVG figures, tables printed.
+    #[command(long_about = report_cmd::LONG_ABOUT)]
+    Report(report_cmd::ReportArgs),
     /// Run (or resume) a campaign: every trial is recorded in the store.
     Run {
         experiment: PathBuf,
@@ -340,6 +344,7 @@ pub fn main() -> ExitCode {
         Command::Validate { files } => validate(&files),
         Command::Schema { out, check } => schema(&out, check),
         Command::Sql { db, query, csv } => sql::run(&db, &query, csv),
+        Command::Report(args) => report_cmd::report(args),
         Command::Doctor => doctor(),
         Command::Train(args) => learn_cmd::train(args),
         Command::Demos { command } => match command {

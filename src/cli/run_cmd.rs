@@ -138,38 +138,19 @@ pub fn run(args: RunArgs) -> ExitCode {
     })
 }
 
-/// Writes `<study>_learning_curve.png` beside the store, with the base-speed and expert
-/// baselines when the store holds them.
+/// Writes `<study>_learning_curve.png` beside the store, with the reference lines `aquabot
+/// report` draws (single-setting evaluate studies of the same task at base speed).
 async fn learning_curve_png(db: &Path, study: &str) {
-    use crate::store::TrialStore;
-    let Ok(store) = SqliteStore::open_existing(db).await else { return };
-    let mut refs = Vec::new();
-    for (name, label) in [
-        ("grasping_expert_baseline", "scripted expert (human operator), base speed"),
-        ("bc_evaluation", "BC policy, base speed"),
-    ] {
-        if let Ok(Some(id)) = store.find_study(name).await {
-            if let Ok(t) = store.trials(id).await {
-                let v: Vec<f64> = t
-                    .iter()
-                    .filter(|t| t.state == crate::store::TrialState::Complete)
-                    .filter_map(|t| t.value)
-                    .collect();
-                if let Some((mean, std)) = crate::report::mean_std(&v) {
-                    refs.push(crate::report::Reference { label: label.into(), mean, std });
-                }
-            }
-        }
-    }
-    let trials = match store.find_study(study).await {
-        Ok(Some(id)) => store.trials(id).await.unwrap_or_default(),
-        _ => Vec::new(),
-    };
-    store.close().await;
     let out = db.parent().unwrap_or(Path::new(".")).join(format!("{study}_learning_curve.png"));
-    match crate::report::learning_curve(study, &trials, 20, &refs, &out) {
+    let drawn = crate::report::load(db).await.and_then(|report| {
+        let picked = report.select(&[study.to_string()])?;
+        picked.iter().try_for_each(|s| {
+            crate::report::figures::study_learning_curve(&report, s, crate::report::DEFAULT_WINDOW, &out)
+        })
+    });
+    match drawn {
         Ok(()) => println!("learning curve: {}", out.display()),
-        Err(e) => eprintln!("warning: {e}"),
+        Err(e) => eprintln!("warning: learning curve not drawn: {e}"),
     }
 }
 

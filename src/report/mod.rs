@@ -1,23 +1,57 @@
-//! Figures and tables from the store alone. It reads trials; it never writes to the store.
+//! Figures and tables from the store alone (`aquabot report`). It reads the store opened
+//! read-only; it never writes to it.
+//!
+//! [`data`] reads every study with the specs the store keeps; [`tables`] maps studies onto the
+//! paper's Tables I to V by their kind, task and variants ([`tables::role`]); [`figures`] draws
+//! Fig. 5 (a learning curve per self-learning study) and Fig. 6 (efficiency vs motor speed per
+//! sweep study) with plotters; [`write`] puts it all in one folder with a Markdown file.
 
-use std::path::Path;
+pub mod data;
+pub mod figures;
+pub mod tables;
+#[cfg(test)]
+mod tests;
 
-use plotters::prelude::*;
+use std::path::{Path, PathBuf};
 
-use crate::store::{TrialRecord, TrialState};
+pub use data::{load, Report, StudyData};
+pub use figures::{learning_curve, Reference, FIGURE_SIZE};
+pub use tables::Table;
+
+use crate::store::StoreError;
+use tables::{role, Role};
+
+/// The Markdown file `write` puts in the output folder.
+pub const MARKDOWN_FILE: &str = "report.md";
+/// The moving window of Fig. 5 and of the self-learning summary, as in the paper.
+pub const DEFAULT_WINDOW: usize = 20;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
     #[error("plot {path}: {message}")]
     Plot { path: String, message: String },
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error("store `{db}` holds no study: run a campaign first")]
+    Empty { db: String },
+    #[error("store `{db}` has no study named `{name}` (it has: {known})")]
+    UnknownStudy { db: String, name: String, known: String },
+    #[error("cannot write {path}: {source}")]
+    Io { path: String, source: std::io::Error },
 }
 
-/// A horizontal reference line: label, mean, std.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Reference {
-    pub label: String,
-    pub mean: f64,
-    pub std: f64,
+impl ReportError {
+    /// The error is the input's (a missing or foreign file, an unknown study), not the run's.
+    pub fn is_bad_input(&self) -> bool {
+        matches!(
+            self,
+            ReportError::Empty { .. }
+                | ReportError::UnknownStudy { .. }
+                | ReportError::Store(
+                    StoreError::Open { .. } | StoreError::Invalid(_) | StoreError::Sql(sqlx::Error::Database(_))
+                )
+        )
+    }
 }
 
 /// Mean and population std of `x`.
@@ -29,99 +63,134 @@ pub fn mean_std(x: &[f64]) -> Option<(f64, f64)> {
     Some((m, (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / x.len() as f64).sqrt()))
 }
 
-/// The paper's Fig. 5: completion value per episode, the mean and std over a moving window of
-/// `window` episodes, and reference lines (base speed, the human operator). PNG or SVG by the
-/// extension of `out`.
-pub fn learning_curve(
-    title: &str,
-    trials: &[TrialRecord],
-    window: usize,
-    refs: &[Reference],
-    out: &Path,
-) -> Result<(), ReportError> {
-    let err = |e: String| ReportError::Plot { path: out.display().to_string(), message: e };
-    let points: Vec<(f64, f64, bool)> = trials
-        .iter()
-        .filter(|t| t.state == TrialState::Complete)
-        .filter_map(|t| t.value.map(|v| (t.number as f64, v, t.mode.as_deref() == Some("exploit"))))
-        .collect();
-    if points.is_empty() {
-        return Err(err("no COMPLETE trials to plot".into()));
+/// What [`write`] wrote.
+#[derive(Clone, Debug)]
+pub struct Written {
+    pub tables: Vec<Table>,
+    pub markdown: PathBuf,
+    /// Every figure file, PNG and SVG.
+    pub figures: Vec<PathBuf>,
+    /// Figures that could not be drawn, and why.
+    pub notes: Vec<String>,
+}
+
+/// Writes the report of the studies `names` (every study with none) into `out` (created if
+/// needed): [`MARKDOWN_FILE`] with every table the studies have data for, and per self-learning
+/// study `<study>_learning_curve.{png,svg}` (Fig. 5), per sweep study `<study>_efficiency.{png,svg}`
+/// (Fig. 6). `window`: the moving window of Fig. 5 and of the self-learning summary.
+pub fn write(report: &Report, names: &[String], out: &Path, window: usize) -> Result<Written, ReportError> {
+    let selected = report.select(names)?;
+    let io = |path: &Path| {
+        let path = path.display().to_string();
+        move |source| ReportError::Io { path, source }
+    };
+    std::fs::create_dir_all(out).map_err(io(out))?;
+    let tables = tables::all(&selected, window);
+    let mut figures = Vec::new();
+    let mut notes = Vec::new();
+    let mut sections = Vec::new();
+    for s in &selected {
+        let (stem, heading) = match role(s) {
+            Role::SelfLearning => {
+                (format!("{}_learning_curve", s.name), format!("Fig. 5. Learning curve of {}", s.name))
+            }
+            Role::Sweep => (format!("{}_efficiency", s.name), format!("Fig. 6. Efficiency vs motor speed, {}", s.name)),
+            _ => continue,
+        };
+        let mut drawn = Vec::new();
+        for ext in ["png", "svg"] {
+            let path = out.join(format!("{stem}.{ext}"));
+            let result = match role(s) {
+                Role::SelfLearning => figures::study_learning_curve(report, s, window, &path),
+                _ => figures::study_efficiency(s, &path),
+            };
+            match result {
+                Ok(()) => drawn.push(path),
+                Err(e) => {
+                    notes.push(format!("{heading}: not drawn: {e}"));
+                    break;
+                }
+            }
+        }
+        if drawn.len() == 2 {
+            sections.push(figure_markdown(report, s, &heading, &stem, window));
+            figures.extend(drawn);
+        }
     }
-    let values: Vec<f64> = points.iter().map(|p| p.1).collect();
-    let band: Vec<(f64, f64, f64)> = (window.min(points.len())..=points.len())
-        .filter_map(|end| {
-            let w = &values[end.saturating_sub(window)..end];
-            mean_std(w).map(|(m, s)| (points[end - 1].0, m, s))
+    let markdown = out.join(MARKDOWN_FILE);
+    let text = markdown_text(report, &selected, &tables, &sections, &notes);
+    std::fs::write(&markdown, text).map_err(io(&markdown))?;
+    Ok(Written { tables, markdown, figures, notes })
+}
+
+fn figure_markdown(report: &Report, s: &StudyData, heading: &str, stem: &str, window: usize) -> String {
+    let about = if role(s) == Role::SelfLearning {
+        let refs = figures::references(report, s);
+        let refs = if refs.is_empty() {
+            "none in the store".to_string()
+        } else {
+            refs.iter().map(|r| format!("{} {:.2} +- {:.2} s", r.label, r.mean, r.std)).collect::<Vec<_>>().join("; ")
+        };
+        format!(
+            "Objective value per COMPLETE trial (completion time; failures at the task's failure value), \
+             filled: exploit trials; band: mean +- std over a moving window of {window}. Reference lines \
+             (single-setting `evaluate` studies of the same task at base speed): {refs}."
+        )
+    } else {
+        "Mean completion time of the successes with std error bars, and the success rate (right axis), \
+         per grid point."
+            .to_string()
+    };
+    format!("## {heading}\n\n{about}\n\n![{heading}]({stem}.png)\n\nSVG: [{stem}.svg]({stem}.svg)\n")
+}
+
+fn markdown_text(
+    report: &Report,
+    selected: &[&StudyData],
+    tables: &[Table],
+    figures: &[String],
+    notes: &[String],
+) -> String {
+    let list: Vec<String> = selected
+        .iter()
+        .map(|s| {
+            format!(
+                "`{}` ({}, {} trials)",
+                s.name,
+                if s.kind.is_empty() { "unknown kind" } else { &s.kind },
+                s.trials.len()
+            )
         })
         .collect();
-    let x_max = points.last().map_or(1.0, |p| p.0 + 1.0);
-    let y_max =
-        values.iter().cloned().fold(0.0f64, f64::max).max(refs.iter().map(|r| r.mean + r.std).fold(0.0, f64::max))
-            * 1.05;
-    let is_svg = out.extension().is_some_and(|e| e == "svg");
-    let c = Curve { title, points: &points, band: &band, refs, window, x_max, y_max };
-    let result = if is_svg {
-        draw_curve(SVGBackend::new(out, (960, 600)).into_drawing_area(), &c)
-    } else {
-        draw_curve(BitMapBackend::new(out, (960, 600)).into_drawing_area(), &c)
-    };
-    result.map_err(|e| err(e.to_string()))
-}
-
-struct Curve<'a> {
-    title: &'a str,
-    points: &'a [(f64, f64, bool)],
-    band: &'a [(f64, f64, f64)],
-    refs: &'a [Reference],
-    window: usize,
-    x_max: f64,
-    y_max: f64,
-}
-
-fn draw_curve<DB: DrawingBackend>(
-    root: DrawingArea<DB, plotters::coord::Shift>,
-    c: &Curve,
-) -> Result<(), Box<dyn std::error::Error>>
-where
-    DB::ErrorType: 'static,
-{
-    root.fill(&WHITE)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(c.title, ("sans-serif", 22))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(55)
-        .build_cartesian_2d(0f64..c.x_max, 0f64..c.y_max)?;
-    chart.configure_mesh().x_desc("episode").y_desc("completion time (s)").draw()?;
-    let blue = RGBColor(31, 119, 180);
-    chart.draw_series(AreaSeries::new(c.band.iter().map(|b| (b.0, b.1 + b.2)), 0.0, blue.mix(0.0)))?;
-    chart.draw_series(std::iter::once(Polygon::new(
-        c.band
-            .iter()
-            .map(|b| (b.0, b.1 + b.2))
-            .chain(c.band.iter().rev().map(|b| (b.0, (b.1 - b.2).max(0.0))))
-            .collect::<Vec<_>>(),
-        blue.mix(0.2),
-    )))?;
-    chart
-        .draw_series(LineSeries::new(c.band.iter().map(|b| (b.0, b.1)), blue.stroke_width(2)))?
-        .label(format!("self-learning, mean +- std over {} episodes", c.window))
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], blue.stroke_width(2)));
-    chart.draw_series(
-        c.points
-            .iter()
-            .map(|p| Circle::new((p.0, p.1), 3, if p.2 { blue.filled() } else { RGBColor(150, 150, 150).filled() })),
-    )?;
-    let colors = [RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(148, 103, 189)];
-    for (r, color) in c.refs.iter().zip(colors.iter().cycle()) {
-        let color = *color;
-        chart
-            .draw_series(LineSeries::new([(0.0, r.mean), (c.x_max, r.mean)], color.stroke_width(2)))?
-            .label(format!("{}: {:.2} +- {:.2} s", r.label, r.mean, r.std))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+    let mut out = format!(
+        "# AquaBot report\n\nFrom the store `{}` alone. Studies: {}.\n\n",
+        report.db.display(),
+        list.join(", ")
+    );
+    let missing: Vec<&str> = [
+        ("table1", "Table I"),
+        ("table2", "Table II"),
+        ("table3", "Table III"),
+        ("table4", "Table IV"),
+        ("table5", "Table V"),
+    ]
+    .iter()
+    .filter(|(k, _)| !tables.iter().any(|t| t.key == *k))
+    .map(|(_, name)| *name)
+    .collect();
+    if !missing.is_empty() {
+        out += &format!("No data in these studies for: {}.\n\n", missing.join(", "));
     }
-    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
-    root.present()?;
-    Ok(())
+    for t in tables {
+        out += &t.markdown();
+        out += "\n";
+    }
+    for f in figures {
+        out += f;
+        out += "\n";
+    }
+    for n in notes {
+        out += &format!("- {n}\n");
+    }
+    out
 }

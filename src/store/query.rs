@@ -1,14 +1,17 @@
-//! Read-only SQL over a store, for `aquabot sql` and for users' own questions.
+//! Read-only SQL over a store, for `aquabot sql` and for users' own questions, and the typed
+//! read-only queries of reports ([`studies`], [`trial_extras`]) on a store opened with
+//! [`SqliteStore::open_read_only`].
 //!
 //! The connection is opened read-only (`mode=ro`) with `PRAGMA query_only`, so no statement can
 //! change the file, whatever it says; a write is refused with an error that says so.
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use sqlx::sqlite::{SqliteConnectOptions, SqliteRow};
 use sqlx::{Column, ConnectOptions, Connection, Row, TypeInfo, ValueRef};
 
-use super::StoreError;
+use super::{SqliteStore, StoreError, StudyId};
 
 /// The result of a query: column names and rows of display text (NULL as an empty cell).
 #[derive(Clone, Debug, PartialEq)]
@@ -19,12 +22,7 @@ pub struct QueryResult {
 
 /// Runs one statement read-only against the store at `path`.
 pub async fn run_read_only(path: &Path, sql: &str) -> Result<QueryResult, StoreError> {
-    if !path.is_file() {
-        return Err(StoreError::Open {
-            path: path.display().to_string(),
-            source: sqlx::Error::Configuration("no such database file".into()),
-        });
-    }
+    super::sqlite::require_file(path)?;
     let opts =
         SqliteConnectOptions::new().filename(path).read_only(true).create_if_missing(false).pragma("query_only", "ON");
     let mut conn =
@@ -65,4 +63,76 @@ fn row_text(r: &SqliteRow) -> Vec<Option<String>> {
             }
         })
         .collect()
+}
+
+/// A study as reports list it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StudyInfo {
+    pub id: StudyId,
+    pub name: String,
+    /// The campaign kind (`self_learning`, `evaluate`, `sweep`, `transfer`); None for a study
+    /// that AquaBot did not create (e.g. one made by Optuna itself).
+    pub kind: Option<String>,
+}
+
+/// Every study of the store, in creation order; an error naming the file if it is not an
+/// AquaBot store (an empty file, another SQLite database).
+pub async fn studies(store: &SqliteStore) -> Result<Vec<StudyInfo>, StoreError> {
+    let tables: i64 = sqlx::query_scalar(
+        "SELECT COUNT(*) FROM sqlite_master WHERE type = 'table'
+         AND name IN ('studies', 'trials', 'aquabot_studies', 'aquabot_trials', 'aquabot_events')",
+    )
+    .fetch_one(store.pool())
+    .await?;
+    if tables < 5 {
+        return Err(StoreError::Invalid(format!(
+            "`{}` is not an AquaBot store: it lacks the studies/trials/aquabot_* tables",
+            store.path().display()
+        )));
+    }
+    let rows = sqlx::query(
+        "SELECT s.study_id, s.study_name, a.kind FROM studies s
+         LEFT JOIN aquabot_studies a ON a.study_id = s.study_id ORDER BY s.study_id",
+    )
+    .fetch_all(store.pool())
+    .await?;
+    Ok(rows.iter().map(|r| StudyInfo { id: StudyId(r.get(0)), name: r.get(1), kind: r.get(2) }).collect())
+}
+
+/// What reports need of a trial beyond [`super::TrialRecord`].
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TrialExtras {
+    /// The policy kind that acted (`scripted_expert`, `bc`, ...).
+    pub policy_kind: Option<String>,
+    /// The distinct `kind`s of the objects its `scene` events list (detail
+    /// `{"objects": [{"name": .., "kind": ..}, ..]}`), sorted; empty without such events.
+    pub object_kinds: Vec<String>,
+}
+
+/// [`TrialExtras`] of every trial of `study`, by trial_id.
+pub async fn trial_extras(store: &SqliteStore, study: StudyId) -> Result<BTreeMap<i64, TrialExtras>, StoreError> {
+    let mut out: BTreeMap<i64, TrialExtras> = BTreeMap::new();
+    let policies = sqlx::query(
+        "SELECT a.trial_id, a.policy_kind FROM aquabot_trials a JOIN trials t ON t.trial_id = a.trial_id
+         WHERE t.study_id = ?",
+    )
+    .bind(study.0)
+    .fetch_all(store.pool())
+    .await?;
+    for r in policies {
+        out.entry(r.get(0)).or_default().policy_kind = r.get(1);
+    }
+    let kinds = sqlx::query(
+        "SELECT DISTINCT e.trial_id, json_extract(o.value, '$.kind') AS object_kind
+         FROM aquabot_events e JOIN trials t ON t.trial_id = e.trial_id, json_each(e.detail, '$.objects') o
+         WHERE t.study_id = ? AND e.kind = 'scene' AND json_valid(e.detail) AND object_kind IS NOT NULL
+         ORDER BY e.trial_id, object_kind",
+    )
+    .bind(study.0)
+    .fetch_all(store.pool())
+    .await?;
+    for r in kinds {
+        out.entry(r.get(0)).or_default().object_kinds.push(r.get(1));
+    }
+    Ok(out)
 }

@@ -42,6 +42,17 @@ pub(crate) async fn writer_pool(path: &Path, create: bool) -> Result<SqlitePool,
         .map_err(|source| StoreError::Open { path: path.display().to_string(), source })
 }
 
+/// An error naming `path` unless it is an existing file (opening must not create a store).
+pub(crate) fn require_file(path: &Path) -> Result<(), StoreError> {
+    if path.is_file() {
+        return Ok(());
+    }
+    Err(StoreError::Open {
+        path: path.display().to_string(),
+        source: sqlx::Error::Configuration("no such database file".into()),
+    })
+}
+
 /// Optuna's DATETIME text form (naive, microseconds), in UTC.
 pub(crate) fn now_text() -> String {
     chrono::Utc::now().format("%Y-%m-%d %H:%M:%S%.6f").to_string()
@@ -76,13 +87,31 @@ impl SqliteStore {
 
     /// Opens an existing store for writing (an error if the file does not exist).
     pub async fn open_existing(path: &Path) -> Result<Self, StoreError> {
-        if !path.is_file() {
-            return Err(StoreError::Open {
-                path: path.display().to_string(),
-                source: sqlx::Error::Configuration("no such database file".into()),
-            });
-        }
+        require_file(path)?;
         Self::connect(path, false).await
+    }
+
+    /// Opens an existing store for reading only (reports): no migrations, the file opened
+    /// `mode=ro` with `PRAGMA query_only`, so no call through it can change the file.
+    pub async fn open_read_only(path: &Path) -> Result<Self, StoreError> {
+        require_file(path)?;
+        let opts = SqliteConnectOptions::new()
+            .filename(path)
+            .read_only(true)
+            .create_if_missing(false)
+            .pragma("query_only", "ON")
+            .busy_timeout(Duration::from_secs(30));
+        let pool = SqlitePoolOptions::new()
+            .max_connections(1)
+            .connect_with(opts)
+            .await
+            .map_err(|source| StoreError::Open { path: path.display().to_string(), source })?;
+        Ok(SqliteStore { pool, path: path.to_path_buf() })
+    }
+
+    /// The connection pool, for the typed read-only queries of [`super::query`].
+    pub(crate) fn pool(&self) -> &SqlitePool {
+        &self.pool
     }
 
     async fn connect(path: &Path, create: bool) -> Result<Self, StoreError> {
