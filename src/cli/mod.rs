@@ -7,6 +7,7 @@ mod classifier_cmd;
 mod demos_cmd;
 mod learn_cmd;
 mod perception_cmd;
+mod report_cmd;
 mod run_cmd;
 mod sim_cmd;
 mod sql;
@@ -60,6 +61,9 @@ enum Command {
         #[arg(long)]
         csv: bool,
     },
+    /// Tables I-V and Figs. 5-6 from a store alone: report.md, PNG and SVG figures, tables printed.
+    #[command(long_about = report_cmd::LONG_ABOUT)]
+    Report(report_cmd::ReportArgs),
     /// Run (or resume) a campaign: every trial is recorded in the store.
     Run {
         experiment: PathBuf,
@@ -435,6 +439,7 @@ pub fn main() -> ExitCode {
         Command::Validate { files } => validate(&files),
         Command::Schema { out, check } => schema(&out, check),
         Command::Sql { db, query, csv } => sql::run(&db, &query, csv),
+        Command::Report(args) => report_cmd::report(args),
         Command::Doctor => doctor(),
         Command::Train(args) => learn_cmd::train(args),
         Command::Demos { command } => match command {
