@@ -13,32 +13,65 @@ fi
 # The main job, on the simulator, every result in runs/aquabot.db:
 #  1. validate every shipped spec;
 #  2. self-learning over the scripted expert (experiments/grasping_self_learning_expert.yaml);
-#  3. behaviour cloning of grasping when no trained policy is present: collect the expert's
-#     demonstrations (runs/demos/grasping.db), train at the task's CPU settings, then one DAgger
-#     round: that policy drives 60 episodes while the expert labels them, and the policy is
-#     fine-tuned on the grown dataset (runs/checkpoints/grasping.safetensors). Interrupted
-#     collections are completed, not repeated; checkpoints are moved into place when complete;
+#  3. behaviour cloning of grasping when no trained policy is present (bc_pipeline below):
+#     collect the expert's demonstrations (runs/demos/grasping.db), train at the task's CPU
+#     settings, then one DAgger round: that policy drives 60 episodes while the expert labels
+#     them, and the policy is fine-tuned on the grown dataset (runs/checkpoints/grasping.safetensors).
+#     Interrupted collections are completed, not repeated; checkpoints are moved into place when
+#     complete;
 #  4. evaluate the BC policy (Table I) and the expert at base speed, and run the self-learning
-#     campaign on the BC policy (Fig. 5, with both as reference lines).
+#     campaign on the BC policy (Fig. 5, with both as reference lines);
+#  5. efficiency vs motor speed of the expert (Fig. 6);
+#  6. trash sorting: the object classifier from frames of held objects, the grasp policy by the
+#     same pipeline, the expert and BC per category (Table II); rescue retrieval likewise
+#     (Table III); the learned grasping speed carried over to both (Table V);
+#  7. the action-horizon ablation on a policy trained to predict 8 actions (Table IV);
+#  8. `aquabot report`: every table and figure into runs/report.
 # Rerunning resumes each campaign; a campaign whose budget is met only prints its summary.
-"$AQUABOT" validate tasks/*.yaml experiments/*.yaml
-"$AQUABOT" run experiments/grasping_self_learning_expert.yaml
-if [ ! -f runs/checkpoints/grasping.safetensors ]; then
-  DEMOS=runs/demos/grasping.db
-  ROUND0=runs/checkpoints/grasping.round0.safetensors
-  "$AQUABOT" demos collect --task tasks/grasping.yaml --out "$DEMOS"
-  if [ ! -f "$ROUND0" ]; then
-    "$AQUABOT" train --task tasks/grasping.yaml --dataset "$DEMOS" --out runs/checkpoints/grasping.partial.safetensors
-    mv runs/checkpoints/grasping.partial.safetensors "$ROUND0"
+
+# bc_pipeline TASK NAME: demos, training, one DAgger round and a fine-tune, into
+# runs/checkpoints/NAME.safetensors (skipped when that exists).
+bc_pipeline() {
+  local task=$1 name=$2
+  local ckpt=runs/checkpoints/$name.safetensors
+  [ -f "$ckpt" ] && return 0
+  local demos=runs/demos/$name.db round0=runs/checkpoints/$name.round0.safetensors
+  local partial=runs/checkpoints/$name.partial.safetensors
+  "$AQUABOT" demos collect --task "$task" --out "$demos"
+  if [ ! -f "$round0" ]; then
+    "$AQUABOT" train --task "$task" --dataset "$demos" --out "$partial"
+    mv "$partial" "$round0"
   fi
-  # DAgger on seeds the demonstrations and the evaluation do not use.
-  "$AQUABOT" demos collect --task tasks/grasping.yaml --episodes 60 --seed 5000 --stage-timeout 25 \
-    --dagger "$ROUND0" --out "$DEMOS"
-  "$AQUABOT" train --task tasks/grasping.yaml --dataset "$DEMOS" --init "$ROUND0" --epochs 4 \
-    --out runs/checkpoints/grasping.partial.safetensors
-  mv runs/checkpoints/grasping.partial.safetensors runs/checkpoints/grasping.safetensors
-fi
+  "$AQUABOT" demos collect --task "$task" --episodes 60 --seed 5000 --stage-timeout 25 \
+    --dagger "$round0" --out "$demos"
+  "$AQUABOT" train --task "$task" --dataset "$demos" --init "$round0" --epochs 4 --out "$partial"
+  mv "$partial" "$ckpt"
+}
+
+"$AQUABOT" validate tasks/*.yaml experiments/*.yaml rigs/*.yaml
+"$AQUABOT" run experiments/grasping_self_learning_expert.yaml
+bc_pipeline tasks/grasping.yaml grasping
 "$AQUABOT" run experiments/bc_evaluation.yaml
-# The expert at base speed: the human-operator line of the learning curve.
 "$AQUABOT" run experiments/grasping_expert_baseline.yaml
 "$AQUABOT" run experiments/grasping_self_learning.yaml
+"$AQUABOT" run experiments/speed_sweep.yaml
+
+if [ ! -f runs/checkpoints/trash_classifier.safetensors ]; then
+  [ -d runs/classifier/trash_sorting ] || "$AQUABOT" classifier collect --task tasks/trash_sorting.yaml \
+    --out runs/classifier/trash_sorting
+  "$AQUABOT" classifier train --data runs/classifier/trash_sorting --out runs/checkpoints/trash_classifier.safetensors
+fi
+bc_pipeline tasks/trash_sorting.yaml trash_sorting
+"$AQUABOT" run experiments/sorting_expert_baseline.yaml
+"$AQUABOT" run experiments/sorting_evaluation.yaml
+bc_pipeline tasks/rescue_retrieval.yaml rescue_retrieval
+"$AQUABOT" run experiments/rescue_evaluation.yaml
+"$AQUABOT" run experiments/speed_transfer.yaml
+
+if [ ! -f runs/checkpoints/grasping_ah8.safetensors ]; then
+  "$AQUABOT" train --task tasks/grasping.yaml --dataset runs/demos/grasping.db --action-horizon 8 \
+    --out runs/checkpoints/grasping_ah8.partial.safetensors
+  mv runs/checkpoints/grasping_ah8.partial.safetensors runs/checkpoints/grasping_ah8.safetensors
+fi
+"$AQUABOT" run experiments/action_horizon_ablation.yaml
+"$AQUABOT" report --db runs/aquabot.db --out runs/report

@@ -127,6 +127,38 @@ impl Policy for Dagger {
     }
 }
 
+/// A stage's own policy in a DAgger episode (sorting's classify, transport, place): it acts as
+/// it is, and its steps carry no expert label.
+struct Unlabelled {
+    inner: Box<dyn Policy>,
+    label: SharedLabel,
+}
+
+impl Policy for Unlabelled {
+    fn kind(&self) -> &'static str {
+        self.inner.kind()
+    }
+    fn needs(&self) -> Needs {
+        self.inner.needs()
+    }
+    fn control_hz(&self) -> f64 {
+        self.inner.control_hz()
+    }
+    fn start(&mut self, seed: u64) {
+        *self.label.lock().unwrap_or_else(|e| e.into_inner()) = None;
+        self.inner.start(seed);
+    }
+    fn act(&mut self, obs: &Observation) -> ActionChunk {
+        self.inner.act(obs)
+    }
+    fn done(&self) -> bool {
+        self.inner.done()
+    }
+    fn decision(&self) -> Option<String> {
+        self.inner.decision()
+    }
+}
+
 /// Who acts while demonstrations are collected.
 #[derive(Clone, Copy, Debug)]
 pub enum Demonstrator<'a> {
@@ -183,8 +215,11 @@ pub async fn collect(
                 action_horizon: 1,
                 control_hz: 10.0,
             };
-            // Fail before the first episode when the checkpoint does not load.
+            // Fail before the first episode when the checkpoint or a stage's policy does not load.
             super::policy::build(&driver_spec, Path::new("."), &spec.scene).map_err(EngineError::Setup)?;
+            for p in std::iter::once(&spec.policy).chain(spec.stages.iter().filter_map(|s| s.policy.as_ref())) {
+                super::policy::build(p, task.dir(), &spec.scene).map_err(EngineError::Setup)?;
+            }
             Some((driver_spec, label.clone()))
         }
     };
@@ -192,11 +227,18 @@ pub async fn collect(
     let dir = task.dir();
     let factory = dagger_factory.as_ref().map(|(driver_spec, label)| {
         move |stage: usize| -> Box<dyn Policy> {
-            let expert_spec = spec_ref.stages[stage].policy.as_ref().unwrap_or(&spec_ref.policy);
             // The checkpoint path is the caller's (relative to the working directory), the
             // expert's components are the task file's.
             let build = |p, d: &Path| super::policy::build(p, d, &spec_ref.scene).expect("built once already");
-            Box::new(Dagger::new(build(driver_spec, Path::new(".")), build(expert_spec, dir), label.clone()))
+            match &spec_ref.stages[stage].policy {
+                // A stage with its own policy is not the cloned policy's.
+                Some(own) => Box::new(Unlabelled { inner: build(own, dir), label: label.clone() }),
+                None => Box::new(Dagger::new(
+                    build(driver_spec, Path::new(".")),
+                    build(&spec_ref.policy, dir),
+                    label.clone(),
+                )),
+            }
         }
     });
     for k in 0..episodes {
