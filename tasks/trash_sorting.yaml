@@ -49,7 +49,8 @@ stages:
     timeout_s: 5
   - name: transport
     policy: {kind: navigate, target: bin_for_class, tolerance_m: 0.15, height_m: 0.5}
-    success: {kind: robot_in_region, zone: bin_for_class, margin_m: 0.15, hold_s: 0.5}
+    # The held object (0.25 m ahead of the hull, in the jaws) must be over the bin, not just the hull.
+    success: {kind: object_in_region, zone: bin_for_class, hold_s: 1.0, released: false}
     timeout_s: 60
   - name: place
     policy: {kind: release, duration_s: 1.5}

@@ -18,10 +18,24 @@ use crate::spec::task::{Scene, Skill, ZoneKind};
 /// Stick per metre of remaining distance, and per m/s of the vehicle's own speed.
 const KP: f64 = 0.7;
 const KD: f64 = 0.3;
+/// A horizontal footprint this much longer than wide is grasped across its narrow side.
+const ELONGATED: f64 = 1.3;
+/// How far past the jaws' centre an object may reach toward the palm before it touches it: the
+/// jaws are ~9 cm long and the palm sits just behind them, so a longer object is held with its
+/// centre forward of the jaws' centre rather than pushed across the floor by the palm.
+const JAW_REACH_M: f64 = 0.04;
+/// With the jaw tips on the floor the jaws' centre comes no lower than ~4.5 cm above it, so an
+/// object whose centre lies below `FLAT_M` (a flat bag) can never be level with it to within
+/// 2.5 cm; it is between the jaws anyway once their centre is below `JAW_FLOOR_M`.
+const JAW_FLOOR_M: f64 = 0.05;
+const FLAT_M: f64 = 0.022;
 
 pub struct ScriptedExpert {
     skill: Skill,
     target: String,
+    /// Horizontal footprint (x, y extent in the object's frame) of each scene object whose grasp
+    /// width is its narrow side (no explicit `grasp_width_m`, such as a humanoid's arm).
+    footprints: Vec<(String, [f64; 2])>,
     area: Option<[f64; 3]>,
     cruise: f64,
     delay_s: f64,
@@ -47,9 +61,16 @@ impl ScriptedExpert {
         // Without a named target: the scene's object (with `spawn: one_of`, whichever was drawn).
         let target = target.unwrap_or_default();
         let area = scene.zones.iter().find(|z| z.kind == ZoneKind::Area).map(|z| z.region.center());
+        let footprints = scene
+            .objects
+            .iter()
+            .filter(|o| o.grasp_width_m.is_none())
+            .map(|o| (o.name.clone(), [o.size_m[0], o.size_m[1]]))
+            .collect();
         ScriptedExpert {
             skill,
             target,
+            footprints,
             area,
             cruise,
             delay_s,
@@ -107,11 +128,8 @@ impl Policy for ScriptedExpert {
         let cruise = self.cruise;
         let clamp = |x: f64| x.clamp(-cruise, cruise);
         let v = gt.velocity_body;
-        let found = if self.target.is_empty() {
-            gt.objects.first()
-        } else {
-            gt.objects.iter().find(|o| o.name == self.target)
-        };
+        let found =
+            if self.target.is_empty() { gt.objects.first() } else { gt.objects.iter().find(|o| o.name == self.target) };
         let Some(obj) = found.cloned() else { return vec![a] };
         let holding = gt.held.as_deref() == Some(obj.name.as_str());
 
@@ -146,20 +164,47 @@ impl Policy for ScriptedExpert {
             return vec![a];
         }
 
+        let to_obj = to_body(&gt, [obj.position_m[0] - gt.position_m[0], obj.position_m[1] - gt.position_m[1], 0.0]);
+        let bearing = wrap(to_obj[1].atan2(to_obj[0]));
+        // An elongated object is grasped across its narrow side: its long axis along the jaws,
+        // approached from whichever end faces the robot, the jaws' centre short of its middle
+        // where it is longer than the jaws.
+        let footprint = self.footprints.iter().find(|(n, _)| *n == obj.name).map(|(_, f)| *f);
+        let mut grip_point = obj.position_m;
+        let mut yaw_error = None;
+        if let Some([sx, sy]) = footprint {
+            let (long, short) = (sx.max(sy), sx.min(sy));
+            if long > ELONGATED * short {
+                let yaw = gt.rpy_rad[2];
+                let axis = obj.yaw_rad + if sx >= sy { 0.0 } else { std::f64::consts::FRAC_PI_2 };
+                let toward = yaw + bearing;
+                let axis = if wrap(axis - toward).abs() <= std::f64::consts::FRAC_PI_2 {
+                    axis
+                } else {
+                    axis + std::f64::consts::PI
+                };
+                let back = (0.5 * long - JAW_REACH_M).max(0.0);
+                grip_point[0] -= back * axis.cos();
+                grip_point[1] -= back * axis.sin();
+                yaw_error = Some(wrap(axis - yaw));
+            }
+        }
         let e = to_body(
             &gt,
             [
-                obj.position_m[0] - gt.jaw_center_m[0],
-                obj.position_m[1] - gt.jaw_center_m[1],
-                obj.position_m[2] - gt.jaw_center_m[2],
+                grip_point[0] - gt.jaw_center_m[0],
+                grip_point[1] - gt.jaw_center_m[1],
+                grip_point[2] - gt.jaw_center_m[2],
             ],
         );
-        let to_obj = to_body(&gt, [obj.position_m[0] - gt.position_m[0], obj.position_m[1] - gt.position_m[1], 0.0]);
-        let bearing = wrap(to_obj[1].atan2(to_obj[0]));
         let far = e[0] > 0.25;
         // Line up first: a careful pilot turns toward the object before driving at it.
         let turn_first = far && bearing.abs() > 0.35;
-        a[action::YAW] = clamp(1.0 * bearing - 1.2 * v[5]);
+        let heading_error = match yaw_error {
+            Some(y) if !far => y,
+            _ => bearing,
+        };
+        a[action::YAW] = clamp(1.0 * heading_error - 1.2 * v[5]);
         // Stick proportional to the remaining distance, with only a little counter-steering: the
         // stick sets a speed the way a pilot thinks of it, so faster gains move the robot faster.
         a[action::SURGE] = if turn_first { clamp(-1.0 * v[0]) } else { clamp(KP * e[0] - KD * v[0]) };
@@ -168,7 +213,12 @@ impl Policy for ScriptedExpert {
         a[action::PITCH] = clamp(-1.0 * gt.rpy_rad[1]);
 
         let speed = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-        let aligned = e[0].abs() < 0.02 && e[1].abs() < 0.015 && e[2].abs() < 0.025;
+        // Vertically: level with the object, or as low as the floor lets the jaws go with the
+        // object still between them.
+        let level =
+            e[2].abs() < 0.025 || (obj.position_m[2] < FLAT_M && e[2] > -0.04 && gt.jaw_center_m[2] < JAW_FLOOR_M);
+        let square = yaw_error.is_none_or(|y| y.abs() < 0.15);
+        let aligned = e[0].abs() < 0.02 && e[1].abs() < 0.015 && level && square;
         // A pilot who sees the object slide out of line while the jaws are still wide re-opens.
         if self.closing && opening > 0.7 && (e[1].abs() > 0.03 || e[0].abs() > 0.04) {
             self.closing = false;
