@@ -33,7 +33,7 @@ scene:
     - {name: bin_toy, kind: bin, category: toy, region: {min: [-1.6, 1.0, 0.0], max: [-1.0, 1.6, 0.3]}}
     - {name: bin_rock, kind: bin, category: rock, region: {min: [-0.3, 1.0, 0.0], max: [0.3, 1.6, 0.3]}}
     - {name: bin_plastic_bag, kind: bin, category: plastic_bag, region: {min: [1.0, 1.0, 0.0], max: [1.6, 1.6, 0.3]}}
-policy: {kind: bc, checkpoint: ../runs/checkpoints/trash_sorting_grasp.safetensors, cameras: [top, front], obs_horizon: 2, action_horizon: 1}
+policy: {kind: bc, checkpoint: ../runs/checkpoints/trash_sorting.safetensors, cameras: [top, front], obs_horizon: 2, action_horizon: 1}
 reset:
   retries: 2
   steps:
@@ -61,3 +61,13 @@ speed: {dimensions: [surge, sway, heave, yaw, pitch], base: 1.0}
 safety:
   max_depth_m: 1.45
   geofence: {min: [-1.9, -1.9, 0.0], max: [1.9, 1.9, 1.5]}
+# The grasp policy is cloned from the scripted expert (run.sh: demos, training, one DAgger round)
+# at the CPU settings of tasks/grasping.yaml; the other stages have policies of their own.
+training:
+  demonstrator: {kind: scripted_expert, skill: grasp}
+  demos: 150
+  encoder_width: 16
+  image: 96
+  epochs: 10
+  batch: 32
+  lr: 0.001

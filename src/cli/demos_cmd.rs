@@ -28,11 +28,13 @@ pub fn collect(
             return ExitCode::from(EXIT_BAD_INPUT);
         }
     };
-    if loaded.spec.policy.kind() != "scripted_expert" {
+    let demonstrator = loaded.spec.training.demonstrator.as_ref().unwrap_or(&loaded.spec.policy);
+    if demonstrator.kind() != "scripted_expert" {
         eprintln!(
-            "error: {}: demos are collected from a scripted_expert policy, this task's is `{}`",
+            "error: {}: demos are collected from a scripted_expert policy, this task's is `{}` \
+             (name one in `training.demonstrator`)",
             task.display(),
-            loaded.spec.policy.kind()
+            demonstrator.kind()
         );
         return ExitCode::from(EXIT_BAD_INPUT);
     }
