@@ -23,10 +23,11 @@ fi
 #     campaign on the BC policy (Fig. 5, with both as reference lines);
 #  5. efficiency vs motor speed of the expert (Fig. 6);
 #  6. trash sorting: the object classifier from frames of held objects, the grasp policy by the
-#     same pipeline, the expert and BC per category (Table II); rescue retrieval likewise
-#     (Table III); the learned grasping speed carried over to both (Table V);
+#     same pipeline, the expert and BC per category (Table II);
 #  7. the action-horizon ablation on a policy trained to predict 8 actions (Table IV);
-#  8. `aquabot report`: every table and figure into runs/report.
+#  8. `aquabot report`: every table and figure into runs/report;
+#  9. rescue retrieval by the same pipeline (Table III) and the learned grasping speed carried
+#     over to sorting and rescue (Table V), then the report again.
 # Rerunning resumes each campaign; a campaign whose budget is met only prints its summary.
 
 # bc_pipeline TASK NAME: demos, training, one DAgger round and a fine-tune, into
@@ -64,9 +65,6 @@ fi
 bc_pipeline tasks/trash_sorting.yaml trash_sorting
 "$AQUABOT" run experiments/sorting_expert_baseline.yaml
 "$AQUABOT" run experiments/sorting_evaluation.yaml
-bc_pipeline tasks/rescue_retrieval.yaml rescue_retrieval
-"$AQUABOT" run experiments/rescue_evaluation.yaml
-"$AQUABOT" run experiments/speed_transfer.yaml
 
 if [ ! -f runs/checkpoints/grasping_ah8.safetensors ]; then
   "$AQUABOT" train --task tasks/grasping.yaml --dataset runs/demos/grasping.db --action-horizon 8 \
@@ -74,4 +72,11 @@ if [ ! -f runs/checkpoints/grasping_ah8.safetensors ]; then
   mv runs/checkpoints/grasping_ah8.partial.safetensors runs/checkpoints/grasping_ah8.safetensors
 fi
 "$AQUABOT" run experiments/action_horizon_ablation.yaml
+"$AQUABOT" report --db runs/aquabot.db --out runs/report
+
+# Last, as the scripted expert cannot yet grasp the humanoid (issue 8): without demonstrations
+# the rescue pipeline stops here with an error, after every other table has been written.
+bc_pipeline tasks/rescue_retrieval.yaml rescue_retrieval
+"$AQUABOT" run experiments/rescue_evaluation.yaml
+"$AQUABOT" run experiments/speed_transfer.yaml
 "$AQUABOT" report --db runs/aquabot.db --out runs/report
