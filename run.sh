@@ -30,10 +30,11 @@ fi
 #     over to sorting and rescue (Table V), then the report again.
 # Rerunning resumes each campaign; a campaign whose budget is met only prints its summary.
 
-# bc_pipeline TASK NAME: demos, training, one DAgger round and a fine-tune, into
-# runs/checkpoints/NAME.safetensors (skipped when that exists).
+# bc_pipeline TASK NAME [STAGE_TIMEOUT]: demos, training, one DAgger round (each stage cut at
+# STAGE_TIMEOUT s, default 25) and a fine-tune, into runs/checkpoints/NAME.safetensors (skipped
+# when that exists).
 bc_pipeline() {
-  local task=$1 name=$2
+  local task=$1 name=$2 stage_timeout=${3:-25}
   local ckpt=runs/checkpoints/$name.safetensors
   [ -f "$ckpt" ] && return 0
   local demos=runs/demos/$name.db round0=runs/checkpoints/$name.round0.safetensors
@@ -43,7 +44,7 @@ bc_pipeline() {
     "$AQUABOT" train --task "$task" --dataset "$demos" --out "$partial"
     mv "$partial" "$round0"
   fi
-  "$AQUABOT" demos collect --task "$task" --episodes 60 --seed 5000 --stage-timeout 25 \
+  "$AQUABOT" demos collect --task "$task" --episodes 60 --seed 5000 --stage-timeout "$stage_timeout" \
     --dagger "$round0" --out "$demos"
   "$AQUABOT" train --task "$task" --dataset "$demos" --init "$round0" --epochs 4 --out "$partial"
   mv "$partial" "$ckpt"
@@ -74,9 +75,8 @@ fi
 "$AQUABOT" run experiments/action_horizon_ablation.yaml
 "$AQUABOT" report --db runs/aquabot.db --out runs/report
 
-# Last, as the scripted expert cannot yet grasp the humanoid (issue 8): without demonstrations
-# the rescue pipeline stops here with an error, after every other table has been written.
-bc_pipeline tasks/rescue_retrieval.yaml rescue_retrieval
+# Rescue retrieval: its drag alone takes the expert about 30 s, so DAgger stages run 45 s.
+bc_pipeline tasks/rescue_retrieval.yaml rescue_retrieval 45
 "$AQUABOT" run experiments/rescue_evaluation.yaml
 "$AQUABOT" run experiments/speed_transfer.yaml
 "$AQUABOT" report --db runs/aquabot.db --out runs/report

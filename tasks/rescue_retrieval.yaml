@@ -42,3 +42,13 @@ speed: {dimensions: [surge, sway, heave, yaw, pitch], base: 1.0}
 safety:
   max_depth_m: 1.45
   geofence: {min: [-1.9, -1.9, 0.0], max: [1.9, 1.9, 1.5]}
+# The policy is cloned from the scripted expert (run.sh: demos, training, one DAgger round): it
+# lines up in front of the nearer forearm, drives in along it, closes, and backs into the area.
+training:
+  demonstrator: {kind: scripted_expert, skill: drag, target: humanoid}
+  demos: 100
+  encoder_width: 16
+  image: 96
+  epochs: 8
+  batch: 32
+  lr: 0.001

@@ -298,6 +298,60 @@ fn the_humanoid_is_draggable_thanks_to_buoyancy_and_too_heavy_a_load_slips() {
     assert_eq!(r.privileged().unwrap().held, None, "20 kg must slip out of the jaws");
 }
 
+/// The rescue scene without current, the robot placed with the jaws' centre on the humanoid's
+/// first forearm grip, facing `off` radians away from the grip's heading, jaws open.
+fn robot_at_humanoid_grip(off: f64) -> SimRobot {
+    let task = aquabot::spec::load_task(&repo().join("tasks/rescue_retrieval.yaml")).unwrap();
+    let mut scene = task.spec.scene.clone();
+    scene.current.sigma_mps = 0.0;
+    scene.current.mean_mps = [0.0; 3];
+    let mut r = SimRobot::new(SimConfig::default());
+    r.reset_scene(&scene, 3, None).unwrap();
+    let gt = r.privileged().unwrap();
+    let grip = gt.objects[0].grips[0].clone();
+    {
+        let w = r.world_mut().unwrap();
+        let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), grip.yaw_rad + off);
+        let c = Vector3::from(w.gripper.params.center_m);
+        w.vehicle.attitude = q;
+        w.vehicle.position = Vector3::from(grip.position_m) - q * c;
+    }
+    r
+}
+
+#[test]
+fn the_humanoid_is_held_by_a_forearm_across_the_jaws() {
+    // Two arms, each with a grip out on the forearm, well clear of the body.
+    let r = robot_at_humanoid_grip(0.0);
+    let gt = r.privileged().unwrap();
+    let h = &gt.objects[0];
+    assert_eq!(h.grips.len(), 2);
+    for g in &h.grips {
+        let (dx, dy) = (g.position_m[0] - h.position_m[0], g.position_m[1] - h.position_m[1]);
+        let d = (-h.yaw_rad.sin() * dx + h.yaw_rad.cos() * dy).abs();
+        assert!(d > 0.25 && d < 0.4, "grip {d:.3} m from the body's axis");
+        assert!(g.position_m[2] > 0.02 && g.position_m[2] < 0.06, "a forearm lies low: z = {:.3}", g.position_m[2]);
+    }
+    // Facing along the forearm, closing holds it at the arm's width.
+    let mut r = r;
+    let mut close = Command::IDLE;
+    close.action[action::CLOSE] = 1.0;
+    r.send(&close).unwrap();
+    r.advance(1.5).unwrap();
+    let gt = r.privileged().unwrap();
+    assert_eq!(gt.held.as_deref(), Some("humanoid"));
+    assert!((r.proprioception().gripper_opening - 0.05 / 0.11).abs() < 0.02);
+    // Across it (40 degrees off), the jaws close on nothing, and pressing on the arm stays calm.
+    let mut r = robot_at_humanoid_grip(0.7);
+    r.send(&close).unwrap();
+    r.advance(1.5).unwrap();
+    let gt = r.privileged().unwrap();
+    assert_eq!(gt.held, None);
+    assert_eq!(r.fault(), None);
+    let v = gt.velocity_body;
+    assert!(v.iter().all(|x| x.abs() < 0.5), "the vehicle was thrown about: {v:?}");
+}
+
 #[test]
 fn a_plastic_bag_drifts_with_the_current() {
     let task = aquabot::spec::load_task(&repo().join("tasks/trash_sorting.yaml")).unwrap();

@@ -29,6 +29,14 @@ const JAW_REACH_M: f64 = 0.04;
 /// 2.5 cm; it is between the jaws anyway once their centre is below `JAW_FLOOR_M`.
 const JAW_FLOOR_M: f64 = 0.05;
 const FLAT_M: f64 = 0.022;
+/// An object held by a grip with a heading (a humanoid's forearm) is approached along it: first
+/// to a point this far out from the grip, facing it, then straight in.
+const STAND_OFF_M: f64 = 0.3;
+/// A dragged object is pulled this far inside the area's nearest edges (at most to its centre),
+/// held this much higher than where it was grasped, so that only its buoyant weight hangs on
+/// the jaws and its body does not rub along the floor.
+const DRAG_MARGIN_M: f64 = 0.25;
+const DRAG_LIFT_M: f64 = 0.04;
 
 pub struct ScriptedExpert {
     skill: Skill,
@@ -36,7 +44,7 @@ pub struct ScriptedExpert {
     /// Horizontal footprint (x, y extent in the object's frame) of each scene object whose grasp
     /// width is its narrow side (no explicit `grasp_width_m`, such as a humanoid's arm).
     footprints: Vec<(String, [f64; 2])>,
-    area: Option<[f64; 3]>,
+    area: Option<crate::spec::common::Region>,
     cruise: f64,
     delay_s: f64,
     noise: f64,
@@ -46,6 +54,12 @@ pub struct ScriptedExpert {
     noise_state: [f64; 6],
     closing: bool,
     reopening: bool,
+    /// Which of the object's grips it goes for (the nearest at the start), and whether it has
+    /// reached the stand-off point in front of it.
+    grip: Option<usize>,
+    staged: bool,
+    /// The jaws' height when the grasp closed (a drag holds the object a little above it).
+    grasp_height: Option<f64>,
 }
 
 impl ScriptedExpert {
@@ -60,7 +74,7 @@ impl ScriptedExpert {
     ) -> Self {
         // Without a named target: the scene's object (with `spawn: one_of`, whichever was drawn).
         let target = target.unwrap_or_default();
-        let area = scene.zones.iter().find(|z| z.kind == ZoneKind::Area).map(|z| z.region.center());
+        let area = scene.zones.iter().find(|z| z.kind == ZoneKind::Area).map(|z| z.region.clone());
         let footprints = scene
             .objects
             .iter()
@@ -81,6 +95,9 @@ impl ScriptedExpert {
             noise_state: [0.0; 6],
             closing: false,
             reopening: false,
+            grip: None,
+            staged: false,
+            grasp_height: None,
         }
     }
 
@@ -118,6 +135,9 @@ impl Policy for ScriptedExpert {
         self.noise_state = [0.0; 6];
         self.closing = false;
         self.reopening = false;
+        self.grip = None;
+        self.staged = false;
+        self.grasp_height = None;
     }
 
     fn act(&mut self, obs: &Observation) -> ActionChunk {
@@ -135,12 +155,18 @@ impl Policy for ScriptedExpert {
 
         if holding {
             a[action::CLOSE] = 1.0;
-            if let (Skill::Drag, Some(area)) = (self.skill, self.area) {
-                // Pull the object toward the area's centre at its current height.
-                let e = to_body(&gt, [area[0] - obj.position_m[0], area[1] - obj.position_m[1], 0.0]);
+            let grasp_height = *self.grasp_height.get_or_insert(gt.jaw_center_m[2]);
+            if let (Skill::Drag, Some(area)) = (self.skill, &self.area) {
+                // Pull the object into the area, a margin inside its nearest edges, a little
+                // above where it was grasped.
+                let target: [f64; 2] = std::array::from_fn(|i| {
+                    let m = DRAG_MARGIN_M.min(0.5 * (area.max[i] - area.min[i]));
+                    obj.position_m[i].clamp(area.min[i] + m, area.max[i] - m)
+                });
+                let e = to_body(&gt, [target[0] - obj.position_m[0], target[1] - obj.position_m[1], 0.0]);
                 a[action::SURGE] = clamp(1.0 * e[0] - 2.0 * v[0]);
                 a[action::SWAY] = clamp(1.0 * e[1] - 2.0 * v[1]);
-                a[action::HEAVE] = clamp(0.3 - 2.0 * v[2]);
+                a[action::HEAVE] = clamp(KP * (grasp_height + DRAG_LIFT_M - gt.jaw_center_m[2]) - KD * v[2]);
             } else {
                 a[action::SURGE] = clamp(-2.5 * v[0]);
                 a[action::SWAY] = clamp(-2.5 * v[1]);
@@ -160,19 +186,44 @@ impl Policy for ScriptedExpert {
             a[action::SURGE] = -0.3 * cruise;
             if opening > 0.9 {
                 self.reopening = false;
+                self.staged = false;
             }
             return vec![a];
         }
 
         let to_obj = to_body(&gt, [obj.position_m[0] - gt.position_m[0], obj.position_m[1] - gt.position_m[1], 0.0]);
-        let bearing = wrap(to_obj[1].atan2(to_obj[0]));
+        let mut bearing = wrap(to_obj[1].atan2(to_obj[0]));
         // An elongated object is grasped across its narrow side: its long axis along the jaws,
         // approached from whichever end faces the robot, the jaws' centre short of its middle
         // where it is longer than the jaws.
         let footprint = self.footprints.iter().find(|(n, _)| *n == obj.name).map(|(_, f)| *f);
         let mut grip_point = obj.position_m;
         let mut yaw_error = None;
-        if let Some([sx, sy]) = footprint {
+        if !obj.grips.is_empty() {
+            // Held by a grip with a heading: line up in front of it, then drive straight in.
+            let jaw = gt.jaw_center_m;
+            let dist = |p: [f64; 3]| ((p[0] - jaw[0]).powi(2) + (p[1] - jaw[1]).powi(2)).sqrt();
+            let k = *self.grip.get_or_insert_with(|| {
+                (0..obj.grips.len())
+                    .min_by(|&i, &j| dist(obj.grips[i].position_m).total_cmp(&dist(obj.grips[j].position_m)))
+                    .unwrap_or(0)
+            });
+            let g = &obj.grips[k.min(obj.grips.len() - 1)];
+            let heading = g.yaw_rad;
+            let yaw_err = wrap(heading - gt.rpy_rad[2]);
+            let stand_off = [
+                g.position_m[0] - STAND_OFF_M * heading.cos(),
+                g.position_m[1] - STAND_OFF_M * heading.sin(),
+                g.position_m[2],
+            ];
+            if !self.staged && dist(stand_off) < 0.06 && yaw_err.abs() < 0.15 {
+                self.staged = true;
+            }
+            grip_point = if self.staged { g.position_m } else { stand_off };
+            let to_grip = to_body(&gt, [grip_point[0] - gt.position_m[0], grip_point[1] - gt.position_m[1], 0.0]);
+            bearing = wrap(to_grip[1].atan2(to_grip[0]));
+            yaw_error = Some(yaw_err);
+        } else if let Some([sx, sy]) = footprint {
             let (long, short) = (sx.max(sy), sx.min(sy));
             if long > ELONGATED * short {
                 let yaw = gt.rpy_rad[2];
@@ -218,7 +269,8 @@ impl Policy for ScriptedExpert {
         let level =
             e[2].abs() < 0.025 || (obj.position_m[2] < FLAT_M && e[2] > -0.04 && gt.jaw_center_m[2] < JAW_FLOOR_M);
         let square = yaw_error.is_none_or(|y| y.abs() < 0.15);
-        let aligned = e[0].abs() < 0.02 && e[1].abs() < 0.015 && level && square;
+        let aligned =
+            e[0].abs() < 0.02 && e[1].abs() < 0.015 && level && square && (self.staged || obj.grips.is_empty());
         // A pilot who sees the object slide out of line while the jaws are still wide re-opens.
         if self.closing && opening > 0.7 && (e[1].abs() > 0.03 || e[0].abs() > 0.04) {
             self.closing = false;

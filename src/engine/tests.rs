@@ -107,6 +107,7 @@ fn truth_with(obj: [f64; 3], held: bool) -> GroundTruth {
             yaw_rad: 0.0,
             velocity_mps: [0.0; 3],
             resting_on_floor: !held,
+            grips: Vec::new(),
         }],
         held: held.then(|| "rock".to_string()),
         jaw_center_m: [0.0; 3],

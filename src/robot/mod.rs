@@ -170,6 +170,16 @@ pub struct ObjectTruth {
     pub yaw_rad: f64,
     pub velocity_mps: [f64; 3],
     pub resting_on_floor: bool,
+    /// Where it can be held (a humanoid's forearms), pool frame; empty: by its centre.
+    pub grips: Vec<GripTruth>,
+}
+
+/// A place to hold an object by: the point to bring between the jaws and the heading the jaws
+/// must face there.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GripTruth {
+    pub position_m: [f64; 3],
+    pub yaw_rad: f64,
 }
 
 /// Why a robot stopped being usable mid-episode. Faults end an episode as a result, not a crash.

@@ -441,6 +441,20 @@ impl Robot for SimRobot {
                     yaw_rad: o.yaw,
                     velocity_mps: [o.velocity.x, o.velocity.y, o.velocity.z],
                     resting_on_floor: o.resting_on_floor(),
+                    grips: {
+                        let rot = match o.held_offset {
+                            Some(_) => v.attitude * o.rotation(),
+                            None => o.rotation(),
+                        };
+                        let yaw = rot.euler_angles().2;
+                        o.grips
+                            .iter()
+                            .map(|g| {
+                                let at = o.position + rot * g.point;
+                                GripTruth { position_m: [at.x, at.y, at.z], yaw_rad: yaw + g.yaw }
+                            })
+                            .collect()
+                    },
                 })
                 .collect(),
             held: w.held().map(|i| w.objects[i].name.clone()),

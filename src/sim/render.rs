@@ -7,7 +7,7 @@
 //! Built for speed: ray directions are precomputed per camera, primitives are collected into a
 //! reused buffer, and nothing is allocated per frame once the buffers exist.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 use super::world::World;
 use crate::spec::task::{Shape, ZoneKind};
@@ -210,6 +210,16 @@ impl Renderer {
                     color: o.color,
                 },
             });
+            for l in &o.limbs {
+                let limb_rot = rot * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), l.yaw);
+                self.prims.push(Prim::Cylinder {
+                    c: (o.position + rot * l.center).cast::<f32>(),
+                    rot: limb_rot.inverse().to_rotation_matrix().into_inner().cast::<f32>(),
+                    half_len: l.half_len as f32,
+                    r: l.radius as f32,
+                    color: o.color,
+                });
+            }
         }
         for z in &world.zones {
             if z.kind != ZoneKind::Bin {

@@ -2,7 +2,8 @@
 //! the contacts between them. Stepped at 100 Hz (the control box's rate) with 4 substeps.
 //!
 //! Contacts are penalty springs with damping: the hull and jaws are boxes in the body frame,
-//! objects are chains of spheres (one for a ball, several along a long box or cylinder). Rushing
+//! objects are chains of spheres (one for a ball, several along a long box or cylinder; a
+//! humanoid adds two arms, which are where it is held: see [`SimObject::grips`]). Rushing
 //! into an object shoves it across the floor; closing the jaws on it while moving fast knocks it
 //! away and the jaws close fully (a missed grasp); closing gently holds it with the jaws stopped at
 //! its width. A held object adds its mass to the vehicle and its weight, buoyancy, drag and floor
@@ -50,6 +51,80 @@ pub struct SimObject {
     pub spheres: Vec<(Vector3<f64>, f64)>,
     /// Half height: the centre rests this far above the floor.
     pub half_height: f64,
+    /// Parts beyond the main shape (a humanoid's arms), drawn by the renderer; their collision
+    /// spheres are in `spheres`.
+    pub limbs: Vec<Limb>,
+    /// Where the jaws can hold the object. Empty: anywhere the jaws close on its centre, from any
+    /// direction (a rock, a toy). A humanoid is held by a forearm, its body far outside the jaws.
+    pub grips: Vec<Grip>,
+    /// While held: the grip's point between the jaws, body frame. The load acts there (the
+    /// object pivots about the grip rather than swinging with the vehicle).
+    pub held_grip: Option<Vector3<f64>>,
+}
+
+/// A cylinder attached to an object, in the object's frame.
+#[derive(Clone, Debug)]
+pub struct Limb {
+    pub center: Vector3<f64>,
+    /// Direction of the cylinder's axis (about z, object frame).
+    pub yaw: f64,
+    pub half_len: f64,
+    pub radius: f64,
+}
+
+/// A place to hold an object by: the point that must come between the jaws, the direction the
+/// jaws must face (about z, object frame) and the half height of what is held there.
+#[derive(Clone, Debug)]
+pub struct Grip {
+    pub point: Vector3<f64>,
+    pub yaw: f64,
+    pub half_height: f64,
+}
+
+/// The humanoid's proportions, as fractions of its length: where the shoulders are from its
+/// centre toward the head, and how long an arm is.
+const SHOULDER_FRACTION: f64 = 0.28;
+const ARM_FRACTION: f64 = 0.3;
+/// The jaws hold a forearm this far short of the hand's end, so the palm clears the hand.
+const GRIP_FROM_HAND_M: f64 = 0.025;
+
+/// A humanoid lying on its back (the body is the object's main shape, along its long horizontal
+/// axis) with both arms spread sideways from the shoulders, `arm_width` thick, resting at half
+/// the body's height. Each forearm is a grip, faced from the hand toward the body.
+fn humanoid_arms(
+    size: &Vector3<f64>,
+    body_radius: f64,
+    arm_width: f64,
+) -> (Vec<Limb>, Vec<Grip>, Vec<(Vector3<f64>, f64)>) {
+    let along_x = size.x >= size.y;
+    let long = size.x.max(size.y);
+    let (axis, side) = if along_x { (Vector3::x(), Vector3::y()) } else { (Vector3::y(), -Vector3::x()) };
+    let arm_r = 0.5 * arm_width;
+    let arm_len = ARM_FRACTION * long;
+    let z = Vector3::new(0.0, 0.0, -0.25 * size.z);
+    let shoulder = axis * (SHOULDER_FRACTION * long) + z;
+    let (mut limbs, mut grips, mut spheres) = (Vec::new(), Vec::new(), Vec::new());
+    for s in [1.0_f64, -1.0] {
+        let dir: Vector3<f64> = side * s;
+        let out_yaw = dir.y.atan2(dir.x);
+        limbs.push(Limb {
+            center: shoulder + dir * (body_radius + 0.5 * arm_len),
+            yaw: out_yaw,
+            half_len: 0.5 * arm_len,
+            radius: arm_r,
+        });
+        grips.push(Grip {
+            point: shoulder + dir * (body_radius + arm_len - GRIP_FROM_HAND_M),
+            yaw: out_yaw + std::f64::consts::PI,
+            half_height: arm_r,
+        });
+        let n = ((arm_len / (2.0 * arm_r)).ceil() as usize).max(2);
+        for i in 0..n {
+            let t = body_radius + arm_r + (arm_len - 2.0 * arm_r) * i as f64 / (n - 1) as f64;
+            spheres.push((shoulder + dir * t, arm_r));
+        }
+    }
+    (limbs, grips, spheres)
 }
 
 impl SimObject {
@@ -65,13 +140,21 @@ impl SimObject {
         let (long, short) = if size.x >= size.y { (size.x, size.y) } else { (size.y, size.x) };
         let radius = 0.5 * short.min(size.z).max(0.5 * short);
         let n = ((long / (2.0 * radius)).ceil() as usize).max(1);
-        let spheres = (0..n)
+        let mut spheres: Vec<_> = (0..n)
             .map(|i| {
                 let f = if n == 1 { 0.0 } else { (i as f64 / (n - 1) as f64 - 0.5) * (long - 2.0 * radius).max(0.0) };
                 let c = if size.x >= size.y { Vector3::new(f, 0.0, 0.0) } else { Vector3::new(0.0, f, 0.0) };
                 (c, radius)
             })
             .collect();
+        let grasp_width_m = spec.grasp_width_m.unwrap_or(short);
+        let (limbs, grips) = if spec.kind == ObjectKind::Humanoid {
+            let (limbs, grips, arm_spheres) = humanoid_arms(&size, radius, grasp_width_m);
+            spheres.extend(arm_spheres);
+            (limbs, grips)
+        } else {
+            (Vec::new(), Vec::new())
+        };
         SimObject {
             name: spec.name.clone(),
             category: spec.category_name(),
@@ -83,13 +166,26 @@ impl SimObject {
             color: spec.color_rgb.map(|c| c as f32),
             friction: spec.friction,
             drag_coefficient: spec.drag_coefficient,
-            grasp_width_m: spec.grasp_width_m.unwrap_or(short),
+            grasp_width_m,
             position: Vector3::zeros(),
             velocity: Vector3::zeros(),
             yaw: 0.0,
             held_offset: None,
             spheres,
             half_height: 0.5 * size.z,
+            limbs,
+            grips,
+            held_grip: None,
+        }
+    }
+
+    /// The grips as (point, jaw heading, half height) in the object frame; the centre, faced
+    /// any way (heading `None`), for an object without grips.
+    pub fn grip_points(&self) -> Vec<(Vector3<f64>, Option<f64>, f64)> {
+        if self.grips.is_empty() {
+            vec![(Vector3::zeros(), None, self.half_height)]
+        } else {
+            self.grips.iter().map(|g| (g.point, Some(g.yaw), g.half_height)).collect()
         }
     }
 
@@ -221,9 +317,13 @@ impl World {
     fn grip(&mut self, i: usize) {
         let c = Vector3::from(self.gripper.params.center_m);
         let o = &mut self.objects[i];
-        o.held_offset = Some(c);
-        o.yaw = 0.0; // relative to the vehicle while held
-        o.position = self.vehicle.position + self.vehicle.attitude * c;
+        // The first grip between the jaws, faced along the jaws (the centre for most objects).
+        let (point, heading, _) = o.grip_points()[0];
+        o.yaw = -heading.unwrap_or(0.0); // relative to the vehicle while held
+        let centre = c - o.rotation() * point;
+        o.held_offset = Some(centre);
+        o.held_grip = Some(c);
+        o.position = self.vehicle.position + self.vehicle.attitude * centre;
         o.velocity = Vector3::zeros();
         self.gripper.opening = (o.grasp_width_m / self.gripper.params.max_gap_m).min(1.0);
         let (m, r) = (o.effective_mass(), c);
@@ -354,6 +454,8 @@ impl World {
         let (pv, q) = (self.vehicle.position, self.vehicle.attitude);
         let q_inv = q.inverse();
         let (lx, ly, depth) = (0.5 * self.pool_m.x, 0.5 * self.pool_m.y, self.pool_m.z);
+        let vehicle_mass = self.vehicle.params.mass_kg;
+        let grip_force = self.gripper.params.grip_force_n;
         for i in 0..self.objects.len() {
             if self.objects[i].held_offset.is_some() {
                 continue;
@@ -363,6 +465,12 @@ impl World {
             let m = o.effective_mass();
             let (k_c, c_c) =
                 (m * OBJECT_CONTACT_W * OBJECT_CONTACT_W, 2.0 * OBJECT_CONTACT_ZETA * m * OBJECT_CONTACT_W);
+            // Against the robot the pair vibrates with their reduced mass: an object heavier than
+            // the vehicle (the humanoid) would otherwise make the vehicle's side of the contact
+            // too stiff for the step.
+            let mu = m * vehicle_mass / (m + vehicle_mass);
+            let (k_r, c_r) =
+                (mu * OBJECT_CONTACT_W * OBJECT_CONTACT_W, 2.0 * OBJECT_CONTACT_ZETA * mu * OBJECT_CONTACT_W);
             // Quadratic drag, applied implicitly below (stable for light, draggy bags).
             let rel = o.velocity - self.current;
             let drag_per_v = 0.5 * RHO_WATER * o.drag_coefficient * o.frontal_area() * rel.norm() + 0.05 * o.mass_kg;
@@ -371,7 +479,7 @@ impl World {
                 let c = o.position + rot * c_local;
                 // Against the robot's boxes.
                 let c_body = q_inv * (c - pv);
-                for (bc, bh) in &boxes {
+                for (b, (bc, bh)) in boxes.iter().enumerate() {
                     let d = c_body - bc;
                     let closest = Vector3::new(d.x.clamp(-bh.x, bh.x), d.y.clamp(-bh.y, bh.y), d.z.clamp(-bh.z, bh.z));
                     let sep = d - closest;
@@ -397,7 +505,12 @@ impl World {
                         let v_robot = self.vehicle.point_velocity_pool(&contact_body);
                         let n = q * n_body;
                         let vn = (o.velocity - v_robot).dot(&n);
-                        let fn_ = (k_c * (radius - dist) - c_c * vn).max(0.0);
+                        // Across the jaws (boxes 1 and 2) the contact is the gripper's drive: it
+                        // presses with at most the grip force, stalling on what it cannot push
+                        // away (a humanoid's arm after a missed grasp) instead of crushing it.
+                        let jaw_face = (b == 1 || b == 2) && n_body.y.abs() > 0.7;
+                        let cap = if jaw_face { grip_force } else { f64::INFINITY };
+                        let fn_ = (k_r * (radius - dist) - c_r * vn).clamp(0.0, cap);
                         let f = n * fn_;
                         force += f;
                         add_wrench(external, &q, &contact_body, &(-f));
@@ -453,7 +566,7 @@ impl World {
         let Some(i) = self.held() else { return };
         let q = self.vehicle.attitude;
         let o = &self.objects[i];
-        let off = o.held_offset.unwrap_or_default();
+        let off = o.held_grip.or(o.held_offset).unwrap_or_default();
         let rel = o.velocity - self.current;
         let mut f = Vector3::new(0.0, 0.0, -o.net_weight_n());
         f -= rel * (0.5 * RHO_WATER * o.drag_coefficient * o.frontal_area() * rel.norm());
@@ -488,6 +601,7 @@ impl World {
     fn release(&mut self, i: usize) {
         let o = &mut self.objects[i];
         o.held_offset = None;
+        o.held_grip = None;
         let (_, _, yaw) = (self.vehicle.attitude * o.rotation()).euler_angles();
         o.yaw = yaw;
         self.vehicle.set_payload(None);
@@ -515,37 +629,47 @@ impl World {
             let jaw_v = self.vehicle.point_velocity_pool(&c);
             let turn =
                 Vector3::new(self.vehicle.velocity[3], self.vehicle.velocity[4], self.vehicle.velocity[5]).norm();
-            for i in 0..self.objects.len() {
+            let vehicle_yaw = self.vehicle.rpy()[2];
+            'objects: for i in 0..self.objects.len() {
                 let o = &self.objects[i];
-                let rel = q_inv * (o.position - self.vehicle.position) - c;
-                let inside = rel.x.abs() < g.jaw_half_length_m + 0.01
-                    && rel.z.abs() < g.jaw_half_height_m + o.half_height
-                    && rel.y.abs() < 0.5 * gap.max(o.grasp_width_m);
-                if !inside || gap > o.grasp_width_m {
-                    continue;
+                for (point, heading, half_height) in o.grip_points() {
+                    let at = o.position + o.rotation() * point;
+                    let rel = q_inv * (at - self.vehicle.position) - c;
+                    // A grip with a heading (an arm) lies across the jaws only when they face
+                    // along it, within 30 degrees.
+                    let facing = heading.is_none_or(|h| wrap_pi(o.yaw + h - vehicle_yaw).abs() < 0.52);
+                    let inside = rel.x.abs() < g.jaw_half_length_m + 0.01
+                        && rel.z.abs() < g.jaw_half_height_m + half_height
+                        && rel.y.abs() < 0.5 * gap.max(o.grasp_width_m)
+                        && facing;
+                    if !inside || gap > o.grasp_width_m {
+                        continue;
+                    }
+                    // A grasp needs the vehicle to hold station over the object: jaws slow over
+                    // the ground, object slow relative to the jaws, vehicle not turning.
+                    let slow = jaw_v.norm() < g.max_grasp_speed_mps
+                        && (o.velocity - jaw_v).norm() < g.max_grasp_speed_mps
+                        && turn < g.max_grasp_turn_radps;
+                    if slow {
+                        let hold_at = (o.grasp_width_m / g.max_gap_m).min(1.0);
+                        let (m, grip) = (o.effective_mass(), rel + c);
+                        let centre = q_inv * (o.position - self.vehicle.position);
+                        let o = &mut self.objects[i];
+                        o.held_offset = Some(centre);
+                        o.held_grip = Some(grip);
+                        o.yaw -= vehicle_yaw;
+                        self.vehicle.set_payload(Some((m, grip)));
+                        opening = opening.max(hold_at);
+                    } else {
+                        // Knocked out of the jaws: shoved sideways, and the jaws close on nothing.
+                        let side = if rel.y >= 0.0 { 1.0 } else { -1.0 };
+                        let push = self.vehicle.attitude * Vector3::new(0.05, side * 0.25, 0.0);
+                        let o = &mut self.objects[i];
+                        o.velocity += push + 0.5 * (jaw_v - o.velocity);
+                        self.gripper.missed = true;
+                    }
+                    break 'objects;
                 }
-                // A grasp needs the vehicle to hold station over the object: jaws slow over the
-                // ground, object slow relative to the jaws, vehicle not turning.
-                let slow = jaw_v.norm() < g.max_grasp_speed_mps
-                    && (o.velocity - jaw_v).norm() < g.max_grasp_speed_mps
-                    && turn < g.max_grasp_turn_radps;
-                if slow {
-                    let hold_at = (o.grasp_width_m / g.max_gap_m).min(1.0);
-                    let (m, r) = (o.effective_mass(), rel + c);
-                    let o = &mut self.objects[i];
-                    o.held_offset = Some(r);
-                    o.yaw -= self.vehicle.rpy()[2];
-                    self.vehicle.set_payload(Some((m, r)));
-                    opening = opening.max(hold_at);
-                } else {
-                    // Knocked out of the jaws: shoved sideways, and the jaws close on nothing.
-                    let side = if rel.y >= 0.0 { 1.0 } else { -1.0 };
-                    let push = self.vehicle.attitude * Vector3::new(0.05, side * 0.25, 0.0);
-                    let o = &mut self.objects[i];
-                    o.velocity += push + 0.5 * (jaw_v - o.velocity);
-                    self.gripper.missed = true;
-                }
-                break;
             }
         }
         self.gripper.opening = opening;
@@ -577,6 +701,11 @@ impl World {
             return;
         }
     }
+}
+
+/// An angle wrapped into [-pi, pi).
+fn wrap_pi(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
 }
 
 /// Adds a force `f_pool` acting at body point `r` to a body-frame wrench.
