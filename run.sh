@@ -30,29 +30,41 @@ fi
 #     over to sorting and rescue (Table V), then the report again.
 # Rerunning resumes each campaign; a campaign whose budget is met only prints its summary.
 
-# bc_pipeline TASK NAME [STAGE_TIMEOUT]: demos, training, one DAgger round (each stage cut at
-# STAGE_TIMEOUT s, default 25) and a fine-tune, into runs/checkpoints/NAME.safetensors (skipped
-# when that exists).
+# bc_pipeline TASK NAME STAGE_TIMEOUT ROUNDS...: demos, training, then DAgger rounds, each
+# written EPISODES:EPOCHS: the last policy drives EPISODES episodes (seeds 5000, 5100, ...; each
+# stage cut at STAGE_TIMEOUT s) labelled by the expert, and is fine-tuned EPOCHS epochs on the
+# grown dataset. Into runs/checkpoints/NAME.safetensors (skipped when that exists); every
+# round's checkpoint is kept (NAME.roundK.safetensors), so a rerun resumes at the next round.
 bc_pipeline() {
-  local task=$1 name=$2 stage_timeout=${3:-25}
+  local task=$1 name=$2 stage_timeout=$3
+  shift 3
   local ckpt=runs/checkpoints/$name.safetensors
   [ -f "$ckpt" ] && return 0
-  local demos=runs/demos/$name.db round0=runs/checkpoints/$name.round0.safetensors
+  local demos=runs/demos/$name.db prev=runs/checkpoints/$name.round0.safetensors
   local partial=runs/checkpoints/$name.partial.safetensors
   "$AQUABOT" demos collect --task "$task" --out "$demos"
-  if [ ! -f "$round0" ]; then
+  if [ ! -f "$prev" ]; then
     "$AQUABOT" train --task "$task" --dataset "$demos" --out "$partial"
-    mv "$partial" "$round0"
+    mv "$partial" "$prev"
   fi
-  "$AQUABOT" demos collect --task "$task" --episodes 60 --seed 5000 --stage-timeout "$stage_timeout" \
-    --dagger "$round0" --out "$demos"
-  "$AQUABOT" train --task "$task" --dataset "$demos" --init "$round0" --epochs 4 --out "$partial"
-  mv "$partial" "$ckpt"
+  local k=0 round
+  for round in "$@"; do
+    k=$((k + 1))
+    local next=runs/checkpoints/$name.round$k.safetensors
+    if [ ! -f "$next" ]; then
+      "$AQUABOT" demos collect --task "$task" --episodes "${round%%:*}" --seed $((4900 + 100 * k)) \
+        --stage-timeout "$stage_timeout" --dagger "$prev" --out "$demos"
+      "$AQUABOT" train --task "$task" --dataset "$demos" --init "$prev" --epochs "${round##*:}" --out "$partial"
+      mv "$partial" "$next"
+    fi
+    prev=$next
+  done
+  cp "$prev" "$ckpt"
 }
 
 "$AQUABOT" validate tasks/*.yaml experiments/*.yaml rigs/*.yaml
 "$AQUABOT" run experiments/grasping_self_learning_expert.yaml
-bc_pipeline tasks/grasping.yaml grasping
+bc_pipeline tasks/grasping.yaml grasping 25 60:4
 "$AQUABOT" run experiments/bc_evaluation.yaml
 "$AQUABOT" run experiments/grasping_expert_baseline.yaml
 "$AQUABOT" run experiments/grasping_self_learning.yaml
@@ -63,20 +75,23 @@ if [ ! -f runs/checkpoints/trash_classifier.safetensors ]; then
     --out runs/classifier/trash_sorting
   "$AQUABOT" classifier train --data runs/classifier/trash_sorting --out runs/checkpoints/trash_classifier.safetensors
 fi
-bc_pipeline tasks/trash_sorting.yaml trash_sorting
+# Sorting's 18 objects take three rounds (round 0, 1, 2, 3 grasped 0/18, 2/12, 16/30, ... of its
+# evaluation episodes).
+bc_pipeline tasks/trash_sorting.yaml trash_sorting 25 60:4 60:3 60:2
 "$AQUABOT" run experiments/sorting_expert_baseline.yaml
 "$AQUABOT" run experiments/sorting_evaluation.yaml
 
 if [ ! -f runs/checkpoints/grasping_ah8.safetensors ]; then
-  "$AQUABOT" train --task tasks/grasping.yaml --dataset runs/demos/grasping.db --action-horizon 8 \
+  "$AQUABOT" train --task tasks/grasping.yaml --dataset runs/demos/grasping.db --action-horizon 8 --epochs 6 \
     --out runs/checkpoints/grasping_ah8.partial.safetensors
   mv runs/checkpoints/grasping_ah8.partial.safetensors runs/checkpoints/grasping_ah8.safetensors
 fi
 "$AQUABOT" run experiments/action_horizon_ablation.yaml
 "$AQUABOT" report --db runs/aquabot.db --out runs/report
 
-# Rescue retrieval: its drag alone takes the expert about 30 s, so DAgger stages run 45 s.
-bc_pipeline tasks/rescue_retrieval.yaml rescue_retrieval 45
+# Rescue retrieval: its drag alone takes the expert about 30 s, so DAgger stages run 45 s; its
+# episodes are long (~450 samples each), so fewer DAgger episodes and epochs.
+bc_pipeline tasks/rescue_retrieval.yaml rescue_retrieval 45 30:2
 "$AQUABOT" run experiments/rescue_evaluation.yaml
 "$AQUABOT" run experiments/speed_transfer.yaml
 "$AQUABOT" report --db runs/aquabot.db --out runs/report

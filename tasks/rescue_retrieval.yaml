@@ -49,6 +49,6 @@ training:
   demos: 100
   encoder_width: 16
   image: 96
-  epochs: 8
+  epochs: 3
   batch: 32
   lr: 0.001
