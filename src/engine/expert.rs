@@ -216,9 +216,18 @@ impl Policy for ScriptedExpert {
                 g.position_m[1] - STAND_OFF_M * heading.sin(),
                 g.position_m[2],
             ];
-            if !self.staged && dist(stand_off) < 0.06 && yaw_err.abs() < 0.15 {
-                self.staged = true;
-            }
+            // On the approach line (judged from where the jaws are, not from how they got
+            // there, so that a DAgger label is the same whoever drove): behind the grip along
+            // its heading, within a few centimetres of its axis, facing along it; once there, a
+            // pilot keeps going in unless the jaws stray well off the line.
+            let (dx, dy) = (jaw[0] - g.position_m[0], jaw[1] - g.position_m[1]);
+            let along = dx * heading.cos() + dy * heading.sin();
+            let across = (-dx * heading.sin() + dy * heading.cos()).abs();
+            let slack = if self.staged { 2.0 } else { 1.0 };
+            self.staged = along > -(STAND_OFF_M + 0.06)
+                && along < 0.03 * slack
+                && across < 0.04 * slack
+                && yaw_err.abs() < 0.15 * slack;
             grip_point = if self.staged { g.position_m } else { stand_off };
             let to_grip = to_body(&gt, [grip_point[0] - gt.position_m[0], grip_point[1] - gt.position_m[1], 0.0]);
             bearing = wrap(to_grip[1].atan2(to_grip[0]));
