@@ -75,9 +75,9 @@ if [ ! -f runs/checkpoints/trash_classifier.safetensors ]; then
     --out runs/classifier/trash_sorting
   "$AQUABOT" classifier train --data runs/classifier/trash_sorting --out runs/checkpoints/trash_classifier.safetensors
 fi
-# Sorting's 18 objects take three rounds (round 0, 1, 2, 3 grasped 0/18, 2/12, 16/30, ... of its
-# evaluation episodes).
-bc_pipeline tasks/trash_sorting.yaml trash_sorting 25 60:4 60:3 60:2
+# Sorting's 18 objects take more rounds: after round 0, 1 and 2 the policy sorted 0/18, 2/12 and
+# 16/30 evaluation episodes (issue 8: not yet the 8/10 per category asked for).
+bc_pipeline tasks/trash_sorting.yaml trash_sorting 25 60:4 60:3
 "$AQUABOT" run experiments/sorting_expert_baseline.yaml
 "$AQUABOT" run experiments/sorting_evaluation.yaml
 
