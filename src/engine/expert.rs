@@ -54,8 +54,8 @@ pub struct ScriptedExpert {
     noise_state: [f64; 6],
     closing: bool,
     reopening: bool,
-    /// Which of the object's grips it goes for (the nearest at the start), and whether it has
-    /// reached the stand-off point in front of it.
+    /// Which of the object's grips it goes for (the nearest at the start), and whether the jaws
+    /// were on its approach line at the last step (hysteresis only: judged afresh each step).
     grip: Option<usize>,
     staged: bool,
     /// The jaws' height when the grasp closed (a drag holds the object a little above it).

@@ -179,17 +179,8 @@ pub fn pose_pd(pose: &PoseEstimate, goal: [f64; 3], yaw_goal: Option<f64>, toler
     m
 }
 
-/// Wraps an angle to (-pi, pi].
-pub fn wrap(a: f64) -> f64 {
-    let t = std::f64::consts::TAU;
-    let mut x = a % t;
-    if x > std::f64::consts::PI {
-        x -= t;
-    } else if x <= -std::f64::consts::PI {
-        x += t;
-    }
-    x
-}
+/// Wraps an angle to (-pi, pi] (the simulator's, which needs it too).
+pub use crate::sim::world::wrap_angle as wrap;
 
 /// Opens the gripper for `duration_s` and backs up a little: the place stage.
 pub struct Release {

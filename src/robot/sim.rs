@@ -442,10 +442,7 @@ impl Robot for SimRobot {
                     velocity_mps: [o.velocity.x, o.velocity.y, o.velocity.z],
                     resting_on_floor: o.resting_on_floor(),
                     grips: {
-                        let rot = match o.held_offset {
-                            Some(_) => v.attitude * o.rotation(),
-                            None => o.rotation(),
-                        };
+                        let rot = o.pool_rotation(&v.attitude);
                         let yaw = rot.euler_angles().2;
                         o.grips
                             .iter()

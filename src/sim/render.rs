@@ -191,10 +191,7 @@ impl Renderer {
         let q = world.vehicle.attitude;
         let p = world.vehicle.position;
         for o in &world.objects {
-            let rot = match o.held_offset {
-                Some(_) => q * o.rotation(),
-                None => o.rotation(),
-            };
+            let rot = o.pool_rotation(&q);
             let local_from_world = rot.inverse().to_rotation_matrix().into_inner().cast::<f32>();
             let c = o.position.cast::<f32>();
             self.prims.push(match o.shape {

@@ -208,6 +208,15 @@ impl SimObject {
         UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.yaw)
     }
 
+    /// The object's orientation in the pool frame: while held its yaw is relative to the
+    /// vehicle (`vehicle` is the vehicle's attitude).
+    pub fn pool_rotation(&self, vehicle: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
+        match self.held_offset {
+            Some(_) => vehicle * self.rotation(),
+            None => self.rotation(),
+        }
+    }
+
     pub fn resting_on_floor(&self) -> bool {
         self.held_offset.is_none() && self.position.z - self.half_height < 0.005 && self.velocity.norm() < 0.02
     }
@@ -573,7 +582,7 @@ impl World {
         // A long object (the humanoid) lies on the floor where it reaches down: the floor carries
         // (up to) its weight, and the jaws feel the friction of dragging it. The object pivots
         // about the grip, so pressing it into the floor does not lift the vehicle.
-        let rot = q * o.rotation();
+        let rot = o.pool_rotation(&q);
         let mut floor_n = 0.0;
         let m = o.effective_mass();
         for (c_local, radius) in &o.spheres {
@@ -637,7 +646,7 @@ impl World {
                     let rel = q_inv * (at - self.vehicle.position) - c;
                     // A grip with a heading (an arm) lies across the jaws only when they face
                     // along it, within 30 degrees.
-                    let facing = heading.is_none_or(|h| wrap_pi(o.yaw + h - vehicle_yaw).abs() < 0.52);
+                    let facing = heading.is_none_or(|h| wrap_angle(o.yaw + h - vehicle_yaw).abs() < 0.52);
                     let inside = rel.x.abs() < g.jaw_half_length_m + 0.01
                         && rel.z.abs() < g.jaw_half_height_m + half_height
                         && rel.y.abs() < 0.5 * gap.max(o.grasp_width_m)
@@ -703,9 +712,16 @@ impl World {
     }
 }
 
-/// An angle wrapped into [-pi, pi).
-fn wrap_pi(a: f64) -> f64 {
-    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+/// Wraps an angle to (-pi, pi].
+pub fn wrap_angle(a: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    let mut x = a % t;
+    if x > std::f64::consts::PI {
+        x -= t;
+    } else if x <= -std::f64::consts::PI {
+        x += t;
+    }
+    x
 }
 
 /// Adds a force `f_pool` acting at body point `r` to a body-frame wrench.
