@@ -5,9 +5,7 @@ mod common;
 
 use std::collections::BTreeMap;
 
-use aquabot::store::{
-    Event, NewStudy, NewTrial, ParamValue, SqliteStore, TelemetryRow, TrialMode, TrialOutcome, TrialState, TrialStore,
-};
+use aquabot::store::{Event, NewStudy, NewTrial, SqliteStore, TelemetryRow, TrialOutcome, TrialState, TrialStore};
 use common::*;
 
 fn new_study(name: &str) -> NewStudy {
@@ -22,22 +20,9 @@ fn new_study(name: &str) -> NewStudy {
 }
 
 fn new_trial(surge: f64, yaw: f64) -> NewTrial {
-    NewTrial {
-        params: vec![
-            ParamValue { name: "surge".into(), value: surge, low: 0.5, high: 3.0 },
-            ParamValue { name: "yaw".into(), value: yaw, low: 0.5, high: 3.0 },
-        ],
-        mode: TrialMode::Explore,
-        seed: 7,
-        backend: "sim".into(),
-        task_name: Some("grasping".into()),
-        task_sha256: None,
-        policy_kind: Some("scripted_expert".into()),
-        checkpoint_sha256: None,
-        variant: None,
-        localisation: None,
-        system_attrs: BTreeMap::from([("aquabot:mode".to_string(), serde_json::json!("explore"))]),
-    }
+    let mut t = expert_trial(&[("surge", surge), ("yaw", yaw)]);
+    t.system_attrs.insert("aquabot:mode".to_string(), serde_json::json!("explore"));
+    t
 }
 
 fn outcome(value: f64) -> TrialOutcome {

@@ -235,7 +235,13 @@ async fn arms<S: TrialStore>(exp: &LoadedExperiment, store: &S) -> Result<Vec<Ar
         }
         ExperimentKind::Transfer => {
             let Some(source) = &e.source else { return Err(EngineError::Setup("a transfer needs a source".into())) };
-            let learned = best_params(store, &source.study).await?;
+            let learned = match &source.store {
+                Some(path) => {
+                    let other = crate::store::SqliteStore::open_read_only(&exp.experiment.resolve(path)).await?;
+                    learned_params(&other, source, e.seed).await?
+                }
+                None => learned_params(store, source, e.seed).await?,
+            };
             let mut out = Vec::new();
             for (i, t) in exp.transfer_tasks.iter().enumerate() {
                 let base: Vec<(Axis, f64)> = t.spec.speed.dimensions.iter().map(|a| (*a, t.spec.speed.base)).collect();
@@ -285,19 +291,87 @@ pub fn build_optimizer(
     }
 }
 
-/// The params of a study's best successful COMPLETE trial.
-pub async fn best_params<S: TrialStore>(store: &S, study: &str) -> Result<Vec<(Axis, f64)>, EngineError> {
+/// The COMPLETE trials of a study, and an error naming it when it has no successful one.
+async fn source_trials<S: TrialStore>(store: &S, study: &str) -> Result<Vec<TrialRecord>, EngineError> {
     let id = store
         .find_study(study)
         .await?
         .ok_or_else(|| EngineError::Setup(format!("source study `{study}` is not in the store: run it first")))?;
-    let trials = store.trials(id).await?;
+    let trials: Vec<TrialRecord> =
+        store.trials(id).await?.into_iter().filter(|t| t.state == TrialState::Complete).collect();
+    if !trials.iter().any(|t| t.success == Some(true)) {
+        return Err(EngineError::Setup(format!("source study `{study}` has no successful trial yet")));
+    }
+    Ok(trials)
+}
+
+fn axes_of(params: &BTreeMap<String, f64>) -> Vec<(Axis, f64)> {
+    params.iter().filter_map(|(k, v)| Axis::from_name(k).map(|a| (a, *v))).collect()
+}
+
+/// The params of a study's best successful COMPLETE trial.
+pub async fn best_params<S: TrialStore>(store: &S, study: &str) -> Result<Vec<(Axis, f64)>, EngineError> {
+    let trials = source_trials(store, study).await?;
     let best = trials
         .iter()
-        .filter(|t| t.state == TrialState::Complete && t.success == Some(true))
-        .min_by(|a, b| a.value.unwrap_or(f64::INFINITY).total_cmp(&b.value.unwrap_or(f64::INFINITY)))
-        .ok_or_else(|| EngineError::Setup(format!("source study `{study}` has no successful trial yet")))?;
-    Ok(best.params.iter().filter_map(|(k, v)| Axis::from_name(k).map(|a| (a, *v))).collect())
+        .filter(|t| t.success == Some(true))
+        .min_by(|a, b| a.value.unwrap_or(f64::INFINITY).total_cmp(&b.value.unwrap_or(f64::INFINITY)));
+    Ok(best.map(|t| axes_of(&t.params)).unwrap_or_default())
+}
+
+/// The speed vector a transfer carries over from its source study (`source.pick`).
+///
+/// `surrogate` fits the default surrogate to every COMPLETE trial that set the axes all of them
+/// set, over the paper's [0.5, 3] widened to what was tried, and takes its minimum (seeded by the
+/// transfer's seed, so a resumed transfer picks the same vector from the same history).
+pub async fn learned_params<S: TrialStore>(
+    store: &S,
+    source: &crate::spec::experiment::Source,
+    seed: u64,
+) -> Result<Vec<(Axis, f64)>, EngineError> {
+    use crate::spec::experiment::{Pick, Surrogate};
+    match source.pick {
+        Pick::BestTrial => best_params(store, &source.study).await,
+        Pick::Surrogate => {
+            let trials = source_trials(store, &source.study).await?;
+            let mut axes: Vec<Axis> =
+                trials.first().map(|t| axes_of(&t.params)).unwrap_or_default().iter().map(|p| p.0).collect();
+            axes.retain(|a| trials.iter().all(|t| t.params.contains_key(a.name())));
+            let space: Vec<Parameter> = axes
+                .iter()
+                .map(|&name| {
+                    let seen = trials.iter().map(|t| t.params[name.name()]);
+                    let low = seen.clone().fold(0.5, f64::min);
+                    let high = seen.fold(3.0, f64::max);
+                    Parameter { name, low, high }
+                })
+                .collect();
+            let data: Vec<(Vec<f64>, f64)> = trials
+                .iter()
+                .filter_map(|t| {
+                    let v = t.value.filter(|v| v.is_finite())?;
+                    Some((axes.iter().map(|a| t.params[a.name()]).collect(), v))
+                })
+                .collect();
+            if space.is_empty() || data.len() < 2 {
+                return Err(EngineError::Setup(format!(
+                    "source study `{}` has too few trials ({}) over a common set of speed axes for a surrogate",
+                    source.study,
+                    data.len()
+                )));
+            }
+            let settings = Settings::resolve(&Surrogate::default());
+            let mut rng = crate::sim::rng::Rng::derive(seed, 0x7472_616e_7366_6572);
+            let p = crate::learn::surrogate::fit_and_propose(&settings, &space, &data, &mut rng);
+            tracing::info!(
+                study = %source.study,
+                trials = data.len(),
+                predicted_s = p.predicted_value,
+                "transfer: the surrogate's minimum of the source study"
+            );
+            Ok(axes.into_iter().zip(p.params).collect())
+        }
+    }
 }
 
 fn arm_label_matches(t: &TrialRecord, arm: &Arm) -> bool {

@@ -256,9 +256,24 @@ pub enum GridMode {
 #[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Source {
-    /// The study (experiment name) whose best COMPLETE successful trial is used.
+    /// The study (experiment name) the speed vector is taken from.
     pub study: String,
-    /// Its store, relative to this file (default: this experiment's store).
+    /// Its store, relative to this file (default: this experiment's store); opened read-only.
     #[serde(default)]
     pub store: Option<PathBuf>,
+    /// Which of its settings: `best_trial` (the default) or `surrogate`.
+    #[serde(default)]
+    pub pick: Pick,
+}
+
+/// How a transfer chooses the speed vector of its source study.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Pick {
+    /// The params of the fastest successful COMPLETE trial: one episode, so it may be a lucky one.
+    #[default]
+    BestTrial,
+    /// The minimum of the default surrogate fitted to every COMPLETE trial (failures at their
+    /// recorded value), found as an exploit step finds it: what the whole history says is fastest.
+    Surrogate,
 }

@@ -42,3 +42,28 @@ pub fn snapshot(dir: &Path) -> Vec<(PathBuf, u64, std::time::SystemTime)> {
     out.sort();
     out
 }
+
+/// A new sim trial of the grasping task by the scripted expert at these params ([0.5, 3] each).
+pub fn expert_trial(params: &[(&str, f64)]) -> aquabot::store::NewTrial {
+    aquabot::store::NewTrial {
+        params: params
+            .iter()
+            .map(|(name, value)| aquabot::store::ParamValue {
+                name: name.to_string(),
+                value: *value,
+                low: 0.5,
+                high: 3.0,
+            })
+            .collect(),
+        mode: aquabot::store::TrialMode::Explore,
+        seed: 7,
+        backend: "sim".into(),
+        task_name: Some("grasping".into()),
+        task_sha256: None,
+        policy_kind: Some("scripted_expert".into()),
+        checkpoint_sha256: None,
+        variant: None,
+        localisation: None,
+        system_attrs: std::collections::BTreeMap::new(),
+    }
+}
