@@ -72,7 +72,7 @@ fn collected_demos_have_frames_and_actions_at_their_rates_and_replay_closely() {
 
     // Replaying the recorded actions from the same seed reproduces the demo closely.
     let loaded = aquabot::spec::load_task(&task).unwrap();
-    let (dev, success, _) = rt().block_on(aquabot::engine::demos::replay(&loaded, e.seed, &steps)).unwrap();
+    let (dev, success, _) = rt().block_on(aquabot::engine::demos::replay(&loaded, e.seed, &[], &steps)).unwrap();
     assert!(success, "the replay should grasp too");
     assert!(dev < 0.15, "replay drifted {dev:.3} m from the recording");
 }
@@ -243,4 +243,66 @@ fn demo_action_noise_makes_the_recorded_demonstrator_noisier() {
         jitters.push(jitter(&steps));
     }
     assert!(jitters[1] > 3.0 * jitters[0], "hand jitter without and with noise: {jitters:?}");
+}
+
+#[test]
+fn collecting_with_kind_spawns_only_those_objects_records_it_and_replays_it() {
+    use aquabot::engine::demos::{restrict_kinds, source_kinds};
+    use aquabot::spec::task::ObjectKind;
+
+    // The restriction itself, on sorting's 18 objects: every seed spawns a toy.
+    let mut spec = aquabot::spec::load_task(&repo().join("tasks/trash_sorting.yaml")).unwrap().spec;
+    let all = spec.clone();
+    restrict_kinds(&mut spec, &[ObjectKind::Toy]).unwrap();
+    assert_eq!(spec.scene.objects.len(), 6);
+    for seed in 0..40 {
+        let w = aquabot::sim::world::World::new(&spec.scene, seed, None).unwrap();
+        assert!(w.objects.iter().all(|o| o.name.starts_with("toy_")), "seed {seed}: {}", w.objects[0].name);
+    }
+    let mut none = all.clone();
+    let e = restrict_kinds(&mut none, &[ObjectKind::Humanoid]).unwrap_err().to_string();
+    assert!(e.contains("no object of kind humanoid"), "{e}");
+
+    // Through the CLI: a kind the task lacks is bad input and writes nothing.
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("kind.db");
+    let task = repo().join("tasks/grasping.yaml");
+    let collect = |kind: &str| {
+        aquabot()
+            .args(["demos", "collect", "--task"])
+            .arg(&task)
+            .args(["--episodes", "2", "--seed", "31", "--kind", kind, "--out"])
+            .arg(&db)
+            .output()
+            .unwrap()
+    };
+    let out = collect("toy");
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("its kinds: rock"));
+    assert!(!db.exists(), "nothing is written for bad input");
+
+    // A kind it has: the episodes say so, and a replay rebuilds the same restricted scene.
+    let out = collect("rock");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let eps = rt().block_on(async {
+        let store = DemoStore::open(&db, false).await.unwrap();
+        let eps = store.episodes().await.unwrap();
+        store.close().await;
+        eps
+    });
+    assert_eq!(eps.len(), 2);
+    for e in &eps {
+        assert_eq!(e.source, "scripted_expert kinds=rock");
+        assert_eq!(source_kinds(&e.source), [ObjectKind::Rock]);
+    }
+    assert!(source_kinds("scripted_expert").is_empty());
+    let replay = aquabot()
+        .args(["demos", "replay", "--dataset"])
+        .arg(&db)
+        .args(["--episode", &eps[0].episode_id.to_string(), "--task"])
+        .arg(&task)
+        .output()
+        .unwrap();
+    assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
+    assert!(String::from_utf8_lossy(&replay.stdout).contains("success true"));
 }

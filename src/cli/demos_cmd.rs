@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use super::{EXIT_BAD_INPUT, EXIT_FAILED};
 use crate::engine::demos::Demonstrator;
 use crate::robot::sim::SimRobot;
+use crate::spec::task::ObjectKind;
 use crate::store::demos::DemoStore;
 
 fn default_dataset(task: &Path) -> PathBuf {
@@ -20,6 +21,7 @@ pub fn collect(
     seed: u64,
     out: Option<PathBuf>,
     dagger: Option<(&Path, Option<f64>)>,
+    kinds: &[String],
 ) -> ExitCode {
     let loaded = match crate::spec::load_task(task) {
         Ok(t) => t,
@@ -28,6 +30,26 @@ pub fn collect(
             return ExitCode::from(EXIT_BAD_INPUT);
         }
     };
+    // --kind: each must name a kind of the task's objects.
+    let present: Vec<ObjectKind> = loaded.spec.scene.objects.iter().map(|o| o.kind).collect();
+    let mut only = Vec::new();
+    for k in kinds {
+        match present.iter().find(|p| p.name() == k.as_str()) {
+            Some(p) => only.push(*p),
+            None => {
+                let mut names: Vec<&str> = present.iter().map(|p| p.name()).collect();
+                names.sort_unstable();
+                names.dedup();
+                eprintln!(
+                    "error: --kind {k}: task `{}` ({}) has no object of that kind (its kinds: {})",
+                    loaded.spec.name,
+                    task.display(),
+                    names.join(", ")
+                );
+                return ExitCode::from(EXIT_BAD_INPUT);
+            }
+        }
+    }
     let demonstrator = loaded.spec.training.demonstrator.as_ref().unwrap_or(&loaded.spec.policy);
     if demonstrator.kind() != "scripted_expert" {
         eprintln!(
@@ -53,7 +75,8 @@ pub fn collect(
             None => Demonstrator::Expert,
         };
         let r =
-            crate::engine::demos::collect(&loaded, &mut robot, &store, episodes, seed, who, |_, _| bar.inc(1)).await;
+            crate::engine::demos::collect(&loaded, &mut robot, &store, episodes, seed, who, &only, |_, _| bar.inc(1))
+                .await;
         bar.finish_and_clear();
         store.close().await;
         r.map_err(|e| crate::store::StoreError::Invalid(e.to_string()))
@@ -203,7 +226,8 @@ pub fn replay(dataset: &Path, episode: i64, task: &Path) -> ExitCode {
         if ep.task_sha256 != loaded.sha256 {
             eprintln!("warning: {} differs from the task text the demo was recorded with", task.display());
         }
-        match crate::engine::demos::replay(&loaded, ep.seed, &steps).await {
+        let kinds = crate::engine::demos::source_kinds(&ep.source);
+        match crate::engine::demos::replay(&loaded, ep.seed, &kinds, &steps).await {
             Ok((dev, success, _)) => {
                 println!(
                     "replayed episode {episode}: success {success}, largest pose deviation {dev:.4} m over {} steps",

@@ -195,6 +195,10 @@ enum DemosCommand {
         /// With --dagger: end each stage after at most this many seconds.
         #[arg(long, requires = "dagger")]
         stage_timeout: Option<f64>,
+        /// Scenes hold only the task's objects of these kinds (e.g. `--kind toy`), for more
+        /// episodes of what a policy fails on.
+        #[arg(long, value_delimiter = ',')]
+        kind: Vec<String>,
     },
     /// List a dataset's episodes.
     List {
@@ -443,9 +447,9 @@ pub fn main() -> ExitCode {
         Command::Doctor => doctor(),
         Command::Train(args) => learn_cmd::train(args),
         Command::Demos { command } => match command {
-            DemosCommand::Collect { task, episodes, seed, out, dagger, stage_timeout } => {
+            DemosCommand::Collect { task, episodes, seed, out, dagger, stage_timeout, kind } => {
                 let dagger = dagger.as_deref().map(|checkpoint| (checkpoint, stage_timeout));
-                demos_cmd::collect(&task, episodes, seed, out, dagger)
+                demos_cmd::collect(&task, episodes, seed, out, dagger, &kind)
             }
             DemosCommand::List { dataset } => demos_cmd::list(&dataset),
             DemosCommand::Show { dataset, episode, out } => demos_cmd::show(&dataset, episode, out),

@@ -14,6 +14,7 @@ use super::EngineError;
 use crate::learn::trial_seed;
 use crate::robot::sim::SimRobot;
 use crate::robot::{CameraId, Command, Frame, PoseEstimate, Proprioception};
+use crate::spec::task::ObjectKind;
 use crate::spec::{Loaded, TaskSpec};
 use crate::store::demos::{DemoFrame, DemoStep, DemoStore, NewDemo};
 use crate::store::TelemetryRow;
@@ -170,11 +171,38 @@ pub enum Demonstrator<'a> {
     Dagger { checkpoint: &'a Path, stage_timeout_s: Option<f64> },
 }
 
+/// How an episode's `source` records the object kinds its collection was restricted to.
+const KINDS: &str = " kinds=";
+
+/// The object kinds an episode's scene was restricted to (`demos collect --kind`), read from its
+/// `source`; empty when it held all of the task's objects.
+pub fn source_kinds(source: &str) -> Vec<ObjectKind> {
+    source
+        .split_once(KINDS)
+        .map(|(_, list)| list.split(',').filter_map(ObjectKind::from_name).collect())
+        .unwrap_or_default()
+}
+
+/// Keeps only the scene's objects of `kinds` (all of them when `kinds` is empty).
+pub fn restrict_kinds(spec: &mut TaskSpec, kinds: &[ObjectKind]) -> Result<(), EngineError> {
+    if kinds.is_empty() {
+        return Ok(());
+    }
+    spec.scene.objects.retain(|o| kinds.contains(&o.kind));
+    if spec.scene.objects.is_empty() {
+        let names: Vec<&str> = kinds.iter().map(|k| k.name()).collect();
+        return Err(EngineError::Setup(format!("task `{}` has no object of kind {}", spec.name, names.join(" or "))));
+    }
+    Ok(())
+}
+
 /// Runs `episodes` episodes at base speed and saves them, each in one transaction: the
 /// successful ones of the task's own policy (the scripted expert), or every DAgger episode.
 /// Episode k has the seed `trial_seed(seed, k)`; an episode whose seed the dataset already holds
 /// for this task is skipped, so rerunning an interrupted collection completes it without
-/// duplicates.
+/// duplicates. With `kinds` non-empty, scenes hold only the task's objects of those kinds (more
+/// episodes of what a policy fails on); the episode's `source` says so.
+#[allow(clippy::too_many_arguments)]
 pub async fn collect(
     task: &Loaded<TaskSpec>,
     robot: &mut SimRobot,
@@ -182,13 +210,20 @@ pub async fn collect(
     episodes: u32,
     seed: u64,
     demonstrator: Demonstrator<'_>,
+    kinds: &[ObjectKind],
     mut progress: impl FnMut(u32, bool),
 ) -> Result<CollectReport, EngineError> {
     let mut report = CollectReport::default();
     let mut clock = SimClock::new();
     let stop = AtomicBool::new(false);
-    // The demonstrator's hand noise while recording, if the task's training section sets it.
     let mut spec = task.spec.clone();
+    restrict_kinds(&mut spec, kinds)?;
+    let only = if kinds.is_empty() {
+        String::new()
+    } else {
+        format!("{KINDS}{}", kinds.iter().map(|k| k.name()).collect::<Vec<_>>().join(","))
+    };
+    // The demonstrator's hand noise while recording, if the task's training section sets it.
     if let Some(d) = &spec.training.demonstrator {
         spec.policy = d.clone();
     }
@@ -277,8 +312,8 @@ pub async fn collect(
                 task_sha256: task.sha256.clone(),
                 seed: episode_seed,
                 source: match demonstrator {
-                    Demonstrator::Expert => spec.policy.kind().to_string(),
-                    Demonstrator::Dagger { checkpoint, .. } => format!("dagger:{}", checkpoint.display()),
+                    Demonstrator::Expert => format!("{}{only}", spec.policy.kind()),
+                    Demonstrator::Dagger { checkpoint, .. } => format!("dagger:{}{only}", checkpoint.display()),
                 },
                 success: r.success(),
                 completion_time_s: r.completion_time_s,
@@ -335,16 +370,19 @@ impl Policy for Replay {
 pub async fn replay(
     task: &Loaded<TaskSpec>,
     seed: u64,
+    kinds: &[ObjectKind],
     steps: &[DemoStep],
 ) -> Result<(f64, bool, Vec<DemoStep>), EngineError> {
     let mut robot = SimRobot::new(Default::default());
     let mut clock = SimClock::new();
     let stop = AtomicBool::new(false);
+    let mut spec = task.spec.clone();
+    restrict_kinds(&mut spec, kinds)?;
     let plan = EpisodePlan {
-        task: &task.spec,
+        task: &spec,
         task_dir: task.dir(),
         policy_override: None,
-        gains: base_gains(&task.spec),
+        gains: base_gains(&spec),
         seed,
         telemetry_hz: 1.0,
         record_cameras: Vec::new(),

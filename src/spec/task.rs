@@ -183,6 +183,11 @@ pub enum ObjectKind {
 }
 
 impl ObjectKind {
+    pub const ALL: [ObjectKind; 5] =
+        [ObjectKind::Rock, ObjectKind::Toy, ObjectKind::PlasticBag, ObjectKind::Humanoid, ObjectKind::Block];
+    pub fn from_name(name: &str) -> Option<ObjectKind> {
+        Self::ALL.into_iter().find(|k| k.name() == name)
+    }
     pub fn name(self) -> &'static str {
         match self {
             ObjectKind::Rock => "rock",
