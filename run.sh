@@ -31,9 +31,10 @@ fi
 # Rerunning resumes each campaign; a campaign whose budget is met only prints its summary.
 
 # bc_pipeline TASK NAME STAGE_TIMEOUT ROUNDS...: demos, training, then DAgger rounds, each
-# written EPISODES:EPOCHS: the last policy drives EPISODES episodes (seeds 5000, 5100, ...; each
-# stage cut at STAGE_TIMEOUT s) labelled by the expert, and is fine-tuned EPOCHS epochs on the
-# grown dataset. Into runs/checkpoints/NAME.safetensors (skipped when that exists); every
+# written EPISODES:EPOCHS[:KINDS]: the last policy drives EPISODES episodes (seeds 5000, 5100, ...;
+# each stage cut at STAGE_TIMEOUT s; only objects of KINDS, e.g. toy,rock, when given) labelled by
+# the expert, and is fine-tuned EPOCHS epochs on the grown dataset. Into
+# runs/checkpoints/NAME.safetensors (skipped when that exists); every
 # round's checkpoint is kept (NAME.roundK.safetensors), so a rerun resumes at the next round.
 bc_pipeline() {
   local task=$1 name=$2 stage_timeout=$3
@@ -51,10 +52,13 @@ bc_pipeline() {
   for round in "$@"; do
     k=$((k + 1))
     local next=runs/checkpoints/$name.round$k.safetensors
+    local episodes epochs kind kinds=()
+    IFS=: read -r episodes epochs kind <<< "$round"
+    [ -n "${kind:-}" ] && kinds=(--kind "$kind")
     if [ ! -f "$next" ]; then
-      "$AQUABOT" demos collect --task "$task" --episodes "${round%%:*}" --seed $((4900 + 100 * k)) \
-        --stage-timeout "$stage_timeout" --dagger "$prev" --out "$demos"
-      "$AQUABOT" train --task "$task" --dataset "$demos" --init "$prev" --epochs "${round##*:}" --out "$partial"
+      "$AQUABOT" demos collect --task "$task" --episodes "$episodes" --seed $((4900 + 100 * k)) \
+        --stage-timeout "$stage_timeout" --dagger "$prev" "${kinds[@]}" --out "$demos"
+      "$AQUABOT" train --task "$task" --dataset "$demos" --init "$prev" --epochs "$epochs" --out "$partial"
       mv "$partial" "$next"
     fi
     prev=$next
@@ -75,9 +79,9 @@ if [ ! -f runs/checkpoints/trash_classifier.safetensors ]; then
     --out runs/classifier/trash_sorting
   "$AQUABOT" classifier train --data runs/classifier/trash_sorting --out runs/checkpoints/trash_classifier.safetensors
 fi
-# Sorting's 18 objects take more rounds: after round 0, 1 and 2 the policy sorted 0/18, 2/12 and
-# 16/30 evaluation episodes (issue 8: not yet the 8/10 per category asked for).
-bc_pipeline tasks/trash_sorting.yaml trash_sorting 25 60:4 60:3
+# Sorting's 18 objects take more rounds: after rounds 2, 3 and 4 the policy sorted 21/30, 24/30
+# and 27/30 evaluation episodes (toy 5, 6, 9 of 10); round 4 drives toys and rocks only.
+bc_pipeline tasks/trash_sorting.yaml trash_sorting 25 60:4 60:3 60:2 60:2:toy,rock
 "$AQUABOT" run experiments/sorting_expert_baseline.yaml
 "$AQUABOT" run experiments/sorting_evaluation.yaml
 
