@@ -334,25 +334,18 @@ pub async fn learned_params<S: TrialStore>(
         Pick::BestTrial => best_params(store, &source.study).await,
         Pick::Surrogate => {
             let trials = source_trials(store, &source.study).await?;
-            let mut axes: Vec<Axis> =
-                trials.first().map(|t| axes_of(&t.params)).unwrap_or_default().iter().map(|p| p.0).collect();
-            axes.retain(|a| trials.iter().all(|t| t.params.contains_key(a.name())));
-            let space: Vec<Parameter> = axes
-                .iter()
-                .map(|&name| {
+            // The axes every trial set, over [0.5, 3] widened to what was tried.
+            let space: Vec<Parameter> = trials[0]
+                .params
+                .keys()
+                .filter_map(|k| Axis::from_name(k))
+                .filter(|a| trials.iter().all(|t| t.params.contains_key(a.name())))
+                .map(|name| {
                     let seen = trials.iter().map(|t| t.params[name.name()]);
-                    let low = seen.clone().fold(0.5, f64::min);
-                    let high = seen.fold(3.0, f64::max);
-                    Parameter { name, low, high }
+                    Parameter { name, low: seen.clone().fold(0.5, f64::min), high: seen.fold(3.0, f64::max) }
                 })
                 .collect();
-            let data: Vec<(Vec<f64>, f64)> = trials
-                .iter()
-                .filter_map(|t| {
-                    let v = t.value.filter(|v| v.is_finite())?;
-                    Some((axes.iter().map(|a| t.params[a.name()]).collect(), v))
-                })
-                .collect();
+            let data = crate::learn::surrogate::history_data(&space, &trials);
             if space.is_empty() || data.len() < 2 {
                 return Err(EngineError::Setup(format!(
                     "source study `{}` has too few trials ({}) over a common set of speed axes for a surrogate",
@@ -369,7 +362,7 @@ pub async fn learned_params<S: TrialStore>(
                 predicted_s = p.predicted_value,
                 "transfer: the surrogate's minimum of the source study"
             );
-            Ok(axes.into_iter().zip(p.params).collect())
+            Ok(space.iter().map(|s| s.name).zip(p.params).collect())
         }
     }
 }

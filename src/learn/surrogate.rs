@@ -332,19 +332,25 @@ impl SurrogateOptimizer {
     }
 }
 
+/// What a surrogate is fitted to: (params over `space`, value) of every COMPLETE trial with a
+/// finite value that set every parameter of the space.
+pub fn history_data(space: &[Parameter], history: &[TrialRecord]) -> Vec<(Vec<f64>, f64)> {
+    history
+        .iter()
+        .filter(|t| t.state == crate::store::TrialState::Complete)
+        .filter_map(|t| {
+            let v = t.value.filter(|v| v.is_finite())?;
+            let p: Option<Vec<f64>> = space.iter().map(|s| t.params.get(s.name.name()).copied()).collect();
+            Some((p?, v))
+        })
+        .collect()
+}
+
 impl Optimizer for SurrogateOptimizer {
     fn suggest(&mut self, history: &[TrialRecord], trial_number: i64) -> Result<Suggestion, LearnError> {
         let mut rng = Rng::derive(trial_seed(self.seed, trial_number), 0x5u64);
         let random = RandomSearchLike { space: &self.space };
-        let data: Vec<(Vec<f64>, f64)> = history
-            .iter()
-            .filter(|t| t.state == crate::store::TrialState::Complete)
-            .filter_map(|t| {
-                let v = t.value.filter(|v| v.is_finite())?;
-                let p: Option<Vec<f64>> = self.space.iter().map(|s| t.params.get(s.name.name()).copied()).collect();
-                Some((p?, v))
-            })
-            .collect();
+        let data = history_data(&self.space, history);
         let roll = rng.uniform();
         let eps = self.epsilon(trial_number);
         let reason = if (trial_number as u64) < self.exploration.initial_random as u64 {
