@@ -3,7 +3,7 @@
 
 mod common;
 
-use aquabot::store::demos::DemoStore;
+use aquabot_store::demos::DemoStore;
 use common::*;
 
 #[test]
@@ -36,7 +36,7 @@ fn collected_demos_have_frames_and_actions_at_their_rates_and_replay_closely() {
     assert!((28.0..=32.0).contains(&action_rate), "action rate {action_rate:.1} Hz");
     assert!((9.0..=11.0).contains(&frame_rate), "frame rate {frame_rate:.1} Hz");
     assert_eq!(e.frames as usize, 2 * frames.len(), "top and front");
-    let (w, h, rgb) = aquabot::perception::decode_image(&frames[0].jpeg).unwrap();
+    let (w, h, rgb) = aquabot_perception::decode_image(&frames[0].jpeg).unwrap();
     assert_eq!((w, h, rgb.len()), (96, 96, 96 * 96 * 3));
     assert!(steps.iter().any(|s| s.action[7] > 0.5), "the demo closes the gripper");
 
@@ -71,8 +71,8 @@ fn collected_demos_have_frames_and_actions_at_their_rates_and_replay_closely() {
     assert!(shown.join(format!("episode{}_front_last.png", e.episode_id)).is_file());
 
     // Replaying the recorded actions from the same seed reproduces the demo closely.
-    let loaded = aquabot::spec::load_task(&task).unwrap();
-    let (dev, success, _) = rt().block_on(aquabot::engine::demos::replay(&loaded, e.seed, &[], &steps)).unwrap();
+    let loaded = aquabot_spec::load_task(&task).unwrap();
+    let (dev, success, _) = rt().block_on(aquabot_engine::demos::replay(&loaded, e.seed, &[], &steps)).unwrap();
     assert!(success, "the replay should grasp too");
     assert!(dev < 0.15, "replay drifted {dev:.3} m from the recording");
 }
@@ -106,7 +106,7 @@ fn a_policy_trained_on_demos_runs_in_episodes_and_campaigns() {
     assert!(text.contains("best validation loss"), "{text}");
     assert!(ckpt.is_file());
     // The checkpoint names the dataset it was trained on.
-    let net = aquabot::learn::bc::BcNet::load(&ckpt, tch::Device::Cpu).unwrap();
+    let net = aquabot_bc::bc::BcNet::load(&ckpt, tch::Device::Cpu).unwrap();
     let p = net.provenance.expect("provenance saved with the weights");
     assert_eq!(p["episodes"], 3);
     assert_eq!(p["dataset"], db.display().to_string());
@@ -126,7 +126,7 @@ fn a_policy_trained_on_demos_runs_in_episodes_and_campaigns() {
     let out = aquabot().arg("run").arg(dir.path().join("eval.yaml")).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let sha = rt().block_on(async {
-        let q = aquabot::store::query::run_read_only(
+        let q = aquabot_store::query::run_read_only(
             &dir.path().join("e.db"),
             "SELECT DISTINCT policy_kind, checkpoint_sha256 FROM aquabot_trials",
         )
@@ -208,7 +208,7 @@ fn a_policy_trained_on_demos_runs_in_episodes_and_campaigns() {
 }
 
 /// Mean absolute step-to-step change of the motion commands: the demonstrator's hand jitter.
-fn jitter(steps: &[aquabot::store::demos::DemoStep]) -> f64 {
+fn jitter(steps: &[aquabot_store::demos::DemoStep]) -> f64 {
     let n = steps.len().saturating_sub(1).max(1) as f64;
     steps.windows(2).map(|w| (0..6).map(|k| (w[1].action[k] - w[0].action[k]).abs()).sum::<f64>()).sum::<f64>() / n
 }
@@ -247,16 +247,16 @@ fn demo_action_noise_makes_the_recorded_demonstrator_noisier() {
 
 #[test]
 fn collecting_with_kind_spawns_only_those_objects_records_it_and_replays_it() {
-    use aquabot::engine::demos::{restrict_kinds, source_kinds};
-    use aquabot::spec::task::ObjectKind;
+    use aquabot_engine::demos::{restrict_kinds, source_kinds};
+    use aquabot_spec::task::ObjectKind;
 
     // The restriction itself, on sorting's 18 objects: every seed spawns a toy.
-    let mut spec = aquabot::spec::load_task(&repo().join("tasks/trash_sorting.yaml")).unwrap().spec;
+    let mut spec = aquabot_spec::load_task(&repo().join("tasks/trash_sorting.yaml")).unwrap().spec;
     let all = spec.clone();
     restrict_kinds(&mut spec, &[ObjectKind::Toy]).unwrap();
     assert_eq!(spec.scene.objects.len(), 6);
     for seed in 0..40 {
-        let w = aquabot::sim::world::World::new(&spec.scene, seed, None).unwrap();
+        let w = aquabot_sim::world::World::new(&spec.scene, seed, None).unwrap();
         assert!(w.objects.iter().all(|o| o.name.starts_with("toy_")), "seed {seed}: {}", w.objects[0].name);
     }
     let mut none = all.clone();

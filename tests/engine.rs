@@ -6,10 +6,10 @@ use std::collections::BTreeSet;
 use std::process::Stdio;
 use std::time::Duration;
 
-use aquabot::store::{SqliteStore, TrialState, TrialStore};
+use aquabot_store::{SqliteStore, TrialState, TrialStore};
 use common::*;
 
-fn trials(db: &std::path::Path, study: &str) -> Vec<aquabot::store::TrialRecord> {
+fn trials(db: &std::path::Path, study: &str) -> Vec<aquabot_store::TrialRecord> {
     rt().block_on(async {
         let store = SqliteStore::open_existing(db).await.unwrap();
         let id = store.find_study(study).await.unwrap().expect("study exists");
@@ -51,7 +51,7 @@ fn a_ten_episode_expert_campaign_records_ten_complete_trials() {
     rt().block_on(async {
         let store = SqliteStore::open_existing(&db).await.unwrap();
         for trial in &t {
-            let r = aquabot::store::TrialRef { trial_id: trial.trial_id, number: trial.number };
+            let r = aquabot_store::TrialRef { trial_id: trial.trial_id, number: trial.number };
             let events = store.events(r).await.unwrap();
             let kinds: Vec<&str> = events.iter().map(|e| e.kind.as_str()).collect();
             assert!(kinds.contains(&"reset_done") && kinds.contains(&"stage_start"), "{kinds:?}");
@@ -67,7 +67,7 @@ fn kill_9_at_random_moments_loses_and_duplicates_nothing() {
     let db = dir.path().join("k.db");
     let exp = repo().join("experiments/grasping_expert_baseline.yaml");
     // Paced at 40x real time an episode (~17 simulated s) takes ~0.4 s, so kills land mid-trial.
-    let mut rng = aquabot::sim::rng::Rng::new(2024);
+    let mut rng = aquabot_types::rng::Rng::new(2024);
     for _ in 0..3 {
         let mut child = aquabot()
             .arg("run")
@@ -171,11 +171,11 @@ fn episode_prints_a_json_result_and_rejects_bad_params() {
 
 #[test]
 fn safety_limits_end_the_episode_as_a_fault_with_the_reason() {
-    use aquabot::engine::clock::SimClock;
-    use aquabot::engine::episode::{run_episode, EpisodePlan, Outcome};
+    use aquabot_engine::clock::SimClock;
+    use aquabot_engine::episode::{run_episode, EpisodePlan, Outcome};
     use std::sync::atomic::AtomicBool;
-    let loaded = aquabot::spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap();
-    let run = |task: &aquabot::spec::TaskSpec| {
+    let loaded = aquabot_spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap();
+    let run = |task: &aquabot_spec::TaskSpec| {
         let plan = EpisodePlan {
             task,
             task_dir: loaded.dir(),
@@ -186,7 +186,7 @@ fn safety_limits_end_the_episode_as_a_fault_with_the_reason() {
             record_cameras: Vec::new(),
             jaw_gauge: None,
         };
-        let mut robot = aquabot::robot::sim::SimRobot::new(Default::default());
+        let mut robot = aquabot_sim::robot::SimRobot::new(Default::default());
         let mut clock = SimClock::new();
         let mut tel = Vec::new();
         rt().block_on(run_episode(&mut robot, &mut clock, &plan, &mut tel, &AtomicBool::new(false))).unwrap()
@@ -200,13 +200,13 @@ fn safety_limits_end_the_episode_as_a_fault_with_the_reason() {
     assert!(r.events.iter().any(|e| e.kind == "fault"));
     // Geofence: a box whose floor is above the rock: reaching down for it leaves the fence.
     let mut fenced = loaded.spec.clone();
-    fenced.safety.geofence = Some(aquabot::spec::Region { min: [-1.9, -1.9, 0.2], max: [1.9, 1.9, 1.5] });
+    fenced.safety.geofence = Some(aquabot_spec::Region { min: [-1.9, -1.9, 0.2], max: [1.9, 1.9, 1.5] });
     let r = run(&fenced);
     assert_eq!(r.outcome, Outcome::Fault);
     assert!(r.failure_reason.as_deref().unwrap().contains("geofence"), "{:?}", r.failure_reason);
     // The thrust cap reaches the thrusters: full stick at gain 3 under a 0.3 cap.
-    use aquabot::robot::{action, Command, Robot};
-    let mut robot = aquabot::robot::sim::SimRobot::new(Default::default());
+    use aquabot_robot::{action, Command, Robot};
+    let mut robot = aquabot_sim::robot::SimRobot::new(Default::default());
     robot.reset_scene(&loaded.spec.scene, 1, None).unwrap();
     let mut cmd = Command { speed_gains: [3.0; 6], thrust_cap: 0.3, ..Command::IDLE };
     cmd.action[action::SURGE] = 1.0;

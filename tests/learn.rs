@@ -4,12 +4,12 @@ mod common;
 
 use std::collections::BTreeMap;
 
-use aquabot::learn::surrogate::{synthetic_value, Settings, SurrogateOptimizer};
-use aquabot::learn::{random::RandomSearch, Optimizer};
-use aquabot::sim::rng::Rng;
-use aquabot::spec::experiment::{Exploration, Surrogate, SurrogateVariant};
-use aquabot::spec::{Axis, Parameter};
-use aquabot::store::{TrialRecord, TrialState};
+use aquabot_optim::surrogate::{synthetic_value, Settings, SurrogateOptimizer};
+use aquabot_optim::{random::RandomSearch, Optimizer};
+use aquabot_types::rng::Rng;
+use aquabot_spec::experiment::{Exploration, Surrogate, SurrogateVariant};
+use aquabot_spec::{Axis, Parameter};
+use aquabot_store::{TrialRecord, TrialState};
 use common::*;
 
 const OPTIMUM: [f64; 5] = [1.8, 1.2, 2.4, 1.0, 1.5];
@@ -87,7 +87,7 @@ fn the_same_seed_and_history_give_the_same_suggestion() {
     for variant in [SurrogateVariant::Aquabot, SurrogateVariant::Paper, SurrogateVariant::AuthorsCode] {
         // Trial 30 is past the initial random phase; pick a number whose epsilon roll exploits.
         let n = (30..60)
-            .find(|&n| surrogate(9, variant).suggest(&history, n).unwrap().mode == aquabot::store::TrialMode::Exploit)
+            .find(|&n| surrogate(9, variant).suggest(&history, n).unwrap().mode == aquabot_store::TrialMode::Exploit)
             .unwrap();
         let a = surrogate(9, variant).suggest(&history, n).unwrap();
         let b = surrogate(9, variant).suggest(&history, n).unwrap();
@@ -137,10 +137,10 @@ fn ask_and_tell_drive_the_same_optimiser_as_a_campaign() {
 
     // Replay: the campaign's optimiser, given each prefix of the stored history, suggests exactly
     // what ask returned.
-    let loaded = aquabot::spec::load_experiment(&exp).unwrap();
+    let loaded = aquabot_spec::load_experiment(&exp).unwrap();
     let history = rt().block_on(async {
-        use aquabot::store::TrialStore;
-        let store = aquabot::store::SqliteStore::open_existing(&db).await.unwrap();
+        use aquabot_store::TrialStore;
+        let store = aquabot_store::SqliteStore::open_existing(&db).await.unwrap();
         let id = store.find_study("stopwatch").await.unwrap().unwrap();
         store.trials(id).await.unwrap()
     });
@@ -149,9 +149,9 @@ fn ask_and_tell_drive_the_same_optimiser_as_a_campaign() {
     let e = &loaded.experiment.spec;
     let mut exploits = 0;
     for n in 0..30usize {
-        let mut opt = aquabot::engine::campaign::build_optimizer(&loaded, e.seed, e.episodes as u64, None, None);
+        let mut opt = aquabot_engine::campaign::build_optimizer(&loaded, e.seed, e.episodes as u64, None, None);
         let s = opt.suggest(&history[..n], n as i64).unwrap();
-        exploits += (s.mode == aquabot::store::TrialMode::Exploit) as usize;
+        exploits += (s.mode == aquabot_store::TrialMode::Exploit) as usize;
         for (a, v) in &s.params {
             assert_eq!(history[n].params[a.name()], *v, "trial {n}, {a}");
         }
@@ -183,15 +183,15 @@ fn a_self_learning_run_draws_its_learning_curve() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let png = dir.path().join("grasping_self_learning_expert_learning_curve.png");
     assert!(String::from_utf8_lossy(&out.stdout).contains("learning curve:"));
-    let (w, h, rgb) = aquabot::perception::decode_png(&png).unwrap();
+    let (w, h, rgb) = aquabot_perception::decode_png(&png).unwrap();
     assert_eq!((w, h), (960, 600));
     // Not blank: the curve, points and the expert's line put colour on the white page.
     let coloured = rgb.chunks(3).filter(|p| !(p[0] > 240 && p[1] > 240 && p[2] > 240)).count();
     assert!(coloured > 5000, "only {coloured} non-white pixels");
     // Exploit trials record how their params were chosen.
     let history = rt().block_on(async {
-        use aquabot::store::TrialStore;
-        let store = aquabot::store::SqliteStore::open_existing(&db).await.unwrap();
+        use aquabot_store::TrialStore;
+        let store = aquabot_store::SqliteStore::open_existing(&db).await.unwrap();
         let id = store.find_study("grasping_self_learning_expert").await.unwrap().unwrap();
         store.trials(id).await.unwrap()
     });

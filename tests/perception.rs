@@ -6,11 +6,11 @@ mod common;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use aquabot::perception::source::{
+use aquabot_perception::source::{
     CaptureOptions, FrameSource, RobotCameraSource, SourceFrame, StreamLocation, VideoCaptureSource,
 };
-use aquabot::robot::sim::{Localisation, SimConfig, SimRobot};
-use aquabot::robot::{CameraId, FixQuality, Robot};
+use aquabot_sim::robot::{Localisation, SimConfig, SimRobot};
+use aquabot_robot::{CameraId, FixQuality, Robot};
 use common::*;
 use opencv::core::{Mat, Scalar, Size, CV_8UC3};
 use opencv::prelude::*;
@@ -161,7 +161,7 @@ fn a_missing_stream_is_an_error_that_names_the_camera() {
 }
 
 fn grasping_robot(cams: &[CameraId]) -> SimRobot {
-    let scene = aquabot::spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap().spec.scene;
+    let scene = aquabot_spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap().spec.scene;
     let mut r = SimRobot::new(SimConfig::default());
     r.stream_cameras(cams);
     r.reset_scene(&scene, 3, None).unwrap();
@@ -197,7 +197,7 @@ fn the_sims_cameras_are_a_source_with_their_latency_and_drops() {
 
 #[test]
 fn the_sims_hull_marker_is_opencvs_aruco_marker() {
-    use aquabot::sim::render::{HULL_MARKER_CELLS, HULL_MARKER_ID};
+    use aquabot_sim::render::{HULL_MARKER_CELLS, HULL_MARKER_ID};
     use opencv::aruco;
     let dict = aruco::get_predefined_dictionary(aruco::PREDEFINED_DICTIONARY_NAME::DICT_4X4_50).unwrap();
     let mut img = Mat::default();
@@ -209,7 +209,7 @@ fn the_sims_hull_marker_is_opencvs_aruco_marker() {
 }
 
 fn camera_robot(seed: u64) -> SimRobot {
-    let scene = aquabot::spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap().spec.scene;
+    let scene = aquabot_spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap().spec.scene;
     let config = SimConfig { localisation: Localisation::Cameras, ..SimConfig::default() };
     let mut r = SimRobot::new(config);
     r.reset_scene(&scene, seed, None).unwrap();
@@ -224,8 +224,8 @@ fn error_m(robot: &mut SimRobot) -> f64 {
 
 #[test]
 fn localisation_on_sim_renders_meets_its_accuracy_target() {
-    let scene = aquabot::spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap().spec.scene;
-    let b = aquabot::perception::bench::measure(&scene, 80, 2).unwrap();
+    let scene = aquabot_spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap().spec.scene;
+    let b = aquabot_perception::bench::measure(&scene, 80, 2).unwrap();
     assert!(b.rmse_m <= 0.03, "{b:?}");
     assert!(b.good >= 70 && b.none == 0, "{b:?}");
 }
@@ -259,7 +259,7 @@ fn losing_one_pool_camera_degrades_the_fix_and_losing_both_removes_it() {
     assert!(gone_at - t_lost <= 0.21 + 1e-6, "fix lasted {} s after losing both cameras", gone_at - t_lost);
     // Flying on it is refused: the pose controller gives no thrust.
     let pose = robot.pose_estimate();
-    assert_eq!(aquabot::engine::policy::pose_pd(&pose, [1.0, 1.0, 0.5], Some(0.5), 0.1, 0.6), [0.0; 6]);
+    assert_eq!(aquabot_engine::policy::pose_pd(&pose, [1.0, 1.0, 0.5], Some(0.5), 0.1, 0.6), [0.0; 6]);
     robot.set_pool_camera_lost(0, false);
     robot.set_pool_camera_lost(1, false);
     robot.advance(0.3).unwrap();
@@ -297,51 +297,51 @@ impl Robot for FlakyCameras {
     fn time_s(&self) -> f64 {
         self.sim.time_s()
     }
-    fn send(&mut self, cmd: &aquabot::robot::Command) -> Result<(), aquabot::robot::RobotError> {
+    fn send(&mut self, cmd: &aquabot_robot::Command) -> Result<(), aquabot_robot::RobotError> {
         let q = self.sim.pose_estimate().quality;
         self.sent.push((self.sim.time_s(), q, std::array::from_fn(|i| cmd.action[i])));
         self.sim.send(cmd)
     }
-    fn advance(&mut self, dt_s: f64) -> Result<(), aquabot::robot::RobotError> {
+    fn advance(&mut self, dt_s: f64) -> Result<(), aquabot_robot::RobotError> {
         let t = self.sim.time_s();
         let lost = t >= self.lose_s && t < self.regain_s;
         self.sim.set_pool_camera_lost(0, lost);
         self.sim.set_pool_camera_lost(1, lost);
         self.sim.advance(dt_s)
     }
-    fn proprioception(&mut self) -> aquabot::robot::Proprioception {
+    fn proprioception(&mut self) -> aquabot_robot::Proprioception {
         self.sim.proprioception()
     }
-    fn pose_estimate(&mut self) -> aquabot::robot::PoseEstimate {
+    fn pose_estimate(&mut self) -> aquabot_robot::PoseEstimate {
         self.sim.pose_estimate()
     }
-    fn frame(&mut self, camera: CameraId) -> Option<&aquabot::robot::Frame> {
+    fn frame(&mut self, camera: CameraId) -> Option<&aquabot_robot::Frame> {
         self.sim.frame(camera)
     }
     fn stream_cameras(&mut self, cameras: &[CameraId]) {
         self.sim.stream_cameras(cameras)
     }
-    fn privileged(&self) -> Option<aquabot::robot::GroundTruth> {
+    fn privileged(&self) -> Option<aquabot_robot::GroundTruth> {
         self.sim.privileged()
     }
-    fn fault(&self) -> Option<aquabot::robot::Fault> {
+    fn fault(&self) -> Option<aquabot_robot::Fault> {
         self.sim.fault()
     }
     fn reset_scene(
         &mut self,
-        scene: &aquabot::spec::task::Scene,
+        scene: &aquabot_spec::task::Scene,
         seed: u64,
         object_in_gripper: Option<&str>,
-    ) -> Result<(), aquabot::robot::RobotError> {
+    ) -> Result<(), aquabot_robot::RobotError> {
         self.sim.reset_scene(scene, seed, object_in_gripper)
     }
 }
 
 #[test]
 fn a_grasping_episode_runs_on_camera_localisation_and_losing_both_cameras_stops_navigate_to() {
-    use aquabot::engine::clock::SimClock;
-    use aquabot::engine::episode::{run_episode, EpisodePlan};
-    let task = aquabot::spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap();
+    use aquabot_engine::clock::SimClock;
+    use aquabot_engine::episode::{run_episode, EpisodePlan};
+    let task = aquabot_spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap();
     let config = SimConfig { localisation: Localisation::Cameras, ..SimConfig::default() };
     // Both cameras fail for a second while the reset's navigate_to flies on their fix.
     let mut robot = FlakyCameras { sim: SimRobot::new(config), lose_s: 0.5, regain_s: 1.5, sent: Vec::new() };
@@ -383,8 +383,8 @@ fn a_grasping_episode_runs_on_camera_localisation_and_losing_both_cameras_stops_
 
 /// Chessboard views of `cam` as the sim renders them: near and far, tilted both ways, across the
 /// image (what a careful calibration session collects).
-fn chessboard_views(cam: &aquabot::sim::render::CameraModel) -> (aquabot::sim::render::Chessboard, Vec<Vec<u8>>) {
-    use aquabot::sim::render::{render_chessboard, Chessboard};
+fn chessboard_views(cam: &aquabot_sim::render::CameraModel) -> (aquabot_sim::render::Chessboard, Vec<Vec<u8>>) {
+    use aquabot_sim::render::{render_chessboard, Chessboard};
     use nalgebra::{Rotation3, Vector3};
     let board = Chessboard { squares: (10, 7), square_m: 0.04 };
     let centre_board = Vector3::new(0.2, 0.14, 0.0);
@@ -418,8 +418,8 @@ fn chessboard_views(cam: &aquabot::sim::render::CameraModel) -> (aquabot::sim::r
 
 #[test]
 fn intrinsics_calibration_from_sim_chessboards_recovers_the_sims_camera_matrix() {
-    use aquabot::perception::calib::{calibrate_intrinsics, find_chessboard, BoardGeometry};
-    let cam = aquabot::sim::render::CameraModel::new(640, 480, 75.0);
+    use aquabot_perception::calib::{calibrate_intrinsics, find_chessboard, BoardGeometry};
+    let cam = aquabot_sim::render::CameraModel::new(640, 480, 75.0);
     let (board, views) = chessboard_views(&cam);
     let geometry = BoardGeometry { inner_corners: board.inner_corners(), square_m: board.square_m };
     let corners: Vec<_> =
@@ -452,12 +452,12 @@ fn intrinsics_calibration_from_sim_chessboards_recovers_the_sims_camera_matrix()
 
 #[test]
 fn calibrate_intrinsics_on_the_command_line_writes_opencv_yaml_that_reads_back() {
-    let cam = aquabot::sim::render::CameraModel::new(640, 480, 75.0);
+    let cam = aquabot_sim::render::CameraModel::new(640, 480, 75.0);
     let (_, views) = chessboard_views(&cam);
     let dir = tempfile::tempdir().unwrap();
     let mut files = Vec::new();
     for (k, rgb) in views.iter().enumerate() {
-        let frame = aquabot::robot::Frame {
+        let frame = aquabot_robot::Frame {
             camera: CameraId::PoolLeft,
             width: cam.width,
             height: cam.height,
@@ -466,7 +466,7 @@ fn calibrate_intrinsics_on_the_command_line_writes_opencv_yaml_that_reads_back()
             available_s: 0.0,
         };
         let path = dir.path().join(format!("view{k:02}.png"));
-        aquabot::perception::write_png(&path, &frame).unwrap();
+        aquabot_perception::write_png(&path, &frame).unwrap();
         files.push(path);
     }
     let out = dir.path().join("pool_left.yaml");
@@ -479,7 +479,7 @@ fn calibrate_intrinsics_on_the_command_line_writes_opencv_yaml_that_reads_back()
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
     let stdout = String::from_utf8_lossy(&run.stdout);
     assert!(stdout.contains("12 of 12"), "{stdout}");
-    let i = aquabot::perception::calib::load_intrinsics(&out).unwrap();
+    let i = aquabot_perception::calib::load_intrinsics(&out).unwrap();
     assert_eq!((i.width, i.height), (640, 480));
     assert!((i.camera_matrix[(0, 0)] / cam.fx - 1.0).abs() < 0.01, "{}", i.camera_matrix);
     // A wrong pattern finds no board: bad input, and no file.
@@ -496,7 +496,7 @@ fn calibrate_intrinsics_on_the_command_line_writes_opencv_yaml_that_reads_back()
 
 #[test]
 fn a_rig_survey_recovers_the_sims_pool_camera_poses_and_the_fix_stays_accurate_with_them() {
-    use aquabot::perception::rig::{load_pool_camera, rotation_error_deg};
+    use aquabot_perception::rig::{load_pool_camera, rotation_error_deg};
     let dir = tempfile::tempdir().unwrap();
     let survey = dir.path().join("survey");
     let out = aquabot()
@@ -533,12 +533,12 @@ fn a_rig_survey_recovers_the_sims_pool_camera_poses_and_the_fix_stays_accurate_w
     }
 
     // The localiser on the surveyed calibration still meets the 3 cm target along a drive.
-    let scene = aquabot::spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap().spec.scene;
+    let scene = aquabot_spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap().spec.scene;
     let config =
         SimConfig { localisation: Localisation::Cameras, pool_calibration: Some(surveyed), ..SimConfig::default() };
     let mut robot = SimRobot::new(config);
     robot.reset_scene(&scene, 6, None).unwrap();
-    let mut cmd = aquabot::robot::Command::IDLE;
+    let mut cmd = aquabot_robot::Command::IDLE;
     cmd.action[0] = 0.3;
     cmd.action[5] = 0.2;
     robot.send(&cmd).unwrap();
@@ -614,7 +614,7 @@ fn a_grasping_campaign_runs_with_camera_localisation_and_records_it_per_trial() 
     assert!(stdout.contains("reset_done,2") && !stdout.contains("reset_failed"), "{stdout}");
 }
 
-fn front_at(robot: &mut SimRobot, opening: Option<f64>) -> aquabot::robot::Frame {
+fn front_at(robot: &mut SimRobot, opening: Option<f64>) -> aquabot_robot::Frame {
     if let Some(o) = opening {
         robot.world_mut().unwrap().gripper.opening = o;
     }
@@ -623,8 +623,8 @@ fn front_at(robot: &mut SimRobot, opening: Option<f64>) -> aquabot::robot::Frame
 
 #[test]
 fn the_jaw_gauge_reads_the_opening_from_the_front_camera() {
-    use aquabot::perception::gripper::JawGauge;
-    let scene = aquabot::spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap().spec.scene;
+    use aquabot_perception::gripper::JawGauge;
+    let scene = aquabot_spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap().spec.scene;
     let gauge = JawGauge::for_sim(&scene, 96).unwrap();
     assert!(gauge.rms < 0.03, "{gauge:?}");
     // Another scene (the rock in view), openings between the fit's.
@@ -648,7 +648,7 @@ fn the_jaw_gauge_reads_the_opening_from_the_front_camera() {
     let mut args = Vec::new();
     for o in [0.0, 0.25, 0.5, 0.75, 1.0] {
         let p = dir.path().join(format!("jaws_{o}.png"));
-        aquabot::perception::write_png(&p, &front_at(&mut robot, Some(o))).unwrap();
+        aquabot_perception::write_png(&p, &front_at(&mut robot, Some(o))).unwrap();
         args.push(format!("{}={o}", p.display()));
     }
     let out_file = dir.path().join("gauge.yaml");
@@ -672,19 +672,19 @@ fn the_jaw_gauge_reads_the_opening_from_the_front_camera() {
 
 #[test]
 fn a_grasp_is_detected_from_the_front_camera_alone_one_latency_later() {
-    use aquabot::engine::clock::SimClock;
-    use aquabot::engine::episode::{run_episode, EpisodePlan};
+    use aquabot_engine::clock::SimClock;
+    use aquabot_engine::episode::{run_episode, EpisodePlan};
     let stall = "success: {kind: gripper_stall, hold_s: 1.0, closed_below: 0.05, moving_above: 0.05}";
     let text = std::fs::read_to_string(repo().join("tasks/grasping.yaml")).unwrap();
     assert!(text.contains(stall));
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("grasping_camera_stall.yaml");
     std::fs::write(&path, text.replace(stall, &stall.replace("}", ", opening: front_camera}"))).unwrap();
-    let proprio_task = aquabot::spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap();
-    let camera_task = aquabot::spec::load_task(&path).unwrap();
-    let gauge = aquabot::engine::jaw_gauge(&camera_task.spec, None, 96).unwrap();
-    assert!(gauge.is_some() && aquabot::engine::jaw_gauge(&proprio_task.spec, None, 96).unwrap().is_none());
-    let run = |task: &aquabot::spec::Loaded<aquabot::spec::TaskSpec>, gauge| {
+    let proprio_task = aquabot_spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap();
+    let camera_task = aquabot_spec::load_task(&path).unwrap();
+    let gauge = aquabot_engine::jaw_gauge(&camera_task.spec, None, 96).unwrap();
+    assert!(gauge.is_some() && aquabot_engine::jaw_gauge(&proprio_task.spec, None, 96).unwrap().is_none());
+    let run = |task: &aquabot_spec::Loaded<aquabot_spec::TaskSpec>, gauge| {
         let plan = EpisodePlan {
             task: &task.spec,
             task_dir: task.dir(),
@@ -713,7 +713,7 @@ fn a_grasp_is_detected_from_the_front_camera_alone_one_latency_later() {
 
 /// `frame` as a lens with distortion `dist` (OpenCV's k1, k2, p1, p2, k3) and the same K would
 /// have seen it: each distorted pixel samples the ideal image where `undistortPoints` puts it.
-fn distort(frame: &aquabot::robot::Frame, k: &nalgebra::Matrix3<f64>, dist: &[f64; 5]) -> aquabot::robot::Frame {
+fn distort(frame: &aquabot_robot::Frame, k: &nalgebra::Matrix3<f64>, dist: &[f64; 5]) -> aquabot_robot::Frame {
     use opencv::core::{Point2f, Vector, CV_32FC1};
     let (w, h) = (frame.width as i32, frame.height as i32);
     let pts: Vector<Point2f> = (0..h).flat_map(|y| (0..w).map(move |x| Point2f::new(x as f32, y as f32))).collect();
@@ -744,12 +744,12 @@ fn distort(frame: &aquabot::robot::Frame, k: &nalgebra::Matrix3<f64>, dist: &[f6
         Scalar::all(0.0),
     )
     .unwrap();
-    aquabot::robot::Frame { rgb: dst.data_bytes().unwrap().to_vec(), ..frame.clone() }
+    aquabot_robot::Frame { rgb: dst.data_bytes().unwrap().to_vec(), ..frame.clone() }
 }
 
 #[test]
 fn the_localiser_undoes_lens_distortion_given_in_the_calibration() {
-    use aquabot::perception::localise::{ArucoHullDetector, Localiser};
+    use aquabot_perception::localise::{ArucoHullDetector, Localiser};
     // Strong barrel distortion, as on a wide pool camera: tens of pixels at the image's edges.
     let dist = [-0.25, 0.08, 0.0, 0.0, 0.0];
     let mut robot = camera_robot(8);
@@ -761,15 +761,15 @@ fn the_localiser_undoes_lens_distortion_given_in_the_calibration() {
             c
         });
         let det = ArucoHullDetector::new(
-            aquabot::sim::render::HULL_MARKER_ID,
-            aquabot::sim::render::HULL_MARKER_SIDE_M,
+            aquabot_types::marker::HULL_MARKER_ID,
+            aquabot_types::marker::HULL_MARKER_SIDE_M,
             centre,
         )
         .unwrap();
         Localiser::new(cams, Box::new(det), robot.world().unwrap().pool_m.z).unwrap()
     };
     let (mut aware, mut blind) = (with(dist), with([0.0; 5]));
-    let mut cmd = aquabot::robot::Command::IDLE;
+    let mut cmd = aquabot_robot::Command::IDLE;
     cmd.action[1] = 0.4;
     cmd.action[5] = 0.3;
     robot.send(&cmd).unwrap();
@@ -808,7 +808,7 @@ fn rig_check_localises_the_marker_in_a_rigs_video_streams_with_its_calibration_f
         let fourcc = videoio::VideoWriter::fourcc('M', 'J', 'P', 'G').unwrap();
         let mut w = videoio::VideoWriter::new(dir.path().join(file), fourcc, 10.0, Size::new(640, 480), true).unwrap();
         assert!(w.is_opened().unwrap());
-        let bgr = aquabot::perception::frame_to_bgr(&robot.render_now(cam).unwrap()).unwrap();
+        let bgr = aquabot_perception::frame_to_bgr(&robot.render_now(cam).unwrap()).unwrap();
         for _ in 0..15 {
             w.write(&bgr).unwrap();
         }

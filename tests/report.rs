@@ -79,7 +79,7 @@ fn arms_by_sql(db: &Path) -> BTreeMap<(String, String), (usize, usize, Vec<f64>)
     let q = "SELECT s.study_name, COALESCE(a.variant, ''), a.success, a.completion_time_s
              FROM trials t JOIN studies s ON s.study_id = t.study_id JOIN aquabot_trials a ON a.trial_id = t.trial_id
              WHERE t.state = 'COMPLETE' ORDER BY t.trial_id";
-    let r = rt().block_on(aquabot::store::query::run_read_only(db, q)).unwrap();
+    let r = rt().block_on(aquabot_store::query::run_read_only(db, q)).unwrap();
     let mut out: BTreeMap<(String, String), (usize, usize, Vec<f64>)> = BTreeMap::new();
     for row in r.rows {
         let cell = |i: usize| row[i].clone().unwrap_or_default();
@@ -107,15 +107,15 @@ fn row<'a>(md: &'a str, first_cells: &[&str]) -> &'a str {
 }
 
 fn check_png(path: &Path) {
-    let (w, h, rgb) = aquabot::perception::decode_png(path).unwrap();
-    assert_eq!((w as u32, h as u32), aquabot::report::FIGURE_SIZE, "{}", path.display());
+    let (w, h, rgb) = aquabot_perception::decode_png(path).unwrap();
+    assert_eq!((w as u32, h as u32), aquabot_report::FIGURE_SIZE, "{}", path.display());
     let coloured = rgb.chunks(3).filter(|p| !(p[0] > 240 && p[1] > 240 && p[2] > 240)).count();
     assert!(coloured > 3000, "{}: only {coloured} non-white pixels", path.display());
 }
 
 fn check_svg(path: &Path) {
     let text = std::fs::read_to_string(path).unwrap();
-    let (w, h) = aquabot::report::FIGURE_SIZE;
+    let (w, h) = aquabot_report::FIGURE_SIZE;
     assert!(text.trim_start().starts_with("<svg") && text.trim_end().ends_with("</svg>"), "{}", path.display());
     assert!(text.contains(&format!("width=\"{w}\"")) && text.contains(&format!("height=\"{h}\"")));
     assert!(text.matches("<polyline").count() + text.matches("<path").count() >= 2, "{}: no curves", path.display());
@@ -241,7 +241,7 @@ fn a_missing_empty_or_foreign_db_is_bad_input() {
     assert!(stderr.contains("not a database"), "{stderr}");
 
     let no_studies = dir.path().join("fresh.db");
-    rt().block_on(async { aquabot::store::SqliteStore::open(&no_studies).await.unwrap().close().await });
+    rt().block_on(async { aquabot_store::SqliteStore::open(&no_studies).await.unwrap().close().await });
     let (code, _, stderr) = report(&no_studies, &[], &out);
     assert_eq!(code, 2, "{stderr}");
     assert!(stderr.contains("fresh.db") && stderr.contains("holds no study"), "{stderr}");

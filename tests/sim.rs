@@ -3,14 +3,14 @@
 
 mod common;
 
-use aquabot::robot::sim::{SimConfig, SimRobot};
-use aquabot::robot::{action, CameraId, Command, Fault, Robot, RobotError};
-use aquabot::spec::task::Scene;
+use aquabot_sim::robot::{SimConfig, SimRobot};
+use aquabot_robot::{action, CameraId, Command, Fault, Robot, RobotError};
+use aquabot_spec::task::Scene;
 use common::*;
 use nalgebra::{UnitQuaternion, Vector3};
 
 fn grasping_scene() -> Scene {
-    aquabot::spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap().spec.scene
+    aquabot_spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap().spec.scene
 }
 
 fn still_scene() -> Scene {
@@ -159,8 +159,8 @@ fn the_object_in_front_shows_in_the_front_camera() {
     let b = without.render_now(CameraId::Front).unwrap();
     let dir = repo().join("target/test-artifacts/sim");
     std::fs::create_dir_all(&dir).unwrap();
-    aquabot::perception::write_png(&dir.join("front_with_rock.png"), &a).unwrap();
-    aquabot::perception::write_png(&dir.join("front_without_rock.png"), &b).unwrap();
+    aquabot_perception::write_png(&dir.join("front_with_rock.png"), &a).unwrap();
+    aquabot_perception::write_png(&dir.join("front_without_rock.png"), &b).unwrap();
     // Where the rock projects: 0.5 m ahead, 0.35 m below the camera's height.
     let model = with.camera_model(CameraId::Front).unwrap();
     let tilt = 20f64.to_radians();
@@ -233,7 +233,7 @@ fn snapshot_writes_the_same_pngs_for_the_same_seed() {
         assert_eq!(a, b, "{cam}: same seed, different bytes");
         assert_ne!(a, c, "{cam}: a different seed gave the same image");
     }
-    let (w, h, rgb) = aquabot::perception::decode_png(&dir.path().join("a/pool_left.png")).unwrap();
+    let (w, h, rgb) = aquabot_perception::decode_png(&dir.path().join("a/pool_left.png")).unwrap();
     assert_eq!((w, h, rgb.len()), (640, 480, 640 * 480 * 3));
 }
 
@@ -260,7 +260,7 @@ fn rushing_into_an_object_shoves_it_across_the_floor() {
 
 #[test]
 fn the_humanoid_is_draggable_thanks_to_buoyancy_and_too_heavy_a_load_slips() {
-    let task = aquabot::spec::load_task(&repo().join("tasks/rescue_retrieval.yaml")).unwrap();
+    let task = aquabot_spec::load_task(&repo().join("tasks/rescue_retrieval.yaml")).unwrap();
     let mut scene = task.spec.scene.clone();
     scene.current.sigma_mps = 0.0;
     scene.current.mean_mps = [0.0; 3];
@@ -301,7 +301,7 @@ fn the_humanoid_is_draggable_thanks_to_buoyancy_and_too_heavy_a_load_slips() {
 /// The rescue scene without current, the robot placed with the jaws' centre on the humanoid's
 /// first forearm grip, facing `off` radians away from the grip's heading, jaws open.
 fn robot_at_humanoid_grip(off: f64) -> SimRobot {
-    let task = aquabot::spec::load_task(&repo().join("tasks/rescue_retrieval.yaml")).unwrap();
+    let task = aquabot_spec::load_task(&repo().join("tasks/rescue_retrieval.yaml")).unwrap();
     let mut scene = task.spec.scene.clone();
     scene.current.sigma_mps = 0.0;
     scene.current.mean_mps = [0.0; 3];
@@ -354,9 +354,9 @@ fn the_humanoid_is_held_by_a_forearm_across_the_jaws() {
 
 #[test]
 fn a_plastic_bag_drifts_with_the_current() {
-    let task = aquabot::spec::load_task(&repo().join("tasks/trash_sorting.yaml")).unwrap();
+    let task = aquabot_spec::load_task(&repo().join("tasks/trash_sorting.yaml")).unwrap();
     let mut scene = task.spec.scene.clone();
-    scene.spawn = aquabot::spec::task::Spawn::All;
+    scene.spawn = aquabot_spec::task::Spawn::All;
     scene.current.mean_mps = [0.05, 0.0, 0.0];
     scene.current.sigma_mps = 0.0;
     let mut r = SimRobot::new(SimConfig::default());

@@ -68,10 +68,10 @@ fn a_classifier_trained_on_collected_frames_decides_the_held_objects_category() 
     assert!(best >= 0.9, "{stdout}");
 
     // Loaded back, it is the same classifier.
-    let model = aquabot::learn::classifier::Classifier::load(&ckpt).unwrap();
+    let model = aquabot_bc::classifier::Classifier::load(&ckpt).unwrap();
     assert_eq!(model.classes, ["plastic_bag", "rock", "toy"]);
     let img = std::fs::read_dir(data.join("rock")).unwrap().flatten().next().unwrap().path();
-    let (w, h, rgb) = aquabot::perception::decode_png(&img).unwrap();
+    let (w, h, rgb) = aquabot_perception::decode_png(&img).unwrap();
     let p = model.probabilities(&rgb, w, h);
     assert!((p.iter().sum::<f64>() - 1.0).abs() < 1e-4 && p[1] > 0.5, "{p:?}");
 

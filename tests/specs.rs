@@ -101,7 +101,7 @@ fn fixtures_give_the_stated_location_field_and_message() {
                 );
                 assert!(first.contains(msg.as_str()), "{}: message `{first}` lacks `{msg}`", case.file.display());
                 // The library reports the same first error.
-                let lib = aquabot::spec::validate_file(&case.file).unwrap_err();
+                let lib = aquabot_spec::validate_file(&case.file).unwrap_err();
                 assert_eq!((lib.0[0].line, lib.0[0].column, lib.0[0].path.as_str()), (*line, *col, path.as_str()));
             }
         }
@@ -129,7 +129,7 @@ fn semantic_checks_report_all_problems_at_once() {
         .replace("thrust_cap: 1.0", "thrust_cap: 1.5");
     let f = dir.path().join("t.yaml");
     std::fs::write(&f, text).unwrap();
-    let errs = aquabot::spec::load_task(&f).unwrap_err();
+    let errs = aquabot_spec::load_task(&f).unwrap_err();
     let paths: Vec<_> = errs.0.iter().map(|e| e.path.as_str()).collect();
     assert_eq!(paths, ["scene.objects[0].mass_kg", "safety.thrust_cap"]);
 }

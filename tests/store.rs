@@ -5,7 +5,7 @@ mod common;
 
 use std::collections::BTreeMap;
 
-use aquabot::store::{Event, NewStudy, NewTrial, SqliteStore, TelemetryRow, TrialOutcome, TrialState, TrialStore};
+use aquabot_store::{Event, NewStudy, NewTrial, SqliteStore, TelemetryRow, TrialOutcome, TrialState, TrialStore};
 use common::*;
 
 fn new_study(name: &str) -> NewStudy {

@@ -7,13 +7,13 @@ mod common;
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 
-use aquabot::engine::clock::SimClock;
-use aquabot::engine::teleop::{
+use aquabot_engine::clock::SimClock;
+use aquabot_engine::teleop::{
     teleop_session, Control, Operator, ScriptedSource, ScriptedTake, TeleopEvent, TimedAction, TimedControl,
 };
-use aquabot::learn::trial_seed;
-use aquabot::robot::sim::SimRobot;
-use aquabot::store::demos::DemoStore;
+use aquabot_types::rng::trial_seed;
+use aquabot_sim::robot::SimRobot;
+use aquabot_store::demos::DemoStore;
 use common::*;
 
 /// grasping.yaml with a short reset that starts with the rock held (no navigation): closing the
@@ -44,7 +44,7 @@ const CLOSE: [f64; 8] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
 #[test]
 fn a_scripted_operator_saves_discards_and_re_records_and_the_dataset_holds_exactly_the_saves() {
     let dir = tempfile::tempdir().unwrap();
-    let task = aquabot::spec::load_task(&quick_grasping_task(dir.path())).unwrap();
+    let task = aquabot_spec::load_task(&quick_grasping_task(dir.path())).unwrap();
     let db = dir.path().join("teleop.db");
     let takes = vec![
         // Seed 0: re-recorded after 1 s, then driven again and saved at 2 s.
@@ -99,7 +99,7 @@ fn a_scripted_operator_saves_discards_and_re_records_and_the_dataset_holds_exact
             frames.push((top, store.frames(e.episode_id, "front").await.unwrap()));
         }
         store.close().await;
-        let rows = aquabot::store::query::run_read_only(
+        let rows = aquabot_store::query::run_read_only(
             &db,
             "SELECT (SELECT COUNT(*) FROM demo_steps), (SELECT COUNT(*) FROM demo_frames), \
              (SELECT COUNT(DISTINCT episode_id) FROM demo_steps)",

@@ -6,10 +6,10 @@ mod common;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use aquabot::engine::campaign::learned_params;
-use aquabot::spec::experiment::{Pick, Source};
-use aquabot::spec::Axis;
-use aquabot::store::{NewStudy, SqliteStore, TrialOutcome, TrialState, TrialStore};
+use aquabot_engine::campaign::learned_params;
+use aquabot_spec::experiment::{Pick, Source};
+use aquabot_spec::Axis;
+use aquabot_store::{NewStudy, SqliteStore, TrialOutcome, TrialState, TrialStore};
 use common::*;
 
 /// Completion time of a synthetic campaign: a bowl with its floor (10 s) at 1.6 on every axis.
@@ -142,7 +142,7 @@ fn a_transfer_reads_its_source_from_the_store_it_names_and_leaves_that_store_alo
 
     let q = "SELECT p.param_name, p.param_value FROM trial_params p JOIN aquabot_trials a ON a.trial_id = p.trial_id
              WHERE a.variant = 'grasping/learned' ORDER BY p.param_name";
-    let r = rt().block_on(aquabot::store::query::run_read_only(&db, q)).unwrap();
+    let r = rt().block_on(aquabot_store::query::run_read_only(&db, q)).unwrap();
     let got: BTreeMap<String, f64> =
         r.rows.iter().map(|row| (row[0].clone().unwrap(), row[1].clone().unwrap().parse().unwrap())).collect();
     let want: BTreeMap<String, f64> = axes.iter().map(|a| a.to_string()).zip(fast).collect();

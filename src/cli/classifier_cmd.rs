@@ -6,19 +6,22 @@ use std::process::ExitCode;
 use super::{EXIT_BAD_INPUT, EXIT_FAILED};
 
 pub fn collect(task: &Path, episodes: usize, frames: usize, seed: u64, out: &Path) -> ExitCode {
-    let task = match crate::spec::load_task(task) {
+    let task = match aquabot_spec::load_task(task) {
         Ok(t) => t,
         Err(e) => {
             eprintln!("{e}");
             return ExitCode::from(EXIT_BAD_INPUT);
         }
     };
-    let resolution = crate::robot::sim::SimConfig::default().onboard_resolution;
+    let robots = match super::default_robots(&aquabot_robot::RobotRequest::default()) {
+        Ok(r) => r,
+        Err(code) => return code,
+    };
     let rt = match super::runtime() {
         Ok(rt) => rt,
         Err(code) => return code,
     };
-    match rt.block_on(crate::engine::classify::collect_held_frames(&task, episodes, frames, seed, resolution, out)) {
+    match rt.block_on(aquabot_engine::classify::collect_held_frames(&task, episodes, frames, seed, robots.as_ref(), out)) {
         Ok(h) => {
             println!(
                 "{} episodes ({} grasped by the expert, the rest placed in the jaws), {} images {:?} -> {}",
@@ -48,7 +51,7 @@ pub fn train(data: &Path, epochs: usize, seed: i64, out: &Path) -> ExitCode {
             return ExitCode::from(EXIT_FAILED);
         }
     }
-    match crate::learn::classifier::train(data, epochs, seed, out) {
+    match aquabot_bc::classifier::train(data, epochs, seed, out) {
         Ok(r) => {
             for (i, a) in r.validation_accuracy.iter().enumerate() {
                 println!("epoch {:2}  held-out accuracy {:.3}", i + 1, a);

@@ -4,10 +4,9 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use super::{EXIT_BAD_INPUT, EXIT_FAILED};
-use crate::engine::demos::Demonstrator;
-use crate::robot::sim::SimRobot;
-use crate::spec::task::ObjectKind;
-use crate::store::demos::DemoStore;
+use aquabot_engine::demos::Demonstrator;
+use aquabot_spec::task::ObjectKind;
+use aquabot_store::demos::DemoStore;
 
 fn default_dataset(task: &Path) -> PathBuf {
     let name = task.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "demos".into());
@@ -23,7 +22,7 @@ pub fn collect(
     dagger: Option<(&Path, Option<f64>)>,
     kinds: &[String],
 ) -> ExitCode {
-    let loaded = match crate::spec::load_task(task) {
+    let loaded = match aquabot_spec::load_task(task) {
         Ok(t) => t,
         Err(e) => {
             eprintln!("{e}");
@@ -62,24 +61,28 @@ pub fn collect(
     }
     let out = out.unwrap_or_else(|| default_dataset(task));
     let episodes = episodes.unwrap_or(loaded.spec.training.demos);
+    let robots = match super::default_robots(&aquabot_robot::RobotRequest::default()) {
+        Ok(r) => r,
+        Err(code) => return code,
+    };
     let rt = match super::runtime() {
         Ok(rt) => rt,
         Err(code) => return code,
     };
     let result = rt.block_on(async {
         let store = DemoStore::open(&out, true).await?;
-        let mut robot = SimRobot::new(Default::default());
+        let mut robot = robots.build().map_err(|e| aquabot_store::StoreError::Invalid(e.to_string()))?;
         let bar = indicatif::ProgressBar::new(episodes as u64);
         let who = match dagger {
             Some((checkpoint, stage_timeout_s)) => Demonstrator::Dagger { checkpoint, stage_timeout_s },
             None => Demonstrator::Expert,
         };
         let r =
-            crate::engine::demos::collect(&loaded, &mut robot, &store, episodes, seed, who, &only, |_, _| bar.inc(1))
+            aquabot_engine::demos::collect(&loaded, robot.as_mut(), &store, episodes, seed, who, &only, |_, _| bar.inc(1))
                 .await;
         bar.finish_and_clear();
         store.close().await;
-        r.map_err(|e| crate::store::StoreError::Invalid(e.to_string()))
+        r.map_err(|e| aquabot_store::StoreError::Invalid(e.to_string()))
     });
     match result {
         Ok(r) => {
@@ -173,12 +176,12 @@ pub fn show(dataset: &Path, episode: i64, out: Option<PathBuf>) -> ExitCode {
             if std::fs::create_dir_all(&dir).is_err() {
                 return ExitCode::from(EXIT_FAILED);
             }
-            for cam in crate::engine::demos::DEMO_CAMERAS {
+            for cam in aquabot_engine::demos::DEMO_CAMERAS {
                 let Ok(frames) = store.frames(episode, cam.name()).await else { continue };
                 for (tag, f) in [("first", frames.first()), ("last", frames.last())] {
                     let Some(f) = f else { continue };
-                    let Ok((w, h, rgb)) = crate::perception::decode_image(&f.jpeg) else { continue };
-                    let frame = crate::robot::Frame {
+                    let Ok((w, h, rgb)) = aquabot_perception::decode_image(&f.jpeg) else { continue };
+                    let frame = aquabot_robot::Frame {
                         camera: cam,
                         width: w,
                         height: h,
@@ -187,7 +190,7 @@ pub fn show(dataset: &Path, episode: i64, out: Option<PathBuf>) -> ExitCode {
                         available_s: f.t_s,
                     };
                     let path = dir.join(format!("episode{episode}_{}_{tag}.png", cam.name()));
-                    if crate::perception::write_png(&path, &frame).is_ok() {
+                    if aquabot_perception::write_png(&path, &frame).is_ok() {
                         println!("wrote {}", path.display());
                     }
                 }
@@ -199,12 +202,16 @@ pub fn show(dataset: &Path, episode: i64, out: Option<PathBuf>) -> ExitCode {
 }
 
 pub fn replay(dataset: &Path, episode: i64, task: &Path) -> ExitCode {
-    let loaded = match crate::spec::load_task(task) {
+    let loaded = match aquabot_spec::load_task(task) {
         Ok(t) => t,
         Err(e) => {
             eprintln!("{e}");
             return ExitCode::from(EXIT_BAD_INPUT);
         }
+    };
+    let robots = match super::default_robots(&aquabot_robot::RobotRequest::default()) {
+        Ok(r) => r,
+        Err(code) => return code,
     };
     let rt = match super::runtime() {
         Ok(rt) => rt,
@@ -226,8 +233,8 @@ pub fn replay(dataset: &Path, episode: i64, task: &Path) -> ExitCode {
         if ep.task_sha256 != loaded.sha256 {
             eprintln!("warning: {} differs from the task text the demo was recorded with", task.display());
         }
-        let kinds = crate::engine::demos::source_kinds(&ep.source);
-        match crate::engine::demos::replay(&loaded, ep.seed, &kinds, &steps).await {
+        let kinds = aquabot_engine::demos::source_kinds(&ep.source);
+        match aquabot_engine::demos::replay(&loaded, robots.as_ref(), ep.seed, &kinds, &steps).await {
             Ok((dev, success, _)) => {
                 println!(
                     "replayed episode {episode}: success {success}, largest pose deviation {dev:.4} m over {} steps",

@@ -4,141 +4,9 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use super::{EXIT_BAD_INPUT, EXIT_FAILED};
-use crate::learn::surrogate::{bench_step, variant_name};
-use crate::spec::experiment::SurrogateVariant;
-use crate::store::SqliteStore;
+use aquabot_store::SqliteStore;
 
-pub fn bench_surrogate(trials: usize, repeats: usize, json: bool) -> ExitCode {
-    let variants = [SurrogateVariant::Aquabot, SurrogateVariant::Paper, SurrogateVariant::AuthorsCode];
-    let times: Vec<(SurrogateVariant, f64)> = variants.iter().map(|&v| (v, bench_step(v, trials, repeats))).collect();
-    if json {
-        let mut obj = serde_json::json!({"step_s_median": times[0].1, "trials": trials});
-        for (v, t) in &times {
-            obj[format!("{}_step_s_median", variant_name(*v))] = serde_json::json!(t);
-        }
-        println!("{obj}");
-    } else {
-        let mut t = comfy_table::Table::new();
-        t.set_header(["variant", "median step (s)", "target"]);
-        for (v, s) in &times {
-            let target = if *v == SurrogateVariant::Aquabot { "<= 0.25 s (the default)" } else { "" };
-            t.add_row([variant_name(*v).to_string(), format!("{s:.3}"), target.to_string()]);
-        }
-        println!("{t}");
-        println!("(fit + inverse optimisation at {trials} trials, median of {repeats}, this machine's 2 cores)");
-    }
-    ExitCode::SUCCESS
-}
-
-pub fn bench_policy(steps: usize, json: bool) -> ExitCode {
-    use crate::learn::bc::{bench_step_ms, cpu_has_bf16, prefers_bf16, BcConfig};
-    // Each size as the `bc` policy runs it here (bf16 encoders where that is faster), and fp32.
-    let (paper_cfg, default_cfg) = (BcConfig::paper(), BcConfig::cpu());
-    let paper_fp32 = bench_step_ms(paper_cfg.clone(), steps, false);
-    let default_fp32 = bench_step_ms(default_cfg.clone(), steps, false);
-    let paper_bf16 = cpu_has_bf16().then(|| bench_step_ms(paper_cfg.clone(), steps, true));
-    let default_bf16 = cpu_has_bf16().then(|| bench_step_ms(default_cfg.clone(), steps, true));
-    let pick = |cfg: &BcConfig, fp32: f64, bf16: Option<f64>| match bf16 {
-        Some(b) if prefers_bf16(cfg) => (b, "bf16"),
-        _ => (fp32, "fp32"),
-    };
-    let (paper, paper_precision) = pick(&paper_cfg, paper_fp32, paper_bf16);
-    let (default, default_precision) = pick(&default_cfg, default_fp32, default_bf16);
-    if json {
-        println!(
-            "{}",
-            serde_json::json!({
-                "paper_step_ms": paper,
-                "default_step_ms": default,
-                "paper_fp32_step_ms": paper_fp32,
-                "default_fp32_step_ms": default_fp32,
-                "paper_bf16_step_ms": paper_bf16,
-                "default_bf16_step_ms": default_bf16,
-                "paper_precision": paper_precision,
-                "default_precision": default_precision,
-                "threads": tch::get_num_threads(),
-            })
-        );
-    } else {
-        let mut t = comfy_table::Table::new();
-        t.set_header(["policy", "encoders", "median step (ms)", "target"]);
-        let paper_name = "paper: 2 cameras at 224, ResNet-18 trunk, obs horizon 2".to_string();
-        let default_name = format!("CPU default: 2 cameras at {}, quarter-width trunk", default_cfg.image);
-        let ms = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.1}"));
-        t.add_row([paper_name.clone(), "fp32".into(), ms(Some(paper_fp32)), "<= 30 ms".into()]);
-        t.add_row([paper_name, "bf16".into(), ms(paper_bf16), "<= 30 ms".into()]);
-        t.add_row([default_name.clone(), "fp32".into(), ms(Some(default_fp32)), String::new()]);
-        t.add_row([default_name, "bf16".into(), ms(default_bf16), String::new()]);
-        println!("{t}");
-        println!(
-            "(one 10 Hz step: the newest frame per camera encoded, the earlier one from the cache; CPU, {} threads. \
-             The bc policy runs the paper size in {paper_precision} ({paper:.1} ms) and the CPU default in \
-             {default_precision} ({default:.1} ms) here; bf16 is measured only where the CPU computes it natively)",
-            tch::get_num_threads()
-        );
-    }
-    ExitCode::SUCCESS
-}
-
-pub fn bench_self_learning(experiment: &Path, episodes: u32, seeds: u64, db: Option<PathBuf>, json: bool) -> ExitCode {
-    let exp = match crate::spec::load_experiment(experiment) {
-        Ok(e) => e,
-        Err(e) => {
-            eprintln!("{e}");
-            return ExitCode::from(EXIT_BAD_INPUT);
-        }
-    };
-    let tmp = tempdir_path();
-    let db = db.unwrap_or_else(|| tmp.join("compare.db"));
-    let rt = match super::runtime() {
-        Ok(rt) => rt,
-        Err(code) => return code,
-    };
-    let seeds: Vec<u64> = (1..=seeds).collect();
-    let result = rt.block_on(async {
-        let store = SqliteStore::open(&db).await?;
-        let rows = crate::engine::compare::compare(&exp, &store, episodes, &seeds).await;
-        store.close().await;
-        rows
-    });
-    let _ = std::fs::remove_dir_all(&tmp);
-    match result {
-        Ok(rows) => {
-            if json {
-                let mut obj = serde_json::json!({"rows": rows});
-                for (name, _, _) in crate::engine::compare::METHODS {
-                    let r: Vec<f64> = rows.iter().filter(|r| r.method == name).map(|r| r.reduction).collect();
-                    obj[format!("{name}_mean_reduction")] =
-                        serde_json::json!(r.iter().sum::<f64>() / r.len().max(1) as f64);
-                }
-                println!("{obj}");
-            } else {
-                let mut t = comfy_table::Table::new();
-                t.set_header(["method", "seed", "base mean (s)", "final mean (s)", "reduction", "best params"]);
-                for r in &rows {
-                    let p: Vec<String> = r.best_params.iter().map(|(k, v)| format!("{k} {v:.2}")).collect();
-                    t.add_row([
-                        r.method.clone(),
-                        r.seed.to_string(),
-                        format!("{:.2}", r.base_mean_s),
-                        format!("{:.2}", r.final_mean_s),
-                        format!("{:.0} %", 100.0 * r.reduction),
-                        p.join(", "),
-                    ]);
-                }
-                println!("{t}");
-                println!("(final mean: the last 10 exploit trials of {episodes}; random search: its last 10 trials)");
-            }
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(EXIT_FAILED)
-        }
-    }
-}
-
-fn tempdir_path() -> PathBuf {
+pub(super) fn tempdir_path() -> PathBuf {
     let p = std::env::temp_dir().join(format!("aquabot-compare-{}", std::process::id()));
     let _ = std::fs::create_dir_all(&p);
     p
@@ -172,9 +40,9 @@ pub fn ask(args: AskArgs) -> ExitCode {
 }
 
 async fn ask_inner(args: &AskArgs) -> Result<String, (u8, String)> {
-    use crate::engine::campaign::{build_optimizer, param_values, spec_text};
-    use crate::store::{NewStudy, NewTrial, TrialStore};
-    let fail = |e: crate::store::StoreError| (EXIT_FAILED, e.to_string());
+    use aquabot_engine::campaign::{build_optimizer, param_values, spec_text};
+    use aquabot_store::{NewStudy, NewTrial, TrialStore};
+    let fail = |e: aquabot_store::StoreError| (EXIT_FAILED, e.to_string());
     let exists = args.db.is_file();
     if !exists && args.experiment.is_none() {
         return Err((
@@ -200,8 +68,8 @@ async fn ask_inner(args: &AskArgs) -> Result<String, (u8, String)> {
                     format!("no study `{}` in {}: create it with --experiment FILE", args.study, args.db.display()),
                 ));
             };
-            let exp = crate::spec::load_experiment(path).map_err(|e| (EXIT_BAD_INPUT, e.to_string()))?;
-            if exp.experiment.spec.kind != crate::spec::ExperimentKind::SelfLearning {
+            let exp = aquabot_spec::load_experiment(path).map_err(|e| (EXIT_BAD_INPUT, e.to_string()))?;
+            if exp.experiment.spec.kind != aquabot_spec::ExperimentKind::SelfLearning {
                 return Err((EXIT_BAD_INPUT, format!("{}: ask/tell needs a self_learning experiment", path.display())));
             }
             store
@@ -221,7 +89,7 @@ async fn ask_inner(args: &AskArgs) -> Result<String, (u8, String)> {
         EXIT_BAD_INPUT,
         format!("study `{}` was not created by AquaBot: it has no stored experiment", args.study),
     ))?;
-    let exp = crate::spec::experiment_from_texts(Path::new(&ep), et, Path::new(&tp), tt)
+    let exp = aquabot_spec::experiment_from_texts(Path::new(&ep), et, Path::new(&tp), tt)
         .map_err(|e| (EXIT_BAD_INPUT, e.to_string()))?;
     let e = &exp.experiment.spec;
     let mut optimizer = build_optimizer(&exp, e.seed, e.episodes as u64, None, None);
@@ -237,7 +105,7 @@ async fn ask_inner(args: &AskArgs) -> Result<String, (u8, String)> {
             &NewTrial {
                 params: param_values(&s.params, &exp.parameter_space()),
                 mode: s.mode,
-                seed: crate::learn::trial_seed(e.seed, number) as i64,
+                seed: aquabot_types::rng::trial_seed(e.seed, number) as i64,
                 backend: "external".into(),
                 task_name: Some(exp.task.spec.name.clone()),
                 task_sha256: Some(exp.task.sha256.clone()),
@@ -272,7 +140,7 @@ pub struct TellArgs {
 
 /// Completes a RUNNING trial with its value (or as failed).
 pub fn tell(args: TellArgs) -> ExitCode {
-    use crate::store::{TrialOutcome, TrialState, TrialStore};
+    use aquabot_store::{TrialOutcome, TrialState, TrialStore};
     let rt = match super::runtime() {
         Ok(rt) => rt,
         Err(code) => return code,
@@ -302,8 +170,8 @@ pub fn tell(args: TellArgs) -> ExitCode {
             (None, Some(_)) => {
                 // A failure without a value scores the task's failure value.
                 let fv = match store.study_specs(study).await {
-                    Ok(Some((_, (tp, tt)))) => crate::spec::task_from_text(Path::new(&tp), tt).ok().map(|t| {
-                        let crate::spec::task::Reward::CompletionTime { failure_value, .. } = t.spec.reward;
+                    Ok(Some((_, (tp, tt)))) => aquabot_spec::task_from_text(Path::new(&tp), tt).ok().map(|t| {
+                        let aquabot_spec::task::Reward::CompletionTime { failure_value, .. } = t.spec.reward;
                         failure_value
                     }),
                     _ => None,
@@ -386,8 +254,8 @@ pub struct TrainArgs {
 
 /// Trains BC on a dataset; prints per-epoch train and validation losses; keeps the best.
 pub fn train(args: TrainArgs) -> ExitCode {
-    use crate::learn::bc_train::{load_dataset, train, TrainConfig};
-    let task = match crate::spec::load_task(&args.task) {
+    use aquabot_bc::bc_train::{load_dataset, train, TrainConfig};
+    let task = match aquabot_spec::load_task(&args.task) {
         Ok(t) => t,
         Err(e) => {
             eprintln!("{e}");
@@ -396,7 +264,7 @@ pub fn train(args: TrainArgs) -> ExitCode {
     };
     let mut settings = task.spec.training.clone();
     if args.paper_size {
-        let paper = crate::spec::task::Training::default();
+        let paper = aquabot_spec::task::Training::default();
         (settings.encoder_width, settings.image) = (paper.encoder_width, paper.image);
     }
     settings.epochs = args.epochs.unwrap_or(settings.epochs);

@@ -3,6 +3,7 @@
 //! Exit codes: 0 success, 1 a failed run or check, 2 bad input (a spec error, a refused query).
 //! Logic lives in the library modules; this module only wires it to the terminal.
 
+mod bench_cmd;
 mod classifier_cmd;
 mod demos_cmd;
 mod learn_cmd;
@@ -293,10 +294,10 @@ enum CalibrateCommand {
         #[arg(long)]
         out: PathBuf,
         /// A jaw pixel: every channel at most this (0..255).
-        #[arg(long, default_value_t = crate::perception::gripper::DEFAULT_MAX_VALUE)]
+        #[arg(long, default_value_t = aquabot_perception::gripper::DEFAULT_MAX_VALUE)]
         max_value: u8,
         /// A jaw pixel: channels within this of each other (0..255).
-        #[arg(long, default_value_t = crate::perception::gripper::DEFAULT_MAX_CHROMA)]
+        #[arg(long, default_value_t = aquabot_perception::gripper::DEFAULT_MAX_CHROMA)]
         max_chroma: u8,
         #[arg(required = true)]
         samples: Vec<String>,
@@ -333,7 +334,7 @@ enum SimCommand {
         #[arg(long)]
         out: PathBuf,
         /// Onboard camera resolution (square).
-        #[arg(long, default_value_t = crate::robot::sim::SimConfig::default().onboard_resolution)]
+        #[arg(long, default_value_t = aquabot_backends::default_onboard_resolution())]
         resolution: usize,
     },
 }
@@ -418,6 +419,16 @@ pub(crate) fn runtime() -> Result<tokio::runtime::Runtime, ExitCode> {
     })
 }
 
+/// The robots of the default rig (the embedded simulator), with `request` on top.
+pub(crate) fn default_robots(
+    request: &aquabot_robot::RobotRequest,
+) -> Result<Box<dyn aquabot_robot::RobotFactory>, ExitCode> {
+    aquabot_backends::for_rig(None, request).map_err(|e| {
+        eprintln!("error: {e}");
+        ExitCode::from(EXIT_FAILED)
+    })
+}
+
 /// Prints a line above a progress bar, or plainly when the bar is hidden (no terminal: CI logs,
 /// pipes), where indicatif would drop it.
 pub(crate) fn bar_line(bar: &indicatif::ProgressBar, line: String) {
@@ -465,7 +476,7 @@ pub fn main() -> ExitCode {
             learn_cmd::tell(learn_cmd::TellArgs { db, study, trial, value, failed })
         }
         Command::Run { experiment, db, episodes, seed, pace, localisation } => {
-            use crate::robot::sim::Localisation;
+            use aquabot_spec::rig::LocalisationMode as Localisation;
             let localisation =
                 localisation.map(|l| if l == "cameras" { Localisation::Cameras } else { Localisation::Emulated });
             run_cmd::run(run_cmd::RunArgs { experiment, db, episodes, seed, pace, localisation })
@@ -501,19 +512,19 @@ pub fn main() -> ExitCode {
         Command::Sim { command: SimCommand::Survey { task, out, views, seed } } => {
             perception_cmd::sim_survey(&task, &out, views, seed)
         }
-        Command::Bench { which: BenchCommand::Sim { json, seconds, task } } => sim_cmd::bench(&task, seconds, json),
+        Command::Bench { which: BenchCommand::Sim { json, seconds, task } } => bench_cmd::bench_sim(&task, seconds, json),
         Command::Bench { which: BenchCommand::Engine { json, episodes, task } } => {
-            sim_cmd::bench_engine(&task, episodes, json)
+            bench_cmd::bench_engine(&task, episodes, json)
         }
-        Command::Bench { which: BenchCommand::Policy { json, steps } } => learn_cmd::bench_policy(steps, json),
+        Command::Bench { which: BenchCommand::Policy { json, steps } } => bench_cmd::bench_policy(steps, json),
         Command::Bench { which: BenchCommand::Localisation { json, fixes, seed, task } } => {
-            perception_cmd::bench_localisation(&task, fixes, seed, json)
+            bench_cmd::bench_localisation(&task, fixes, seed, json)
         }
         Command::Bench { which: BenchCommand::Surrogate { json, trials, repeats } } => {
-            learn_cmd::bench_surrogate(trials, repeats, json)
+            bench_cmd::bench_surrogate(trials, repeats, json)
         }
         Command::Bench { which: BenchCommand::SelfLearning { json, experiment, episodes, seeds, db } } => {
-            learn_cmd::bench_self_learning(&experiment, episodes, seeds, db, json)
+            bench_cmd::bench_self_learning(&experiment, episodes, seeds, db, json)
         }
     }
 }
@@ -521,7 +532,7 @@ pub fn main() -> ExitCode {
 fn validate(files: &[PathBuf]) -> ExitCode {
     let mut bad = 0usize;
     for f in files {
-        match crate::spec::validate_file(f) {
+        match aquabot_spec::validate_file(f) {
             Ok(kind) => println!("ok   {} ({})", f.display(), kind.name()),
             Err(errors) => {
                 bad += 1;
@@ -538,7 +549,7 @@ fn validate(files: &[PathBuf]) -> ExitCode {
 }
 
 fn schema(out: &std::path::Path, check: bool) -> ExitCode {
-    let schemas = crate::spec::json_schemas();
+    let schemas = aquabot_spec::json_schemas();
     if check {
         let mut stale = false;
         for (name, text) in &schemas {
@@ -576,7 +587,7 @@ fn doctor() -> ExitCode {
         "libtorch: ok (intra-op threads {torch_threads}, CUDA {}, test sum {sum})",
         if cuda { "available" } else { "not available" }
     );
-    match opencv::core::get_version_string() {
+    match aquabot_perception::opencv_version() {
         Ok(v) => println!("opencv:   {v}"),
         Err(e) => {
             println!("opencv:   error: {e}");

@@ -5,57 +5,6 @@ use std::process::ExitCode;
 
 use super::{EXIT_BAD_INPUT, EXIT_FAILED};
 
-pub fn bench_localisation(task: &Path, fixes: usize, seed: u64, json: bool) -> ExitCode {
-    let task = match crate::spec::load_task(task) {
-        Ok(t) => t,
-        Err(e) => {
-            eprintln!("{e}");
-            return ExitCode::from(EXIT_BAD_INPUT);
-        }
-    };
-    if fixes == 0 {
-        eprintln!("error: --fixes must be > 0");
-        return ExitCode::from(EXIT_BAD_INPUT);
-    }
-    match crate::perception::bench::measure(&task.spec.scene, fixes, seed) {
-        Ok(b) => {
-            if json {
-                println!("{}", serde_json::to_string(&b).unwrap_or_default());
-            } else {
-                let mut t = comfy_table::Table::new();
-                t.set_header(["measurement", "value", "target"]);
-                t.add_row(["position RMSE".to_string(), format!("{:.4} m", b.rmse_m), "<= 0.03 m".into()]);
-                t.add_row(["largest error".to_string(), format!("{:.4} m", b.max_error_m), String::new()]);
-                t.add_row([
-                    format!("time per fix (two {}x{} frames, one core)", b.width, b.height),
-                    format!("{:.2} ms (p95 {:.2})", b.fix_ms, b.fix_ms_p95),
-                    "<= 10 ms".into(),
-                ]);
-                if let Some(cpu) = b.fix_cpu_ms {
-                    t.add_row(["CPU time per fix".to_string(), format!("{cpu:.2} ms"), "<= 10 ms".into()]);
-                }
-                t.add_row([
-                    "time per fix searching both full images".to_string(),
-                    format!("{:.2} ms", b.full_search_fix_ms),
-                    String::new(),
-                ]);
-                t.add_row([
-                    "fixes good / degraded / none".to_string(),
-                    format!("{} / {} / {}", b.good, b.degraded, b.none),
-                    String::new(),
-                ]);
-                println!("{t}");
-                println!("({} fixes over {:.0} simulated seconds)", b.fixes, b.sim_seconds);
-            }
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(EXIT_FAILED)
-        }
-    }
-}
-
 /// Reads `9x6` as (9, 6).
 fn parse_pattern(s: &str) -> Option<(usize, usize)> {
     let (a, b) = s.split_once(['x', 'X'])?;
@@ -64,7 +13,7 @@ fn parse_pattern(s: &str) -> Option<(usize, usize)> {
 }
 
 pub fn calibrate_intrinsics(pattern: &str, square_m: f64, out: &Path, images: &[std::path::PathBuf]) -> ExitCode {
-    use crate::perception::calib::{calibrate_intrinsics, find_chessboard, save_intrinsics, BoardGeometry};
+    use aquabot_perception::calib::{calibrate_intrinsics, find_chessboard, save_intrinsics, BoardGeometry};
     let Some(inner_corners) = parse_pattern(pattern) else {
         eprintln!("error: --pattern: expected inner corners as COLSxROWS (each >= 2), e.g. 9x6, got `{pattern}`");
         return ExitCode::from(EXIT_BAD_INPUT);
@@ -84,7 +33,7 @@ pub fn calibrate_intrinsics(pattern: &str, square_m: f64, out: &Path, images: &[
                 return ExitCode::from(EXIT_BAD_INPUT);
             }
         };
-        let (w, h, rgb) = match crate::perception::decode_image(&bytes) {
+        let (w, h, rgb) = match aquabot_perception::decode_image(&bytes) {
             Ok(img) => img,
             Err(e) => {
                 eprintln!("error: {}: {e}", path.display());
@@ -132,8 +81,8 @@ pub fn calibrate_intrinsics(pattern: &str, square_m: f64, out: &Path, images: &[
 }
 
 pub fn calibrate_rig(views: &Path, out_dir: &Path) -> ExitCode {
-    use crate::perception::rig::{calibrate_rig, save_pool_camera, Survey};
-    let survey: Survey = match crate::spec::load_data(views) {
+    use aquabot_perception::rig::{calibrate_rig, save_pool_camera, Survey};
+    let survey: Survey = match aquabot_spec::load_data(views) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("{e}");
@@ -178,11 +127,11 @@ pub fn calibrate_rig(views: &Path, out_dir: &Path) -> ExitCode {
 }
 
 /// What is wrong with a survey beyond its types, if anything.
-fn survey_problem(s: &crate::perception::rig::Survey) -> Option<String> {
+fn survey_problem(s: &aquabot_perception::rig::Survey) -> Option<String> {
     if !(s.target.side_m > 0.0 && s.target.side_m.is_finite()) {
         return Some(format!("target.side_m must be > 0, got {}", s.target.side_m));
     }
-    if s.target.id >= crate::spec::rig::MARKER_IDS {
+    if s.target.id >= aquabot_spec::rig::MARKER_IDS {
         return Some(format!("target.id: DICT_4X4_50 has ids 0..49, got {}", s.target.id));
     }
     if s.cameras.is_empty() {
@@ -197,14 +146,14 @@ fn survey_problem(s: &crate::perception::rig::Survey) -> Option<String> {
 }
 
 pub fn sim_survey(task: &Path, out: &Path, views: usize, seed: u64) -> ExitCode {
-    let task = match crate::spec::load_task(task) {
+    let task = match aquabot_spec::load_task(task) {
         Ok(t) => t,
         Err(e) => {
             eprintln!("{e}");
             return ExitCode::from(EXIT_BAD_INPUT);
         }
     };
-    match crate::perception::rig::write_sim_survey(&task.spec.scene, out, views, seed) {
+    match aquabot_backends::write_sim_survey(&task.spec.scene, out, views, seed) {
         Ok(path) => {
             println!("wrote {views} views of 2 cameras; next: aquabot calibrate rig {} --out-dir DIR", path.display());
             ExitCode::SUCCESS
@@ -217,7 +166,7 @@ pub fn sim_survey(task: &Path, out: &Path, views: usize, seed: u64) -> ExitCode 
 }
 
 pub fn calibrate_jaws(out: &Path, max_value: u8, max_chroma: u8, samples: &[String]) -> ExitCode {
-    use crate::perception::gripper::JawGauge;
+    use aquabot_perception::gripper::JawGauge;
     let mut frames = Vec::with_capacity(samples.len());
     for s in samples {
         let parsed = s.rsplit_once('=').and_then(|(p, o)| o.trim().parse::<f64>().ok().map(|o| (p, o)));
@@ -227,7 +176,7 @@ pub fn calibrate_jaws(out: &Path, max_value: u8, max_chroma: u8, samples: &[Stri
         };
         let decoded = std::fs::read(path)
             .map_err(|e| e.to_string())
-            .and_then(|b| crate::perception::decode_image(&b).map_err(|e| e.to_string()));
+            .and_then(|b| aquabot_perception::decode_image(&b).map_err(|e| e.to_string()));
         let (width, height, rgb) = match decoded {
             Ok(img) => img,
             Err(e) => {
@@ -235,8 +184,8 @@ pub fn calibrate_jaws(out: &Path, max_value: u8, max_chroma: u8, samples: &[Stri
                 return ExitCode::from(EXIT_BAD_INPUT);
             }
         };
-        let frame = crate::robot::Frame {
-            camera: crate::robot::CameraId::Front,
+        let frame = aquabot_robot::Frame {
+            camera: aquabot_robot::CameraId::Front,
             width,
             height,
             rgb,
@@ -245,7 +194,7 @@ pub fn calibrate_jaws(out: &Path, max_value: u8, max_chroma: u8, samples: &[Stri
         };
         frames.push((frame, opening));
     }
-    let refs: Vec<(&crate::robot::Frame, f64)> = frames.iter().map(|(f, o)| (f, *o)).collect();
+    let refs: Vec<(&aquabot_robot::Frame, f64)> = frames.iter().map(|(f, o)| (f, *o)).collect();
     let gauge = match JawGauge::calibrate(&refs, max_value, max_chroma) {
         Ok(g) => g,
         Err(e) => {
@@ -270,14 +219,14 @@ pub fn calibrate_jaws(out: &Path, max_value: u8, max_chroma: u8, samples: &[Stri
 }
 
 pub fn rig_check(rig: &Path, seconds: f64, json: bool) -> ExitCode {
-    let rig = match crate::spec::load_rig(rig) {
+    let rig = match aquabot_spec::load_rig(rig) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("{e}");
             return ExitCode::from(EXIT_BAD_INPUT);
         }
     };
-    let check = match crate::perception::rig::check_rig(&rig, seconds) {
+    let check = match aquabot_perception::rig::check_rig(&rig, seconds) {
         Ok(c) => c,
         Err(e) => {
             eprintln!("error: {e}");

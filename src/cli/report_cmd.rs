@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use super::{EXIT_BAD_INPUT, EXIT_FAILED};
-use crate::report::{ReportError, Table};
+use aquabot_report::{ReportError, Table};
 
 /// The long help: which study feeds which table or figure.
 pub const LONG_ABOUT: &str = "\
@@ -38,7 +38,7 @@ pub struct ReportArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Moving window of Fig. 5 and of the self-learning summary, episodes.
-    #[arg(long, default_value_t = crate::report::DEFAULT_WINDOW as u16, value_parser = clap::value_parser!(u16).range(1..))]
+    #[arg(long, default_value_t = aquabot_report::DEFAULT_WINDOW as u16, value_parser = clap::value_parser!(u16).range(1..))]
     pub window: u16,
 }
 
@@ -48,8 +48,8 @@ pub fn report(args: ReportArgs) -> ExitCode {
         Err(code) => return code,
     };
     let written = rt
-        .block_on(crate::report::load(&args.db))
-        .and_then(|r| crate::report::write(&r, &args.studies, &args.out, usize::from(args.window)));
+        .block_on(aquabot_report::load(&args.db))
+        .and_then(|r| aquabot_report::write(&r, &args.studies, &args.out, usize::from(args.window)));
     match written {
         Ok(w) => {
             for t in &w.tables {

@@ -8,12 +8,12 @@ use std::sync::Arc;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{EXIT_BAD_INPUT, EXIT_FAILED};
-use crate::engine::campaign::{run_campaign, CampaignSummary, Progress, RunOptions, TrialReport};
-use crate::engine::clock::SimClock;
-use crate::engine::episode::{run_episode, EpisodePlan};
-use crate::robot::sim::SimRobot;
-use crate::spec::Axis;
-use crate::store::{SqliteStore, TelemetryRow};
+use aquabot_engine::campaign::{run_campaign, CampaignSummary, Progress, RunOptions, TrialReport};
+use aquabot_engine::clock::SimClock;
+use aquabot_engine::episode::{run_episode, EpisodePlan};
+use aquabot_robot::RobotRequest;
+use aquabot_spec::Axis;
+use aquabot_store::{SqliteStore, TelemetryRow};
 
 /// The progress bar: trial k/N, last and best time, the current speed vector, success rate.
 struct Bar {
@@ -34,7 +34,7 @@ impl Progress for Bar {
         self.bar.set_message(format!("trial {number}: [{}]", v.join(", ")));
     }
     fn trial_finished(&mut self, r: &TrialReport) {
-        if r.state == crate::store::TrialState::Complete {
+        if r.state == aquabot_store::TrialState::Complete {
             self.bar.inc(1);
             self.done += 1;
             if r.success {
@@ -73,11 +73,11 @@ pub struct RunArgs {
     pub episodes: Option<u32>,
     pub seed: Option<u64>,
     pub pace: Option<f64>,
-    pub localisation: Option<crate::robot::sim::Localisation>,
+    pub localisation: Option<aquabot_spec::rig::LocalisationMode>,
 }
 
 pub fn run(args: RunArgs) -> ExitCode {
-    let exp = match crate::spec::load_experiment(&args.experiment) {
+    let exp = match aquabot_spec::load_experiment(&args.experiment) {
         Ok(e) => e,
         Err(e) => {
             eprintln!("{e}");
@@ -89,12 +89,14 @@ pub fn run(args: RunArgs) -> ExitCode {
         Err(code) => return code,
     };
     let db = args.db.unwrap_or_else(|| exp.store_path());
-    let opts = RunOptions {
-        episodes: args.episodes,
-        seed: args.seed,
-        pace: args.pace,
-        localisation: args.localisation,
-        ..RunOptions::default()
+    let opts = RunOptions { episodes: args.episodes, seed: args.seed, pace: args.pace, ..RunOptions::default() };
+    let request = RobotRequest { localisation: args.localisation, ..RobotRequest::default() };
+    let robots = match aquabot_backends::for_rig(exp.rig.as_ref(), &request) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_FAILED);
+        }
     };
     let stop = Arc::new(AtomicBool::new(false));
     rt.block_on(async {
@@ -121,13 +123,13 @@ pub fn run(args: RunArgs) -> ExitCode {
                 .progress_chars("=> "),
         );
         let mut progress = Bar { bar, best: None, done: 0, successes: 0 };
-        let result = run_campaign(&exp, &store, &opts, &mut progress, stop.clone()).await;
+        let result = run_campaign(&exp, &store, robots.as_ref(), &opts, &mut progress, stop.clone()).await;
         progress.bar.finish_and_clear();
         store.close().await;
         match result {
             Ok(summary) => {
                 print_summary(&summary, &db);
-                if summary.kind == crate::spec::ExperimentKind::SelfLearning {
+                if summary.kind == aquabot_spec::ExperimentKind::SelfLearning {
                     learning_curve_png(&db, &summary.study).await;
                 }
                 if summary.interrupted {
@@ -149,10 +151,10 @@ pub fn run(args: RunArgs) -> ExitCode {
 /// report` draws (single-setting evaluate studies of the same task at base speed).
 async fn learning_curve_png(db: &Path, study: &str) {
     let out = db.parent().unwrap_or(Path::new(".")).join(format!("{study}_learning_curve.png"));
-    let drawn = crate::report::load(db).await.and_then(|report| {
+    let drawn = aquabot_report::load(db).await.and_then(|report| {
         let picked = report.select(&[study.to_string()])?;
         picked.iter().try_for_each(|s| {
-            crate::report::figures::study_learning_curve(&report, s, crate::report::DEFAULT_WINDOW, &out)
+            aquabot_report::figures::study_learning_curve(&report, s, aquabot_report::DEFAULT_WINDOW, &out)
         })
     });
     match drawn {
@@ -214,7 +216,7 @@ pub fn parse_params(s: &str) -> Result<Vec<(Axis, f64)>, String> {
 }
 
 pub fn episode(args: EpisodeArgs) -> ExitCode {
-    let task = match crate::spec::load_task(&args.task) {
+    let task = match aquabot_spec::load_task(&args.task) {
         Ok(t) => t,
         Err(e) => {
             eprintln!("{e}");
@@ -238,9 +240,12 @@ pub fn episode(args: EpisodeArgs) -> ExitCode {
     for (a, v) in &args.params {
         gains[a.action_index()] = *v;
     }
-    let config = crate::robot::sim::SimConfig::default();
-    let jaw_gauge = match crate::engine::jaw_gauge(&task.spec, None, config.onboard_resolution) {
-        Ok(g) => g,
+    let built = aquabot_backends::for_rig(None, &RobotRequest::default()).map_err(|e| e.to_string()).and_then(|robots| {
+        let gauge = aquabot_engine::jaw_gauge(&task.spec, None, robots.as_ref()).map_err(|e| e.to_string())?;
+        Ok((robots.build().map_err(|e| e.to_string())?, gauge))
+    });
+    let (mut robot, jaw_gauge) = match built {
+        Ok(b) => b,
         Err(e) => {
             eprintln!("error: {e}");
             return ExitCode::from(EXIT_FAILED);
@@ -257,10 +262,9 @@ pub fn episode(args: EpisodeArgs) -> ExitCode {
         jaw_gauge: jaw_gauge.as_ref(),
     };
     let stop = AtomicBool::new(false);
-    let mut robot = SimRobot::new(config);
     let mut clock = SimClock::new();
     let mut telemetry: Vec<TelemetryRow> = Vec::new();
-    let result = rt.block_on(run_episode(&mut robot, &mut clock, &plan, &mut telemetry, &stop));
+    let result = rt.block_on(run_episode(robot.as_mut(), &mut clock, &plan, &mut telemetry, &stop));
     match result {
         Ok(r) => {
             let value = r.value(&task.spec.reward);

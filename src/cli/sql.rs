@@ -3,8 +3,8 @@
 use std::path::Path;
 use std::process::ExitCode;
 
-use crate::store::query::{run_read_only, QueryResult};
-use crate::store::StoreError;
+use aquabot_store::query::{run_read_only, QueryResult};
+use aquabot_store::StoreError;
 
 pub fn run(db: &Path, query: &str, csv: bool) -> ExitCode {
     let rt = match super::runtime() {

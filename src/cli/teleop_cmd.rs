@@ -7,13 +7,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use super::{EXIT_BAD_INPUT, EXIT_FAILED};
-use crate::engine::clock::SimClock;
-use crate::engine::episode::Outcome;
-use crate::engine::teleop::{
+use aquabot_engine::clock::SimClock;
+use aquabot_engine::episode::Outcome;
+use aquabot_engine::teleop::{
     teleop_session, DriveStatus, GamepadSource, InputSource, KeyboardSource, Operator, ScriptedSource, TeleopEvent,
 };
-use crate::robot::sim::SimRobot;
-use crate::store::demos::DemoStore;
+use aquabot_store::demos::DemoStore;
 
 pub struct TeleopArgs {
     pub task: PathBuf,
@@ -25,7 +24,7 @@ pub struct TeleopArgs {
 }
 
 pub fn teleop(args: TeleopArgs) -> ExitCode {
-    let loaded = match crate::spec::load_task(&args.task) {
+    let loaded = match aquabot_spec::load_task(&args.task) {
         Ok(t) => t,
         Err(e) => {
             eprintln!("{e}");
@@ -48,6 +47,10 @@ pub fn teleop(args: TeleopArgs) -> ExitCode {
             return ExitCode::from(EXIT_BAD_INPUT);
         }
     };
+    let robots = match super::default_robots(&aquabot_robot::RobotRequest::default()) {
+        Ok(r) => r,
+        Err(code) => return code,
+    };
     let line = StatusLine::new();
     line.event(&format!("{}: {}", loaded.spec.name, source.describe()));
     let stop = Arc::new(AtomicBool::new(false));
@@ -63,13 +66,13 @@ pub fn teleop(args: TeleopArgs) -> ExitCode {
                 }
             });
         }
-        let mut robot = SimRobot::new(Default::default());
+        let mut robot = robots.build()?;
         let monitor = {
             let line = line.clone();
             Box::new(move |e: &TeleopEvent<'_>| line.show(e))
         };
         let operator = Operator { source, monitor, seed: args.seed, stop };
-        let r = teleop_session(&loaded, &mut robot, || SimClock::paced(pace), &store, operator).await;
+        let r = teleop_session(&loaded, robot.as_mut(), || SimClock::paced(pace), &store, operator).await;
         line.clear();
         store.close().await;
         anyhow::Ok(r?)

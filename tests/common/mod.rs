@@ -44,18 +44,18 @@ pub fn snapshot(dir: &Path) -> Vec<(PathBuf, u64, std::time::SystemTime)> {
 }
 
 /// A new sim trial of the grasping task by the scripted expert at these params ([0.5, 3] each).
-pub fn expert_trial(params: &[(&str, f64)]) -> aquabot::store::NewTrial {
-    aquabot::store::NewTrial {
+pub fn expert_trial(params: &[(&str, f64)]) -> aquabot_store::NewTrial {
+    aquabot_store::NewTrial {
         params: params
             .iter()
-            .map(|(name, value)| aquabot::store::ParamValue {
+            .map(|(name, value)| aquabot_store::ParamValue {
                 name: name.to_string(),
                 value: *value,
                 low: 0.5,
                 high: 3.0,
             })
             .collect(),
-        mode: aquabot::store::TrialMode::Explore,
+        mode: aquabot_store::TrialMode::Explore,
         seed: 7,
         backend: "sim".into(),
         task_name: Some("grasping".into()),

@@ -1,0 +1,174 @@
+//! The robot factory: the robot a rig names, built for the workflows that ask, and the
+//! simulator-only tools that need both the simulator and perception.
+//!
+//! A rig's `backend:` picks the factory ([`for_rig`]); the engine sees only
+//! [`aquabot_robot::RobotFactory`] and never names a backend. The simulator is the only backend
+//! today; it gets its pool-camera localisation from perception here, so neither the simulator
+//! nor the engine depends on the other.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use nalgebra::{UnitQuaternion, Vector3};
+
+use aquabot_perception::calib::{save_intrinsics, IntrinsicsCalibration};
+use aquabot_perception::localise::Localiser;
+use aquabot_perception::rig::{rig_cameras, Survey, SurveyCamera, SurveyTarget, SurveyView};
+use aquabot_perception::PerceptionError;
+use aquabot_robot::{Robot, RobotFactory, RobotRequest, Simulation};
+use aquabot_sim::robot::{LocaliserBuilder, SimConfig, SimRobot};
+use aquabot_spec::rig::{LocalisationMode, RigBackend, RigSpec};
+use aquabot_spec::task::Scene;
+use aquabot_spec::Loaded;
+use aquabot_types::rng::Rng;
+use aquabot_types::{CameraId, Frame, PoolLocaliser, RobotError};
+
+#[derive(Debug, thiserror::Error)]
+pub enum BackendError {
+    #[error("{0}")]
+    Setup(String),
+    #[error(transparent)]
+    Robot(#[from] RobotError),
+    #[error(transparent)]
+    Perception(#[from] PerceptionError),
+}
+
+fn io_err(path: &Path, what: impl std::fmt::Display) -> BackendError {
+    BackendError::Setup(format!("{}: {what}", path.display()))
+}
+
+/// The simulated robot's default onboard camera resolution (square, pixels).
+pub fn default_onboard_resolution() -> usize {
+    SimConfig::default().onboard_resolution
+}
+
+/// The factory for a rig (`None`: the embedded simulator with its defaults), with a workflow's
+/// request on top: the rig's localisation and calibration files, then the request's overrides.
+pub fn for_rig(rig: Option<&Loaded<RigSpec>>, request: &RobotRequest) -> Result<Box<dyn RobotFactory>, BackendError> {
+    let mut sim = SimConfig::default();
+    if let Some(rig) = rig {
+        if rig.spec.backend == RigBackend::External {
+            return Err(BackendError::Setup(format!(
+                "{}: backend `external`: no backend connects a real vehicle yet (MAVLink and vendor \
+                 bridges are planned); campaigns run on `backend: sim`",
+                rig.path.display()
+            )));
+        }
+        sim.localisation = rig.spec.localisation;
+        if rig.spec.pool_cameras.iter().all(|c| c.calibration.is_some()) {
+            let cameras =
+                rig_cameras(rig, None).map_err(|e| BackendError::Setup(format!("rig {}: {e}", rig.path.display())))?;
+            sim.pool_calibration = Some(cameras);
+        }
+    }
+    if let Some(r) = request.onboard_resolution {
+        sim.onboard_resolution = r;
+    }
+    if let Some(l) = request.localisation {
+        sim.localisation = l;
+    }
+    Ok(Box::new(SimRobots::new(sim)))
+}
+
+/// The simulator's localisation pipeline: perception's localiser with the hull marker.
+pub fn camera_localiser() -> LocaliserBuilder {
+    LocaliserBuilder(Arc::new(|setup| {
+        Localiser::from_setup(setup).map(|l| Box::new(l) as Box<dyn PoolLocaliser>).map_err(|e| e.to_string())
+    }))
+}
+
+/// Simulated robots of one configuration.
+pub struct SimRobots {
+    config: SimConfig,
+}
+
+impl SimRobots {
+    /// `config` with perception's localiser added where it has none.
+    pub fn new(mut config: SimConfig) -> Self {
+        config.localiser.get_or_insert_with(camera_localiser);
+        SimRobots { config }
+    }
+}
+
+impl RobotFactory for SimRobots {
+    fn backend(&self) -> &'static str {
+        "sim"
+    }
+    fn localisation(&self) -> LocalisationMode {
+        self.config.localisation
+    }
+    fn onboard_resolution(&self) -> usize {
+        self.config.onboard_resolution
+    }
+    fn build(&self) -> Result<Box<dyn Robot>, RobotError> {
+        Ok(Box::new(SimRobot::new(self.config.clone())))
+    }
+    fn jaw_calibration_frames(&self, scene: &Scene) -> Result<Option<Vec<(Frame, f64)>>, RobotError> {
+        SimRobot::jaw_calibration_frames(scene, self.config.onboard_resolution).map(Some)
+    }
+}
+
+/// Writes a survey of the simulator's pool cameras into `dir`: the robot placed at `views`
+/// poses spread over the pool (heights 0.3-1.0 m, headings all round, small tilts), a PNG per
+/// camera and pose, the cameras' exact intrinsics (on a real rig: `aquabot calibrate
+/// intrinsics`), and `views.yaml` with the poses, the target being the hull's marker. Returns
+/// the views file's path.
+pub fn write_sim_survey(
+    scene: &aquabot_spec::task::Scene,
+    dir: &Path,
+    views: usize,
+    seed: u64,
+) -> Result<PathBuf, BackendError> {
+    std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
+    let mut robot = SimRobot::new(SimConfig::default());
+    robot.reset_scene(scene, seed, None)?;
+    let setup = || BackendError::Setup("the simulator has no pool cameras".into());
+    let exact = robot.pool_calibration().ok_or_else(setup)?;
+    let centre = robot.hull_marker_centre_body_m().ok_or_else(setup)?;
+    let mut cameras = BTreeMap::new();
+    for cam in &exact {
+        let file = format!("{}_intrinsics.yaml", cam.name);
+        let calib = IntrinsicsCalibration { intrinsics: cam.intrinsics.clone(), rms_px: 0.0, views: 0 };
+        save_intrinsics(&dir.join(&file), &calib)?;
+        cameras.insert(cam.name.clone(), SurveyCamera { intrinsics: PathBuf::from(file) });
+    }
+    let pool = scene.pool.size_m;
+    let mut rng = Rng::derive(seed, 0x5_0_2_7E7);
+    let mut out = Vec::with_capacity(views);
+    for v in 0..views {
+        let position = [
+            rng.range(-0.35, 0.35) * pool[0],
+            rng.range(-0.35, 0.35) * pool[1],
+            rng.range(0.3, 1.0_f64.min(pool[2] - 0.3)),
+        ];
+        let rpy_deg = [rng.range(-8.0, 8.0), rng.range(-8.0, 8.0), rng.range(-180.0, 180.0)];
+        let world = robot.world_mut().ok_or_else(setup)?;
+        world.vehicle.position = Vector3::from(position);
+        let [r, p, y] = rpy_deg.map(f64::to_radians);
+        world.vehicle.attitude = UnitQuaternion::from_euler_angles(r, p, y);
+        let mut images = BTreeMap::new();
+        for id in [CameraId::PoolLeft, CameraId::PoolRight] {
+            let frame = robot.render_now(id).ok_or_else(setup)?;
+            let file = format!("v{v:03}_{}.png", id.name());
+            aquabot_perception::write_png(&dir.join(&file), &frame)?;
+            images.insert(id.name().to_string(), PathBuf::from(file));
+        }
+        out.push(SurveyView { position_m: position, rpy_deg, images });
+    }
+    let survey = Survey {
+        target: SurveyTarget {
+            id: aquabot_types::marker::HULL_MARKER_ID as u32,
+            side_m: aquabot_types::marker::HULL_MARKER_SIDE_M,
+            centre_m: [centre.x, centre.y, centre.z],
+        },
+        cameras,
+        views: out,
+    };
+    // JSON is YAML: the views file is written as JSON, readable by the YAML loader.
+    let path = dir.join("views.yaml");
+    let text = serde_json::to_string_pretty(&survey).map_err(|e| io_err(&path, e))?;
+    std::fs::write(&path, text + "\n").map_err(|e| io_err(&path, e))?;
+    Ok(path)
+}
+

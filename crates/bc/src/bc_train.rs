@@ -1,0 +1,378 @@
+//! Training behaviour cloning from a demonstration dataset.
+//!
+//! Samples: at each 10 Hz control step of an episode, the last `obs_horizon` frames of each
+//! camera (the first frame repeated at the start) and the next `action_horizon` actions at 10 Hz
+//! spacing. A batch is made of clips of `window` consecutive samples, so the frames that
+//! neighbouring samples share go through the encoder once (with obs horizon 2 and window 4, 1.25
+//! encoder passes per sample instead of 2). Frames are decoded once into u8 tensors; clips are
+//! cast, randomly shifted (a random crop with 4 px padding) and colour-jittered on the fly.
+//! Episodes are split into training and held-out validation episodes; the learning rate follows a
+//! cosine schedule after a short warm-up; the checkpoint with the best validation loss is kept.
+
+use std::path::Path;
+
+use tch::{Kind, Tensor};
+
+use super::bc::{image_input, BcConfig, BcError, BcNet};
+use aquabot_types::rng::Rng;
+use aquabot_store::demos::DemoStore;
+
+/// Settings of `aquabot train`.
+#[derive(Clone, Debug)]
+pub struct TrainConfig {
+    pub net: BcConfig,
+    pub epochs: usize,
+    pub batch: usize,
+    pub lr: f64,
+    /// Fraction of episodes held out for validation (at least one).
+    pub validation: f64,
+    pub seed: u64,
+    /// Stop after this many optimiser steps per epoch (None: a full pass).
+    pub max_steps_per_epoch: Option<usize>,
+    /// Consecutive samples per clip (1: independent samples).
+    pub window: usize,
+    /// Start from this checkpoint instead of fresh weights (its statistics are kept).
+    pub init: Option<std::path::PathBuf>,
+}
+
+impl TrainConfig {
+    /// The network and schedule a task's `training` section asks for.
+    pub fn from_spec(t: &aquabot_spec::task::Training, seed: u64) -> Self {
+        let net = BcConfig {
+            width: t.encoder_width as i64,
+            image: t.image as i64,
+            obs_horizon: t.obs_horizon as i64,
+            action_horizon: t.action_horizon as i64,
+            loss: t.loss,
+            proprio: t.proprioception.clone(),
+            ..BcConfig::paper()
+        };
+        TrainConfig {
+            net,
+            epochs: t.epochs as usize,
+            batch: t.batch as usize,
+            lr: t.lr,
+            validation: t.validation,
+            seed,
+            max_steps_per_epoch: None,
+            window: t.window as usize,
+            init: None,
+        }
+    }
+}
+
+/// One episode's decoded frames (per camera, [T, 3, H, W] u8) and actions at each frame.
+struct Episode {
+    frames: Vec<Tensor>,
+    /// [T, action_horizon, 8]
+    targets: Tensor,
+    /// [T, P]: the configured proprioception at each frame, in the robot's units.
+    proprio: Tensor,
+    len: i64,
+}
+
+pub struct Dataset {
+    episodes: Vec<Episode>,
+    pub mean: Vec<f32>,
+    pub std: Vec<f32>,
+    pub proprio_mean: Vec<f32>,
+    pub proprio_std: Vec<f32>,
+    /// The dataset file and the SHA-256 of its bytes when it was loaded.
+    pub path: std::path::PathBuf,
+    pub sha256: String,
+}
+
+impl Dataset {
+    pub fn episodes(&self) -> usize {
+        self.episodes.len()
+    }
+    /// Training samples (one per 10 Hz frame) over all episodes.
+    pub fn samples(&self) -> i64 {
+        self.episodes.iter().map(|e| e.len).sum()
+    }
+}
+
+/// Mean and standard deviation (at least `floor`) of each component of `rows`.
+fn stats(rows: &[Vec<f64>], dim: usize, floor: f64) -> (Vec<f32>, Vec<f32>) {
+    let n = rows.len().max(1) as f64;
+    let mean: Vec<f64> = (0..dim).map(|k| rows.iter().map(|a| a[k]).sum::<f64>() / n).collect();
+    let std =
+        (0..dim).map(|k| ((rows.iter().map(|a| (a[k] - mean[k]).powi(2)).sum::<f64>() / n).sqrt().max(floor)) as f32);
+    (mean.iter().map(|m| *m as f32).collect(), std.collect())
+}
+
+pub const CAMERAS: [&str; 2] = ["top", "front"];
+
+/// Loads and decodes a dataset for `cfg`; episodes that lack a camera's frames are skipped.
+/// With `stages`, only the frames of those stages are samples (the stages the cloned policy
+/// drives; in trash sorting the grasp, not the navigation and release that follow it).
+pub async fn load_dataset(path: &Path, cfg: &BcConfig, stages: Option<&[usize]>) -> Result<Dataset, BcError> {
+    let store = DemoStore::open(path, false).await.map_err(|e| BcError::Dataset(e.to_string()))?;
+    let headers = store.episodes().await.map_err(|e| BcError::Dataset(e.to_string()))?;
+    let mut episodes = Vec::new();
+    let mut all_actions: Vec<Vec<f64>> = Vec::new();
+    let mut all_proprio: Vec<Vec<f64>> = Vec::new();
+    for h in &headers {
+        let steps = store.steps(h.episode_id).await.map_err(|e| BcError::Dataset(e.to_string()))?;
+        let mut per_cam = Vec::new();
+        let mut times: Vec<f64> = Vec::new();
+        for cam in CAMERAS.iter().take(cfg.cameras as usize) {
+            let frames = store.frames(h.episode_id, cam).await.map_err(|e| BcError::Dataset(e.to_string()))?;
+            if times.is_empty() {
+                times = frames.iter().map(|f| f.t_s).collect();
+            }
+            let mut images = Vec::with_capacity(frames.len());
+            for f in &frames {
+                let (w, hgt, rgb) =
+                    aquabot_perception::decode_image(&f.jpeg).map_err(|e| BcError::Dataset(e.to_string()))?;
+                // Stored as bytes; frames of another size are resized to the policy's input.
+                let x = image_input(&rgb, w as i64, hgt as i64, cfg.image);
+                images.push((x * 255.0).round().clamp(0.0, 255.0).to_kind(Kind::Uint8));
+            }
+            if images.is_empty() {
+                continue;
+            }
+            per_cam.push(Tensor::cat(&images, 0));
+        }
+        let mut len = per_cam.iter().map(|t| t.size()[0]).min().unwrap_or(0);
+        if per_cam.len() != cfg.cameras as usize || len == 0 || steps.is_empty() {
+            continue;
+        }
+        // Targets: the actions at each frame's time and the next ones at 10 Hz.
+        // and the proprioception reported at the frame's time.
+        let at = |t: f64| steps.iter().find(|s| s.t_s >= t - 1e-6).or(steps.last());
+        if let Some(keep) = stages {
+            // The driven stages come first (they are the episode's opening stages): cut the
+            // episode at the first frame of another stage.
+            let first_other = (0..len as usize).find(|&i| at(times[i]).is_some_and(|s| !keep.contains(&s.stage)));
+            if let Some(n) = first_other {
+                len = n as i64;
+                for t in per_cam.iter_mut() {
+                    *t = t.narrow(0, 0, len);
+                }
+            }
+            if len == 0 {
+                continue;
+            }
+        }
+        let mut targets = Vec::with_capacity((len * cfg.action_horizon * 8) as usize);
+        let mut proprio = Vec::with_capacity(len as usize * cfg.proprio.len());
+        for i in 0..len as usize {
+            if let Some(s) = at(times[i]) {
+                let p: Vec<f64> = cfg
+                    .proprio
+                    .iter()
+                    .map(|k| k.read(s.gripper_opening, s.gripper_rate, s.rpy_rad, s.depth_m))
+                    .collect();
+                proprio.extend(p.iter().map(|x| *x as f32));
+                all_proprio.push(p);
+            }
+            for j in 0..cfg.action_horizon as usize {
+                let a = at(times[i] + 0.1 * j as f64).map(|s| s.label.unwrap_or(s.action)).unwrap_or([0.0; 8]);
+                if j == 0 {
+                    all_actions.push(a.to_vec());
+                }
+                targets.extend(a.iter().map(|x| *x as f32));
+            }
+        }
+        let targets = Tensor::from_slice(&targets).view([len, cfg.action_horizon, 8]);
+        let proprio = Tensor::from_slice(&proprio).view([len, cfg.proprio.len() as i64]);
+        episodes.push(Episode { frames: per_cam, targets, proprio, len });
+    }
+    store.close().await;
+    // The file's bytes once the store is closed (its write-ahead log folded in).
+    let sha256 = aquabot_spec::sha256_file(path).map_err(|e| BcError::Dataset(format!("{}: {e}", path.display())))?;
+    if episodes.len() < 2 {
+        return Err(BcError::Dataset(format!("{}: needs at least 2 episodes, has {}", path.display(), episodes.len())));
+    }
+    let (mean, std) = stats(&all_actions, 8, 1e-2);
+    let (proprio_mean, proprio_std) = stats(&all_proprio, cfg.proprio.len(), 1e-3);
+    Ok(Dataset { episodes, mean, std, proprio_mean, proprio_std, path: path.to_path_buf(), sha256 })
+}
+
+/// One batch: per camera [B, window + obs_horizon - 1, 3, H, W] floats in [0, 1], the
+/// proprioception [B, window, P] and the targets [B, window, action_horizon, 8].
+struct Batch {
+    images: Vec<Tensor>,
+    proprio: Tensor,
+    targets: Tensor,
+}
+
+impl Batch {
+    fn to_device(self, device: tch::Device) -> Batch {
+        Batch {
+            images: self.images.into_iter().map(|t| t.to_device(device)).collect(),
+            proprio: self.proprio.to_device(device),
+            targets: self.targets.to_device(device),
+        }
+    }
+    fn loss(&self, net: &BcNet, train: bool) -> Tensor {
+        net.loss(&self.images, Some(&self.proprio), &self.targets, train)
+    }
+}
+
+/// A batch of clips, each `window` consecutive samples from `(episode, first sample)`. Indices
+/// past either end of the episode repeat its first or last frame.
+fn batch(ds: &Dataset, clips: &[(usize, i64)], cfg: &BcConfig, window: i64, augment: bool, rng: &mut Rng) -> Batch {
+    let h = cfg.obs_horizon;
+    let mut cams = Vec::new();
+    for c in 0..cfg.cameras as usize {
+        let imgs: Vec<Tensor> = clips
+            .iter()
+            .map(|&(e, start)| {
+                let ep = &ds.episodes[e];
+                let idx: Vec<i64> = (start - (h - 1)..start + window).map(|i| i.clamp(0, ep.len - 1)).collect();
+                let x = ep.frames[c].index_select(0, &Tensor::from_slice(&idx)).to_kind(Kind::Float) / 255.0;
+                if augment {
+                    augment_clip(&x, cfg.image, rng)
+                } else {
+                    x
+                }
+            })
+            .collect();
+        cams.push(Tensor::stack(&imgs, 0));
+    }
+    let per_sample = |pick: fn(&Episode) -> &Tensor| -> Tensor {
+        let rows: Vec<Tensor> = clips
+            .iter()
+            .map(|&(e, start)| {
+                let ep = &ds.episodes[e];
+                let idx: Vec<i64> = (start..start + window).map(|i| i.clamp(0, ep.len - 1)).collect();
+                pick(ep).index_select(0, &Tensor::from_slice(&idx))
+            })
+            .collect();
+        Tensor::stack(&rows, 0)
+    };
+    Batch { images: cams, proprio: per_sample(|ep| &ep.proprio), targets: per_sample(|ep| &ep.targets) }
+}
+
+/// One clip's augmentation, the same for all its frames (so motion between frames stays
+/// intact): a random shift (pad 4 px, crop back) and brightness/contrast jitter.
+fn augment_clip(x: &Tensor, size: i64, rng: &mut Rng) -> Tensor {
+    let (dx, dy) = (rng.below(9) as i64, rng.below(9) as i64);
+    let shifted = x.pad([4, 4, 4, 4], "replicate", None).narrow(2, dy, size).narrow(3, dx, size);
+    let brightness = rng.range(-0.1, 0.1);
+    let contrast = rng.range(0.85, 1.15);
+    ((shifted - 0.5) * contrast + 0.5 + brightness).clamp(0.0, 1.0)
+}
+
+/// Clip starts covering each episode once, from a per-epoch offset in [0, window).
+fn clips(ds: &Dataset, episodes: std::ops::Range<usize>, window: i64, offset: i64) -> Vec<(usize, i64)> {
+    episodes
+        .flat_map(|e| {
+            let len = ds.episodes[e].len;
+            let first = if offset < len { offset } else { 0 };
+            (first..len).step_by(window as usize).map(move |s| (e, s))
+        })
+        .collect()
+}
+
+/// Per-epoch losses.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpochReport {
+    pub epoch: usize,
+    pub train_loss: f64,
+    pub validation_loss: f64,
+}
+
+/// Trains on the dataset, keeping the checkpoint with the best validation loss at `out`.
+pub fn train(
+    ds: &Dataset,
+    cfg: &TrainConfig,
+    out: &Path,
+    mut on_epoch: impl FnMut(&EpochReport),
+) -> Result<Vec<EpochReport>, BcError> {
+    tch::manual_seed(cfg.seed as i64);
+    let mut rng = Rng::new(cfg.seed);
+    let device = BcNet::default_device();
+    let mut net = match &cfg.init {
+        Some(path) => {
+            let net = BcNet::load(path, device)?;
+            if net.config != cfg.net {
+                return Err(BcError::Checkpoint {
+                    path: path.display().to_string(),
+                    message: format!("its network {:?} is not the one asked for, {:?}", net.config, cfg.net),
+                });
+            }
+            net
+        }
+        None => {
+            let mut net = BcNet::new(cfg.net.clone(), device);
+            net.set_action_stats(&ds.mean, &ds.std);
+            net.set_proprio_stats(&ds.proprio_mean, &ds.proprio_std);
+            net
+        }
+    };
+    net.provenance = Some(serde_json::json!({
+        "dataset": ds.path.display().to_string(),
+        "dataset_sha256": ds.sha256,
+        "episodes": ds.episodes(),
+        "samples": ds.samples(),
+        "init": cfg.init.as_ref().map(|p| p.display().to_string()),
+        "seed": cfg.seed,
+        "epochs": cfg.epochs,
+    }));
+    let mut opt = net.optimizer(cfg.lr)?;
+    let window = cfg.window.max(1) as i64;
+    let clips_per_batch = (cfg.batch / window as usize).max(1);
+    let n_val = ((ds.episodes.len() as f64 * cfg.validation).ceil() as usize).clamp(1, ds.episodes.len() - 1);
+    let (train_eps, val_eps) = (0..ds.episodes.len() - n_val, ds.episodes.len() - n_val..ds.episodes.len());
+    let val_clips = clips(ds, val_eps, window, 0);
+    let steps_per_epoch = {
+        let full = clips(ds, train_eps.clone(), window, 0).len().div_ceil(clips_per_batch);
+        cfg.max_steps_per_epoch.map_or(full, |m| m.min(full))
+    };
+    let total_steps = (steps_per_epoch * cfg.epochs).max(1);
+    let warmup = (total_steps / 50).max(1);
+    let mut step = 0usize;
+    let mut best = f64::INFINITY;
+    let mut reports = Vec::new();
+    for epoch in 0..cfg.epochs {
+        let offset = rng.below(window as usize) as i64;
+        let mut train_clips = clips(ds, train_eps.clone(), window, offset);
+        for i in (1..train_clips.len()).rev() {
+            let j = rng.below(i + 1);
+            train_clips.swap(i, j);
+        }
+        let mut total = 0.0;
+        let mut count = 0;
+        for chunk in train_clips.chunks(clips_per_batch).take(steps_per_epoch) {
+            opt.set_lr(cosine_lr(cfg.lr, step, warmup, total_steps));
+            let loss = batch(ds, chunk, &cfg.net, window, true, &mut rng).to_device(device).loss(&net, true);
+            opt.backward_step(&loss);
+            total += loss.double_value(&[]);
+            count += 1;
+            step += 1;
+        }
+        let mut vtotal = 0.0;
+        let mut vcount = 0;
+        tch::no_grad(|| {
+            for chunk in val_clips.chunks(clips_per_batch) {
+                let b = batch(ds, chunk, &cfg.net, window, false, &mut rng).to_device(device);
+                vtotal += b.loss(&net, false).double_value(&[]) * chunk.len() as f64;
+                vcount += chunk.len();
+            }
+        });
+        let r = EpochReport {
+            epoch,
+            train_loss: total / count.max(1) as f64,
+            validation_loss: vtotal / vcount.max(1) as f64,
+        };
+        if r.validation_loss < best {
+            best = r.validation_loss;
+            net.save(out)?;
+        }
+        on_epoch(&r);
+        reports.push(r);
+    }
+    Ok(reports)
+}
+
+/// Linear warm-up to `lr`, then a cosine decay to a hundredth of it.
+fn cosine_lr(lr: f64, step: usize, warmup: usize, total: usize) -> f64 {
+    if step < warmup {
+        return lr * (step + 1) as f64 / warmup as f64;
+    }
+    let p = (step - warmup) as f64 / (total - warmup).max(1) as f64;
+    lr * (0.01 + 0.99 * 0.5 * (1.0 + (std::f64::consts::PI * p.min(1.0)).cos()))
+}

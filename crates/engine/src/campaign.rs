@@ -1,0 +1,650 @@
+//! Campaigns: a study of trials run until its budget of COMPLETE trials is met.
+//!
+//! Per trial: read the history from the store, choose params (the optimiser, a fixed setting or
+//! a grid point), record the trial RUNNING with its params and a heartbeat before anything moves,
+//! run the episode, then write the outcome and events in one transaction (telemetry streams in
+//! during the episode). On start, trials left RUNNING by a dead process are marked FAIL/aborted,
+//! so rerunning the same command after kill -9 or a power loss carries on: no trial is lost,
+//! duplicated, or counted twice.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use super::clock::SimClock;
+use super::episode::{run_episode, EpisodePlan, EpisodeResult, Outcome};
+use super::telemetry::spawn_writer;
+use super::EngineError;
+use aquabot_optim::random::{GridSearch, RandomSearch};
+use aquabot_optim::surrogate::{Settings, SurrogateOptimizer};
+use aquabot_optim::{trial_seed, Optimizer};
+use aquabot_robot::RobotFactory;
+use aquabot_spec::experiment::GridMode;
+use aquabot_spec::experiment::{OptimizerKind, SurrogateVariant};
+use aquabot_spec::{Axis, ExperimentKind, Loaded, LoadedExperiment, Parameter, TaskSpec};
+use aquabot_store::{
+    NewStudy, NewTrial, ParamValue, SpecText, TrialMode, TrialOutcome, TrialRecord, TrialState, TrialStore,
+};
+
+/// Options of `aquabot run` that are not in the experiment file.
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    /// Overrides the experiment's `episodes`.
+    pub episodes: Option<u32>,
+    /// Overrides the experiment's `seed`.
+    pub seed: Option<u64>,
+    /// Run the simulator at most this many times faster than real time.
+    pub pace: Option<f64>,
+    pub telemetry_hz: f64,
+    /// Give up after this many FAIL trials in a row (reset failures, setup trouble).
+    pub max_consecutive_failures: u32,
+    /// Overrides the experiment's optimiser and surrogate variant (comparisons).
+    pub optimizer: Option<OptimizerKind>,
+    pub variant: Option<SurrogateVariant>,
+    /// Overrides the study name (comparisons in one store).
+    pub study: Option<String>,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        RunOptions {
+            episodes: None,
+            seed: None,
+            pace: None,
+            telemetry_hz: 10.0,
+            max_consecutive_failures: 10,
+            optimizer: None,
+            variant: None,
+            study: None,
+        }
+    }
+}
+
+/// One finished trial, as progress reporting sees it.
+#[derive(Clone, Debug)]
+pub struct TrialReport {
+    pub number: i64,
+    pub mode: TrialMode,
+    pub arm: Option<String>,
+    pub params: Vec<(Axis, f64)>,
+    pub state: TrialState,
+    pub success: bool,
+    pub completion_time_s: Option<f64>,
+    pub value: Option<f64>,
+    pub failure_reason: Option<String>,
+}
+
+/// Receives campaign progress (the CLI draws a progress bar from it).
+pub trait Progress: Send {
+    fn begin(&mut self, _study: &str, _budget: u64, _complete: u64) {}
+    fn trial_started(&mut self, _number: i64, _params: &[(Axis, f64)]) {}
+    fn trial_finished(&mut self, _report: &TrialReport) {}
+    fn note(&mut self, _message: &str) {}
+}
+
+/// Progress that only logs.
+pub struct LogProgress;
+impl Progress for LogProgress {
+    fn trial_finished(&mut self, r: &TrialReport) {
+        tracing::info!(number = r.number, state = r.state.as_str(), success = r.success, value = ?r.value, "trial finished");
+    }
+    fn note(&mut self, message: &str) {
+        tracing::info!("{message}");
+    }
+}
+
+/// Per arm (variant, grid point, task/arm, or the whole self-learning run).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ArmSummary {
+    pub arm: String,
+    pub complete: usize,
+    pub successes: usize,
+    pub mean_time_s: Option<f64>,
+    pub std_time_s: Option<f64>,
+    pub best_time_s: Option<f64>,
+    pub best_params: BTreeMap<String, f64>,
+}
+
+#[derive(Clone, Debug)]
+pub struct CampaignSummary {
+    pub study: String,
+    pub kind: ExperimentKind,
+    pub budget: u64,
+    pub complete: u64,
+    pub failed: u64,
+    /// Trials found RUNNING when the campaign started, now FAIL/aborted.
+    pub aborted_on_resume: Vec<i64>,
+    pub interrupted: bool,
+    pub arms: Vec<ArmSummary>,
+}
+
+/// A setting trials are run at.
+#[derive(Clone, Debug)]
+struct Arm {
+    label: Option<String>,
+    task: usize,
+    variant: Option<usize>,
+    params: Vec<(Axis, f64)>,
+}
+
+fn gains(task: &TaskSpec, params: &[(Axis, f64)]) -> [f64; 6] {
+    let mut g = [1.0; 6];
+    for a in &task.speed.dimensions {
+        g[a.action_index()] = task.speed.base;
+    }
+    for (a, v) in params {
+        g[a.action_index()] = *v;
+    }
+    g
+}
+
+pub fn spec_text<T>(kind: &'static str, l: &Loaded<T>) -> SpecText {
+    SpecText { kind, path: l.path.display().to_string(), text: l.text.clone(), sha256: l.sha256.clone() }
+}
+
+pub fn param_values(params: &[(Axis, f64)], space: &[Parameter]) -> Vec<ParamValue> {
+    params
+        .iter()
+        .map(|(a, v)| {
+            let (lo, hi) = space.iter().find(|p| p.name == *a).map(|p| (p.low, p.high)).unwrap_or((0.5, 3.0));
+            ParamValue { name: a.name().to_string(), value: *v, low: lo.min(*v), high: hi.max(*v) }
+        })
+        .collect()
+}
+
+/// The settings an experiment runs, in order (not used by self-learning, which has one).
+async fn arms<S: TrialStore>(exp: &LoadedExperiment, store: &S) -> Result<Vec<Arm>, EngineError> {
+    let e = &exp.experiment.spec;
+    let task = &exp.task.spec;
+    let fixed: Vec<(Axis, f64)> = match &e.params {
+        Some(p) => p.iter().map(|(a, v)| (*a, *v)).collect(),
+        None => task.speed.dimensions.iter().map(|a| (*a, task.speed.base)).collect(),
+    };
+    Ok(match e.kind {
+        ExperimentKind::SelfLearning => vec![Arm { label: None, task: 0, variant: None, params: Vec::new() }],
+        ExperimentKind::Evaluate => match &e.variants {
+            Some(vs) => (0..vs.len())
+                .map(|i| Arm { label: Some(vs[i].name.clone()), task: 0, variant: Some(i), params: fixed.clone() })
+                .collect(),
+            None => vec![Arm { label: None, task: 0, variant: None, params: fixed }],
+        },
+        ExperimentKind::Sweep => {
+            let Some(grid) = &e.grid else { return Err(EngineError::Setup("a sweep needs a grid".into())) };
+            let dims = grid.dimensions.clone().unwrap_or_else(|| task.speed.dimensions.clone());
+            let points: Vec<Vec<(Axis, f64)>> = match grid.mode {
+                GridMode::Tied => grid.values.iter().map(|v| dims.iter().map(|a| (*a, *v)).collect()).collect(),
+                GridMode::Product => {
+                    let mut pts: Vec<Vec<(Axis, f64)>> = vec![Vec::new()];
+                    for a in &dims {
+                        pts = pts
+                            .into_iter()
+                            .flat_map(|p| {
+                                grid.values.iter().map(move |v| {
+                                    let mut q = p.clone();
+                                    q.push((*a, *v));
+                                    q
+                                })
+                            })
+                            .collect();
+                    }
+                    pts
+                }
+            };
+            points
+                .into_iter()
+                .map(|p| {
+                    let label = p.iter().map(|(a, v)| format!("{a}={v}")).collect::<Vec<_>>().join(",");
+                    let label = match grid.mode {
+                        GridMode::Tied => format!("gain={}", p.first().map_or(0.0, |x| x.1)),
+                        GridMode::Product => label,
+                    };
+                    Arm { label: Some(label), task: 0, variant: None, params: p }
+                })
+                .collect()
+        }
+        ExperimentKind::Transfer => {
+            let Some(source) = &e.source else { return Err(EngineError::Setup("a transfer needs a source".into())) };
+            let learned = match &source.store {
+                Some(path) => {
+                    let other = aquabot_store::SqliteStore::open_read_only(&exp.experiment.resolve(path)).await?;
+                    learned_params(&other, source, e.seed).await?
+                }
+                None => learned_params(store, source, e.seed).await?,
+            };
+            let mut out = Vec::new();
+            for (i, t) in exp.transfer_tasks.iter().enumerate() {
+                let base: Vec<(Axis, f64)> = t.spec.speed.dimensions.iter().map(|a| (*a, t.spec.speed.base)).collect();
+                out.push(Arm {
+                    label: Some(format!("{}/base", t.spec.name)),
+                    task: i + 1,
+                    variant: None,
+                    params: base,
+                });
+                out.push(Arm {
+                    label: Some(format!("{}/learned", t.spec.name)),
+                    task: i + 1,
+                    variant: None,
+                    params: learned.clone(),
+                });
+            }
+            out
+        }
+    })
+}
+
+/// The optimiser a self-learning experiment asks for (campaigns and ask/tell share it).
+pub fn build_optimizer(
+    exp: &LoadedExperiment,
+    seed: u64,
+    budget: u64,
+    optimizer: Option<OptimizerKind>,
+    variant: Option<SurrogateVariant>,
+) -> Box<dyn Optimizer> {
+    let e = &exp.experiment.spec;
+    let space = exp.parameter_space();
+    match optimizer.or(e.optimizer).unwrap_or_default() {
+        OptimizerKind::Random => Box::new(RandomSearch { space, seed }),
+        OptimizerKind::Surrogate => {
+            let mut s = e.surrogate.clone().unwrap_or_default();
+            if let Some(v) = variant {
+                s.variant = v;
+            }
+            Box::new(SurrogateOptimizer {
+                space,
+                seed,
+                exploration: e.exploration.clone().unwrap_or_default(),
+                settings: Settings::resolve(&s),
+                budget,
+            })
+        }
+    }
+}
+
+/// The COMPLETE trials of a study, and an error naming it when it has no successful one.
+async fn source_trials<S: TrialStore>(store: &S, study: &str) -> Result<Vec<TrialRecord>, EngineError> {
+    let id = store
+        .find_study(study)
+        .await?
+        .ok_or_else(|| EngineError::Setup(format!("source study `{study}` is not in the store: run it first")))?;
+    let trials: Vec<TrialRecord> =
+        store.trials(id).await?.into_iter().filter(|t| t.state == TrialState::Complete).collect();
+    if !trials.iter().any(|t| t.success == Some(true)) {
+        return Err(EngineError::Setup(format!("source study `{study}` has no successful trial yet")));
+    }
+    Ok(trials)
+}
+
+fn axes_of(params: &BTreeMap<String, f64>) -> Vec<(Axis, f64)> {
+    params.iter().filter_map(|(k, v)| Axis::from_name(k).map(|a| (a, *v))).collect()
+}
+
+/// The params of a study's best successful COMPLETE trial.
+pub async fn best_params<S: TrialStore>(store: &S, study: &str) -> Result<Vec<(Axis, f64)>, EngineError> {
+    let trials = source_trials(store, study).await?;
+    let best = trials
+        .iter()
+        .filter(|t| t.success == Some(true))
+        .min_by(|a, b| a.value.unwrap_or(f64::INFINITY).total_cmp(&b.value.unwrap_or(f64::INFINITY)));
+    Ok(best.map(|t| axes_of(&t.params)).unwrap_or_default())
+}
+
+/// The speed vector a transfer carries over from its source study (`source.pick`).
+///
+/// `surrogate` fits the default surrogate to every COMPLETE trial that set the axes all of them
+/// set, over the paper's [0.5, 3] widened to what was tried, and takes its minimum (seeded by the
+/// transfer's seed, so a resumed transfer picks the same vector from the same history).
+pub async fn learned_params<S: TrialStore>(
+    store: &S,
+    source: &aquabot_spec::experiment::Source,
+    seed: u64,
+) -> Result<Vec<(Axis, f64)>, EngineError> {
+    use aquabot_spec::experiment::{Pick, Surrogate};
+    match source.pick {
+        Pick::BestTrial => best_params(store, &source.study).await,
+        Pick::Surrogate => {
+            let trials = source_trials(store, &source.study).await?;
+            // The axes every trial set, over [0.5, 3] widened to what was tried.
+            let space: Vec<Parameter> = trials[0]
+                .params
+                .keys()
+                .filter_map(|k| Axis::from_name(k))
+                .filter(|a| trials.iter().all(|t| t.params.contains_key(a.name())))
+                .map(|name| {
+                    let seen = trials.iter().map(|t| t.params[name.name()]);
+                    Parameter { name, low: seen.clone().fold(0.5, f64::min), high: seen.fold(3.0, f64::max) }
+                })
+                .collect();
+            let data = aquabot_optim::surrogate::history_data(&space, &trials);
+            if space.is_empty() || data.len() < 2 {
+                return Err(EngineError::Setup(format!(
+                    "source study `{}` has too few trials ({}) over a common set of speed axes for a surrogate",
+                    source.study,
+                    data.len()
+                )));
+            }
+            let settings = Settings::resolve(&Surrogate::default());
+            let mut rng = aquabot_types::rng::Rng::derive(seed, 0x7472_616e_7366_6572);
+            let p = aquabot_optim::surrogate::fit_and_propose(&settings, &space, &data, &mut rng);
+            tracing::info!(
+                study = %source.study,
+                trials = data.len(),
+                predicted_s = p.predicted_value,
+                "transfer: the surrogate's minimum of the source study"
+            );
+            Ok(space.iter().map(|s| s.name).zip(p.params).collect())
+        }
+    }
+}
+
+fn arm_label_matches(t: &TrialRecord, arm: &Arm) -> bool {
+    t.variant == arm.label
+}
+
+/// Runs (or resumes) a campaign on the simulator.
+pub async fn run_campaign<S>(
+    exp: &LoadedExperiment,
+    store: &S,
+    robots: &dyn RobotFactory,
+    opts: &RunOptions,
+    progress: &mut dyn Progress,
+    stop: Arc<AtomicBool>,
+) -> Result<CampaignSummary, EngineError>
+where
+    S: TrialStore + Clone + 'static,
+{
+    let e = &exp.experiment.spec;
+    let per_setting = opts.episodes.unwrap_or(e.episodes) as u64;
+    let seed = opts.seed.unwrap_or(e.seed);
+    let space = exp.parameter_space();
+    let arms = arms(exp, store).await?;
+    let budget = per_setting * arms.len() as u64;
+    let tasks: Vec<&Loaded<TaskSpec>> = std::iter::once(&exp.task).chain(exp.transfer_tasks.iter()).collect();
+
+    let study_name = opts.study.clone().unwrap_or_else(|| e.name.clone());
+    let study = store
+        .get_or_create_study(&NewStudy {
+            name: study_name.clone(),
+            kind: e.kind.name().to_string(),
+            experiment: Some(spec_text("experiment", &exp.experiment)),
+            task: Some(spec_text("task", &exp.task)),
+            episode_budget: Some(budget as i64),
+            user_attrs: BTreeMap::from([
+                ("aquabot:kind".to_string(), serde_json::json!(e.kind.name())),
+                ("aquabot:task".to_string(), serde_json::json!(exp.task.spec.name)),
+            ]),
+        })
+        .await?;
+    let aborted = store.abort_stale_trials(study).await?;
+    if !aborted.is_empty() {
+        progress.note(&format!(
+            "resumed: trial(s) {aborted:?} were left RUNNING by an earlier process and are now FAIL/aborted"
+        ));
+    }
+
+    let mut optimizer = build_optimizer(exp, seed, budget, opts.optimizer, opts.variant);
+    let mut grid = GridSearch {
+        points: arms.iter().map(|a| (a.label.clone().unwrap_or_default(), a.params.clone())).collect(),
+        per_point: per_setting,
+    };
+    let localisation = robots.localisation().name();
+    let jaw_gauges =
+        tasks.iter().map(|t| super::jaw_gauge(&t.spec, exp.rig.as_ref(), robots)).collect::<Result<Vec<_>, _>>()?;
+    let mut robot = robots.build()?;
+    let mut clock = match opts.pace {
+        Some(f) => SimClock::paced(f),
+        None => SimClock::new(),
+    };
+    let history = store.trials(study).await?;
+    let complete_count = |h: &[TrialRecord]| h.iter().filter(|t| t.state == TrialState::Complete).count() as u64;
+    progress.begin(&study_name, budget, complete_count(&history).min(budget));
+
+    let mut consecutive_failures = 0;
+    let mut interrupted = false;
+    loop {
+        let history = store.trials(study).await?;
+        if complete_count(&history) >= budget {
+            break;
+        }
+        if stop.load(Ordering::Relaxed) {
+            interrupted = true;
+            break;
+        }
+        // Choose the setting and params.
+        let (arm, params, mode, attrs) = if e.kind == ExperimentKind::SelfLearning {
+            let number = history.len() as i64;
+            let s = optimizer.suggest(&history, number)?;
+            (arms[0].clone(), s.params, s.mode, s.attrs)
+        } else if e.kind == ExperimentKind::Sweep {
+            let s = grid.suggest(&history, history.len() as i64)?;
+            let label = s.attrs.get("grid_point").and_then(|v| v.as_str()).unwrap_or_default().to_string();
+            let arm = arms
+                .iter()
+                .find(|a| a.label.as_deref() == Some(label.as_str()))
+                .cloned()
+                .ok_or_else(|| EngineError::Setup(format!("grid point {label} unknown")))?;
+            (arm, s.params, s.mode, s.attrs)
+        } else {
+            let arm = arms
+                .iter()
+                .find(|a| {
+                    (history.iter().filter(|t| t.state == TrialState::Complete && arm_label_matches(t, a)).count()
+                        as u64)
+                        < per_setting
+                })
+                .cloned()
+                .ok_or_else(|| EngineError::Setup("no setting left to run".into()))?;
+            let mode = if e.kind == ExperimentKind::Sweep { TrialMode::Sweep } else { TrialMode::Eval };
+            let p = arm.params.clone();
+            (arm, p, mode, BTreeMap::new())
+        };
+        let task = tasks[arm.task];
+        let variant = arm.variant.and_then(|i| e.variants.as_ref().and_then(|v| v.get(i)));
+        // A variant that keeps only some categories runs on the task with only their objects.
+        let filtered = variant.and_then(|v| v.categories.as_ref()).map(|cats| {
+            let mut t = task.spec.clone();
+            t.scene.objects.retain(|o| cats.contains(&o.category_name()));
+            t
+        });
+        let task_spec = filtered.as_ref().unwrap_or(&task.spec);
+        let policy_override = match (variant, arm.task) {
+            (Some(v), _) => v.policy.as_ref().or(e.policy.as_ref()),
+            // The experiment's policy replaces its own task's, not a transfer task's.
+            (None, 0) => e.policy.as_ref(),
+            (None, _) => None,
+        };
+        let policy_spec = policy_override.unwrap_or(&task.spec.policy);
+        let policy_kind = policy_spec.kind().to_string();
+        // Which weights acted: the checkpoint's SHA-256 goes with the trial.
+        let checkpoint_sha256 = match policy_spec {
+            aquabot_spec::task::Policy::Bc { checkpoint, .. } => {
+                aquabot_spec::sha256_file(&task.resolve(checkpoint)).ok()
+            }
+            _ => None,
+        };
+        let mut system_attrs: BTreeMap<String, serde_json::Value> =
+            attrs.into_iter().map(|(k, v)| (format!("aquabot:{k}"), v)).collect();
+        system_attrs.insert("aquabot:mode".into(), serde_json::json!(mode.as_str()));
+
+        // Record the trial before anything moves.
+        let number_guess = history.len() as i64;
+        let trial_seed_value = trial_seed(seed, number_guess);
+        let trial = store
+            .start_trial(
+                study,
+                &NewTrial {
+                    params: param_values(&params, &space),
+                    mode,
+                    seed: trial_seed_value as i64,
+                    backend: robot.backend().into(),
+                    task_name: Some(task.spec.name.clone()),
+                    task_sha256: Some(task.sha256.clone()),
+                    policy_kind: Some(policy_kind),
+                    checkpoint_sha256,
+                    variant: arm.label.clone(),
+                    localisation: Some(localisation.to_string()),
+                    system_attrs,
+                },
+            )
+            .await?;
+        progress.trial_started(trial.number, &params);
+
+        let heartbeat = {
+            let store = store.clone();
+            tokio::spawn(async move {
+                loop {
+                    tokio::time::sleep(std::time::Duration::from_secs(10)).await;
+                    if store.heartbeat(trial).await.is_err() {
+                        break;
+                    }
+                }
+            })
+        };
+        let (mut sink, writer) = spawn_writer(store.clone(), trial, 4096, 256);
+        let plan = EpisodePlan {
+            task: task_spec,
+            task_dir: task.dir(),
+            policy_override,
+            gains: gains(&task.spec, &params),
+            seed: trial_seed_value,
+            telemetry_hz: opts.telemetry_hz,
+            record_cameras: Vec::new(),
+            jaw_gauge: jaw_gauges[arm.task].as_ref(),
+        };
+        let result = run_episode(robot.as_mut(), &mut clock, &plan, &mut sink, &stop).await;
+        drop(sink);
+        heartbeat.abort();
+        let written = writer.await.map_err(|e| EngineError::Setup(format!("telemetry writer: {e}")))??;
+        let result = match result {
+            Ok(r) => r,
+            Err(err) => {
+                // A setup error: the trial never ran. Record why, then stop the campaign.
+                let outcome = fail_outcome(format!("setup: {err}"));
+                store.finish_trial(trial, &outcome).await?;
+                return Err(err);
+            }
+        };
+        let outcome = to_outcome(&result, &task.spec, written);
+        store.finish_trial(trial, &outcome).await?;
+        let report = TrialReport {
+            number: trial.number,
+            mode,
+            arm: arm.label.clone(),
+            params: params.clone(),
+            state: outcome.state,
+            success: outcome.success,
+            completion_time_s: outcome.completion_time_s,
+            value: outcome.value,
+            failure_reason: outcome.failure_reason.clone(),
+        };
+        progress.trial_finished(&report);
+        if result.outcome == Outcome::Interrupted {
+            interrupted = true;
+            break;
+        }
+        if outcome.state == TrialState::Fail {
+            consecutive_failures += 1;
+            if consecutive_failures >= opts.max_consecutive_failures {
+                return Err(EngineError::Setup(format!(
+                    "{consecutive_failures} trials in a row failed to run (last: {}); stopping",
+                    outcome.failure_reason.unwrap_or_default()
+                )));
+            }
+        } else {
+            consecutive_failures = 0;
+        }
+    }
+    let history = store.trials(study).await?;
+    Ok(summarize(study_name, e.kind, budget, &history, &arms, aborted, interrupted))
+}
+
+fn fail_outcome(reason: String) -> TrialOutcome {
+    TrialOutcome {
+        state: TrialState::Fail,
+        value: None,
+        success: false,
+        completion_time_s: None,
+        failure_reason: Some(reason),
+        episode_duration_s: None,
+        events: Vec::new(),
+        telemetry: Vec::new(),
+        user_attrs: BTreeMap::new(),
+    }
+}
+
+/// COMPLETE for every episode that reached an outcome the optimiser should learn from (success,
+/// timeout, a fault the params caused); FAIL for trials that could not be judged (reset failure,
+/// interruption).
+pub fn to_outcome(r: &EpisodeResult, task: &TaskSpec, telemetry_rows: u64) -> TrialOutcome {
+    let judged = matches!(r.outcome, Outcome::Success | Outcome::Failure | Outcome::Fault);
+    let mut user_attrs = BTreeMap::from([
+        ("reset_attempts".to_string(), serde_json::json!(r.reset_attempts)),
+        ("telemetry_rows".to_string(), serde_json::json!(telemetry_rows)),
+    ]);
+    if r.telemetry_dropped > 0 {
+        user_attrs.insert("telemetry_dropped".into(), serde_json::json!(r.telemetry_dropped));
+    }
+    TrialOutcome {
+        state: if judged { TrialState::Complete } else { TrialState::Fail },
+        value: if judged { Some(r.value(&task.reward)) } else { None },
+        success: r.success(),
+        completion_time_s: r.completion_time_s,
+        failure_reason: r.failure_reason.clone(),
+        episode_duration_s: Some(r.duration_s),
+        events: r.events.clone(),
+        telemetry: Vec::new(),
+        user_attrs,
+    }
+}
+
+fn mean_std(x: &[f64]) -> (Option<f64>, Option<f64>) {
+    if x.is_empty() {
+        return (None, None);
+    }
+    let m = x.iter().sum::<f64>() / x.len() as f64;
+    let v = x.iter().map(|a| (a - m).powi(2)).sum::<f64>() / x.len() as f64;
+    (Some(m), Some(v.sqrt()))
+}
+
+fn summarize(
+    study: String,
+    kind: ExperimentKind,
+    budget: u64,
+    history: &[TrialRecord],
+    arms: &[Arm],
+    aborted: Vec<i64>,
+    interrupted: bool,
+) -> CampaignSummary {
+    let complete: Vec<&TrialRecord> = history.iter().filter(|t| t.state == TrialState::Complete).collect();
+    let arm_summaries = arms
+        .iter()
+        .map(|arm| {
+            let mine: Vec<&&TrialRecord> =
+                complete.iter().filter(|t| kind == ExperimentKind::SelfLearning || arm_label_matches(t, arm)).collect();
+            let times: Vec<f64> =
+                mine.iter().filter(|t| t.success == Some(true)).filter_map(|t| t.completion_time_s).collect();
+            let (mean, std) = mean_std(&times);
+            let best = mine.iter().filter(|t| t.success == Some(true)).min_by(|a, b| {
+                a.completion_time_s.unwrap_or(f64::INFINITY).total_cmp(&b.completion_time_s.unwrap_or(f64::INFINITY))
+            });
+            ArmSummary {
+                arm: arm.label.clone().unwrap_or_else(|| "all".into()),
+                complete: mine.len(),
+                successes: times.len(),
+                mean_time_s: mean,
+                std_time_s: std,
+                best_time_s: best.and_then(|t| t.completion_time_s),
+                best_params: best.map(|t| t.params.clone()).unwrap_or_default(),
+            }
+        })
+        .collect();
+    CampaignSummary {
+        study,
+        kind,
+        budget,
+        complete: complete.len() as u64,
+        failed: history.iter().filter(|t| t.state == TrialState::Fail).count() as u64,
+        aborted_on_resume: aborted,
+        interrupted,
+        arms: arm_summaries,
+    }
+}

@@ -1,0 +1,173 @@
+//! Trash sorting's classify stage and its data: the classifier policy, which holds still with
+//! the object in its jaws and decides its category from the front camera, and the collection of
+//! labelled frames of held objects it is trained on.
+
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+use super::clock::SimClock;
+use super::episode::{run_episode, EpisodePlan};
+use super::policy::{ActionChunk, Needs, Observation, Policy};
+use super::EngineError;
+use aquabot_bc::classifier::Classifier;
+use aquabot_robot::{action, CameraId, Command, RobotFactory};
+use aquabot_types::rng::Rng;
+use aquabot_spec::task::Policy as PolicySpec;
+use aquabot_spec::{Loaded, TaskSpec};
+
+/// Holds station with the jaws closed and averages the classifier's probabilities over `frames`
+/// new front frames; then decides.
+pub struct ClassifierPolicy {
+    model: Classifier,
+    frames: u32,
+    seen: u32,
+    last_captured_s: f64,
+    sum: Vec<f64>,
+    decision: Option<String>,
+}
+
+impl ClassifierPolicy {
+    pub fn new(model: Classifier, frames: u32) -> Self {
+        let n = model.classes.len();
+        ClassifierPolicy {
+            model,
+            frames: frames.max(1),
+            seen: 0,
+            last_captured_s: f64::NAN,
+            sum: vec![0.0; n],
+            decision: None,
+        }
+    }
+}
+
+impl Policy for ClassifierPolicy {
+    fn kind(&self) -> &'static str {
+        "classifier"
+    }
+    fn needs(&self) -> Needs {
+        Needs { cameras: vec![CameraId::Front], privileged: false }
+    }
+    fn start(&mut self, _seed: u64) {
+        self.seen = 0;
+        self.last_captured_s = f64::NAN;
+        self.sum.iter_mut().for_each(|s| *s = 0.0);
+        self.decision = None;
+    }
+    fn act(&mut self, obs: &Observation) -> ActionChunk {
+        let mut a = [0.0; action::DIM];
+        a[action::CLOSE] = 1.0;
+        if self.decision.is_none() {
+            if let Some(f) = obs.frames.iter().find(|f| f.camera == CameraId::Front) {
+                if f.captured_s != self.last_captured_s {
+                    self.last_captured_s = f.captured_s;
+                    for (s, p) in self.sum.iter_mut().zip(self.model.probabilities(&f.rgb, f.width, f.height)) {
+                        *s += p;
+                    }
+                    self.seen += 1;
+                    if self.seen >= self.frames {
+                        let best = self.sum.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, _)| i);
+                        self.decision = best.map(|i| self.model.classes[i].clone());
+                    }
+                }
+            }
+        }
+        vec![a]
+    }
+    fn decision(&self) -> Option<String> {
+        self.decision.clone()
+    }
+}
+
+/// What [`collect_held_frames`] wrote.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct HeldFrames {
+    pub episodes: usize,
+    /// Episodes in which the expert's own grasp held the object (the others put it in the jaws).
+    pub grasped: usize,
+    pub images: usize,
+    /// Images per category.
+    pub per_class: std::collections::BTreeMap<String, usize>,
+}
+
+/// Writes an image folder of front-camera frames of held objects. Per episode the scripted
+/// expert grasps the scene's object (the task's first stage; with `spawn: one_of`, the object the
+/// episode's seed draws); where its grasp fails the object is put in the jaws instead. Then the
+/// robot hovers and turns with random stick for `frames` frames at 5 Hz, each saved as
+/// `<out>/<category>/<object>_<seed>_<k>.png`. The folder is written beside `out` and renamed
+/// into place when complete; an existing `out` is refused.
+pub async fn collect_held_frames(
+    task: &Loaded<TaskSpec>,
+    episodes: usize,
+    frames: usize,
+    seed: u64,
+    robots: &dyn RobotFactory,
+    out: &Path,
+) -> Result<HeldFrames, EngineError> {
+    let io = |p: &Path, e: std::io::Error| EngineError::Setup(format!("{}: {e}", p.display()));
+    if out.exists() {
+        return Err(EngineError::Setup(format!("{} exists: choose another folder or remove it", out.display())));
+    }
+    let tmp = out.with_extension("partial");
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).map_err(|e| io(&tmp, e))?;
+    }
+    let scene = &task.spec.scene;
+    let mut grasp_task = task.spec.clone();
+    grasp_task.stages.truncate(1);
+    let expert: PolicySpec = serde_json::from_value(serde_json::json!({"scripted_expert": {"skill": "grasp"}}))
+        .map_err(|e| EngineError::Setup(format!("expert policy: {e}")))?;
+    let jaw_gauge = super::jaw_gauge(&grasp_task, None, robots)?;
+    let stop = AtomicBool::new(false);
+    let mut robot = robots.build()?;
+    let backend = robots.backend();
+    let no_sim = || {
+        EngineError::Setup(format!("backend `{backend}`: collecting held frames places objects in the jaws: it needs a simulator"))
+    };
+    let (mut per_class, mut images, mut grasped) = (std::collections::BTreeMap::new(), 0, 0);
+    for e in 0..episodes {
+        let ep_seed = aquabot_types::rng::trial_seed(seed, e as i64);
+        let plan = EpisodePlan {
+            task: &grasp_task,
+            task_dir: task.dir(),
+            policy_override: Some(&expert),
+            gains: [1.0; 6],
+            seed: ep_seed,
+            telemetry_hz: 1.0,
+            record_cameras: Vec::new(),
+            jaw_gauge: jaw_gauge.as_ref(),
+        };
+        let result = run_episode(robot.as_mut(), &mut SimClock::new(), &plan, &mut Vec::new(), &stop).await?;
+        let truth = robot.privileged().ok_or_else(|| EngineError::Setup("the simulator has no ground truth".into()))?;
+        let Some(obj) = truth.objects.first().cloned() else {
+            return Err(EngineError::Setup("the scene has no objects".into()));
+        };
+        if result.success() && truth.held.as_deref() == Some(obj.name.as_str()) {
+            grasped += 1;
+        } else {
+            aquabot_robot::reset_scene(robot.as_mut(), scene, ep_seed, Some(&obj.name))?;
+        }
+        let dir = tmp.join(&obj.category);
+        std::fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
+        let mut rng = Rng::derive(ep_seed, 0xC1A55);
+        for k in 0..frames {
+            let mut cmd = Command::IDLE;
+            for axis in [action::SURGE, action::SWAY, action::HEAVE, action::YAW] {
+                cmd.action[axis] = 0.4 * (2.0 * rng.range(0.0, 1.0) - 1.0);
+            }
+            cmd.action[action::CLOSE] = 1.0;
+            robot.send(&cmd)?;
+            robot.advance(0.2)?;
+            let frame = robot
+                .simulation_mut()
+                .ok_or_else(no_sim)?
+                .render_now(CameraId::Front)
+                .ok_or_else(|| EngineError::Setup("no front camera".into()))?;
+            let path = dir.join(format!("{}_{ep_seed}_{k:02}.png", obj.name));
+            aquabot_perception::write_png(&path, &frame).map_err(|e| EngineError::Setup(e.to_string()))?;
+            images += 1;
+            *per_class.entry(obj.category.clone()).or_insert(0) += 1;
+        }
+    }
+    std::fs::rename(&tmp, out).map_err(|e| io(out, e))?;
+    Ok(HeldFrames { episodes, grasped, images, per_class })
+}

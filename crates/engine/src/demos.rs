@@ -1,0 +1,407 @@
+//! Demonstrations: recording the scripted expert (or a person at the gamepad, see `teleop`)
+//! through the engine, DAgger episodes in which a trained policy drives and the expert labels,
+//! and replaying a recorded episode through the simulator to compare trajectories. Frames are
+//! kept at 10 Hz and actions at 30 Hz, as in the paper.
+
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, Mutex};
+
+use super::clock::SimClock;
+use super::episode::{run_episode_with, EpisodePlan, EpisodeRecorder};
+use super::policy::{ActionChunk, Needs, Observation, Policy};
+use super::EngineError;
+use aquabot_types::rng::trial_seed;
+use aquabot_robot::{Robot, RobotFactory};
+use aquabot_robot::{CameraId, Command, Frame, PoseEstimate, Proprioception};
+use aquabot_spec::task::ObjectKind;
+use aquabot_spec::{Loaded, TaskSpec};
+use aquabot_store::demos::{DemoFrame, DemoStep, DemoStore, NewDemo};
+use aquabot_store::TelemetryRow;
+
+pub const ACTION_HZ: f64 = 30.0;
+pub const FRAME_HZ: f64 = 10.0;
+pub const DEMO_CAMERAS: [CameraId; 2] = [CameraId::Top, CameraId::Front];
+
+/// The demonstrator's newest action, shared by a labelling policy and the recorder.
+pub type SharedLabel = Arc<Mutex<Option<[f64; 8]>>>;
+
+/// Collects steps at 30 Hz and each new frame of the recorded cameras.
+#[derive(Default)]
+pub struct DemoRecorder {
+    pub steps: Vec<DemoStep>,
+    pub frames: Vec<DemoFrame>,
+    next_step_s: f64,
+    last_captured: Vec<(CameraId, f64)>,
+    pub encode_errors: usize,
+    /// Where the label comes from when the executed action is not the demonstrator's (DAgger).
+    pub label: Option<SharedLabel>,
+}
+
+impl EpisodeRecorder for DemoRecorder {
+    fn tick(&mut self, stage: usize, t_s: f64, cmd: &Command, p: &Proprioception, pose: &PoseEstimate) {
+        if t_s + 1e-9 < self.next_step_s {
+            return;
+        }
+        self.next_step_s += 1.0 / ACTION_HZ;
+        self.steps.push(DemoStep {
+            t_s,
+            stage,
+            action: cmd.action,
+            label: self.label.as_ref().and_then(|l| *l.lock().unwrap_or_else(|e| e.into_inner())),
+            gripper_opening: p.gripper_opening,
+            gripper_rate: p.gripper_rate,
+            rpy_rad: p.rpy_rad,
+            depth_m: p.depth_m,
+            position_m: pose.position_m,
+        });
+    }
+    fn frames(&mut self, _stage: usize, t_s: f64, frames: &[Frame]) {
+        for f in frames {
+            let seen = self.last_captured.iter().find(|(c, _)| *c == f.camera).map(|x| x.1);
+            if seen == Some(f.captured_s) {
+                continue;
+            }
+            self.last_captured.retain(|(c, _)| *c != f.camera);
+            self.last_captured.push((f.camera, f.captured_s));
+            match aquabot_perception::encode_jpeg(f, 90) {
+                Ok(jpeg) => self.frames.push(DemoFrame {
+                    camera: f.camera.name().to_string(),
+                    t_s,
+                    captured_s: f.captured_s,
+                    width: f.width,
+                    height: f.height,
+                    jpeg,
+                }),
+                Err(_) => self.encode_errors += 1,
+            }
+        }
+    }
+}
+
+/// What `collect` did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CollectReport {
+    pub saved: usize,
+    pub failed: usize,
+    /// Episodes whose seed the dataset already held (from an earlier, perhaps interrupted, run).
+    pub already_stored: usize,
+    pub frames: usize,
+    pub steps: usize,
+}
+
+/// DAgger (Ross, Gordon and Bagnell 2011): the policy being trained drives, and the scripted
+/// expert, shown the same observation, says what it would have done. Recording those labels on
+/// the states the policy itself reaches teaches it to recover from its own mistakes, which
+/// demonstrations alone never show.
+pub struct Dagger {
+    driver: Box<dyn Policy>,
+    expert: Box<dyn Policy>,
+    label: SharedLabel,
+}
+
+impl Dagger {
+    pub fn new(driver: Box<dyn Policy>, expert: Box<dyn Policy>, label: SharedLabel) -> Self {
+        Dagger { driver, expert, label }
+    }
+}
+
+impl Policy for Dagger {
+    fn kind(&self) -> &'static str {
+        "dagger"
+    }
+    fn needs(&self) -> Needs {
+        Needs { cameras: self.driver.needs().cameras, privileged: true }
+    }
+    fn control_hz(&self) -> f64 {
+        self.driver.control_hz()
+    }
+    fn start(&mut self, seed: u64) {
+        self.driver.start(seed);
+        self.expert.start(seed);
+        *self.label.lock().unwrap_or_else(|e| e.into_inner()) = None;
+    }
+    fn act(&mut self, obs: &Observation) -> ActionChunk {
+        let label = self.expert.act(obs).first().copied();
+        *self.label.lock().unwrap_or_else(|e| e.into_inner()) = label;
+        self.driver.act(obs)
+    }
+}
+
+/// A stage's own policy in a DAgger episode (sorting's classify, transport, place): it acts as
+/// it is, and its steps carry no expert label.
+struct Unlabelled {
+    inner: Box<dyn Policy>,
+    label: SharedLabel,
+}
+
+impl Policy for Unlabelled {
+    fn kind(&self) -> &'static str {
+        self.inner.kind()
+    }
+    fn needs(&self) -> Needs {
+        self.inner.needs()
+    }
+    fn control_hz(&self) -> f64 {
+        self.inner.control_hz()
+    }
+    fn start(&mut self, seed: u64) {
+        *self.label.lock().unwrap_or_else(|e| e.into_inner()) = None;
+        self.inner.start(seed);
+    }
+    fn act(&mut self, obs: &Observation) -> ActionChunk {
+        self.inner.act(obs)
+    }
+    fn done(&self) -> bool {
+        self.inner.done()
+    }
+    fn decision(&self) -> Option<String> {
+        self.inner.decision()
+    }
+}
+
+/// Who acts while demonstrations are collected.
+#[derive(Clone, Copy, Debug)]
+pub enum Demonstrator<'a> {
+    /// The task's scripted expert; only successful episodes are kept.
+    Expert,
+    /// DAgger: this BC checkpoint drives, the expert labels; every episode is kept, failures
+    /// included, as those hold the states the policy needs to learn to leave. A stage timeout
+    /// shorter than the task's keeps a stuck policy from filling the dataset with one state.
+    Dagger { checkpoint: &'a Path, stage_timeout_s: Option<f64> },
+}
+
+/// How an episode's `source` records the object kinds its collection was restricted to.
+const KINDS: &str = " kinds=";
+
+/// The object kinds an episode's scene was restricted to (`demos collect --kind`), read from its
+/// `source`; empty when it held all of the task's objects.
+pub fn source_kinds(source: &str) -> Vec<ObjectKind> {
+    source
+        .split_once(KINDS)
+        .map(|(_, list)| list.split(',').filter_map(ObjectKind::from_name).collect())
+        .unwrap_or_default()
+}
+
+/// Keeps only the scene's objects of `kinds` (all of them when `kinds` is empty).
+pub fn restrict_kinds(spec: &mut TaskSpec, kinds: &[ObjectKind]) -> Result<(), EngineError> {
+    if kinds.is_empty() {
+        return Ok(());
+    }
+    spec.scene.objects.retain(|o| kinds.contains(&o.kind));
+    if spec.scene.objects.is_empty() {
+        let names: Vec<&str> = kinds.iter().map(|k| k.name()).collect();
+        return Err(EngineError::Setup(format!("task `{}` has no object of kind {}", spec.name, names.join(" or "))));
+    }
+    Ok(())
+}
+
+/// Runs `episodes` episodes at base speed and saves them, each in one transaction: the
+/// successful ones of the task's own policy (the scripted expert), or every DAgger episode.
+/// Episode k has the seed `trial_seed(seed, k)`; an episode whose seed the dataset already holds
+/// for this task is skipped, so rerunning an interrupted collection completes it without
+/// duplicates. With `kinds` non-empty, scenes hold only the task's objects of those kinds (more
+/// episodes of what a policy fails on); the episode's `source` says so.
+#[allow(clippy::too_many_arguments)]
+pub async fn collect(
+    task: &Loaded<TaskSpec>,
+    robot: &mut dyn Robot,
+    store: &DemoStore,
+    episodes: u32,
+    seed: u64,
+    demonstrator: Demonstrator<'_>,
+    kinds: &[ObjectKind],
+    mut progress: impl FnMut(u32, bool),
+) -> Result<CollectReport, EngineError> {
+    let mut report = CollectReport::default();
+    let mut clock = SimClock::new();
+    let stop = AtomicBool::new(false);
+    let mut spec = task.spec.clone();
+    restrict_kinds(&mut spec, kinds)?;
+    let only = if kinds.is_empty() {
+        String::new()
+    } else {
+        format!("{KINDS}{}", kinds.iter().map(|k| k.name()).collect::<Vec<_>>().join(","))
+    };
+    // The demonstrator's hand noise while recording, if the task's training section sets it.
+    if let Some(d) = &spec.training.demonstrator {
+        spec.policy = d.clone();
+    }
+    if let (Some(n), aquabot_spec::task::Policy::ScriptedExpert { action_noise, .. }) =
+        (spec.training.demo_action_noise, &mut spec.policy)
+    {
+        *action_noise = n;
+    }
+    let stored: std::collections::HashSet<u64> =
+        store.episodes().await?.into_iter().filter(|e| e.task_name == task.spec.name).map(|e| e.seed).collect();
+    let label: SharedLabel = Arc::new(Mutex::new(None));
+    let dagger_factory = match demonstrator {
+        Demonstrator::Expert => None,
+        Demonstrator::Dagger { checkpoint, stage_timeout_s } => {
+            if let Some(t) = stage_timeout_s {
+                for stage in &mut spec.stages {
+                    stage.timeout_s = stage.timeout_s.min(t);
+                }
+            }
+            let driver_spec = aquabot_spec::task::Policy::Bc {
+                checkpoint: checkpoint.to_path_buf(),
+                cameras: vec![aquabot_spec::task::CameraName::Top, aquabot_spec::task::CameraName::Front],
+                obs_horizon: 2,
+                action_horizon: 1,
+                control_hz: 10.0,
+            };
+            // Fail before the first episode when the checkpoint or a stage's policy does not load.
+            super::policy::build(&driver_spec, Path::new("."), &spec.scene).map_err(EngineError::Setup)?;
+            for p in std::iter::once(&spec.policy).chain(spec.stages.iter().filter_map(|s| s.policy.as_ref())) {
+                super::policy::build(p, task.dir(), &spec.scene).map_err(EngineError::Setup)?;
+            }
+            Some((driver_spec, label.clone()))
+        }
+    };
+    let spec_ref = &spec;
+    let dir = task.dir();
+    let factory = dagger_factory.as_ref().map(|(driver_spec, label)| {
+        move |stage: usize| -> Box<dyn Policy> {
+            // The checkpoint path is the caller's (relative to the working directory), the
+            // expert's components are the task file's.
+            let build = |p, d: &Path| super::policy::build(p, d, &spec_ref.scene).expect("built once already");
+            match &spec_ref.stages[stage].policy {
+                // A stage with its own policy is not the cloned policy's.
+                Some(own) => Box::new(Unlabelled { inner: build(own, dir), label: label.clone() }),
+                None => Box::new(Dagger::new(
+                    build(driver_spec, Path::new(".")),
+                    build(&spec_ref.policy, dir),
+                    label.clone(),
+                )),
+            }
+        }
+    });
+    for k in 0..episodes {
+        let episode_seed = trial_seed(seed, k as i64);
+        if stored.contains(&episode_seed) {
+            report.already_stored += 1;
+            progress(k, true);
+            continue;
+        }
+        let plan = EpisodePlan {
+            task: &spec,
+            task_dir: task.dir(),
+            policy_override: None,
+            gains: base_gains(&spec),
+            seed: episode_seed,
+            telemetry_hz: 1.0,
+            record_cameras: DEMO_CAMERAS.to_vec(),
+            jaw_gauge: None,
+        };
+        let mut rec = DemoRecorder { label: factory.is_some().then(|| label.clone()), ..Default::default() };
+        let mut telemetry: Vec<TelemetryRow> = Vec::new();
+        let f = factory.as_ref().map(|f| f as super::episode::PolicyFactory<'_>);
+        let r = run_episode_with(robot, &mut clock, &plan, &mut telemetry, &stop, Some(&mut rec), f).await?;
+        progress(k, r.success());
+        if !r.success() {
+            report.failed += 1;
+            if factory.is_none() {
+                continue;
+            }
+        }
+        report.frames += rec.frames.len();
+        report.steps += rec.steps.len();
+        store
+            .save(&NewDemo {
+                task_name: task.spec.name.clone(),
+                task_sha256: task.sha256.clone(),
+                seed: episode_seed,
+                source: match demonstrator {
+                    Demonstrator::Expert => format!("{}{only}", spec.policy.kind()),
+                    Demonstrator::Dagger { checkpoint, .. } => format!("dagger:{}{only}", checkpoint.display()),
+                },
+                success: r.success(),
+                completion_time_s: r.completion_time_s,
+                frame_hz: FRAME_HZ,
+                action_hz: ACTION_HZ,
+                frames: rec.frames,
+                steps: rec.steps,
+            })
+            .await?;
+        report.saved += 1;
+    }
+    Ok(report)
+}
+
+/// The task's base speed on its tuned axes (1 elsewhere).
+pub(crate) fn base_gains(task: &TaskSpec) -> [f64; 6] {
+    let mut g = [1.0; 6];
+    for a in &task.speed.dimensions {
+        g[a.action_index()] = task.speed.base;
+    }
+    g
+}
+
+/// Plays recorded actions back by time (each held until the next).
+struct Replay {
+    steps: Vec<DemoStep>,
+    stage: usize,
+}
+
+impl Policy for Replay {
+    fn kind(&self) -> &'static str {
+        "replay"
+    }
+    fn needs(&self) -> Needs {
+        Needs::default()
+    }
+    fn control_hz(&self) -> f64 {
+        100.0
+    }
+    fn act(&mut self, obs: &Observation) -> ActionChunk {
+        let a = self
+            .steps
+            .iter()
+            .filter(|s| s.stage == self.stage && s.t_s <= obs.t_s + 1e-9)
+            .next_back()
+            .map(|s| s.action)
+            .unwrap_or([0.0; 8]);
+        vec![a]
+    }
+}
+
+/// Replays a recorded episode through the simulator from its seed; returns the largest distance
+/// between the recorded and the replayed pose estimates, and whether the replay succeeded too.
+pub async fn replay(
+    task: &Loaded<TaskSpec>,
+    robots: &dyn RobotFactory,
+    seed: u64,
+    kinds: &[ObjectKind],
+    steps: &[DemoStep],
+) -> Result<(f64, bool, Vec<DemoStep>), EngineError> {
+    let mut robot = robots.build()?;
+    let mut clock = SimClock::new();
+    let stop = AtomicBool::new(false);
+    let mut spec = task.spec.clone();
+    restrict_kinds(&mut spec, kinds)?;
+    let plan = EpisodePlan {
+        task: &spec,
+        task_dir: task.dir(),
+        policy_override: None,
+        gains: base_gains(&spec),
+        seed,
+        telemetry_hz: 1.0,
+        record_cameras: Vec::new(),
+        jaw_gauge: None,
+    };
+    let recorded = steps.to_vec();
+    let factory = move |stage: usize| -> Box<dyn Policy> { Box::new(Replay { steps: recorded.clone(), stage }) };
+    let mut rec = DemoRecorder::default();
+    let mut telemetry: Vec<TelemetryRow> = Vec::new();
+    let r =
+        run_episode_with(robot.as_mut(), &mut clock, &plan, &mut telemetry, &stop, Some(&mut rec), Some(&factory))
+            .await?;
+    let n = steps.len().min(rec.steps.len());
+    let dev = (0..n)
+        .map(|i| {
+            let (a, b) = (steps[i].position_m, rec.steps[i].position_m);
+            ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+        })
+        .fold(0.0, f64::max);
+    Ok((dev, r.success(), rec.steps))
+}

@@ -1,0 +1,300 @@
+//! The scripted, human-like operator: the demonstrator for behaviour cloning and the "human
+//! operator" baseline.
+//!
+//! It drives the way a careful pilot with a gamepad does: stick deflection proportional to the
+//! remaining distance, counter-steering against its own speed, capped at a conservative cruise
+//! deflection, reacting to what it saw `reaction_delay_s` ago, with a little hand noise. It looks
+//! at the scene through ground truth (as a person looks through the cameras). The trial's speed
+//! gains multiply its stick output like they multiply a learned policy's, so faster gains make it
+//! quicker but, with its reaction delay, prone to overshoot and knock the object away.
+
+use std::collections::VecDeque;
+
+use super::policy::{wrap, ActionChunk, Needs, Observation, Policy};
+use aquabot_robot::{action, GroundTruth};
+use aquabot_types::rng::Rng;
+use aquabot_spec::task::{Scene, Skill, ZoneKind};
+
+/// Stick per metre of remaining distance, and per m/s of the vehicle's own speed.
+const KP: f64 = 0.7;
+const KD: f64 = 0.3;
+/// A horizontal footprint this much longer than wide is grasped across its narrow side.
+const ELONGATED: f64 = 1.3;
+/// How far past the jaws' centre an object may reach toward the palm before it touches it: the
+/// jaws are ~9 cm long and the palm sits just behind them, so a longer object is held with its
+/// centre forward of the jaws' centre rather than pushed across the floor by the palm.
+const JAW_REACH_M: f64 = 0.04;
+/// With the jaw tips on the floor the jaws' centre comes no lower than ~4.5 cm above it, so an
+/// object whose centre lies below `FLAT_M` (a flat bag) can never be level with it to within
+/// 2.5 cm; it is between the jaws anyway once their centre is below `JAW_FLOOR_M`.
+const JAW_FLOOR_M: f64 = 0.05;
+const FLAT_M: f64 = 0.022;
+/// An object held by a grip with a heading (a humanoid's forearm) is approached along it: first
+/// to a point this far out from the grip, facing it, then straight in.
+const STAND_OFF_M: f64 = 0.3;
+/// A dragged object is pulled this far inside the area's nearest edges (at most to its centre),
+/// held this much higher than where it was grasped, so that only its buoyant weight hangs on
+/// the jaws and its body does not rub along the floor.
+const DRAG_MARGIN_M: f64 = 0.25;
+const DRAG_LIFT_M: f64 = 0.04;
+
+pub struct ScriptedExpert {
+    skill: Skill,
+    target: String,
+    /// Horizontal footprint (x, y extent in the object's frame) of each scene object whose grasp
+    /// width is its narrow side (no explicit `grasp_width_m`, such as a humanoid's arm).
+    footprints: Vec<(String, [f64; 2])>,
+    area: Option<aquabot_spec::common::Region>,
+    cruise: f64,
+    delay_s: f64,
+    noise: f64,
+    control_hz: f64,
+    history: VecDeque<GroundTruth>,
+    rng: Rng,
+    noise_state: [f64; 6],
+    closing: bool,
+    reopening: bool,
+    /// Which of the object's grips it goes for (the nearest at the start), and whether the jaws
+    /// were on its approach line at the last step (hysteresis only: judged afresh each step).
+    grip: Option<usize>,
+    staged: bool,
+    /// The jaws' height when the grasp closed (a drag holds the object a little above it).
+    grasp_height: Option<f64>,
+}
+
+impl ScriptedExpert {
+    pub fn new(
+        skill: Skill,
+        target: Option<String>,
+        cruise: f64,
+        delay_s: f64,
+        noise: f64,
+        control_hz: f64,
+        scene: &Scene,
+    ) -> Self {
+        // Without a named target: the scene's object (with `spawn: one_of`, whichever was drawn).
+        let target = target.unwrap_or_default();
+        let area = scene.zones.iter().find(|z| z.kind == ZoneKind::Area).map(|z| z.region.clone());
+        let footprints = scene
+            .objects
+            .iter()
+            .filter(|o| o.grasp_width_m.is_none())
+            .map(|o| (o.name.clone(), [o.size_m[0], o.size_m[1]]))
+            .collect();
+        ScriptedExpert {
+            skill,
+            target,
+            footprints,
+            area,
+            cruise,
+            delay_s,
+            noise,
+            control_hz,
+            history: VecDeque::new(),
+            rng: Rng::new(0),
+            noise_state: [0.0; 6],
+            closing: false,
+            reopening: false,
+            grip: None,
+            staged: false,
+            grasp_height: None,
+        }
+    }
+
+    /// What the operator perceives now: the scene as it was `delay_s` ago.
+    fn perceived(&mut self, now: &GroundTruth) -> GroundTruth {
+        self.history.push_back(now.clone());
+        while self.history.len() > 1 && self.history[1].t_s <= now.t_s - self.delay_s + 1e-9 {
+            self.history.pop_front();
+        }
+        self.history.front().cloned().unwrap_or_else(|| now.clone())
+    }
+}
+
+/// Pool-frame vector to body frame (yaw, pitch, roll).
+fn to_body(gt: &GroundTruth, v: [f64; 3]) -> [f64; 3] {
+    let [r, p, y] = gt.rpy_rad;
+    let q = nalgebra::UnitQuaternion::from_euler_angles(r, p, y);
+    let b = q.inverse() * nalgebra::Vector3::from(v);
+    [b.x, b.y, b.z]
+}
+
+impl Policy for ScriptedExpert {
+    fn kind(&self) -> &'static str {
+        "scripted_expert"
+    }
+    fn needs(&self) -> Needs {
+        Needs { cameras: Vec::new(), privileged: true }
+    }
+    fn control_hz(&self) -> f64 {
+        self.control_hz
+    }
+    fn start(&mut self, seed: u64) {
+        self.history.clear();
+        self.rng = Rng::derive(seed, 0xE4);
+        self.noise_state = [0.0; 6];
+        self.closing = false;
+        self.reopening = false;
+        self.grip = None;
+        self.staged = false;
+        self.grasp_height = None;
+    }
+
+    fn act(&mut self, obs: &Observation) -> ActionChunk {
+        let mut a = [0.0; action::DIM];
+        let Some(now) = obs.privileged else { return vec![a] };
+        let gt = self.perceived(now);
+        let opening = obs.proprio.gripper_opening;
+        let cruise = self.cruise;
+        let clamp = |x: f64| x.clamp(-cruise, cruise);
+        let v = gt.velocity_body;
+        let found =
+            if self.target.is_empty() { gt.objects.first() } else { gt.objects.iter().find(|o| o.name == self.target) };
+        let Some(obj) = found.cloned() else { return vec![a] };
+        let holding = gt.held.as_deref() == Some(obj.name.as_str());
+
+        if holding {
+            a[action::CLOSE] = 1.0;
+            let grasp_height = *self.grasp_height.get_or_insert(gt.jaw_center_m[2]);
+            if let (Skill::Drag, Some(area)) = (self.skill, &self.area) {
+                // Pull the object into the area, a margin inside its nearest edges, a little
+                // above where it was grasped.
+                let target: [f64; 2] = std::array::from_fn(|i| {
+                    let m = DRAG_MARGIN_M.min(0.5 * (area.max[i] - area.min[i]));
+                    obj.position_m[i].clamp(area.min[i] + m, area.max[i] - m)
+                });
+                let e = to_body(&gt, [target[0] - obj.position_m[0], target[1] - obj.position_m[1], 0.0]);
+                a[action::SURGE] = clamp(1.0 * e[0] - 2.0 * v[0]);
+                a[action::SWAY] = clamp(1.0 * e[1] - 2.0 * v[1]);
+                a[action::HEAVE] = clamp(KP * (grasp_height + DRAG_LIFT_M - gt.jaw_center_m[2]) - KD * v[2]);
+            } else {
+                a[action::SURGE] = clamp(-2.5 * v[0]);
+                a[action::SWAY] = clamp(-2.5 * v[1]);
+                a[action::HEAVE] = clamp(-2.5 * v[2]);
+            }
+            a[action::YAW] = clamp(-0.5 * v[5]);
+            return vec![a];
+        }
+
+        // Missed (closed on nothing): open up and back off before trying again.
+        if opening < 0.15 && self.closing {
+            self.closing = false;
+            self.reopening = true;
+        }
+        if self.reopening {
+            a[action::OPEN] = 1.0;
+            a[action::SURGE] = -0.3 * cruise;
+            if opening > 0.9 {
+                self.reopening = false;
+                self.staged = false;
+            }
+            return vec![a];
+        }
+
+        let to_obj = to_body(&gt, [obj.position_m[0] - gt.position_m[0], obj.position_m[1] - gt.position_m[1], 0.0]);
+        let mut bearing = wrap(to_obj[1].atan2(to_obj[0]));
+        // An elongated object is grasped across its narrow side: its long axis along the jaws,
+        // approached from whichever end faces the robot, the jaws' centre short of its middle
+        // where it is longer than the jaws.
+        let footprint = self.footprints.iter().find(|(n, _)| *n == obj.name).map(|(_, f)| *f);
+        let mut grip_point = obj.position_m;
+        let mut yaw_error = None;
+        if !obj.grips.is_empty() {
+            // Held by a grip with a heading: line up in front of it, then drive straight in.
+            let jaw = gt.jaw_center_m;
+            let dist = |p: [f64; 3]| ((p[0] - jaw[0]).powi(2) + (p[1] - jaw[1]).powi(2)).sqrt();
+            let k = *self.grip.get_or_insert_with(|| {
+                (0..obj.grips.len())
+                    .min_by(|&i, &j| dist(obj.grips[i].position_m).total_cmp(&dist(obj.grips[j].position_m)))
+                    .unwrap_or(0)
+            });
+            let g = &obj.grips[k.min(obj.grips.len() - 1)];
+            let heading = g.yaw_rad;
+            let yaw_err = wrap(heading - gt.rpy_rad[2]);
+            let stand_off = [
+                g.position_m[0] - STAND_OFF_M * heading.cos(),
+                g.position_m[1] - STAND_OFF_M * heading.sin(),
+                g.position_m[2],
+            ];
+            // On the approach line (judged from where the jaws are, not from how they got
+            // there, so that a DAgger label is the same whoever drove): behind the grip along
+            // its heading, within a few centimetres of its axis, facing along it; once there, a
+            // pilot keeps going in unless the jaws stray well off the line.
+            let (dx, dy) = (jaw[0] - g.position_m[0], jaw[1] - g.position_m[1]);
+            let along = dx * heading.cos() + dy * heading.sin();
+            let across = (-dx * heading.sin() + dy * heading.cos()).abs();
+            let slack = if self.staged { 2.0 } else { 1.0 };
+            self.staged = along > -(STAND_OFF_M + 0.06)
+                && along < 0.03 * slack
+                && across < 0.04 * slack
+                && yaw_err.abs() < 0.15 * slack;
+            grip_point = if self.staged { g.position_m } else { stand_off };
+            let to_grip = to_body(&gt, [grip_point[0] - gt.position_m[0], grip_point[1] - gt.position_m[1], 0.0]);
+            bearing = wrap(to_grip[1].atan2(to_grip[0]));
+            yaw_error = Some(yaw_err);
+        } else if let Some([sx, sy]) = footprint {
+            let (long, short) = (sx.max(sy), sx.min(sy));
+            if long > ELONGATED * short {
+                let yaw = gt.rpy_rad[2];
+                let axis = obj.yaw_rad + if sx >= sy { 0.0 } else { std::f64::consts::FRAC_PI_2 };
+                let toward = yaw + bearing;
+                let axis = if wrap(axis - toward).abs() <= std::f64::consts::FRAC_PI_2 {
+                    axis
+                } else {
+                    axis + std::f64::consts::PI
+                };
+                let back = (0.5 * long - JAW_REACH_M).max(0.0);
+                grip_point[0] -= back * axis.cos();
+                grip_point[1] -= back * axis.sin();
+                yaw_error = Some(wrap(axis - yaw));
+            }
+        }
+        let e = to_body(
+            &gt,
+            [
+                grip_point[0] - gt.jaw_center_m[0],
+                grip_point[1] - gt.jaw_center_m[1],
+                grip_point[2] - gt.jaw_center_m[2],
+            ],
+        );
+        let far = e[0] > 0.25;
+        // Line up first: a careful pilot turns toward the object before driving at it.
+        let turn_first = far && bearing.abs() > 0.35;
+        let heading_error = match yaw_error {
+            Some(y) if !far => y,
+            _ => bearing,
+        };
+        a[action::YAW] = clamp(1.0 * heading_error - 1.2 * v[5]);
+        // Stick proportional to the remaining distance, with only a little counter-steering: the
+        // stick sets a speed the way a pilot thinks of it, so faster gains move the robot faster.
+        a[action::SURGE] = if turn_first { clamp(-1.0 * v[0]) } else { clamp(KP * e[0] - KD * v[0]) };
+        a[action::SWAY] = if far { clamp(-1.0 * v[1]) } else { clamp(KP * e[1] - KD * v[1]) };
+        a[action::HEAVE] = clamp(KP * e[2] - KD * v[2]);
+        a[action::PITCH] = clamp(-1.0 * gt.rpy_rad[1]);
+
+        let speed = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        // Vertically: level with the object, or as low as the floor lets the jaws go with the
+        // object still between them.
+        let level =
+            e[2].abs() < 0.025 || (obj.position_m[2] < FLAT_M && e[2] > -0.04 && gt.jaw_center_m[2] < JAW_FLOOR_M);
+        let square = yaw_error.is_none_or(|y| y.abs() < 0.15);
+        let aligned =
+            e[0].abs() < 0.02 && e[1].abs() < 0.015 && level && square && (self.staged || obj.grips.is_empty());
+        // A pilot who sees the object slide out of line while the jaws are still wide re-opens.
+        if self.closing && opening > 0.7 && (e[1].abs() > 0.03 || e[0].abs() > 0.04) {
+            self.closing = false;
+        }
+        if self.closing || (aligned && speed < 0.05) {
+            self.closing = true;
+            a[action::CLOSE] = 1.0;
+        } else {
+            a[action::OPEN] = 1.0;
+        }
+        // Hand noise, low-pass filtered like a thumb on a stick.
+        for i in 0..6 {
+            self.noise_state[i] = 0.7 * self.noise_state[i] + 0.3 * self.noise * self.rng.normal();
+            a[i] += self.noise_state[i];
+        }
+        vec![a]
+    }
+}

@@ -1,0 +1,253 @@
+//! Unit tests of detectors and reset steps on hand-made inputs.
+
+use super::detect::{self, DetectorInput};
+use super::policy::EpisodeContext;
+use super::reset::{self, StepStatus};
+use aquabot_robot::{action, Command, FixQuality, GroundTruth, ObjectTruth, PoseEstimate, Proprioception};
+use aquabot_spec::task;
+
+fn pose(p: [f64; 3]) -> PoseEstimate {
+    PoseEstimate { t_s: 0.0, position_m: p, rpy_rad: [0.0; 3], quality: FixQuality::Good }
+}
+
+fn closing() -> Command {
+    let mut c = Command::IDLE;
+    c.action[action::CLOSE] = 1.0;
+    c
+}
+
+fn input<'a>(
+    t: f64,
+    proprio: &'a Proprioception,
+    pose: &'a PoseEstimate,
+    cmd: &'a Command,
+    truth: Option<&'a GroundTruth>,
+    ctx: &'a EpisodeContext,
+) -> DetectorInput<'a> {
+    DetectorInput {
+        t_s: t,
+        proprio,
+        pose,
+        command: cmd,
+        truth,
+        policy_done: false,
+        decision: None,
+        context: ctx,
+        front: None,
+    }
+}
+
+#[test]
+fn gripper_stall_fires_only_after_hold_and_resets_when_the_gripper_moves() {
+    let spec = task::Detector::GripperStall {
+        hold_s: 1.0,
+        closed_below: 0.05,
+        moving_above: 0.05,
+        opening: task::OpeningSource::Proprioception,
+    };
+    let mut d = detect::build(&spec, &detect::DetectorEnv { has_truth: true, jaw_gauge: None }).unwrap();
+    let ctx = EpisodeContext::default();
+    let p = pose([0.0; 3]);
+    let cmd = closing();
+    let still = Proprioception { gripper_opening: 0.5, gripper_rate: 0.0, ..Default::default() };
+    let moving = Proprioception { gripper_opening: 0.5, gripper_rate: -0.8, ..Default::default() };
+    let mut t = 0.0;
+    // 0.9 s of stall: not yet.
+    for _ in 0..90 {
+        assert!(!d.update(&input(t, &still, &p, &cmd, None, &ctx)));
+        t += 0.01;
+    }
+    // The jaws move: the hold starts over.
+    assert!(!d.update(&input(t, &moving, &p, &cmd, None, &ctx)));
+    t += 0.01;
+    let mut fired_at = None;
+    for _ in 0..150 {
+        if d.update(&input(t, &still, &p, &cmd, None, &ctx)) {
+            fired_at = Some(t);
+            break;
+        }
+        t += 0.01;
+    }
+    let fired = fired_at.expect("a 1 s stall must fire");
+    assert!((fired - (0.91 + 1.0)).abs() < 0.02, "fired at {fired}");
+    // Fully closed (a miss) never fires, nor does a stall without a close command.
+    d.reset();
+    let closed = Proprioception { gripper_opening: 0.01, gripper_rate: 0.0, ..Default::default() };
+    let idle = Command::IDLE;
+    for k in 0..300 {
+        let t = k as f64 * 0.01;
+        assert!(!d.update(&input(t, &closed, &p, &cmd, None, &ctx)));
+    }
+    d.reset();
+    for k in 0..300 {
+        let t = k as f64 * 0.01;
+        assert!(!d.update(&input(t, &still, &p, &idle, None, &ctx)));
+    }
+}
+
+fn zone(name: &str, min: [f64; 3], max: [f64; 3]) -> task::Zone {
+    task::Zone {
+        name: name.into(),
+        kind: task::ZoneKind::Bin,
+        region: aquabot_spec::Region { min, max },
+        category: Some("rock".into()),
+    }
+}
+
+fn truth_with(obj: [f64; 3], held: bool) -> GroundTruth {
+    GroundTruth {
+        t_s: 0.0,
+        position_m: [0.0; 3],
+        rpy_rad: [0.0; 3],
+        velocity_body: [0.0; 6],
+        objects: vec![ObjectTruth {
+            name: "rock".into(),
+            category: "rock".into(),
+            position_m: obj,
+            yaw_rad: 0.0,
+            velocity_mps: [0.0; 3],
+            resting_on_floor: !held,
+            grips: Vec::new(),
+        }],
+        held: held.then(|| "rock".to_string()),
+        jaw_center_m: [0.0; 3],
+    }
+}
+
+#[test]
+fn object_in_region_needs_the_object_inside_released_for_the_hold_time() {
+    let spec = task::Detector::ObjectInRegion {
+        object: Some("rock".into()),
+        zone: "bin_for_class".into(),
+        hold_s: 0.5,
+        released: true,
+    };
+    let mut d = detect::build(&spec, &detect::DetectorEnv { has_truth: true, jaw_gauge: None }).unwrap();
+    assert!(
+        detect::build(&spec, &detect::DetectorEnv::default()).is_err(),
+        "without object positions it must refuse to build"
+    );
+    let ctx = EpisodeContext {
+        zones: vec![zone("bin_rock", [1.0, 1.0, 0.0], [1.6, 1.6, 0.3])],
+        classified: Some("rock".into()),
+        ..Default::default()
+    };
+    let (pr, p, cmd) = (Proprioception::default(), pose([0.0; 3]), Command::IDLE);
+    let outside = truth_with([0.0, 0.0, 0.03], false);
+    let inside_held = truth_with([1.3, 1.3, 0.03], true);
+    let inside = truth_with([1.3, 1.3, 0.03], false);
+    for k in 0..100 {
+        assert!(!d.update(&input(k as f64 * 0.01, &pr, &p, &cmd, Some(&outside), &ctx)));
+    }
+    for k in 100..200 {
+        assert!(!d.update(&input(k as f64 * 0.01, &pr, &p, &cmd, Some(&inside_held), &ctx)), "still held");
+    }
+    let mut fired = None;
+    for k in 200..300 {
+        if d.update(&input(k as f64 * 0.01, &pr, &p, &cmd, Some(&inside), &ctx)) {
+            fired = Some(k);
+            break;
+        }
+    }
+    assert_eq!(fired, Some(250));
+}
+
+#[test]
+fn sequence_fires_with_its_last_detector_in_order() {
+    let spec = task::Detector::Sequence { of: vec![task::Detector::PolicyDone {}, task::Detector::Classified {}] };
+    let mut d = detect::build(&spec, &detect::DetectorEnv { has_truth: true, jaw_gauge: None }).unwrap();
+    let ctx = EpisodeContext::default();
+    let (pr, p, cmd) = (Proprioception::default(), pose([0.0; 3]), Command::IDLE);
+    let mut i = input(0.0, &pr, &p, &cmd, None, &ctx);
+    i.decision = Some("rock");
+    assert!(!d.update(&i), "classified before policy_done must not complete the sequence");
+    i.policy_done = true;
+    assert!(d.update(&i));
+}
+
+#[test]
+fn navigate_to_reaches_its_tolerance_and_fails_at_its_timeout() {
+    let spec = task::ResetStep::NavigateTo {
+        position_m: [0.5, 0.0, 0.5],
+        jitter_m: [0.0; 3],
+        yaw_deg: None,
+        tolerance_m: 0.1,
+        yaw_tolerance_deg: 15.0,
+        timeout_s: 5.0,
+    };
+    let scene = aquabot_spec::load_task(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tasks/grasping.yaml"))
+        .unwrap()
+        .spec
+        .scene;
+    let mut step = reset::build(&spec, &scene, 1);
+    let mut robot = aquabot_sim::robot::SimRobot::new(Default::default());
+    use aquabot_robot::Robot;
+    robot.reset_scene(&scene, 1, None).unwrap();
+    let mut rng = aquabot_types::rng::Rng::new(1);
+    step.start(&mut robot, 0.0, &mut rng).unwrap();
+    let mut done_at = None;
+    for k in 0..3000 {
+        let t = k as f64 * 0.01;
+        let pose = robot.pose_estimate();
+        match step.step(t, &pose, &robot.proprioception()) {
+            StepStatus::Done => {
+                done_at = Some(t);
+                break;
+            }
+            StepStatus::Failed(r) => panic!("failed: {r}"),
+            StepStatus::Running(a) => {
+                robot.send(&Command { action: a, ..Command::IDLE }).unwrap();
+                robot.advance(0.01).unwrap();
+            }
+        }
+    }
+    assert!(done_at.is_some(), "navigate_to never reached its goal");
+    let p = robot.privileged().unwrap().position_m;
+    let d = ((p[0] - 0.5).powi(2) + p[1].powi(2) + (p[2] - 0.5).powi(2)).sqrt();
+    assert!(d < 0.1 + 0.03, "ended {d:.3} m from the goal");
+    // An unreachable goal (the robot is never stepped) fails at the timeout with a reason.
+    let mut step = reset::build(&spec, &scene, 1);
+    step.start(&mut robot, 0.0, &mut rng).unwrap();
+    let far = pose([-1.5, -1.5, 0.2]);
+    let mut failed = None;
+    for k in 0..700 {
+        if let StepStatus::Failed(r) = step.step(k as f64 * 0.01, &far, &Proprioception::default()) {
+            failed = Some((k, r));
+            break;
+        }
+    }
+    let (k, reason) = failed.expect("must time out");
+    assert!((500..=502).contains(&k), "timed out at tick {k}");
+    assert!(reason.contains("did not reach"), "{reason}");
+}
+
+#[test]
+fn back_off_runs_its_velocity_for_its_duration() {
+    let spec = task::ResetStep::BackOff {
+        velocity: [(aquabot_spec::Axis::Surge, -0.5), (aquabot_spec::Axis::Heave, 0.5)].into_iter().collect(),
+        duration_s: 2.0,
+    };
+    let scene = aquabot_spec::load_task(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tasks/grasping.yaml"))
+        .unwrap()
+        .spec
+        .scene;
+    let mut step = reset::build(&spec, &scene, 1);
+    let mut robot = aquabot_sim::robot::SimRobot::new(Default::default());
+    let mut rng = aquabot_types::rng::Rng::new(1);
+    step.start(&mut robot, 10.0, &mut rng).unwrap();
+    let (p, pr) = (pose([0.0; 3]), Proprioception::default());
+    let mut running = 0;
+    let mut k = 0;
+    loop {
+        match step.step(10.0 + k as f64 * 0.01, &p, &pr) {
+            StepStatus::Running(a) => {
+                assert_eq!((a[action::SURGE], a[action::HEAVE]), (-0.5, 0.5));
+                running += 1;
+            }
+            StepStatus::Done => break,
+            StepStatus::Failed(r) => panic!("{r}"),
+        }
+        k += 1;
+    }
+    assert_eq!(running, 200, "2 s at 100 Hz");
+}

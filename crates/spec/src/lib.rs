@@ -1,0 +1,381 @@
+//! The spec language: serde types of task, experiment and rig YAML, their validation, JSON Schema.
+//!
+//! Loading runs in phases and stops at the first that fails, before anything moves or is written:
+//! 1. parse: YAML syntax and types, with unknown fields rejected ([`yaml`]);
+//! 2. static checks: ranges, names, references between fields ([`check`]);
+//! 3. references to other files: the experiment's task (and transfer tasks) exist and validate.
+//!
+//! Checks that need the world (a checkpoint produced later by training, the robot offering the
+//! cameras a policy needs) belong to whoever is about to use it, not here.
+//!
+//! Every error is a [`SpecError`] printed as `file:line:column: field.path: message`.
+//! This module does no I/O beyond reading the spec files themselves.
+
+pub mod check;
+pub mod common;
+pub mod experiment;
+pub mod rig;
+pub mod task;
+pub mod yaml;
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use sha2::{Digest, Sha256};
+
+pub use common::{Axis, Region, Vec3};
+pub use experiment::{ExperimentKind, ExperimentSpec, Parameter};
+pub use rig::RigSpec;
+pub use task::TaskSpec;
+
+/// One problem in a spec file, located.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SpecError {
+    pub file: PathBuf,
+    pub line: usize,
+    pub column: usize,
+    /// The field path, e.g. `scene.objects[0].mass_kg`, or `(document)`.
+    pub path: String,
+    pub message: String,
+}
+
+impl fmt::Display for SpecError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}:{}:{}: {}: {}", self.file.display(), self.line, self.column, self.path, self.message)
+    }
+}
+
+/// All problems found in one load (parse errors stop at the first; static checks report all).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub struct SpecErrors(pub Vec<SpecError>);
+
+impl fmt::Display for SpecErrors {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (i, e) in self.0.iter().enumerate() {
+            if i > 0 {
+                writeln!(f)?;
+            }
+            write!(f, "{e}")?;
+        }
+        Ok(())
+    }
+}
+
+impl SpecErrors {
+    fn one(file: &Path, line: usize, column: usize, path: &str, message: impl Into<String>) -> Self {
+        SpecErrors(vec![SpecError {
+            file: file.to_path_buf(),
+            line,
+            column,
+            path: path.to_string(),
+            message: message.into(),
+        }])
+    }
+}
+
+/// A spec as loaded: the typed value plus what the store records about its source.
+#[derive(Clone, Debug)]
+pub struct Loaded<T> {
+    pub spec: T,
+    /// The file it came from, as given.
+    pub path: PathBuf,
+    /// The exact text, stored with every trial so a campaign can be re-read later.
+    pub text: String,
+    /// SHA-256 of `text`, hex.
+    pub sha256: String,
+}
+
+impl<T> Loaded<T> {
+    /// The folder relative paths in this spec are resolved against.
+    pub fn dir(&self) -> &Path {
+        self.path.parent().unwrap_or(Path::new("."))
+    }
+    pub fn resolve(&self, p: &Path) -> PathBuf {
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            self.dir().join(p)
+        }
+    }
+}
+
+/// An experiment with everything it references, all validated.
+#[derive(Clone, Debug)]
+pub struct LoadedExperiment {
+    pub experiment: Loaded<ExperimentSpec>,
+    pub task: Loaded<TaskSpec>,
+    /// The tasks of a transfer experiment.
+    pub transfer_tasks: Vec<Loaded<TaskSpec>>,
+    /// The rig it names (`rig:`), if any; without one the simulator's built-in rig is used.
+    pub rig: Option<Loaded<RigSpec>>,
+}
+
+impl LoadedExperiment {
+    /// The store path the experiment names, resolved against its folder.
+    pub fn store_path(&self) -> PathBuf {
+        self.experiment.resolve(&self.experiment.spec.store)
+    }
+    /// The search space: the experiment's parameters, or [0.5, 3] on the task's speed dimensions.
+    pub fn parameter_space(&self) -> Vec<Parameter> {
+        match &self.experiment.spec.parameters {
+            Some(p) => p.clone(),
+            None => {
+                self.task.spec.speed.dimensions.iter().map(|&name| Parameter { name, low: 0.5, high: 3.0 }).collect()
+            }
+        }
+    }
+}
+
+/// Which kind of spec a file holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SpecKind {
+    Task,
+    Experiment,
+    Rig,
+}
+
+impl SpecKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            SpecKind::Task => "task",
+            SpecKind::Experiment => "experiment",
+            SpecKind::Rig => "rig",
+        }
+    }
+}
+
+fn read(path: &Path) -> Result<String, SpecErrors> {
+    std::fs::read_to_string(path)
+        .map_err(|e| SpecErrors::one(path, 1, 1, "(document)", format!("cannot read the file: {e}")))
+}
+
+/// Parses YAML that must be a mapping of fields (every spec file is).
+fn parse_mapping(path: &Path, text: &str) -> Result<yaml::Node, SpecErrors> {
+    let root = yaml::parse(text).map_err(|e| located(path, e, None))?;
+    if !matches!(root.value, yaml::Value::Map(_)) {
+        return Err(SpecErrors::one(
+            path,
+            root.mark.line,
+            root.mark.column,
+            "(document)",
+            "a spec file must be a mapping of fields",
+        ));
+    }
+    Ok(root)
+}
+
+fn parse_typed<T: serde::de::DeserializeOwned>(path: &Path, text: &str) -> Result<(T, yaml::Node), SpecErrors> {
+    let root = parse_mapping(path, text)?;
+    let value: T = yaml::from_node(&root).map_err(|e| located(path, e, Some(&root)))?;
+    Ok((value, root))
+}
+
+fn located(path: &Path, e: yaml::YamlError, root: Option<&yaml::Node>) -> SpecErrors {
+    let mark = e.mark.or_else(|| root.map(|r| r.locate(&e.path))).unwrap_or(yaml::Mark { line: 1, column: 1 });
+    SpecErrors::one(path, mark.line, mark.column, &e.path.to_string(), e.message)
+}
+
+fn sha256_hex(text: &str) -> String {
+    hex::encode(Sha256::digest(text.as_bytes()))
+}
+
+/// The SHA-256 of a file's bytes, hex, read in a stream: how a checkpoint or a dataset is
+/// identified in what was recorded about it.
+pub fn sha256_file(path: &Path) -> std::io::Result<String> {
+    let mut hasher = Sha256::new();
+    std::io::copy(&mut std::fs::File::open(path)?, &mut hasher)?;
+    Ok(hex::encode(hasher.finalize()))
+}
+
+/// Reads a YAML data file (not a spec: e.g. a rig survey) into `T`, with the same located
+/// errors as specs.
+pub fn load_data<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, SpecErrors> {
+    let text = read(path)?;
+    parse_typed(path, &text).map(|(v, _)| v)
+}
+
+/// Loads and checks a task file.
+pub fn load_task(path: &Path) -> Result<Loaded<TaskSpec>, SpecErrors> {
+    let text = read(path)?;
+    task_from_text(path, text)
+}
+
+/// Checks a task given as text (e.g. as stored with a study); `path` names it in errors.
+pub fn task_from_text(path: &Path, text: String) -> Result<Loaded<TaskSpec>, SpecErrors> {
+    let (spec, root): (TaskSpec, _) = parse_typed(path, &text)?;
+    let mut c = check::Checker::new(path, &root);
+    check::task(&mut c, &spec);
+    c.finish()?;
+    Ok(Loaded { spec, path: path.to_path_buf(), sha256: sha256_hex(&text), text })
+}
+
+/// Loads and checks an experiment file and every task it references.
+pub fn load_experiment(path: &Path) -> Result<LoadedExperiment, SpecErrors> {
+    let text = read(path)?;
+    let (experiment, root) = experiment_checked(path, text)?;
+    let task = load_referenced_task(&experiment, &root, "task", &experiment.spec.task)?;
+    let mut transfer_tasks = Vec::new();
+    for (i, t) in experiment.spec.tasks.iter().flatten().enumerate() {
+        transfer_tasks.push(load_referenced_task(&experiment, &root, &format!("tasks[{i}]"), t)?);
+    }
+    let rig = match &experiment.spec.rig {
+        Some(rel) => Some(load_referenced(&experiment, &root, "rig", rel, "rig", load_rig)?),
+        None => None,
+    };
+    let mut loaded = with_task(experiment, &root, task, transfer_tasks)?;
+    loaded.rig = rig;
+    Ok(loaded)
+}
+
+/// Loads and checks a rig file; its calibration files must exist (their content is read by
+/// `perception::rig` when the rig is opened).
+pub fn load_rig(path: &Path) -> Result<Loaded<RigSpec>, SpecErrors> {
+    let text = read(path)?;
+    let (spec, root): (RigSpec, _) = parse_typed(path, &text)?;
+    let rig = Loaded { spec, path: path.to_path_buf(), sha256: sha256_hex(&text), text };
+    let mut c = check::Checker::new(path, &root);
+    check::rig(&mut c, &rig.spec);
+    for (i, cam) in rig.spec.pool_cameras.iter().enumerate() {
+        if let Some(f) = &cam.calibration {
+            let full = rig.resolve(f);
+            if !full.is_file() {
+                c.error(
+                    &format!("pool_cameras[{i}].calibration"),
+                    format!(
+                        "calibration file `{}` does not exist (paths are relative to this file's folder)",
+                        full.display()
+                    ),
+                );
+            }
+        }
+    }
+    if let Some(f) = &rig.spec.jaw_gauge {
+        let full = rig.resolve(f);
+        if !full.is_file() {
+            c.error(
+                "jaw_gauge",
+                format!(
+                    "jaw gauge file `{}` does not exist (paths are relative to this file's folder)",
+                    full.display()
+                ),
+            );
+        }
+    }
+    c.finish()?;
+    Ok(rig)
+}
+
+/// Parses an experiment and runs the checks that need only the experiment itself.
+fn experiment_checked(path: &Path, text: String) -> Result<(Loaded<ExperimentSpec>, yaml::Node), SpecErrors> {
+    let (spec, root): (ExperimentSpec, _) = parse_typed(path, &text)?;
+    let experiment = Loaded { spec, path: path.to_path_buf(), sha256: sha256_hex(&text), text };
+    let mut c = check::Checker::new(path, &root);
+    check::experiment_alone(&mut c, &experiment.spec);
+    c.finish()?;
+    Ok((experiment, root))
+}
+
+/// The checks between an experiment and its task.
+fn with_task(
+    experiment: Loaded<ExperimentSpec>,
+    root: &yaml::Node,
+    task: Loaded<TaskSpec>,
+    transfer_tasks: Vec<Loaded<TaskSpec>>,
+) -> Result<LoadedExperiment, SpecErrors> {
+    let mut c = check::Checker::new(&experiment.path, root);
+    check::experiment_with_task(&mut c, &experiment.spec, &task.spec);
+    c.finish()?;
+    Ok(LoadedExperiment { experiment, task, transfer_tasks, rig: None })
+}
+
+fn load_referenced_task(
+    exp: &Loaded<ExperimentSpec>,
+    root: &yaml::Node,
+    field: &str,
+    rel: &Path,
+) -> Result<Loaded<TaskSpec>, SpecErrors> {
+    load_referenced(exp, root, field, rel, "task", load_task)
+}
+
+/// Loads a file an experiment names in `field`; a missing file is an error at that field.
+fn load_referenced<T>(
+    exp: &Loaded<ExperimentSpec>,
+    root: &yaml::Node,
+    field: &str,
+    rel: &Path,
+    what: &str,
+    load: impl Fn(&Path) -> Result<T, SpecErrors>,
+) -> Result<T, SpecErrors> {
+    let full = exp.resolve(rel);
+    if !full.is_file() {
+        let m = root.locate(&yaml::Path::parse(field));
+        return Err(SpecErrors::one(
+            &exp.path,
+            m.line,
+            m.column,
+            field,
+            format!("{what} file `{}` does not exist (paths are relative to this file's folder)", full.display()),
+        ));
+    }
+    load(&full)
+}
+
+/// Re-reads an experiment and its task from their stored texts (a study's record), without
+/// touching the files they came from.
+pub fn experiment_from_texts(
+    experiment_path: &Path,
+    experiment_text: String,
+    task_path: &Path,
+    task_text: String,
+) -> Result<LoadedExperiment, SpecErrors> {
+    let (experiment, root) = experiment_checked(experiment_path, experiment_text)?;
+    let task = task_from_text(task_path, task_text)?;
+    with_task(experiment, &root, task, Vec::new())
+}
+
+/// Tells a task file from an experiment file by its top-level fields.
+pub fn detect_kind(path: &Path) -> Result<SpecKind, SpecErrors> {
+    let text = read(path)?;
+    let root = parse_mapping(path, &text)?;
+    let has = |k: &str| root.get(&yaml::Path::root().key(k)).is_some();
+    Ok(if has("pool_cameras") {
+        SpecKind::Rig
+    } else if has("scene") || has("stages") {
+        SpecKind::Task
+    } else if has("task") || has("episodes") || has("tasks") {
+        SpecKind::Experiment
+    } else {
+        return Err(SpecErrors::one(
+            path,
+            root.mark.line,
+            root.mark.column,
+            "(document)",
+            "neither a task (has `scene`, `stages`), an experiment (has `task`, `episodes`) nor a rig (has `pool_cameras`)",
+        ));
+    })
+}
+
+/// Validates one file of either kind; returns what it was.
+pub fn validate_file(path: &Path) -> Result<SpecKind, SpecErrors> {
+    match detect_kind(path)? {
+        SpecKind::Task => load_task(path).map(|_| SpecKind::Task),
+        SpecKind::Experiment => load_experiment(path).map(|_| SpecKind::Experiment),
+        SpecKind::Rig => load_rig(path).map(|_| SpecKind::Rig),
+    }
+}
+
+/// JSON Schemas of both spec kinds, as (file name, pretty JSON).
+pub fn json_schemas() -> Vec<(&'static str, String)> {
+    let task = schemars::schema_for!(TaskSpec);
+    let exp = schemars::schema_for!(ExperimentSpec);
+    let rig = schemars::schema_for!(RigSpec);
+    let pretty = |s: &schemars::Schema| serde_json::to_string_pretty(s).unwrap_or_default() + "\n";
+    vec![
+        ("task.schema.json", pretty(&task)),
+        ("experiment.schema.json", pretty(&exp)),
+        ("rig.schema.json", pretty(&rig)),
+    ]
+}
+
+#[cfg(test)]
+mod tests;

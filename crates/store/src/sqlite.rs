@@ -1,0 +1,548 @@
+//! The embedded SQLite backend of [`TrialStore`].
+//!
+//! Durability rules: WAL journal with `synchronous = FULL` (a committed trial survives power
+//! loss), foreign keys on, a busy timeout for concurrent readers (optuna-dashboard, `aquabot sql`),
+//! one writer connection, and every write transaction opened with `BEGIN IMMEDIATE` so it takes
+//! the write lock before it reads (a deferred read-then-write would fail with SQLITE_BUSY).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+use std::time::Duration;
+
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
+use sqlx::{Row, Sqlite, Transaction};
+
+use super::*;
+
+static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations");
+
+/// A trial store in one SQLite file.
+#[derive(Clone, Debug)]
+pub struct SqliteStore {
+    pool: SqlitePool,
+    path: PathBuf,
+}
+
+/// The one writer connection of a store file: WAL, synchronous = FULL (a commit survives power
+/// loss), foreign keys, a busy timeout for concurrent readers. Shared by trial stores and
+/// demonstration datasets.
+pub(crate) async fn writer_pool(path: &Path, create: bool) -> Result<SqlitePool, StoreError> {
+    let opts = SqliteConnectOptions::new()
+        .filename(path)
+        .create_if_missing(create)
+        .journal_mode(SqliteJournalMode::Wal)
+        .synchronous(SqliteSynchronous::Full)
+        .foreign_keys(true)
+        .busy_timeout(Duration::from_secs(30));
+    SqlitePoolOptions::new()
+        .max_connections(1)
+        .connect_with(opts)
+        .await
+        .map_err(|source| StoreError::Open { path: path.display().to_string(), source })
+}
+
+/// An error naming `path` unless it is an existing file (opening must not create a store).
+pub(crate) fn require_file(path: &Path) -> Result<(), StoreError> {
+    if path.is_file() {
+        return Ok(());
+    }
+    Err(StoreError::Open {
+        path: path.display().to_string(),
+        source: sqlx::Error::Configuration("no such database file".into()),
+    })
+}
+
+/// Optuna's DATETIME text form (naive, microseconds), in UTC.
+pub(crate) fn now_text() -> String {
+    chrono::Utc::now().format("%Y-%m-%d %H:%M:%S%.6f").to_string()
+}
+
+fn distribution_json(p: &ParamValue) -> String {
+    // The exact form optuna writes for a FloatDistribution.
+    serde_json::json!({"name": "FloatDistribution", "attributes": {"step": null, "low": p.low, "high": p.high, "log": false}})
+        .to_string()
+}
+
+fn value_type(v: f64) -> &'static str {
+    if v == f64::INFINITY {
+        "INF_POS"
+    } else if v == f64::NEG_INFINITY {
+        "INF_NEG"
+    } else {
+        "FINITE"
+    }
+}
+
+impl SqliteStore {
+    /// Opens the store at `path`, creating the file and its folder if needed, and brings the
+    /// schema up to date.
+    pub async fn open(path: &Path) -> Result<Self, StoreError> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .map_err(|e| StoreError::Open { path: path.display().to_string(), source: sqlx::Error::Io(e) })?;
+        }
+        Self::connect(path, true).await
+    }
+
+    /// Opens an existing store for writing (an error if the file does not exist).
+    pub async fn open_existing(path: &Path) -> Result<Self, StoreError> {
+        require_file(path)?;
+        Self::connect(path, false).await
+    }
+
+    /// Opens an existing store for reading only (reports): no migrations, the file opened
+    /// `mode=ro` with `PRAGMA query_only`, so no call through it can change the file.
+    pub async fn open_read_only(path: &Path) -> Result<Self, StoreError> {
+        require_file(path)?;
+        let opts = SqliteConnectOptions::new()
+            .filename(path)
+            .read_only(true)
+            .create_if_missing(false)
+            .pragma("query_only", "ON")
+            .busy_timeout(Duration::from_secs(30));
+        let pool = SqlitePoolOptions::new()
+            .max_connections(1)
+            .connect_with(opts)
+            .await
+            .map_err(|source| StoreError::Open { path: path.display().to_string(), source })?;
+        Ok(SqliteStore { pool, path: path.to_path_buf() })
+    }
+
+    /// The connection pool, for the typed read-only queries of [`super::query`].
+    pub(crate) fn pool(&self) -> &SqlitePool {
+        &self.pool
+    }
+
+    async fn connect(path: &Path, create: bool) -> Result<Self, StoreError> {
+        let pool = writer_pool(path, create).await?;
+        MIGRATOR.run(&pool).await.map_err(|source| StoreError::Migrate { path: path.display().to_string(), source })?;
+        Ok(SqliteStore { pool, path: path.to_path_buf() })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    pub async fn close(self) {
+        self.pool.close().await;
+    }
+
+    async fn write_tx(&self) -> Result<Transaction<'static, Sqlite>, StoreError> {
+        Ok(self.pool.begin_with("BEGIN IMMEDIATE").await?)
+    }
+
+    async fn spec_id(tx: &mut Transaction<'static, Sqlite>, spec: &SpecText) -> Result<i64, StoreError> {
+        sqlx::query(
+            "INSERT OR IGNORE INTO aquabot_specs (sha256, kind, path, text, created_at) VALUES (?, ?, ?, ?, ?)",
+        )
+        .bind(&spec.sha256)
+        .bind(spec.kind)
+        .bind(&spec.path)
+        .bind(&spec.text)
+        .bind(now_text())
+        .execute(&mut **tx)
+        .await?;
+        let id: i64 = sqlx::query_scalar("SELECT spec_id FROM aquabot_specs WHERE sha256 = ?")
+            .bind(&spec.sha256)
+            .fetch_one(&mut **tx)
+            .await?;
+        Ok(id)
+    }
+
+    /// Trial number `number` of `study`.
+    pub async fn trial_by_number(&self, study: StudyId, number: i64) -> Result<Option<TrialRef>, StoreError> {
+        let row = sqlx::query("SELECT trial_id FROM trials WHERE study_id = ? AND number = ?")
+            .bind(study.0)
+            .bind(number)
+            .fetch_optional(&self.pool)
+            .await?;
+        Ok(row.map(|r| TrialRef { trial_id: r.get(0), number }))
+    }
+
+    /// The events of one trial, in time order.
+    pub async fn events(&self, trial: TrialRef) -> Result<Vec<Event>, StoreError> {
+        let rows = sqlx::query("SELECT t_s, kind, detail FROM aquabot_events WHERE trial_id = ? ORDER BY event_id")
+            .bind(trial.trial_id)
+            .fetch_all(&self.pool)
+            .await?;
+        Ok(rows
+            .into_iter()
+            .map(|r| Event {
+                t_s: r.get(0),
+                kind: r.get(1),
+                detail: serde_json::from_str(r.get::<&str, _>(2)).unwrap_or(serde_json::Value::Null),
+            })
+            .collect())
+    }
+
+    /// The experiment and task texts a study was created with: ((path, text), (path, text)).
+    pub async fn study_specs(
+        &self,
+        study: StudyId,
+    ) -> Result<Option<((String, String), (String, String))>, StoreError> {
+        let row = sqlx::query(
+            "SELECT e.path, e.text, t.path, t.text FROM aquabot_studies s
+             JOIN aquabot_specs e ON e.spec_id = s.experiment_spec_id
+             JOIN aquabot_specs t ON t.spec_id = s.task_spec_id WHERE s.study_id = ?",
+        )
+        .bind(study.0)
+        .fetch_optional(&self.pool)
+        .await?;
+        Ok(row.map(|r| ((r.get(0), r.get(1)), (r.get(2), r.get(3)))))
+    }
+
+    /// Number of telemetry rows of one trial.
+    pub async fn telemetry_len(&self, trial: TrialRef) -> Result<i64, StoreError> {
+        Ok(sqlx::query_scalar("SELECT COUNT(*) FROM aquabot_telemetry WHERE trial_id = ?")
+            .bind(trial.trial_id)
+            .fetch_one(&self.pool)
+            .await?)
+    }
+}
+
+impl TrialStore for SqliteStore {
+    async fn get_or_create_study(&self, study: &NewStudy) -> Result<StudyId, StoreError> {
+        let mut tx = self.write_tx().await?;
+        let existing: Option<i64> = sqlx::query_scalar("SELECT study_id FROM studies WHERE study_name = ?")
+            .bind(&study.name)
+            .fetch_optional(&mut *tx)
+            .await?;
+        if let Some(id) = existing {
+            tx.rollback().await?;
+            return Ok(StudyId(id));
+        }
+        let id: i64 = sqlx::query_scalar("INSERT INTO studies (study_name) VALUES (?) RETURNING study_id")
+            .bind(&study.name)
+            .fetch_one(&mut *tx)
+            .await?;
+        sqlx::query("INSERT INTO study_directions (direction, study_id, objective) VALUES ('MINIMIZE', ?, 0)")
+            .bind(id)
+            .execute(&mut *tx)
+            .await?;
+        for (k, v) in &study.user_attrs {
+            sqlx::query("INSERT INTO study_user_attributes (study_id, key, value_json) VALUES (?, ?, ?)")
+                .bind(id)
+                .bind(k)
+                .bind(v.to_string())
+                .execute(&mut *tx)
+                .await?;
+        }
+        let exp_id = match &study.experiment {
+            Some(s) => Some(Self::spec_id(&mut tx, s).await?),
+            None => None,
+        };
+        let task_id = match &study.task {
+            Some(s) => Some(Self::spec_id(&mut tx, s).await?),
+            None => None,
+        };
+        sqlx::query(
+            "INSERT INTO aquabot_studies (study_id, kind, experiment_spec_id, task_spec_id, episode_budget, created_at) VALUES (?, ?, ?, ?, ?, ?)",
+        )
+        .bind(id)
+        .bind(&study.kind)
+        .bind(exp_id)
+        .bind(task_id)
+        .bind(study.episode_budget)
+        .bind(now_text())
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(StudyId(id))
+    }
+
+    async fn find_study(&self, name: &str) -> Result<Option<StudyId>, StoreError> {
+        let id: Option<i64> = sqlx::query_scalar("SELECT study_id FROM studies WHERE study_name = ?")
+            .bind(name)
+            .fetch_optional(&self.pool)
+            .await?;
+        Ok(id.map(StudyId))
+    }
+
+    async fn start_trial(&self, study: StudyId, trial: &NewTrial) -> Result<TrialRef, StoreError> {
+        let mut tx = self.write_tx().await?;
+        let number: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM trials WHERE study_id = ?")
+            .bind(study.0)
+            .fetch_one(&mut *tx)
+            .await?;
+        let now = now_text();
+        let trial_id: i64 = sqlx::query_scalar(
+            "INSERT INTO trials (number, study_id, state, datetime_start) VALUES (?, ?, 'RUNNING', ?) RETURNING trial_id",
+        )
+        .bind(number)
+        .bind(study.0)
+        .bind(&now)
+        .fetch_one(&mut *tx)
+        .await?;
+        for p in &trial.params {
+            if !(p.low <= p.value && p.value <= p.high) {
+                return Err(StoreError::Invalid(format!(
+                    "param {} = {} is outside its distribution [{}, {}]",
+                    p.name, p.value, p.low, p.high
+                )));
+            }
+            sqlx::query(
+                "INSERT INTO trial_params (trial_id, param_name, param_value, distribution_json) VALUES (?, ?, ?, ?)",
+            )
+            .bind(trial_id)
+            .bind(&p.name)
+            .bind(p.value)
+            .bind(distribution_json(p))
+            .execute(&mut *tx)
+            .await?;
+        }
+        sqlx::query("INSERT INTO trial_heartbeats (trial_id, heartbeat) VALUES (?, ?)")
+            .bind(trial_id)
+            .bind(&now)
+            .execute(&mut *tx)
+            .await?;
+        for (k, v) in &trial.system_attrs {
+            sqlx::query("INSERT INTO trial_system_attributes (trial_id, key, value_json) VALUES (?, ?, ?)")
+                .bind(trial_id)
+                .bind(k)
+                .bind(v.to_string())
+                .execute(&mut *tx)
+                .await?;
+        }
+        let task_spec_id: Option<i64> = match &trial.task_sha256 {
+            Some(h) => {
+                sqlx::query_scalar("SELECT spec_id FROM aquabot_specs WHERE sha256 = ?")
+                    .bind(h)
+                    .fetch_optional(&mut *tx)
+                    .await?
+            }
+            None => None,
+        };
+        sqlx::query(
+            "INSERT INTO aquabot_trials (trial_id, mode, seed, backend, task_name, task_spec_id, policy_kind, checkpoint_sha256, variant, localisation) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+        )
+        .bind(trial_id)
+        .bind(trial.mode.as_str())
+        .bind(trial.seed)
+        .bind(&trial.backend)
+        .bind(&trial.task_name)
+        .bind(task_spec_id)
+        .bind(&trial.policy_kind)
+        .bind(&trial.checkpoint_sha256)
+        .bind(&trial.variant)
+        .bind(&trial.localisation)
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(TrialRef { trial_id, number })
+    }
+
+    async fn heartbeat(&self, trial: TrialRef) -> Result<(), StoreError> {
+        sqlx::query("UPDATE trial_heartbeats SET heartbeat = ? WHERE trial_id = ?")
+            .bind(now_text())
+            .bind(trial.trial_id)
+            .execute(&self.pool)
+            .await?;
+        Ok(())
+    }
+
+    async fn finish_trial(&self, trial: TrialRef, o: &TrialOutcome) -> Result<(), StoreError> {
+        if !matches!(o.state, TrialState::Complete | TrialState::Fail) {
+            return Err(StoreError::Invalid(format!("a trial ends COMPLETE or FAIL, not {}", o.state.as_str())));
+        }
+        let mut tx = self.write_tx().await?;
+        let state: String = sqlx::query_scalar("SELECT state FROM trials WHERE trial_id = ?")
+            .bind(trial.trial_id)
+            .fetch_one(&mut *tx)
+            .await?;
+        if state != "RUNNING" {
+            return Err(StoreError::NotRunning { trial_id: trial.trial_id, state });
+        }
+        sqlx::query("UPDATE trials SET state = ?, datetime_complete = ? WHERE trial_id = ?")
+            .bind(o.state.as_str())
+            .bind(now_text())
+            .bind(trial.trial_id)
+            .execute(&mut *tx)
+            .await?;
+        if let Some(v) = o.value {
+            let stored = if v.is_finite() { Some(v) } else { None };
+            sqlx::query("INSERT INTO trial_values (trial_id, objective, value, value_type) VALUES (?, 0, ?, ?)")
+                .bind(trial.trial_id)
+                .bind(stored)
+                .bind(value_type(v))
+                .execute(&mut *tx)
+                .await?;
+        }
+        sqlx::query(
+            "UPDATE aquabot_trials SET success = ?, completion_time_s = ?, failure_reason = ?, episode_duration_s = ? WHERE trial_id = ?",
+        )
+        .bind(o.success)
+        .bind(o.completion_time_s)
+        .bind(&o.failure_reason)
+        .bind(o.episode_duration_s)
+        .bind(trial.trial_id)
+        .execute(&mut *tx)
+        .await?;
+        for (k, v) in &o.user_attrs {
+            sqlx::query("INSERT OR REPLACE INTO trial_user_attributes (trial_id, key, value_json) VALUES (?, ?, ?)")
+                .bind(trial.trial_id)
+                .bind(k)
+                .bind(v.to_string())
+                .execute(&mut *tx)
+                .await?;
+        }
+        for e in &o.events {
+            sqlx::query("INSERT INTO aquabot_events (trial_id, t_s, kind, detail) VALUES (?, ?, ?, ?)")
+                .bind(trial.trial_id)
+                .bind(e.t_s)
+                .bind(&e.kind)
+                .bind(e.detail.to_string())
+                .execute(&mut *tx)
+                .await?;
+        }
+        insert_telemetry(&mut tx, trial, &o.telemetry).await?;
+        tx.commit().await?;
+        Ok(())
+    }
+
+    async fn append_telemetry(&self, trial: TrialRef, rows: &[TelemetryRow]) -> Result<(), StoreError> {
+        let mut tx = self.write_tx().await?;
+        insert_telemetry(&mut tx, trial, rows).await?;
+        tx.commit().await?;
+        Ok(())
+    }
+
+    async fn abort_stale_trials(&self, study: StudyId) -> Result<Vec<i64>, StoreError> {
+        let mut tx = self.write_tx().await?;
+        let stale: Vec<(i64, i64)> = sqlx::query_as(
+            "SELECT trial_id, number FROM trials WHERE study_id = ? AND state = 'RUNNING' ORDER BY number",
+        )
+        .bind(study.0)
+        .fetch_all(&mut *tx)
+        .await?;
+        let now = now_text();
+        for (trial_id, _) in &stale {
+            sqlx::query("UPDATE trials SET state = 'FAIL', datetime_complete = ? WHERE trial_id = ?")
+                .bind(&now)
+                .bind(trial_id)
+                .execute(&mut *tx)
+                .await?;
+            sqlx::query("UPDATE aquabot_trials SET success = 0, failure_reason = 'aborted' WHERE trial_id = ?")
+                .bind(trial_id)
+                .execute(&mut *tx)
+                .await?;
+            sqlx::query(
+                "INSERT INTO aquabot_events (trial_id, t_s, kind, detail) VALUES (?, 0, 'aborted', '{\"reason\":\"found RUNNING when the campaign resumed\"}')",
+            )
+            .bind(trial_id)
+            .execute(&mut *tx)
+            .await?;
+        }
+        tx.commit().await?;
+        Ok(stale.into_iter().map(|(_, n)| n).collect())
+    }
+
+    async fn trials(&self, study: StudyId) -> Result<Vec<TrialRecord>, StoreError> {
+        let rows = sqlx::query(
+            "SELECT t.trial_id, t.number, t.state, v.value, v.value_type, a.mode, a.success, a.completion_time_s, a.failure_reason, a.variant, a.task_name, a.seed
+             FROM trials t
+             LEFT JOIN trial_values v ON v.trial_id = t.trial_id AND v.objective = 0
+             LEFT JOIN aquabot_trials a ON a.trial_id = t.trial_id
+             WHERE t.study_id = ? ORDER BY t.number",
+        )
+        .bind(study.0)
+        .fetch_all(&self.pool)
+        .await?;
+        let params = sqlx::query(
+            "SELECT p.trial_id, p.param_name, p.param_value FROM trial_params p JOIN trials t ON t.trial_id = p.trial_id WHERE t.study_id = ?",
+        )
+        .bind(study.0)
+        .fetch_all(&self.pool)
+        .await?;
+        let attrs = sqlx::query(
+            "SELECT s.trial_id, s.key, s.value_json FROM trial_system_attributes s JOIN trials t ON t.trial_id = s.trial_id WHERE t.study_id = ?",
+        )
+        .bind(study.0)
+        .fetch_all(&self.pool)
+        .await?;
+        let mut by_trial: BTreeMap<i64, BTreeMap<String, f64>> = BTreeMap::new();
+        for p in params {
+            by_trial.entry(p.get(0)).or_default().insert(p.get(1), p.get(2));
+        }
+        let mut attrs_by_trial: BTreeMap<i64, BTreeMap<String, serde_json::Value>> = BTreeMap::new();
+        for a in attrs {
+            let v = serde_json::from_str(a.get::<&str, _>(2)).unwrap_or(serde_json::Value::Null);
+            attrs_by_trial.entry(a.get(0)).or_default().insert(a.get(1), v);
+        }
+        let mut out = Vec::with_capacity(rows.len());
+        for r in rows {
+            let trial_id: i64 = r.get(0);
+            let state_text: String = r.get(2);
+            let state = TrialState::parse(&state_text)
+                .ok_or_else(|| StoreError::Invalid(format!("trial {trial_id} has unknown state {state_text}")))?;
+            let value: Option<f64> = match (r.get::<Option<f64>, _>(3), r.get::<Option<String>, _>(4).as_deref()) {
+                (_, Some("INF_POS")) => Some(f64::INFINITY),
+                (_, Some("INF_NEG")) => Some(f64::NEG_INFINITY),
+                (v, _) => v,
+            };
+            out.push(TrialRecord {
+                trial_id,
+                number: r.get(1),
+                state,
+                params: by_trial.remove(&trial_id).unwrap_or_default(),
+                value,
+                mode: r.get(5),
+                success: r.get::<Option<bool>, _>(6),
+                completion_time_s: r.get(7),
+                failure_reason: r.get(8),
+                variant: r.get(9),
+                task_name: r.get(10),
+                seed: r.get(11),
+                system_attrs: attrs_by_trial.remove(&trial_id).unwrap_or_default(),
+            });
+        }
+        Ok(out)
+    }
+}
+
+/// Appends rows after the trial's existing telemetry, numbering steps on.
+async fn insert_telemetry(
+    tx: &mut Transaction<'static, Sqlite>,
+    trial: TrialRef,
+    rows: &[TelemetryRow],
+) -> Result<(), StoreError> {
+    if rows.is_empty() {
+        return Ok(());
+    }
+    let first: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM aquabot_telemetry WHERE trial_id = ?")
+        .bind(trial.trial_id)
+        .fetch_one(&mut **tx)
+        .await?;
+    for (k, r) in rows.iter().enumerate() {
+        sqlx::query(
+            "INSERT INTO aquabot_telemetry (trial_id, step, t_s, x_m, y_m, z_m, roll_rad, pitch_rad, yaw_rad, u_mps, v_mps, w_mps, gripper_opening, action) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+        )
+        .bind(trial.trial_id)
+        .bind(first + k as i64)
+        .bind(r.t_s)
+        .bind(r.position_m[0])
+        .bind(r.position_m[1])
+        .bind(r.position_m[2])
+        .bind(r.rpy_rad[0])
+        .bind(r.rpy_rad[1])
+        .bind(r.rpy_rad[2])
+        .bind(r.velocity_body_mps[0])
+        .bind(r.velocity_body_mps[1])
+        .bind(r.velocity_body_mps[2])
+        .bind(r.gripper_opening)
+        .bind(serde_json::to_string(&r.action).unwrap_or_default())
+        .execute(&mut **tx)
+        .await?;
+    }
+    Ok(())
+}
+
+/// Parses a `sqlite:` URL or a plain path.
+pub fn path_from_arg(arg: &str) -> PathBuf {
+    let s = arg
+        .strip_prefix("sqlite:///")
+        .or_else(|| arg.strip_prefix("sqlite://"))
+        .or_else(|| arg.strip_prefix("sqlite:"))
+        .unwrap_or(arg);
+    PathBuf::from_str(s).unwrap_or_else(|_| PathBuf::from(arg))
+}

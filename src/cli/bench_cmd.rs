@@ -1,0 +1,271 @@
+//! `aquabot bench ...`: every benchmark's command, printing what `aquabot-bench` measures as a
+//! table, or with `--json` as one JSON object whose keys are the figures.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use super::{EXIT_BAD_INPUT, EXIT_FAILED};
+use aquabot_optim::surrogate::variant_name;
+use aquabot_spec::experiment::SurrogateVariant;
+use aquabot_store::SqliteStore;
+
+pub fn bench_surrogate(trials: usize, repeats: usize, json: bool) -> ExitCode {
+    let variants = [SurrogateVariant::Aquabot, SurrogateVariant::Paper, SurrogateVariant::AuthorsCode];
+    let times = aquabot_bench::surrogate::measure(&variants, trials, repeats);
+    if json {
+        let mut obj = serde_json::json!({"step_s_median": times[0].1, "trials": trials});
+        for (v, t) in &times {
+            obj[format!("{}_step_s_median", variant_name(*v))] = serde_json::json!(t);
+        }
+        println!("{obj}");
+    } else {
+        let mut t = comfy_table::Table::new();
+        t.set_header(["variant", "median step (s)", "target"]);
+        for (v, s) in &times {
+            let target = if *v == SurrogateVariant::Aquabot { "<= 0.25 s (the default)" } else { "" };
+            t.add_row([variant_name(*v).to_string(), format!("{s:.3}"), target.to_string()]);
+        }
+        println!("{t}");
+        println!("(fit + inverse optimisation at {trials} trials, median of {repeats}, this machine's 2 cores)");
+    }
+    ExitCode::SUCCESS
+}
+
+pub fn bench_policy(steps: usize, json: bool) -> ExitCode {
+    use aquabot_bc::bc::{cpu_has_bf16, prefers_bf16, BcConfig};
+    use aquabot_bench::policy::step_ms as bench_step_ms;
+    // Each size as the `bc` policy runs it here (bf16 encoders where that is faster), and fp32.
+    let (paper_cfg, default_cfg) = (BcConfig::paper(), BcConfig::cpu());
+    let paper_fp32 = bench_step_ms(paper_cfg.clone(), steps, false);
+    let default_fp32 = bench_step_ms(default_cfg.clone(), steps, false);
+    let paper_bf16 = cpu_has_bf16().then(|| bench_step_ms(paper_cfg.clone(), steps, true));
+    let default_bf16 = cpu_has_bf16().then(|| bench_step_ms(default_cfg.clone(), steps, true));
+    let pick = |cfg: &BcConfig, fp32: f64, bf16: Option<f64>| match bf16 {
+        Some(b) if prefers_bf16(cfg) => (b, "bf16"),
+        _ => (fp32, "fp32"),
+    };
+    let (paper, paper_precision) = pick(&paper_cfg, paper_fp32, paper_bf16);
+    let (default, default_precision) = pick(&default_cfg, default_fp32, default_bf16);
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "paper_step_ms": paper,
+                "default_step_ms": default,
+                "paper_fp32_step_ms": paper_fp32,
+                "default_fp32_step_ms": default_fp32,
+                "paper_bf16_step_ms": paper_bf16,
+                "default_bf16_step_ms": default_bf16,
+                "paper_precision": paper_precision,
+                "default_precision": default_precision,
+                "threads": tch::get_num_threads(),
+            })
+        );
+    } else {
+        let mut t = comfy_table::Table::new();
+        t.set_header(["policy", "encoders", "median step (ms)", "target"]);
+        let paper_name = "paper: 2 cameras at 224, ResNet-18 trunk, obs horizon 2".to_string();
+        let default_name = format!("CPU default: 2 cameras at {}, quarter-width trunk", default_cfg.image);
+        let ms = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.1}"));
+        t.add_row([paper_name.clone(), "fp32".into(), ms(Some(paper_fp32)), "<= 30 ms".into()]);
+        t.add_row([paper_name, "bf16".into(), ms(paper_bf16), "<= 30 ms".into()]);
+        t.add_row([default_name.clone(), "fp32".into(), ms(Some(default_fp32)), String::new()]);
+        t.add_row([default_name, "bf16".into(), ms(default_bf16), String::new()]);
+        println!("{t}");
+        println!(
+            "(one 10 Hz step: the newest frame per camera encoded, the earlier one from the cache; CPU, {} threads. \
+             The bc policy runs the paper size in {paper_precision} ({paper:.1} ms) and the CPU default in \
+             {default_precision} ({default:.1} ms) here; bf16 is measured only where the CPU computes it natively)",
+            tch::get_num_threads()
+        );
+    }
+    ExitCode::SUCCESS
+}
+
+pub fn bench_self_learning(experiment: &Path, episodes: u32, seeds: u64, db: Option<PathBuf>, json: bool) -> ExitCode {
+    let exp = match aquabot_spec::load_experiment(experiment) {
+        Ok(e) => e,
+        Err(e) => {
+            eprintln!("{e}");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    let robots = match aquabot_backends::for_rig(exp.rig.as_ref(), &aquabot_robot::RobotRequest::default()) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_FAILED);
+        }
+    };
+    let tmp = super::learn_cmd::tempdir_path();
+    let db = db.unwrap_or_else(|| tmp.join("compare.db"));
+    let rt = match super::runtime() {
+        Ok(rt) => rt,
+        Err(code) => return code,
+    };
+    let seeds: Vec<u64> = (1..=seeds).collect();
+    let result = rt.block_on(async {
+        let store = SqliteStore::open(&db).await?;
+        let rows = aquabot_engine::compare::compare(&exp, &store, robots.as_ref(), episodes, &seeds).await;
+        store.close().await;
+        rows
+    });
+    let _ = std::fs::remove_dir_all(&tmp);
+    match result {
+        Ok(rows) => {
+            if json {
+                let mut obj = serde_json::json!({"rows": rows});
+                for (name, _, _) in aquabot_engine::compare::METHODS {
+                    let r: Vec<f64> = rows.iter().filter(|r| r.method == name).map(|r| r.reduction).collect();
+                    obj[format!("{name}_mean_reduction")] =
+                        serde_json::json!(r.iter().sum::<f64>() / r.len().max(1) as f64);
+                }
+                println!("{obj}");
+            } else {
+                let mut t = comfy_table::Table::new();
+                t.set_header(["method", "seed", "base mean (s)", "final mean (s)", "reduction", "best params"]);
+                for r in &rows {
+                    let p: Vec<String> = r.best_params.iter().map(|(k, v)| format!("{k} {v:.2}")).collect();
+                    t.add_row([
+                        r.method.clone(),
+                        r.seed.to_string(),
+                        format!("{:.2}", r.base_mean_s),
+                        format!("{:.2}", r.final_mean_s),
+                        format!("{:.0} %", 100.0 * r.reduction),
+                        p.join(", "),
+                    ]);
+                }
+                println!("{t}");
+                println!("(final mean: the last 10 exploit trials of {episodes}; random search: its last 10 trials)");
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_FAILED)
+        }
+    }
+}
+
+pub fn bench_localisation(task: &Path, fixes: usize, seed: u64, json: bool) -> ExitCode {
+    let task = match aquabot_spec::load_task(task) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("{e}");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    if fixes == 0 {
+        eprintln!("error: --fixes must be > 0");
+        return ExitCode::from(EXIT_BAD_INPUT);
+    }
+    match aquabot_bench::localisation::measure(&task.spec.scene, fixes, seed) {
+        Ok(b) => {
+            if json {
+                println!("{}", serde_json::to_string(&b).unwrap_or_default());
+            } else {
+                let mut t = comfy_table::Table::new();
+                t.set_header(["measurement", "value", "target"]);
+                t.add_row(["position RMSE".to_string(), format!("{:.4} m", b.rmse_m), "<= 0.03 m".into()]);
+                t.add_row(["largest error".to_string(), format!("{:.4} m", b.max_error_m), String::new()]);
+                t.add_row([
+                    format!("time per fix (two {}x{} frames, one core)", b.width, b.height),
+                    format!("{:.2} ms (p95 {:.2})", b.fix_ms, b.fix_ms_p95),
+                    "<= 10 ms".into(),
+                ]);
+                if let Some(cpu) = b.fix_cpu_ms {
+                    t.add_row(["CPU time per fix".to_string(), format!("{cpu:.2} ms"), "<= 10 ms".into()]);
+                }
+                t.add_row([
+                    "time per fix searching both full images".to_string(),
+                    format!("{:.2} ms", b.full_search_fix_ms),
+                    String::new(),
+                ]);
+                t.add_row([
+                    "fixes good / degraded / none".to_string(),
+                    format!("{} / {} / {}", b.good, b.degraded, b.none),
+                    String::new(),
+                ]);
+                println!("{t}");
+                println!("({} fixes over {:.0} simulated seconds)", b.fixes, b.sim_seconds);
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_FAILED)
+        }
+    }
+}
+
+pub fn bench_sim(task: &Path, seconds: f64, json: bool) -> ExitCode {
+    let task = match aquabot_spec::load_task(task) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("{e}");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    match aquabot_bench::sim::measure(&task.spec.scene, seconds) {
+        Ok(b) => {
+            if json {
+                println!("{}", serde_json::to_string(&b).unwrap_or_default());
+            } else {
+                let mut t = comfy_table::Table::new();
+                t.set_header(["measurement", "real-time factor", "target"]);
+                t.add_row(["physics only".to_string(), format!("{:.0}x", b.physics_rtf), ">= 2000x".into()]);
+                t.add_row([
+                    format!("top + front cameras at {0}x{0}, 10 Hz", b.default_resolution),
+                    format!("{:.1}x", b.cameras_default_rtf),
+                    ">= 50x".into(),
+                ]);
+                t.add_row([
+                    "top + front cameras at 224x224, 10 Hz".to_string(),
+                    format!("{:.1}x", b.cameras_224_rtf),
+                    ">= 10x".into(),
+                ]);
+                println!("{t}");
+                println!("({} simulated seconds each, one core)", b.sim_seconds);
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_FAILED)
+        }
+    }
+}
+
+pub fn bench_engine(task: &Path, episodes: u32, json: bool) -> ExitCode {
+    let task = match aquabot_spec::load_task(task) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("{e}");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    let rt = match super::runtime() {
+        Ok(rt) => rt,
+        Err(code) => return code,
+    };
+    match rt.block_on(aquabot_bench::engine::measure(&task, episodes)) {
+        Ok(b) => {
+            if json {
+                println!("{}", serde_json::to_string(&b).unwrap_or_default());
+            } else {
+                let mut t = comfy_table::Table::new();
+                t.set_header(["measurement", "value"]);
+                t.add_row(["episodes per second".to_string(), format!("{:.2}", b.episodes_per_s)]);
+                t.add_row(["episodes (successes)".to_string(), format!("{} ({})", b.episodes, b.successes)]);
+                t.add_row(["simulated seconds per episode".to_string(), format!("{:.1}", b.mean_sim_s_per_episode)]);
+                t.add_row(["cameras".to_string(), format!("top + front at {0}x{0}, 10 Hz", b.resolution)]);
+                println!("{t}");
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_FAILED)
+        }
+    }
+}
