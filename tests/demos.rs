@@ -72,7 +72,7 @@ fn collected_demos_have_frames_and_actions_at_their_rates_and_replay_closely() {
 
     // Replaying the recorded actions from the same seed reproduces the demo closely.
     let loaded = aquabot_spec::load_task(&task).unwrap();
-    let (dev, success, _) = rt().block_on(aquabot_engine::demos::replay(&loaded, e.seed, &[], &steps)).unwrap();
+    let (dev, success, _) = rt().block_on(aquabot_engine::demos::replay(&loaded, sim_robots().as_ref(), e.seed, &[], &steps)).unwrap();
     assert!(success, "the replay should grasp too");
     assert!(dev < 0.15, "replay drifted {dev:.3} m from the recording");
 }
@@ -305,4 +305,9 @@ fn collecting_with_kind_spawns_only_those_objects_records_it_and_replays_it() {
         .unwrap();
     assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
     assert!(String::from_utf8_lossy(&replay.stdout).contains("success true"));
+}
+
+/// The embedded simulator's robots, from the factory the workflows use.
+fn sim_robots() -> Box<dyn aquabot_robot::RobotFactory> {
+    aquabot_backends::for_rig(None, &aquabot_robot::RobotRequest::default()).expect("the simulator's factory")
 }

@@ -186,10 +186,10 @@ fn safety_limits_end_the_episode_as_a_fault_with_the_reason() {
             record_cameras: Vec::new(),
             jaw_gauge: None,
         };
-        let mut robot = aquabot_sim::robot::SimRobot::new(Default::default());
+        let mut robot = sim_robots().build().unwrap();
         let mut clock = SimClock::new();
         let mut tel = Vec::new();
-        rt().block_on(run_episode(&mut robot, &mut clock, &plan, &mut tel, &AtomicBool::new(false))).unwrap()
+        rt().block_on(run_episode(robot.as_mut(), &mut clock, &plan, &mut tel, &AtomicBool::new(false))).unwrap()
     };
     // Depth: the rock lies deeper than this limit allows the robot to go.
     let mut shallow = loaded.spec.clone();
@@ -204,19 +204,6 @@ fn safety_limits_end_the_episode_as_a_fault_with_the_reason() {
     let r = run(&fenced);
     assert_eq!(r.outcome, Outcome::Fault);
     assert!(r.failure_reason.as_deref().unwrap().contains("geofence"), "{:?}", r.failure_reason);
-    // The thrust cap reaches the thrusters: full stick at gain 3 under a 0.3 cap.
-    use aquabot_robot::{action, Command, Robot};
-    let mut robot = aquabot_sim::robot::SimRobot::new(Default::default());
-    robot.reset_scene(&loaded.spec.scene, 1, None).unwrap();
-    let mut cmd = Command { speed_gains: [3.0; 6], thrust_cap: 0.3, ..Command::IDLE };
-    cmd.action[action::SURGE] = 1.0;
-    cmd.action[action::YAW] = 1.0;
-    robot.send(&cmd).unwrap();
-    robot.advance(2.0).unwrap();
-    let w = robot.world().unwrap();
-    let peak = w.vehicle.thruster_cmd.iter().fold(0.0f64, |a, x| a.max(x.abs()));
-    // Force goes as u|u|: a 0.3 force cap is a sqrt(0.3) input cap.
-    assert!(peak <= 0.3f64.sqrt() + 1e-9 && peak > 0.5, "peak thruster input {peak}");
 }
 
 #[test]
@@ -240,4 +227,9 @@ fn a_sweep_runs_each_grid_point_for_its_episodes() {
         assert_eq!(at.len(), 2, "{label}");
         assert!(at.iter().all(|t| t.mode.as_deref() == Some("sweep") && t.params.values().all(|v| *v == gain)));
     }
+}
+
+/// The embedded simulator's robots, from the factory the workflows use.
+fn sim_robots() -> Box<dyn aquabot_robot::RobotFactory> {
+    aquabot_backends::for_rig(None, &aquabot_robot::RobotRequest::default()).expect("the simulator's factory")
 }

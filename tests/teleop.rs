@@ -12,7 +12,6 @@ use aquabot_engine::teleop::{
     teleop_session, Control, Operator, ScriptedSource, ScriptedTake, TeleopEvent, TimedAction, TimedControl,
 };
 use aquabot_types::rng::trial_seed;
-use aquabot_sim::robot::SimRobot;
 use aquabot_store::demos::DemoStore;
 use common::*;
 
@@ -82,14 +81,14 @@ fn a_scripted_operator_saves_discards_and_re_records_and_the_dataset_holds_exact
     };
     let (report, episodes, steps, frames, rows) = rt().block_on(async {
         let store = DemoStore::open(&db, true).await.unwrap();
-        let mut robot = SimRobot::new(Default::default());
+        let mut robot = sim_robots().build().unwrap();
         let operator = Operator {
             source: Box::new(ScriptedSource::new(takes)),
             monitor,
             seed: 7,
             stop: Arc::new(AtomicBool::new(false)),
         };
-        let report = teleop_session(&task, &mut robot, SimClock::new, &store, operator).await.unwrap();
+        let report = teleop_session(&task, robot.as_mut(), SimClock::new, &store, operator).await.unwrap();
         let episodes = store.episodes().await.unwrap();
         let mut steps = Vec::new();
         let mut frames = Vec::new();
@@ -233,4 +232,9 @@ fn the_teleop_command_runs_a_script_file_and_refuses_inputs_it_cannot_use() {
         assert!(stderr.contains(message), "--input {input}: {stderr}");
     }
     assert!(!dir.path().join("refused.db").exists(), "a refused command writes nothing");
+}
+
+/// The embedded simulator's robots, from the factory the workflows use.
+fn sim_robots() -> Box<dyn aquabot_robot::RobotFactory> {
+    aquabot_backends::for_rig(None, &aquabot_robot::RobotRequest::default()).expect("the simulator's factory")
 }

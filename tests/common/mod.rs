@@ -67,3 +67,4 @@ pub fn expert_trial(params: &[(&str, f64)]) -> aquabot_store::NewTrial {
         system_attrs: std::collections::BTreeMap::new(),
     }
 }
+

@@ -180,11 +180,10 @@ fn navigate_to_reaches_its_tolerance_and_fails_at_its_timeout() {
         .spec
         .scene;
     let mut step = reset::build(&spec, &scene, 1);
-    let mut robot = aquabot_sim::robot::SimRobot::new(Default::default());
-    use aquabot_robot::Robot;
-    robot.reset_scene(&scene, 1, None).unwrap();
+    let mut robot = sim_robot();
+    aquabot_robot::reset_scene(robot.as_mut(), &scene, 1, None).unwrap();
     let mut rng = aquabot_types::rng::Rng::new(1);
-    step.start(&mut robot, 0.0, &mut rng).unwrap();
+    step.start(robot.as_mut(), 0.0, &mut rng).unwrap();
     let mut done_at = None;
     for k in 0..3000 {
         let t = k as f64 * 0.01;
@@ -207,7 +206,7 @@ fn navigate_to_reaches_its_tolerance_and_fails_at_its_timeout() {
     assert!(d < 0.1 + 0.03, "ended {d:.3} m from the goal");
     // An unreachable goal (the robot is never stepped) fails at the timeout with a reason.
     let mut step = reset::build(&spec, &scene, 1);
-    step.start(&mut robot, 0.0, &mut rng).unwrap();
+    step.start(robot.as_mut(), 0.0, &mut rng).unwrap();
     let far = pose([-1.5, -1.5, 0.2]);
     let mut failed = None;
     for k in 0..700 {
@@ -232,9 +231,9 @@ fn back_off_runs_its_velocity_for_its_duration() {
         .spec
         .scene;
     let mut step = reset::build(&spec, &scene, 1);
-    let mut robot = aquabot_sim::robot::SimRobot::new(Default::default());
+    let mut robot = sim_robot();
     let mut rng = aquabot_types::rng::Rng::new(1);
-    step.start(&mut robot, 10.0, &mut rng).unwrap();
+    step.start(robot.as_mut(), 10.0, &mut rng).unwrap();
     let (p, pr) = (pose([0.0; 3]), Proprioception::default());
     let mut running = 0;
     let mut k = 0;
@@ -250,4 +249,9 @@ fn back_off_runs_its_velocity_for_its_duration() {
         k += 1;
     }
     assert_eq!(running, 200, "2 s at 100 Hz");
+}
+
+/// The embedded simulator, from the robot factory as the workflows get it.
+fn sim_robot() -> Box<dyn aquabot_robot::Robot> {
+    aquabot_backends::for_rig(None, &aquabot_robot::RobotRequest::default()).unwrap().build().unwrap()
 }

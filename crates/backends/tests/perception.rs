@@ -1,7 +1,8 @@
 //! Perception: camera sources (a video written with OpenCV and read back, the simulator's cameras),
 //! the hull marker the sim renders, pool-camera localisation and calibration.
-
-mod common;
+//!
+//! These tests drive the simulator directly (its world, its cameras) where the product goes
+//! through the robot factory, and run the `aquabot` binary the workspace's tests build.
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -11,7 +12,30 @@ use aquabot_perception::source::{
 };
 use aquabot_sim::robot::{Localisation, SimConfig, SimRobot};
 use aquabot_robot::{CameraId, FixQuality, Robot};
-use common::*;
+use aquabot_robot::Simulation;
+
+fn repo() -> std::path::PathBuf {
+    std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// The `aquabot` binary beside this test's folder (`cargo test --workspace`, which ./test.sh
+/// runs, builds it first).
+fn aquabot() -> std::process::Command {
+    let exe = std::env::current_exe().unwrap();
+    let bin = exe.parent().and_then(|d| d.parent()).unwrap().join("aquabot");
+    assert!(bin.is_file(), "{} is missing: run the workspace's tests (./test.sh)", bin.display());
+    std::process::Command::new(bin)
+}
+
+fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_current_thread().enable_all().build().expect("tokio runtime")
+}
+
+/// A simulated robot with perception's pool-camera localiser, as the robot factory builds it.
+fn sim_robot(mut config: SimConfig) -> SimRobot {
+    config.localiser.get_or_insert_with(aquabot_backends::camera_localiser);
+    SimRobot::new(config)
+}
 use opencv::core::{Mat, Scalar, Size, CV_8UC3};
 use opencv::prelude::*;
 use opencv::videoio;
@@ -162,7 +186,7 @@ fn a_missing_stream_is_an_error_that_names_the_camera() {
 
 fn grasping_robot(cams: &[CameraId]) -> SimRobot {
     let scene = aquabot_spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap().spec.scene;
-    let mut r = SimRobot::new(SimConfig::default());
+    let mut r = sim_robot(SimConfig::default());
     r.stream_cameras(cams);
     r.reset_scene(&scene, 3, None).unwrap();
     r
@@ -211,7 +235,7 @@ fn the_sims_hull_marker_is_opencvs_aruco_marker() {
 fn camera_robot(seed: u64) -> SimRobot {
     let scene = aquabot_spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap().spec.scene;
     let config = SimConfig { localisation: Localisation::Cameras, ..SimConfig::default() };
-    let mut r = SimRobot::new(config);
+    let mut r = sim_robot(config);
     r.reset_scene(&scene, seed, None).unwrap();
     r
 }
@@ -225,7 +249,7 @@ fn error_m(robot: &mut SimRobot) -> f64 {
 #[test]
 fn localisation_on_sim_renders_meets_its_accuracy_target() {
     let scene = aquabot_spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap().spec.scene;
-    let b = aquabot_perception::bench::measure(&scene, 80, 2).unwrap();
+    let b = aquabot_bench::localisation::measure(&scene, 80, 2).unwrap();
     assert!(b.rmse_m <= 0.03, "{b:?}");
     assert!(b.good >= 70 && b.none == 0, "{b:?}");
 }
@@ -321,19 +345,14 @@ impl Robot for FlakyCameras {
     fn stream_cameras(&mut self, cameras: &[CameraId]) {
         self.sim.stream_cameras(cameras)
     }
-    fn privileged(&self) -> Option<aquabot_robot::GroundTruth> {
-        self.sim.privileged()
-    }
     fn fault(&self) -> Option<aquabot_robot::Fault> {
         self.sim.fault()
     }
-    fn reset_scene(
-        &mut self,
-        scene: &aquabot_spec::task::Scene,
-        seed: u64,
-        object_in_gripper: Option<&str>,
-    ) -> Result<(), aquabot_robot::RobotError> {
-        self.sim.reset_scene(scene, seed, object_in_gripper)
+    fn simulation(&self) -> Option<&dyn Simulation> {
+        self.sim.simulation()
+    }
+    fn simulation_mut(&mut self) -> Option<&mut dyn Simulation> {
+        self.sim.simulation_mut()
     }
 }
 
@@ -344,7 +363,7 @@ fn a_grasping_episode_runs_on_camera_localisation_and_losing_both_cameras_stops_
     let task = aquabot_spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap();
     let config = SimConfig { localisation: Localisation::Cameras, ..SimConfig::default() };
     // Both cameras fail for a second while the reset's navigate_to flies on their fix.
-    let mut robot = FlakyCameras { sim: SimRobot::new(config), lose_s: 0.5, regain_s: 1.5, sent: Vec::new() };
+    let mut robot = FlakyCameras { sim: sim_robot(config), lose_s: 0.5, regain_s: 1.5, sent: Vec::new() };
     let mut clock = SimClock::new();
     let stop = std::sync::atomic::AtomicBool::new(false);
     let plan = EpisodePlan {
@@ -536,7 +555,7 @@ fn a_rig_survey_recovers_the_sims_pool_camera_poses_and_the_fix_stays_accurate_w
     let scene = aquabot_spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap().spec.scene;
     let config =
         SimConfig { localisation: Localisation::Cameras, pool_calibration: Some(surveyed), ..SimConfig::default() };
-    let mut robot = SimRobot::new(config);
+    let mut robot = sim_robot(config);
     robot.reset_scene(&scene, 6, None).unwrap();
     let mut cmd = aquabot_robot::Command::IDLE;
     cmd.action[0] = 0.3;
@@ -625,10 +644,10 @@ fn front_at(robot: &mut SimRobot, opening: Option<f64>) -> aquabot_robot::Frame 
 fn the_jaw_gauge_reads_the_opening_from_the_front_camera() {
     use aquabot_perception::gripper::JawGauge;
     let scene = aquabot_spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap().spec.scene;
-    let gauge = JawGauge::for_sim(&scene, 96).unwrap();
+    let gauge = JawGauge::from_frames(&SimRobot::jaw_calibration_frames(&scene, 96).unwrap()).unwrap();
     assert!(gauge.rms < 0.03, "{gauge:?}");
     // Another scene (the rock in view), openings between the fit's.
-    let mut robot = SimRobot::new(SimConfig::default());
+    let mut robot = sim_robot(SimConfig::default());
     robot.reset_scene(&scene, 11, None).unwrap();
     for k in 0..10 {
         let o = 0.05 + 0.1 * k as f64;
@@ -636,7 +655,7 @@ fn the_jaw_gauge_reads_the_opening_from_the_front_camera() {
         assert!((read - o).abs() < 0.05, "opening {o}: read {read}");
     }
     // Holding the rock: the jaws stopped on it, partly hidden by it.
-    let mut holding = SimRobot::new(SimConfig::default());
+    let mut holding = sim_robot(SimConfig::default());
     holding.reset_scene(&scene, 11, Some("rock")).unwrap();
     let truth = holding.world().unwrap().gripper.opening;
     let held = front_at(&mut holding, None);
@@ -682,8 +701,8 @@ fn a_grasp_is_detected_from_the_front_camera_alone_one_latency_later() {
     std::fs::write(&path, text.replace(stall, &stall.replace("}", ", opening: front_camera}"))).unwrap();
     let proprio_task = aquabot_spec::load_task(&repo().join("tasks/grasping.yaml")).unwrap();
     let camera_task = aquabot_spec::load_task(&path).unwrap();
-    let gauge = aquabot_engine::jaw_gauge(&camera_task.spec, None, 96).unwrap();
-    assert!(gauge.is_some() && aquabot_engine::jaw_gauge(&proprio_task.spec, None, 96).unwrap().is_none());
+    let gauge = aquabot_engine::jaw_gauge(&camera_task.spec, None, &sim96()).unwrap();
+    assert!(gauge.is_some() && aquabot_engine::jaw_gauge(&proprio_task.spec, None, &sim96()).unwrap().is_none());
     let run = |task: &aquabot_spec::Loaded<aquabot_spec::TaskSpec>, gauge| {
         let plan = EpisodePlan {
             task: &task.spec,
@@ -695,7 +714,7 @@ fn a_grasp_is_detected_from_the_front_camera_alone_one_latency_later() {
             record_cameras: vec![],
             jaw_gauge: gauge,
         };
-        let mut robot = SimRobot::new(SimConfig::default());
+        let mut robot = sim_robot(SimConfig::default());
         let stop = std::sync::atomic::AtomicBool::new(false);
         let mut telemetry = Vec::new();
         rt().block_on(run_episode(&mut robot, &mut SimClock::new(), &plan, &mut telemetry, &stop))
@@ -835,4 +854,9 @@ fn rig_check_localises_the_marker_in_a_rigs_video_streams_with_its_calibration_f
         let err = (nalgebra::Vector3::new(p[0], p[1], p[2]) - marker).norm();
         assert!(err < 0.03, "fix {p:?} is {err} m from the marker at {marker:?}");
     }
+}
+
+/// The factory's simulated robots at 96 pixels square.
+fn sim96() -> aquabot_backends::SimRobots {
+    aquabot_backends::SimRobots::new(SimConfig { onboard_resolution: 96, ..SimConfig::default() })
 }
