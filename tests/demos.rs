@@ -72,7 +72,7 @@ fn collected_demos_have_frames_and_actions_at_their_rates_and_replay_closely() {
 
     // Replaying the recorded actions from the same seed reproduces the demo closely.
     let loaded = aquabot_spec::load_task(&task).unwrap();
-    let (dev, success, _) = rt().block_on(aquabot_engine::demos::replay(&loaded, sim_robots().as_ref(), e.seed, &[], &steps)).unwrap();
+    let (dev, success, _) = rt().block_on(aquabot_engine::workflows::demos::replay(&loaded, sim_robots().as_ref(), e.seed, &[], &steps)).unwrap();
     assert!(success, "the replay should grasp too");
     assert!(dev < 0.15, "replay drifted {dev:.3} m from the recording");
 }
@@ -247,7 +247,7 @@ fn demo_action_noise_makes_the_recorded_demonstrator_noisier() {
 
 #[test]
 fn collecting_with_kind_spawns_only_those_objects_records_it_and_replays_it() {
-    use aquabot_engine::demos::{restrict_kinds, source_kinds};
+    use aquabot_engine::workflows::demos::{restrict_kinds, source_kinds};
     use aquabot_spec::task::ObjectKind;
 
     // The restriction itself, on sorting's 18 objects: every seed spawns a toy.

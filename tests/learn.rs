@@ -149,7 +149,7 @@ fn ask_and_tell_drive_the_same_optimiser_as_a_campaign() {
     let e = &loaded.experiment.spec;
     let mut exploits = 0;
     for n in 0..30usize {
-        let mut opt = aquabot_engine::campaign::build_optimizer(&loaded, e.seed, e.episodes as u64, None, None);
+        let mut opt = aquabot_engine::workflows::campaign::build_optimizer(&loaded, e.seed, e.episodes as u64, None, None);
         let s = opt.suggest(&history[..n], n as i64).unwrap();
         exploits += (s.mode == aquabot_store::TrialMode::Exploit) as usize;
         for (a, v) in &s.params {

@@ -6,7 +6,7 @@ mod common;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use aquabot_engine::campaign::learned_params;
+use aquabot_engine::workflows::campaign::learned_params;
 use aquabot_spec::experiment::{Pick, Source};
 use aquabot_spec::Axis;
 use aquabot_store::{NewStudy, SqliteStore, TrialOutcome, TrialState, TrialStore};

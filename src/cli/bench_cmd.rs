@@ -106,7 +106,7 @@ pub fn bench_self_learning(experiment: &Path, episodes: u32, seeds: u64, db: Opt
     let seeds: Vec<u64> = (1..=seeds).collect();
     let result = rt.block_on(async {
         let store = SqliteStore::open(&db).await?;
-        let rows = aquabot_engine::compare::compare(&exp, &store, robots.as_ref(), episodes, &seeds).await;
+        let rows = aquabot_engine::workflows::compare::compare(&exp, &store, robots.as_ref(), episodes, &seeds).await;
         store.close().await;
         rows
     });
@@ -115,7 +115,7 @@ pub fn bench_self_learning(experiment: &Path, episodes: u32, seeds: u64, db: Opt
         Ok(rows) => {
             if json {
                 let mut obj = serde_json::json!({"rows": rows});
-                for (name, _, _) in aquabot_engine::compare::METHODS {
+                for (name, _, _) in aquabot_engine::workflows::compare::METHODS {
                     let r: Vec<f64> = rows.iter().filter(|r| r.method == name).map(|r| r.reduction).collect();
                     obj[format!("{name}_mean_reduction")] =
                         serde_json::json!(r.iter().sum::<f64>() / r.len().max(1) as f64);

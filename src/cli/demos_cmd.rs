@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use super::{EXIT_BAD_INPUT, EXIT_FAILED};
-use aquabot_engine::demos::Demonstrator;
+use aquabot_engine::workflows::demos::Demonstrator;
 use aquabot_spec::task::ObjectKind;
 use aquabot_store::demos::DemoStore;
 
@@ -78,7 +78,7 @@ pub fn collect(
             None => Demonstrator::Expert,
         };
         let r =
-            aquabot_engine::demos::collect(&loaded, robot.as_mut(), &store, episodes, seed, who, &only, |_, _| bar.inc(1))
+            aquabot_engine::workflows::demos::collect(&loaded, robot.as_mut(), &store, episodes, seed, who, &only, |_, _| bar.inc(1))
                 .await;
         bar.finish_and_clear();
         store.close().await;
@@ -176,7 +176,7 @@ pub fn show(dataset: &Path, episode: i64, out: Option<PathBuf>) -> ExitCode {
             if std::fs::create_dir_all(&dir).is_err() {
                 return ExitCode::from(EXIT_FAILED);
             }
-            for cam in aquabot_engine::demos::DEMO_CAMERAS {
+            for cam in aquabot_engine::workflows::demos::DEMO_CAMERAS {
                 let Ok(frames) = store.frames(episode, cam.name()).await else { continue };
                 for (tag, f) in [("first", frames.first()), ("last", frames.last())] {
                     let Some(f) = f else { continue };
@@ -233,8 +233,8 @@ pub fn replay(dataset: &Path, episode: i64, task: &Path) -> ExitCode {
         if ep.task_sha256 != loaded.sha256 {
             eprintln!("warning: {} differs from the task text the demo was recorded with", task.display());
         }
-        let kinds = aquabot_engine::demos::source_kinds(&ep.source);
-        match aquabot_engine::demos::replay(&loaded, robots.as_ref(), ep.seed, &kinds, &steps).await {
+        let kinds = aquabot_engine::workflows::demos::source_kinds(&ep.source);
+        match aquabot_engine::workflows::demos::replay(&loaded, robots.as_ref(), ep.seed, &kinds, &steps).await {
             Ok((dev, success, _)) => {
                 println!(
                     "replayed episode {episode}: success {success}, largest pose deviation {dev:.4} m over {} steps",

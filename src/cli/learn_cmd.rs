@@ -40,7 +40,7 @@ pub fn ask(args: AskArgs) -> ExitCode {
 }
 
 async fn ask_inner(args: &AskArgs) -> Result<String, (u8, String)> {
-    use aquabot_engine::campaign::{build_optimizer, param_values, spec_text};
+    use aquabot_engine::workflows::campaign::{build_optimizer, param_values, spec_text};
     use aquabot_store::{NewStudy, NewTrial, TrialStore};
     let fail = |e: aquabot_store::StoreError| (EXIT_FAILED, e.to_string());
     let exists = args.db.is_file();

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{EXIT_BAD_INPUT, EXIT_FAILED};
-use aquabot_engine::campaign::{run_campaign, CampaignSummary, Progress, RunOptions, TrialReport};
+use aquabot_engine::workflows::campaign::{run_campaign, CampaignSummary, Progress, RunOptions, TrialReport};
 use aquabot_engine::clock::SimClock;
 use aquabot_engine::episode::{run_episode, EpisodePlan};
 use aquabot_robot::RobotRequest;

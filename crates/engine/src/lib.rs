@@ -7,22 +7,23 @@
 //! `store::TrialStore`, and keeps time only through an injected [`clock::Clock`]: simulated time
 //! as fast as the CPU allows, or the wall clock for real vehicles. It holds no SQL and no physics.
 //!
-//! Adding a component kind is one type implementing [`policy::Policy`], [`detect::Detector`] or
-//! [`reset::ResetAction`], plus one line in that module's `build` function.
+//! The crate by role: [`core`] (the episode loop and the traits it drives), [`policies`] (the
+//! policy kinds and their registry), [`episode`] (the loop with the registry, as workflows run
+//! it), [`workflows`] (campaigns, demonstrations and DAgger, comparisons, training frames) and
+//! [`teleop`] (teleoperation and its input drivers).
+//!
+//! Adding a policy kind is one file in [`policies`] and one line in [`policies::build`]; a
+//! detector or reset step is one type in [`core::detect`] or [`core::reset`] and one line in its
+//! `build`.
 
-pub mod bc_policy;
-pub mod campaign;
-pub mod classify;
-pub mod clock;
-pub mod compare;
-pub mod demos;
-pub mod detect;
+pub mod core;
 pub mod episode;
-pub mod expert;
-pub mod policy;
-pub mod reset;
-pub mod telemetry;
+pub mod policies;
 pub mod teleop;
+pub mod workflows;
+
+pub use self::core::clock;
+pub use workflows::gauge::jaw_gauge;
 
 use aquabot_robot::RobotError;
 
@@ -39,42 +40,6 @@ pub enum EngineError {
     Robot(#[from] RobotError),
     #[error("interrupted")]
     Interrupted,
-}
-
-/// Whether a detector tree reads the jaw opening from the front camera.
-fn reads_front_camera(d: &aquabot_spec::task::Detector) -> bool {
-    use aquabot_spec::task::{Detector, OpeningSource};
-    match d {
-        Detector::GripperStall { opening, .. } => *opening == OpeningSource::FrontCamera,
-        Detector::All { of } | Detector::Any { of } | Detector::Sequence { of } => of.iter().any(reads_front_camera),
-        _ => false,
-    }
-}
-
-/// The jaw gauge a task needs (a gripper_stall with `opening: front_camera`), if it needs one:
-/// the rig's `jaw_gauge` file, else one fitted to the robots' own calibration frames (the
-/// simulator makes them at its onboard resolution).
-pub fn jaw_gauge(
-    task: &aquabot_spec::TaskSpec,
-    rig: Option<&aquabot_spec::Loaded<aquabot_spec::RigSpec>>,
-    robots: &dyn aquabot_robot::RobotFactory,
-) -> Result<Option<aquabot_perception::gripper::JawGauge>, EngineError> {
-    use aquabot_perception::gripper::JawGauge;
-    if !task.stages.iter().any(|s| reads_front_camera(&s.success)) {
-        return Ok(None);
-    }
-    let setup = |e: aquabot_perception::PerceptionError| EngineError::Setup(format!("jaw gauge: {e}"));
-    match (rig, rig.and_then(|r| r.spec.jaw_gauge.as_ref().map(|f| r.resolve(f)))) {
-        (_, Some(path)) => JawGauge::load(&path).map(Some).map_err(setup),
-        (rig, None) => match robots.jaw_calibration_frames(&task.scene)? {
-            Some(frames) => JawGauge::from_frames(&frames).map(Some).map_err(setup),
-            None => Err(EngineError::Setup(format!(
-                "{}: task `{}` reads the jaws from the front camera: give the rig a `jaw_gauge:` (aquabot calibrate jaws)",
-                rig.map_or_else(|| "the robot".to_string(), |r| r.path.display().to_string()),
-                task.name
-            ))),
-        },
-    }
 }
 
 #[cfg(test)]

@@ -1,8 +1,8 @@
 //! Unit tests of detectors and reset steps on hand-made inputs.
 
-use super::detect::{self, DetectorInput};
-use super::policy::EpisodeContext;
-use super::reset::{self, StepStatus};
+use crate::core::detect::{self, DetectorInput};
+use crate::core::policy::EpisodeContext;
+use crate::core::reset::{self, StepStatus};
 use aquabot_robot::{action, Command, FixQuality, GroundTruth, ObjectTruth, PoseEstimate, Proprioception};
 use aquabot_spec::task;
 

@@ -10,7 +10,8 @@
 
 use std::collections::VecDeque;
 
-use super::policy::{wrap, ActionChunk, Needs, Observation, Policy};
+use crate::core::policy::{ActionChunk, Needs, Observation, Policy};
+use aquabot_types::wrap_angle as wrap;
 use aquabot_robot::{action, GroundTruth};
 use aquabot_types::rng::Rng;
 use aquabot_spec::task::{Scene, Skill, ZoneKind};

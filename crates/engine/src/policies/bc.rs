@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use super::policy::{ActionChunk, Needs, Observation, Policy};
+use crate::core::policy::{ActionChunk, Needs, Observation, Policy};
 use aquabot_bc::bc::{image_input, prefers_bf16, BcNet, FeatureCache};
 use aquabot_robot::{action, CameraId};
 

@@ -7,10 +7,10 @@ use std::path::Path;
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 
-use super::clock::SimClock;
-use super::episode::{run_episode_with, EpisodePlan, EpisodeRecorder};
-use super::policy::{ActionChunk, Needs, Observation, Policy};
-use super::EngineError;
+use crate::core::clock::SimClock;
+use crate::core::policy::{ActionChunk, Needs, Observation, Policy};
+use crate::episode::{run_episode_with, EpisodePlan, EpisodeRecorder, PolicyFactory};
+use crate::EngineError;
 use aquabot_types::rng::trial_seed;
 use aquabot_robot::{Robot, RobotFactory};
 use aquabot_robot::{CameraId, Command, Frame, PoseEstimate, Proprioception};
@@ -251,9 +251,10 @@ pub async fn collect(
                 control_hz: 10.0,
             };
             // Fail before the first episode when the checkpoint or a stage's policy does not load.
-            super::policy::build(&driver_spec, Path::new("."), &spec.scene).map_err(EngineError::Setup)?;
+            let setup = |e: crate::core::policy::PolicyError| EngineError::Setup(e.to_string());
+            crate::policies::build(&driver_spec, Path::new("."), &spec.scene).map_err(setup)?;
             for p in std::iter::once(&spec.policy).chain(spec.stages.iter().filter_map(|s| s.policy.as_ref())) {
-                super::policy::build(p, task.dir(), &spec.scene).map_err(EngineError::Setup)?;
+                crate::policies::build(p, task.dir(), &spec.scene).map_err(setup)?;
             }
             Some((driver_spec, label.clone()))
         }
@@ -264,7 +265,7 @@ pub async fn collect(
         move |stage: usize| -> Box<dyn Policy> {
             // The checkpoint path is the caller's (relative to the working directory), the
             // expert's components are the task file's.
-            let build = |p, d: &Path| super::policy::build(p, d, &spec_ref.scene).expect("built once already");
+            let build = |p, d: &Path| crate::policies::build(p, d, &spec_ref.scene).expect("built once already");
             match &spec_ref.stages[stage].policy {
                 // A stage with its own policy is not the cloned policy's.
                 Some(own) => Box::new(Unlabelled { inner: build(own, dir), label: label.clone() }),
@@ -295,7 +296,7 @@ pub async fn collect(
         };
         let mut rec = DemoRecorder { label: factory.is_some().then(|| label.clone()), ..Default::default() };
         let mut telemetry: Vec<TelemetryRow> = Vec::new();
-        let f = factory.as_ref().map(|f| f as super::episode::PolicyFactory<'_>);
+        let f = factory.as_ref().map(|f| f as PolicyFactory<'_>);
         let r = run_episode_with(robot, &mut clock, &plan, &mut telemetry, &stop, Some(&mut rec), f).await?;
         progress(k, r.success());
         if !r.success() {

@@ -2,7 +2,8 @@
 //! episodes (the paper: hold the object, navigate to the start pose, release it, back off
 //! backward and upward for 2 s). They run at base speed, not at the trial's gains.
 
-use super::policy::{pose_pd, wrap};
+use super::control::pose_pd;
+use aquabot_types::wrap_angle as wrap;
 use aquabot_robot::{action, PoseEstimate, Proprioception, Robot};
 use aquabot_types::rng::Rng;
 use aquabot_spec::task::{self, Scene};

@@ -1,82 +1,16 @@
-//! Trash sorting's classify stage and its data: the classifier policy, which holds still with
-//! the object in its jaws and decides its category from the front camera, and the collection of
-//! labelled frames of held objects it is trained on.
+//! The training data of trash sorting's classify stage: labelled front-camera frames of held
+//! objects (the policy that uses the trained model is `crate::policies::classifier`).
 
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
-use super::clock::SimClock;
-use super::episode::{run_episode, EpisodePlan};
-use super::policy::{ActionChunk, Needs, Observation, Policy};
-use super::EngineError;
-use aquabot_bc::classifier::Classifier;
+use crate::core::clock::SimClock;
+use crate::episode::{run_episode, EpisodePlan};
+use crate::EngineError;
 use aquabot_robot::{action, CameraId, Command, RobotFactory};
 use aquabot_types::rng::Rng;
 use aquabot_spec::task::Policy as PolicySpec;
 use aquabot_spec::{Loaded, TaskSpec};
-
-/// Holds station with the jaws closed and averages the classifier's probabilities over `frames`
-/// new front frames; then decides.
-pub struct ClassifierPolicy {
-    model: Classifier,
-    frames: u32,
-    seen: u32,
-    last_captured_s: f64,
-    sum: Vec<f64>,
-    decision: Option<String>,
-}
-
-impl ClassifierPolicy {
-    pub fn new(model: Classifier, frames: u32) -> Self {
-        let n = model.classes.len();
-        ClassifierPolicy {
-            model,
-            frames: frames.max(1),
-            seen: 0,
-            last_captured_s: f64::NAN,
-            sum: vec![0.0; n],
-            decision: None,
-        }
-    }
-}
-
-impl Policy for ClassifierPolicy {
-    fn kind(&self) -> &'static str {
-        "classifier"
-    }
-    fn needs(&self) -> Needs {
-        Needs { cameras: vec![CameraId::Front], privileged: false }
-    }
-    fn start(&mut self, _seed: u64) {
-        self.seen = 0;
-        self.last_captured_s = f64::NAN;
-        self.sum.iter_mut().for_each(|s| *s = 0.0);
-        self.decision = None;
-    }
-    fn act(&mut self, obs: &Observation) -> ActionChunk {
-        let mut a = [0.0; action::DIM];
-        a[action::CLOSE] = 1.0;
-        if self.decision.is_none() {
-            if let Some(f) = obs.frames.iter().find(|f| f.camera == CameraId::Front) {
-                if f.captured_s != self.last_captured_s {
-                    self.last_captured_s = f.captured_s;
-                    for (s, p) in self.sum.iter_mut().zip(self.model.probabilities(&f.rgb, f.width, f.height)) {
-                        *s += p;
-                    }
-                    self.seen += 1;
-                    if self.seen >= self.frames {
-                        let best = self.sum.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, _)| i);
-                        self.decision = best.map(|i| self.model.classes[i].clone());
-                    }
-                }
-            }
-        }
-        vec![a]
-    }
-    fn decision(&self) -> Option<String> {
-        self.decision.clone()
-    }
-}
 
 /// What [`collect_held_frames`] wrote.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -116,7 +50,7 @@ pub async fn collect_held_frames(
     grasp_task.stages.truncate(1);
     let expert: PolicySpec = serde_json::from_value(serde_json::json!({"scripted_expert": {"skill": "grasp"}}))
         .map_err(|e| EngineError::Setup(format!("expert policy: {e}")))?;
-    let jaw_gauge = super::jaw_gauge(&grasp_task, None, robots)?;
+    let jaw_gauge = super::gauge::jaw_gauge(&grasp_task, None, robots)?;
     let stop = AtomicBool::new(false);
     let mut robot = robots.build()?;
     let backend = robots.backend();

@@ -11,10 +11,10 @@ use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-use super::clock::SimClock;
-use super::episode::{run_episode, EpisodePlan, EpisodeResult, Outcome};
-use super::telemetry::spawn_writer;
-use super::EngineError;
+use crate::core::clock::SimClock;
+use crate::core::telemetry::spawn_writer;
+use crate::episode::{run_episode, EpisodePlan, EpisodeResult, Outcome};
+use crate::EngineError;
 use aquabot_optim::random::{GridSearch, RandomSearch};
 use aquabot_optim::surrogate::{Settings, SurrogateOptimizer};
 use aquabot_optim::{trial_seed, Optimizer};
@@ -388,7 +388,7 @@ where
     };
     let localisation = robots.localisation().name();
     let jaw_gauges =
-        tasks.iter().map(|t| super::jaw_gauge(&t.spec, exp.rig.as_ref(), robots)).collect::<Result<Vec<_>, _>>()?;
+        tasks.iter().map(|t| super::gauge::jaw_gauge(&t.spec, exp.rig.as_ref(), robots)).collect::<Result<Vec<_>, _>>()?;
     let mut robot = robots.build()?;
     let mut clock = match opts.pace {
         Some(f) => SimClock::paced(f),

@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use super::campaign::{run_campaign, LogProgress, RunOptions};
 use aquabot_robot::RobotFactory;
-use super::EngineError;
+use crate::EngineError;
 use aquabot_optim::surrogate::variant_name;
 use aquabot_spec::experiment::{ExperimentKind, OptimizerKind, SurrogateVariant};
 use aquabot_spec::LoadedExperiment;

@@ -1,0 +1,475 @@
+//! One episode: the reset routine (retried), then each stage's policy closed-loop at its control
+//! rate over the 100 Hz low-level loop, with the trial's speed gains applied to the policy's
+//! output, the stage's success detector, its timeout, and the task's safety limits every tick.
+
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use super::clock::Clock;
+use super::detect::{self, DetectorInput};
+use super::policy::{EpisodeContext, Observation, PolicySource};
+use super::reset::{self, StepStatus};
+use super::telemetry::TelemetryOut;
+use crate::EngineError;
+use aquabot_robot::{action, CameraId, Command, Frame, PoseEstimate, Proprioception, Robot, RobotError};
+use aquabot_types::rng::Rng;
+use aquabot_types::TICK_S;
+use aquabot_spec::task::{Policy as PolicySpec, Reward, TaskSpec};
+use aquabot_store::{Event, TelemetryRow};
+
+/// What to run.
+pub struct EpisodePlan<'a> {
+    pub task: &'a TaskSpec,
+    /// The folder the task's relative paths are resolved against.
+    pub task_dir: &'a Path,
+    /// Replaces the task's policy (an experiment's `policy:` or variant).
+    pub policy_override: Option<&'a PolicySpec>,
+    /// Speed gains per axis (surge, sway, heave, roll, pitch, yaw).
+    pub gains: [f64; 6],
+    pub seed: u64,
+    pub telemetry_hz: f64,
+    /// Cameras to stream besides those the policies need (recording demonstrations, benchmarks).
+    pub record_cameras: Vec<CameraId>,
+    /// Reads the jaw opening from the front camera, for gripper_stall with `opening:
+    /// front_camera` (see [`crate::workflows::gauge::jaw_gauge`]).
+    pub jaw_gauge: Option<&'a aquabot_perception::gripper::JawGauge>,
+}
+
+/// Receives what the policy saw and did during the stages: enough to train on and to replay.
+pub trait EpisodeRecorder: Send {
+    /// Every low-level tick: the command sent (before speed scaling), then what the robot reports.
+    fn tick(&mut self, stage: usize, t_s: f64, cmd: &Command, proprio: &Proprioception, pose: &PoseEstimate);
+    /// Every control step: the newest frames of the recorded cameras.
+    fn frames(&mut self, stage: usize, t_s: f64, frames: &[Frame]);
+}
+
+/// How an episode ended.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Outcome {
+    Success,
+    /// A stage or the episode timed out.
+    Failure,
+    /// The robot faulted or a safety limit was exceeded.
+    Fault,
+    /// The reset routine failed on every attempt.
+    ResetFailed,
+    /// Stopped by the operator (Ctrl-C).
+    Interrupted,
+}
+
+#[derive(Clone, Debug)]
+pub struct EpisodeResult {
+    pub outcome: Outcome,
+    /// From the first stage's start to the last stage's success.
+    pub completion_time_s: Option<f64>,
+    pub failure_reason: Option<String>,
+    pub events: Vec<Event>,
+    /// Engine time of the whole episode, reset included.
+    pub duration_s: f64,
+    pub reset_attempts: u32,
+    pub telemetry_dropped: u64,
+}
+
+impl EpisodeResult {
+    pub fn success(&self) -> bool {
+        self.outcome == Outcome::Success
+    }
+    /// The objective value: completion time, or the failure value.
+    pub fn value(&self, reward: &Reward) -> f64 {
+        let Reward::CompletionTime { failure_value, .. } = reward;
+        match (self.outcome.clone(), self.completion_time_s) {
+            (Outcome::Success, Some(t)) => t,
+            _ => *failure_value,
+        }
+    }
+}
+
+struct Recorder {
+    t0: f64,
+    events: Vec<Event>,
+}
+
+impl Recorder {
+    fn event(&mut self, now: f64, kind: &str, detail: serde_json::Value) {
+        tracing::debug!(kind, %detail, t = now - self.t0, "episode event");
+        self.events.push(Event { t_s: now - self.t0, kind: kind.to_string(), detail });
+    }
+}
+
+/// The loop state shared by resets and stages.
+struct Loop<'a, C: Clock> {
+    robot: &'a mut dyn Robot,
+    clock: &'a mut C,
+    telemetry: &'a mut dyn TelemetryOut,
+    stop: &'a AtomicBool,
+    rec: Recorder,
+    telemetry_every: u64,
+    ticks: u64,
+    thrust_cap: f64,
+    max_depth_m: f64,
+    geofence: aquabot_spec::Region,
+    last_cmd: Command,
+    /// The localisation fix's quality at the last tick; each change is an event.
+    fix_quality: aquabot_robot::FixQuality,
+}
+
+enum TickEnd {
+    Fault(String),
+    Interrupted,
+}
+
+impl<C: Clock> Loop<'_, C> {
+    /// Sends `cmd`, lets one 10 ms tick pass, checks safety, logs telemetry.
+    async fn tick(&mut self, mut cmd: Command, check_safety: bool) -> Result<(), TickEnd> {
+        if self.stop.load(Ordering::Relaxed) {
+            return Err(TickEnd::Interrupted);
+        }
+        cmd.thrust_cap = self.thrust_cap;
+        self.last_cmd = cmd;
+        let sent = self.robot.send(&cmd).and_then(|_| self.robot.advance(TICK_S));
+        self.clock.tick(TICK_S).await;
+        self.ticks += 1;
+        let quality = self.robot.pose_estimate().quality;
+        if quality != self.fix_quality {
+            // Losing the fix (a pool camera, or both) and getting it back are part of the story.
+            let now = self.clock.now_s();
+            let detail = serde_json::json!({"quality": quality.name(), "was": self.fix_quality.name()});
+            self.rec.event(now, "localisation", detail);
+            self.fix_quality = quality;
+        }
+        if let Err(e) = sent {
+            let reason = match e {
+                RobotError::Faulted(f) => format!("fault: {f}"),
+                other => format!("robot error: {other}"),
+            };
+            return Err(TickEnd::Fault(reason));
+        }
+        if self.ticks % self.telemetry_every == 0 {
+            self.log_telemetry(&cmd);
+        }
+        if check_safety {
+            let depth = self.robot.proprioception().depth_m;
+            if depth > self.max_depth_m {
+                return Err(TickEnd::Fault(format!(
+                    "safety: depth {depth:.2} m exceeds max_depth_m {}",
+                    self.max_depth_m
+                )));
+            }
+            let pose = self.robot.pose_estimate();
+            if pose.quality != aquabot_robot::FixQuality::None && !self.geofence.contains(pose.position_m) {
+                let p = pose.position_m;
+                return Err(TickEnd::Fault(format!(
+                    "safety: left the geofence at ({:.2}, {:.2}, {:.2}) m",
+                    p[0], p[1], p[2]
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    fn log_telemetry(&mut self, cmd: &Command) {
+        let t_s = self.clock.now_s() - self.rec.t0;
+        let proprio = self.robot.proprioception();
+        let row = match self.robot.privileged() {
+            Some(gt) => TelemetryRow {
+                t_s,
+                position_m: gt.position_m,
+                rpy_rad: gt.rpy_rad,
+                velocity_body_mps: [gt.velocity_body[0], gt.velocity_body[1], gt.velocity_body[2]],
+                gripper_opening: proprio.gripper_opening,
+                action: cmd.action,
+            },
+            None => {
+                let pose = self.robot.pose_estimate();
+                TelemetryRow {
+                    t_s,
+                    position_m: pose.position_m,
+                    rpy_rad: proprio.rpy_rad,
+                    velocity_body_mps: [0.0; 3],
+                    gripper_opening: proprio.gripper_opening,
+                    action: cmd.action,
+                }
+            }
+        };
+        self.telemetry.push(row);
+    }
+}
+
+/// Runs one episode on `robot`: the reset, then every stage with the policy `policies` gives it.
+pub async fn run<C: Clock>(
+    robot: &mut dyn Robot,
+    clock: &mut C,
+    plan: &EpisodePlan<'_>,
+    telemetry: &mut dyn TelemetryOut,
+    stop: &AtomicBool,
+    mut recorder: Option<&mut dyn EpisodeRecorder>,
+    policies: &dyn PolicySource,
+) -> Result<EpisodeResult, EngineError> {
+    let task = plan.task;
+    let has_truth = robot.simulation().is_some();
+    // Build every component first: a bad component is a setup error, not a failed trial.
+    let mut stages = Vec::with_capacity(task.stages.len());
+    for (i, stage) in task.stages.iter().enumerate() {
+        let spec = stage.policy.as_ref().or(plan.policy_override).unwrap_or(&task.policy);
+        let pol = policies
+            .policy(i, spec, plan.task_dir, &task.scene)
+            .map_err(|e| EngineError::Setup(format!("stage `{}`: {e}", stage.name)))?;
+        let env = detect::DetectorEnv { has_truth, jaw_gauge: plan.jaw_gauge };
+        let det = detect::build(&stage.success, &env)
+            .map_err(|e| EngineError::Setup(format!("stage `{}`: {e}", stage.name)))?;
+        stages.push((stage, pol, det));
+    }
+    // A simulator with no scene yet, for a task whose reset does not place one.
+    let places_scene = task.reset.steps.iter().any(|s| matches!(s, aquabot_spec::task::ResetStep::SceneReset { .. }));
+    if let Some(sim) = robot.simulation_mut().filter(|s| !places_scene && !s.has_scene()) {
+        sim.reset_scene(&task.scene, plan.seed, None)?;
+    }
+    let mut cameras: Vec<CameraId> = stages.iter().flat_map(|(_, p, _)| p.needs().cameras).collect();
+    if stages.iter().any(|(_, _, d)| d.needs_front()) {
+        cameras.push(CameraId::Front);
+    }
+    cameras.extend(plan.record_cameras.iter().copied());
+    cameras.sort();
+    cameras.dedup();
+    robot.stream_cameras(&cameras);
+
+    let pool = task.scene.pool.size_m;
+    let geofence = task.safety.geofence.clone().unwrap_or(aquabot_spec::Region {
+        min: [-0.5 * pool[0] + 0.1, -0.5 * pool[1] + 0.1, 0.0],
+        max: [0.5 * pool[0] - 0.1, 0.5 * pool[1] - 0.1, pool[2]],
+    });
+    let mut lp = Loop {
+        rec: Recorder { t0: clock.now_s(), events: Vec::new() },
+        robot,
+        clock,
+        telemetry,
+        stop,
+        telemetry_every: ((100.0 / plan.telemetry_hz.max(0.01)).round() as u64).max(1),
+        ticks: 0,
+        thrust_cap: task.safety.thrust_cap,
+        max_depth_m: task.safety.max_depth(pool[2]),
+        geofence,
+        last_cmd: Command::IDLE,
+        fix_quality: aquabot_robot::FixQuality::Good,
+    };
+    let t_start = lp.clock.now_s();
+    let missed_before = lp.clock.missed_ticks();
+    let mut ctx = EpisodeContext { pool_m: pool, zones: task.scene.zones.clone(), classified: None };
+    let end =
+        |mut lp: Loop<'_, C>, outcome: Outcome, completion: Option<f64>, reason: Option<String>, attempts: u32| {
+            let dropped = lp.telemetry.dropped();
+            // On the wall clock a late tick is a control-loop overrun: count it in the episode's story.
+            let missed = lp.clock.missed_ticks() - missed_before;
+            if missed > 0 {
+                let now = lp.clock.now_s();
+                tracing::warn!(missed, "control ticks came late");
+                lp.rec.event(now, "missed_ticks", serde_json::json!({"count": missed}));
+            }
+            EpisodeResult {
+                outcome,
+                completion_time_s: completion,
+                failure_reason: reason,
+                duration_s: lp.clock.now_s() - t_start,
+                events: lp.rec.events,
+                reset_attempts: attempts,
+                telemetry_dropped: dropped,
+            }
+        };
+
+    // ---- reset, with retries
+    let mut rng = Rng::derive(plan.seed, 0x7E5E7);
+    let attempts_allowed = task.reset.retries + 1;
+    let mut attempts = 0;
+    loop {
+        attempts += 1;
+        let now = lp.clock.now_s();
+        lp.rec.event(now, "reset_start", serde_json::json!({"attempt": attempts}));
+        match run_reset(&mut lp, task, plan.seed.wrapping_add(attempts as u64 - 1), &mut rng).await {
+            Ok(()) => {
+                let now = lp.clock.now_s();
+                lp.rec.event(now, "reset_done", serde_json::json!({"attempt": attempts}));
+                // The scene this episode meets (which object a `one_of` spawn chose, by name and
+                // category), so results can be grouped by object from the store alone. Only a
+                // backend with ground truth (the simulator) knows it.
+                if let Some(truth) = lp.robot.privileged() {
+                    let objects: Vec<_> =
+                        truth.objects.iter().map(|o| serde_json::json!({"name": o.name, "kind": o.category})).collect();
+                    lp.rec.event(now, "scene", serde_json::json!({"objects": objects}));
+                }
+                break;
+            }
+            Err(TickEnd::Interrupted) => {
+                return Ok(end(lp, Outcome::Interrupted, None, Some("interrupted".into()), attempts))
+            }
+            Err(TickEnd::Fault(reason)) => {
+                let now = lp.clock.now_s();
+                lp.rec.event(now, "reset_failed", serde_json::json!({"attempt": attempts, "reason": reason}));
+                if attempts >= attempts_allowed {
+                    let reason = format!("reset_failed: {reason}");
+                    return Ok(end(lp, Outcome::ResetFailed, None, Some(reason), attempts));
+                }
+            }
+        }
+    }
+
+    // ---- stages
+    let Reward::CompletionTime { timeout_s: episode_timeout, .. } = task.reward;
+    let t0 = lp.clock.now_s();
+    let mut frames: Vec<Frame> = Vec::new();
+    let mut recorded: Vec<Frame> = Vec::new();
+    for (i, (stage, pol, det)) in stages.iter_mut().enumerate() {
+        let stage_t0 = lp.clock.now_s();
+        lp.rec.event(stage_t0, "stage_start", serde_json::json!({"stage": stage.name, "policy": pol.kind()}));
+        pol.start(plan.seed ^ (i as u64 + 1).wrapping_mul(0xA5A5));
+        det.reset();
+        let needs = pol.needs();
+        let ticks_per_step = ((100.0 / pol.control_hz()).round() as u64).max(1);
+        let mut chunk: Vec<[f64; action::DIM]> = Vec::new();
+        let mut next = 0usize;
+        let mut cmd = Command { action: [0.0; action::DIM], speed_gains: plan.gains, thrust_cap: 1.0 };
+        let mut k = 0u64;
+        loop {
+            if k % ticks_per_step == 0 {
+                if next >= chunk.len() {
+                    // Observe and act.
+                    let proprio = lp.robot.proprioception();
+                    let pose = lp.robot.pose_estimate();
+                    refresh_frames(lp.robot, &needs.cameras, &mut frames);
+                    let truth = if needs.privileged { lp.robot.privileged() } else { None };
+                    let obs = Observation {
+                        t_s: lp.clock.now_s() - t0,
+                        proprio,
+                        pose,
+                        frames: &frames,
+                        privileged: truth.as_ref(),
+                        context: &ctx,
+                    };
+                    chunk = pol.act(&obs);
+                    next = 0;
+                    if let Some(d) = pol.decision() {
+                        if ctx.classified.as_deref() != Some(d.as_str()) {
+                            let now = lp.clock.now_s();
+                            lp.rec.event(now, "classified", serde_json::json!({"category": d}));
+                            ctx.classified = Some(d);
+                        }
+                    }
+                }
+                if let Some(a) = chunk.get(next) {
+                    cmd.action = sanitize(a);
+                }
+                next += 1;
+                if let Some(r) = recorder.as_deref_mut() {
+                    refresh_frames(lp.robot, &plan.record_cameras, &mut recorded);
+                    r.frames(i, lp.clock.now_s() - t0, &recorded);
+                }
+            }
+            k += 1;
+            if let Err(e) = lp.tick(cmd, true).await {
+                return Ok(match e {
+                    TickEnd::Interrupted => end(lp, Outcome::Interrupted, None, Some("interrupted".into()), attempts),
+                    TickEnd::Fault(reason) => {
+                        let now = lp.clock.now_s();
+                        lp.rec.event(now, "fault", serde_json::json!({"stage": stage.name, "reason": reason}));
+                        end(lp, Outcome::Fault, None, Some(reason), attempts)
+                    }
+                });
+            }
+            let now = lp.clock.now_s();
+            let proprio = lp.robot.proprioception();
+            let pose = lp.robot.pose_estimate();
+            if let Some(r) = recorder.as_deref_mut() {
+                r.tick(i, now - t0, &lp.last_cmd, &proprio, &pose);
+            }
+            let truth = if det.needs_truth() { lp.robot.privileged() } else { None };
+            let front = if det.needs_front() { lp.robot.frame(CameraId::Front) } else { None };
+            let decision = pol.decision();
+            let input = DetectorInput {
+                t_s: now - t0,
+                proprio: &proprio,
+                pose: &pose,
+                command: &lp.last_cmd,
+                truth: truth.as_ref(),
+                policy_done: pol.done(),
+                decision: decision.as_deref(),
+                context: &ctx,
+                front,
+            };
+            if det.update(&input) {
+                lp.rec.event(
+                    now,
+                    "stage_success",
+                    serde_json::json!({"stage": stage.name, "t_stage_s": now - stage_t0}),
+                );
+                break;
+            }
+            if now - stage_t0 > stage.timeout_s {
+                let reason = format!("timeout: stage `{}` did not succeed within {} s", stage.name, stage.timeout_s);
+                lp.rec.event(now, "stage_timeout", serde_json::json!({"stage": stage.name}));
+                return Ok(end(lp, Outcome::Failure, None, Some(reason), attempts));
+            }
+            if now - t0 > episode_timeout {
+                let reason = format!("timeout: the episode exceeded the reward's {episode_timeout} s");
+                lp.rec.event(now, "episode_timeout", serde_json::json!({"stage": stage.name}));
+                return Ok(end(lp, Outcome::Failure, None, Some(reason), attempts));
+            }
+        }
+    }
+    let completion = lp.clock.now_s() - t0;
+    let now = lp.clock.now_s();
+    lp.rec.event(now, "episode_success", serde_json::json!({"completion_time_s": completion}));
+    Ok(end(lp, Outcome::Success, Some(completion), None, attempts))
+}
+
+/// NaN-safe, range-limited copy of a policy's action.
+fn sanitize(a: &[f64; action::DIM]) -> [f64; action::DIM] {
+    std::array::from_fn(|i| {
+        let x = if a[i].is_finite() { a[i] } else { 0.0 };
+        if i >= action::OPEN {
+            x.clamp(0.0, 1.0)
+        } else {
+            x.clamp(-1.0, 1.0)
+        }
+    })
+}
+
+/// Copies the newest frame of each camera into reused buffers.
+fn refresh_frames(robot: &mut dyn Robot, cameras: &[CameraId], frames: &mut Vec<Frame>) {
+    frames.retain(|f| cameras.contains(&f.camera));
+    for &cam in cameras {
+        let Some(new) = robot.frame(cam) else { continue };
+        match frames.iter_mut().find(|f| f.camera == cam) {
+            Some(f) if f.captured_s == new.captured_s => {}
+            Some(f) => f.clone_from(new),
+            None => frames.push(new.clone()),
+        }
+    }
+    frames.sort_by_key(|f| cameras.iter().position(|c| *c == f.camera));
+}
+
+async fn run_reset<C: Clock>(
+    lp: &mut Loop<'_, C>,
+    task: &TaskSpec,
+    seed: u64,
+    rng: &mut Rng,
+) -> Result<(), TickEnd> {
+    for (i, spec) in task.reset.steps.iter().enumerate() {
+        let mut step = reset::build(spec, &task.scene, seed);
+        let now = lp.clock.now_s();
+        lp.rec.event(now, "reset_step", serde_json::json!({"index": i, "kind": step.kind()}));
+        step.start(lp.robot, now, rng).map_err(TickEnd::Fault)?;
+        loop {
+            let now = lp.clock.now_s();
+            let pose = lp.robot.pose_estimate();
+            let proprio = lp.robot.proprioception();
+            match step.step(now, &pose, &proprio) {
+                StepStatus::Done => break,
+                StepStatus::Failed(reason) => return Err(TickEnd::Fault(reason)),
+                StepStatus::Running(a) => {
+                    let cmd = Command { action: sanitize(&a), speed_gains: [1.0; 6], thrust_cap: 1.0 };
+                    lp.tick(cmd, false).await?;
+                }
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,67 @@
+//! The policy kinds, and the registry that turns a spec's `policy:` into one.
+//!
+//! A new kind is one file here implementing [`crate::core::policy::Policy`], one variant of
+//! `aquabot_spec::task::Policy`, and one line in [`build`].
+
+pub mod bc;
+pub mod classifier;
+pub mod expert;
+pub mod navigate;
+pub mod release;
+
+use std::path::Path;
+
+use aquabot_spec::task;
+
+use crate::core::policy::{Policy, PolicyError, PolicySource};
+
+/// Builds the policy a spec names. `spec_dir` resolves relative paths (checkpoints).
+pub fn build(spec: &task::Policy, spec_dir: &Path, scene: &task::Scene) -> Result<Box<dyn Policy>, PolicyError> {
+    let checkpoint = |kind: &'static str, file: &Path, how: &'static str| {
+        let path = spec_dir.join(file);
+        match path.is_file() {
+            true => Ok(path),
+            false => Err(PolicyError::MissingCheckpoint { kind, path: path.display().to_string(), how }),
+        }
+    };
+    Ok(match spec {
+        task::Policy::ScriptedExpert { skill, target, cruise_fraction, reaction_delay_s, action_noise, control_hz } => {
+            Box::new(expert::ScriptedExpert::new(
+                *skill,
+                target.clone(),
+                *cruise_fraction,
+                *reaction_delay_s,
+                *action_noise,
+                *control_hz,
+                scene,
+            ))
+        }
+        task::Policy::Navigate { target, tolerance_m, height_m, control_hz } => {
+            Box::new(navigate::Navigate::new(target.clone(), *tolerance_m, *height_m, *control_hz))
+        }
+        task::Policy::Release { duration_s } => Box::new(release::Release::new(*duration_s)),
+        task::Policy::Bc { checkpoint: file, action_horizon, control_hz, .. } => {
+            let path = checkpoint("bc", file, "train it with `aquabot train`")?;
+            Box::new(bc::BcPolicy::load(&path, *action_horizon, *control_hz).map_err(PolicyError::Load)?)
+        }
+        task::Policy::Classifier { checkpoint: file, frames } => {
+            let path = checkpoint("classifier", file, "`aquabot classifier collect` then `aquabot classifier train`")?;
+            Box::new(classifier::ClassifierPolicy::load(&path, *frames, scene)?)
+        }
+    })
+}
+
+/// Every stage's policy from its spec, through [`build`].
+pub struct Registry;
+
+impl PolicySource for Registry {
+    fn policy(
+        &self,
+        _stage: usize,
+        spec: &task::Policy,
+        spec_dir: &Path,
+        scene: &task::Scene,
+    ) -> Result<Box<dyn Policy>, PolicyError> {
+        build(spec, spec_dir, scene)
+    }
+}
