@@ -134,7 +134,7 @@ pub fn write_sim_survey(
         cameras.insert(cam.name.clone(), SurveyCamera { intrinsics: PathBuf::from(file) });
     }
     let pool = scene.pool.size_m;
-    let mut rng = Rng::derive(seed, 0x5_0_2_7E7);
+    let mut rng = Rng::derive(seed, 0x0050_27E7);
     let mut out = Vec::with_capacity(views);
     for v in 0..views {
         let position = [

@@ -157,8 +157,8 @@ pub async fn load_dataset(path: &Path, cfg: &BcConfig, stages: Option<&[usize]>)
         }
         let mut targets = Vec::with_capacity((len * cfg.action_horizon * 8) as usize);
         let mut proprio = Vec::with_capacity(len as usize * cfg.proprio.len());
-        for i in 0..len as usize {
-            if let Some(s) = at(times[i]) {
+        for &t in times.iter().take(len as usize) {
+            if let Some(s) = at(t) {
                 let p: Vec<f64> = cfg
                     .proprio
                     .iter()
@@ -168,7 +168,7 @@ pub async fn load_dataset(path: &Path, cfg: &BcConfig, stages: Option<&[usize]>)
                 all_proprio.push(p);
             }
             for j in 0..cfg.action_horizon as usize {
-                let a = at(times[i] + 0.1 * j as f64).map(|s| s.label.unwrap_or(s.action)).unwrap_or([0.0; 8]);
+                let a = at(t + 0.1 * j as f64).map(|s| s.label.unwrap_or(s.action)).unwrap_or([0.0; 8]);
                 if j == 0 {
                     all_actions.push(a.to_vec());
                 }
@@ -199,7 +199,7 @@ struct Batch {
 }
 
 impl Batch {
-    fn to_device(self, device: tch::Device) -> Batch {
+    fn into_device(self, device: tch::Device) -> Batch {
         Batch {
             images: self.images.into_iter().map(|t| t.to_device(device)).collect(),
             proprio: self.proprio.to_device(device),
@@ -338,7 +338,7 @@ pub fn train(
         let mut count = 0;
         for chunk in train_clips.chunks(clips_per_batch).take(steps_per_epoch) {
             opt.set_lr(cosine_lr(cfg.lr, step, warmup, total_steps));
-            let loss = batch(ds, chunk, &cfg.net, window, true, &mut rng).to_device(device).loss(&net, true);
+            let loss = batch(ds, chunk, &cfg.net, window, true, &mut rng).into_device(device).loss(&net, true);
             opt.backward_step(&loss);
             total += loss.double_value(&[]);
             count += 1;
@@ -348,7 +348,7 @@ pub fn train(
         let mut vcount = 0;
         tch::no_grad(|| {
             for chunk in val_clips.chunks(clips_per_batch) {
-                let b = batch(ds, chunk, &cfg.net, window, false, &mut rng).to_device(device);
+                let b = batch(ds, chunk, &cfg.net, window, false, &mut rng).into_device(device);
                 vtotal += b.loss(&net, false).double_value(&[]) * chunk.len() as f64;
                 vcount += chunk.len();
             }

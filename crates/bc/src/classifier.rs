@@ -106,7 +106,10 @@ impl Classifier {
 }
 
 /// An image folder: (path, class index) per image, and the class names (the folders, sorted).
-pub fn read_image_folder(dir: &Path) -> Result<(Vec<(PathBuf, usize)>, Vec<String>), BcError> {
+pub type ImageFolder = (Vec<(PathBuf, usize)>, Vec<String>);
+
+/// Reads an [`ImageFolder`].
+pub fn read_image_folder(dir: &Path) -> Result<ImageFolder, BcError> {
     let io = |e: std::io::Error| BcError::Dataset(format!("{}: {e}", dir.display()));
     let mut classes: Vec<String> = std::fs::read_dir(dir)
         .map_err(io)?

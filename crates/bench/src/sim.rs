@@ -2,7 +2,7 @@
 
 use std::time::Instant;
 
-use aquabot_robot::{CameraId, Command, RobotError, RobotRequest};
+use aquabot_robot::{CameraId, Command, RobotRequest};
 use aquabot_spec::task::Scene;
 
 use crate::BenchError;
@@ -40,7 +40,7 @@ fn run(scene: &Scene, resolution: Option<usize>, cameras: &[CameraId], sim_secon
     let start = Instant::now();
     let steps = (sim_seconds / 0.1).round() as usize;
     for k in 0..steps {
-        robot.send(&pattern(k as f64 * 0.1)).map_err(RobotError::from)?;
+        robot.send(&pattern(k as f64 * 0.1))?;
         robot.advance(0.1)?;
         for &c in cameras {
             std::hint::black_box(robot.frame(c).map(|f| f.rgb[0]));

@@ -209,12 +209,12 @@ fn adamw_row(w: &mut [f32], m: &mut [f32], v: &mut [f32], g: &[f32], opt: &AdamW
 
 #[cfg(target_arch = "x86_64")]
 mod fast {
-    use super::*;
+    use super::{adamw_row, AdamW};
     kernels!(target_feature(enable = "avx2,fma"); fwd, bwd_in, bwd_w);
 }
 
 mod portable {
-    use super::*;
+    use super::{adamw_row, AdamW};
     kernels!(; fwd, bwd_in, bwd_w);
 }
 
@@ -382,6 +382,7 @@ impl Mlp {
         self.forward_ws(x, batch, ws);
         let n = self.layers.len();
         let mut total = 0.0;
+        #[allow(clippy::needless_range_loop)] // `bi` indexes two buffers of the batch
         for bi in 0..batch {
             let d = ws.acts[n][bi] - y[bi];
             let (l, g) = match loss {

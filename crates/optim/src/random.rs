@@ -1,6 +1,8 @@
 //! Uniform random search over the box (the paper's exploration distribution), and the grid.
 
-use super::*;
+use std::collections::BTreeMap;
+
+use super::{trial_seed, Axis, LearnError, Optimizer, Parameter, Suggestion, TrialMode, TrialRecord};
 use aquabot_types::rng::Rng;
 
 /// Uniform sampling in [low, high] per dimension, seeded per trial number.

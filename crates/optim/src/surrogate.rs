@@ -20,7 +20,7 @@
 use std::collections::BTreeMap;
 
 use super::mlp::{AdamW, Loss, Mlp, Workspace};
-use super::*;
+use super::{trial_seed, Axis, LearnError, Optimizer, Parameter, Suggestion, TrialMode, TrialRecord};
 use aquabot_types::rng::Rng;
 use aquabot_spec::experiment::{EpsilonSchedule, Exploration, Loss as SpecLoss, Surrogate, SurrogateVariant};
 

@@ -216,8 +216,8 @@ impl Localiser {
         let t_s = frames.iter().flatten().map(|f| f.captured_s).fold(f64::INFINITY, f64::min);
         let position = match (seen[0].is_empty(), seen[1].is_empty()) {
             (false, false) => self.triangulate(&seen, &pool_from_body)?,
-            (false, true) => self.from_one(0, &seen[0], &pool_from_body, imu.depth_m),
-            (true, false) => self.from_one(1, &seen[1], &pool_from_body, imu.depth_m),
+            (false, true) => self.position_from_one(0, &seen[0], &pool_from_body, imu.depth_m),
+            (true, false) => self.position_from_one(1, &seen[1], &pool_from_body, imu.depth_m),
             (true, true) => None,
         };
         let quality = match (position.is_some(), !seen[0].is_empty() && !seen[1].is_empty()) {
@@ -302,7 +302,8 @@ impl Localiser {
             return Ok(None);
         }
         let n = common.len();
-        let rows = |pick: fn(&(usize, [f64; 2], [f64; 2])) -> [f64; 2]| -> Result<Mat, PerceptionError> {
+        type Pick = fn(&(usize, [f64; 2], [f64; 2])) -> [f64; 2];
+        let rows = |pick: Pick| -> Result<Mat, PerceptionError> {
             let xs: Vec<f64> = common.iter().map(|c| pick(c)[0]).collect();
             let ys: Vec<f64> = common.iter().map(|c| pick(c)[1]).collect();
             Ok(Mat::from_slice_2d(&[xs, ys])?)
@@ -329,7 +330,7 @@ impl Localiser {
 
     /// One camera: each keypoint's line of sight cut with the horizontal plane the depth sensor
     /// puts it on; the body origin from each, averaged.
-    fn from_one(
+    fn position_from_one(
         &self,
         i: usize,
         seen: &Keypoints,

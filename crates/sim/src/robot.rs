@@ -22,7 +22,10 @@ use crate::{paper_rig, CameraSpec, Mount, World, TICK_S};
 
 /// Builds the pool-camera localiser for a scene's cameras (perception's, in the product).
 #[derive(Clone)]
-pub struct LocaliserBuilder(pub Arc<dyn Fn(&LocaliserSetup) -> Result<Box<dyn PoolLocaliser>, String> + Send + Sync>);
+pub struct LocaliserBuilder(pub Arc<BuildLocaliser>);
+
+/// The function a [`LocaliserBuilder`] holds.
+pub type BuildLocaliser = dyn Fn(&LocaliserSetup) -> Result<Box<dyn PoolLocaliser>, String> + Send + Sync;
 
 impl std::fmt::Debug for LocaliserBuilder {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {

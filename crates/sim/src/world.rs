@@ -87,6 +87,10 @@ const ARM_FRACTION: f64 = 0.3;
 /// The jaws hold a forearm this far short of the hand's end, so the palm clears the hand.
 const GRIP_FROM_HAND_M: f64 = 0.025;
 
+/// A humanoid's arms: their limbs, the grips on the forearms, and their collision spheres
+/// (centre, radius).
+type HumanoidArms = (Vec<Limb>, Vec<Grip>, Vec<(Vector3<f64>, f64)>);
+
 /// A humanoid lying on its back (the body is the object's main shape, along its long horizontal
 /// axis) with both arms spread sideways from the shoulders, `arm_width` thick, resting at half
 /// the body's height. Each forearm is a grip, faced from the hand toward the body.
@@ -94,7 +98,7 @@ fn humanoid_arms(
     size: &Vector3<f64>,
     body_radius: f64,
     arm_width: f64,
-) -> (Vec<Limb>, Vec<Grip>, Vec<(Vector3<f64>, f64)>) {
+) -> HumanoidArms {
     let along_x = size.x >= size.y;
     let long = size.x.max(size.y);
     let (axis, side) = if along_x { (Vector3::x(), Vector3::y()) } else { (Vector3::y(), -Vector3::x()) };
@@ -706,7 +710,6 @@ impl World {
         let ang = Vector3::new(v.velocity[3], v.velocity[4], v.velocity[5]).norm();
         if lin > 5.0 || ang > 20.0 {
             self.fault = Some(Fault::Runaway(format!("speed {lin:.2} m/s, turn rate {ang:.2} rad/s")));
-            return;
         }
     }
 }

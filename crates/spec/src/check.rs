@@ -68,11 +68,14 @@ impl<'a> Checker<'a> {
             self.error(path, format!("must be a non-empty name of lowercase letters, digits, `_` or `-`, got {s:?}"));
         }
     }
+    // `!(a <= b)`, not `a > b`, here and below: a NaN must fail the check too.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
     fn range2(&mut self, path: &str, r: [f64; 2]) {
         if !(r[0] <= r[1]) {
             self.error(path, format!("low must be <= high, got [{}, {}]", r[0], r[1]));
         }
     }
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
     fn region(&mut self, path: &str, r: &Region, pool: Vec3) {
         for i in 0..3 {
             if !(r.min[i] <= r.max[i]) {
@@ -470,6 +473,8 @@ pub fn experiment_alone(c: &mut Checker, e: &ExperimentSpec) {
             c.error("parameters", "list at least one parameter");
         }
         c.unique(|i| format!("parameters[{i}].name"), ps.iter().map(|p| p.name.name()));
+        // `!(a > b)`, not `a <= b`: a NaN must fail the check too.
+        #[allow(clippy::neg_cmp_op_on_partial_ord)]
         for (i, p) in ps.iter().enumerate() {
             if !(p.low > 0.0) {
                 c.error(&format!("parameters[{i}].low"), format!("a speed gain must be > 0, got {}", p.low));

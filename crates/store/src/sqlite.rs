@@ -13,7 +13,10 @@ use std::time::Duration;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::{Row, Sqlite, Transaction};
 
-use super::*;
+use super::{
+    Event, NewStudy, NewTrial, ParamValue, SpecText, StoreError, StudyId, TelemetryRow, TrialOutcome, TrialRecord,
+    TrialRef, TrialState, TrialStore,
+};
 
 static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations");
 

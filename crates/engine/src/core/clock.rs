@@ -50,7 +50,7 @@ impl Clock for SimClock {
             if due > elapsed {
                 tokio::time::sleep(due - elapsed).await;
             }
-        } else if self.ticks % 100 == 0 {
+        } else if self.ticks.is_multiple_of(100) {
             // Let the telemetry writer and signal handlers run.
             tokio::task::yield_now().await;
         }

@@ -311,7 +311,10 @@ impl Detector for Combine {
     }
     fn update(&mut self, i: &DetectorInput) -> bool {
         match self.mode {
+            // Every part sees every tick (a fold, not `all`/`any`, which would stop early).
+            #[allow(clippy::unnecessary_fold)]
             Mode::All => self.parts.iter_mut().fold(true, |acc, p| p.update(i) && acc),
+            #[allow(clippy::unnecessary_fold)]
             Mode::Any => self.parts.iter_mut().fold(false, |acc, p| p.update(i) || acc),
             Mode::Sequence => {
                 while self.next < self.parts.len() && self.parts[self.next].update(i) {

@@ -144,7 +144,7 @@ impl<C: Clock> Loop<'_, C> {
             };
             return Err(TickEnd::Fault(reason));
         }
-        if self.ticks % self.telemetry_every == 0 {
+        if self.ticks.is_multiple_of(self.telemetry_every) {
             self.log_telemetry(&cmd);
         }
         if check_safety {
@@ -329,7 +329,7 @@ pub async fn run<C: Clock>(
         let mut cmd = Command { action: [0.0; action::DIM], speed_gains: plan.gains, thrust_cap: 1.0 };
         let mut k = 0u64;
         loop {
-            if k % ticks_per_step == 0 {
+            if k.is_multiple_of(ticks_per_step) {
                 if next >= chunk.len() {
                     // Observe and act.
                     let proprio = lp.robot.proprioception();

@@ -268,10 +268,10 @@ impl Policy for ScriptedExpert {
         a[action::YAW] = clamp(1.0 * heading_error - 1.2 * v[5]);
         // Stick proportional to the remaining distance, with only a little counter-steering: the
         // stick sets a speed the way a pilot thinks of it, so faster gains move the robot faster.
-        a[action::SURGE] = if turn_first { clamp(-1.0 * v[0]) } else { clamp(KP * e[0] - KD * v[0]) };
-        a[action::SWAY] = if far { clamp(-1.0 * v[1]) } else { clamp(KP * e[1] - KD * v[1]) };
+        a[action::SURGE] = if turn_first { clamp(-v[0]) } else { clamp(KP * e[0] - KD * v[0]) };
+        a[action::SWAY] = if far { clamp(-v[1]) } else { clamp(KP * e[1] - KD * v[1]) };
         a[action::HEAVE] = clamp(KP * e[2] - KD * v[2]);
-        a[action::PITCH] = clamp(-1.0 * gt.rpy_rad[1]);
+        a[action::PITCH] = clamp(-gt.rpy_rad[1]);
 
         let speed = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
         // Vertically: level with the object, or as low as the floor lets the jaws go with the
@@ -292,9 +292,9 @@ impl Policy for ScriptedExpert {
             a[action::OPEN] = 1.0;
         }
         // Hand noise, low-pass filtered like a thumb on a stick.
-        for i in 0..6 {
-            self.noise_state[i] = 0.7 * self.noise_state[i] + 0.3 * self.noise * self.rng.normal();
-            a[i] += self.noise_state[i];
+        for (ai, n) in a.iter_mut().zip(self.noise_state.iter_mut()) {
+            *n = 0.7 * *n + 0.3 * self.noise * self.rng.normal();
+            *ai += *n;
         }
         vec![a]
     }

@@ -71,9 +71,7 @@ pub async fn compare(
         base.experiment.spec.kind = ExperimentKind::Evaluate;
         base.experiment.spec.params =
             Some(exp.task.spec.speed.dimensions.iter().map(|a| (*a, exp.task.spec.speed.base)).collect());
-        for f in [&mut base.experiment.spec.exploration] {
-            *f = None;
-        }
+        base.experiment.spec.exploration = None;
         base.experiment.spec.surrogate = None;
         base.experiment.spec.parameters = None;
         let base_study = format!("compare-base-seed{seed}");

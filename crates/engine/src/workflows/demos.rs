@@ -358,8 +358,7 @@ impl Policy for Replay {
         let a = self
             .steps
             .iter()
-            .filter(|s| s.stage == self.stage && s.t_s <= obs.t_s + 1e-9)
-            .next_back()
+            .rfind(|s| s.stage == self.stage && s.t_s <= obs.t_s + 1e-9)
             .map(|s| s.action)
             .unwrap_or([0.0; 8]);
         vec![a]
