@@ -1,18 +1,16 @@
 //! The `aquabot` command line: argument parsing, output formatting and exit codes.
 //!
 //! Exit codes: 0 success, 1 a failed run or check, 2 bad input (a spec error, a refused query).
-//! Logic lives in the library modules; this module only wires it to the terminal.
+//! Logic lives in the library crates; this module only wires it to the terminal.
+//!
+//! Two binaries share it. `aquabot` runs the commands that need neither libtorch nor OpenCV
+//! (validate, schema, sql, report, ask, tell) itself, so they start in milliseconds, and hands
+//! every other command to `aquabot-full` beside it (`src/full`), which links both, by `exec`:
+//! same process, same arguments, same exit code.
 
-mod bench_cmd;
-mod classifier_cmd;
-mod demos_cmd;
-mod learn_cmd;
-mod perception_cmd;
+mod ask_cmd;
 mod report_cmd;
-mod run_cmd;
-mod sim_cmd;
 mod sql;
-mod teleop_cmd;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -30,7 +28,7 @@ pub const EXIT_BAD_INPUT: u8 = 2;
     version,
     about = "Self-improving underwater manipulation: tasks, campaigns and the trial history"
 )]
-struct Cli {
+pub(crate) struct Cli {
     /// Log as JSON lines instead of human-readable text (filter with RUST_LOG, e.g. RUST_LOG=debug).
     #[arg(long, global = true)]
     log_json: bool,
@@ -39,7 +37,7 @@ struct Cli {
 }
 
 #[derive(Subcommand, Debug)]
-enum Command {
+pub(crate) enum Command {
     /// Check task and experiment specs (and the tasks experiments reference); writes nothing.
     Validate {
         #[arg(required = true)]
@@ -145,7 +143,7 @@ enum Command {
         pace: f64,
     },
     /// Train a behaviour-cloning policy on a demonstration dataset.
-    Train(learn_cmd::TrainArgs),
+    Train(TrainArgs),
     /// Report the native back ends this build links (libtorch, OpenCV, SQLite).
     Doctor,
     /// Simulator tools.
@@ -176,7 +174,7 @@ enum Command {
 }
 
 #[derive(Subcommand, Debug)]
-enum DemosCommand {
+pub(crate) enum DemosCommand {
     /// Record the task's scripted expert in the simulator (successful episodes are kept).
     Collect {
         #[arg(long)]
@@ -227,7 +225,7 @@ enum DemosCommand {
 }
 
 #[derive(Subcommand, Debug)]
-enum ClassifierCommand {
+pub(crate) enum ClassifierCommand {
     /// Front-camera frames of held objects in the simulator, labelled with their category, as an
     /// image folder (`OUT/<category>/<object>_<seed>_<k>.png`).
     Collect {
@@ -258,7 +256,7 @@ enum ClassifierCommand {
 }
 
 #[derive(Subcommand, Debug)]
-enum RigCommand {
+pub(crate) enum RigCommand {
     /// Open both pool cameras' sources (devices, URLs, files), read them for --seconds and
     /// localise the rig's marker with the rig's calibrations: frames, drops, latency, fixes.
     Check {
@@ -272,7 +270,7 @@ enum RigCommand {
 }
 
 #[derive(Subcommand, Debug)]
-enum CalibrateCommand {
+pub(crate) enum CalibrateCommand {
     /// Camera matrix and distortion from chessboard images (PNG or JPEG, all from one camera).
     Intrinsics {
         /// Inner corners per row and per column, e.g. 9x6 for a board of 10 x 7 squares.
@@ -293,12 +291,12 @@ enum CalibrateCommand {
         /// The gauge file to write (OpenCV YAML), for a rig's `jaw_gauge:`.
         #[arg(long)]
         out: PathBuf,
-        /// A jaw pixel: every channel at most this (0..255).
-        #[arg(long, default_value_t = aquabot_perception::gripper::DEFAULT_MAX_VALUE)]
-        max_value: u8,
-        /// A jaw pixel: channels within this of each other (0..255).
-        #[arg(long, default_value_t = aquabot_perception::gripper::DEFAULT_MAX_CHROMA)]
-        max_chroma: u8,
+        /// A jaw pixel: every channel at most this (0..255; default: the gauge's, 110).
+        #[arg(long)]
+        max_value: Option<u8>,
+        /// A jaw pixel: channels within this of each other (0..255; default: the gauge's, 25).
+        #[arg(long)]
+        max_chroma: Option<u8>,
         #[arg(required = true)]
         samples: Vec<String>,
     },
@@ -314,7 +312,7 @@ enum CalibrateCommand {
 }
 
 #[derive(Subcommand, Debug)]
-enum SimCommand {
+pub(crate) enum SimCommand {
     /// Write a survey of the simulator's pool cameras for `aquabot calibrate rig`: the robot at
     /// measured poses, a PNG per camera and pose, the exact intrinsics, and views.yaml.
     Survey {
@@ -334,13 +332,13 @@ enum SimCommand {
         #[arg(long)]
         out: PathBuf,
         /// Onboard camera resolution (square).
-        #[arg(long, default_value_t = aquabot_backends::default_onboard_resolution())]
+        #[arg(long, default_value_t = aquabot_sim::DEFAULT_ONBOARD_RESOLUTION)]
         resolution: usize,
     },
 }
 
 #[derive(Subcommand, Debug)]
-enum BenchCommand {
+pub(crate) enum BenchCommand {
     /// Real-time factor of the simulator: physics only, and with top + front cameras at the
     /// default resolution and at 224x224 (keys physics_rtf, cameras_default_rtf, cameras_224_rtf).
     Sim {
@@ -419,25 +417,6 @@ pub(crate) fn runtime() -> Result<tokio::runtime::Runtime, ExitCode> {
     })
 }
 
-/// The robots of the default rig (the embedded simulator), with `request` on top.
-pub(crate) fn default_robots(
-    request: &aquabot_robot::RobotRequest,
-) -> Result<Box<dyn aquabot_robot::RobotFactory>, ExitCode> {
-    aquabot_backends::for_rig(None, request).map_err(|e| {
-        eprintln!("error: {e}");
-        ExitCode::from(EXIT_FAILED)
-    })
-}
-
-/// Prints a line above a progress bar, or plainly when the bar is hidden (no terminal: CI logs,
-/// pipes), where indicatif would drop it.
-pub(crate) fn bar_line(bar: &indicatif::ProgressBar, line: String) {
-    if bar.is_hidden() {
-        println!("{line}");
-    } else {
-        bar.println(line);
-    }
-}
 
 fn init_logging(json: bool) {
     use tracing_subscriber::EnvFilter;
@@ -446,8 +425,11 @@ fn init_logging(json: bool) {
     let _ = if json { builder.json().try_init() } else { builder.try_init() };
 }
 
-/// Entry point of the binary.
-pub fn main() -> ExitCode {
+/// The commands that `aquabot` leaves to `aquabot-full` (or, there, runs).
+pub(crate) type Full = fn(Command) -> ExitCode;
+
+/// Entry point of both binaries: the light commands here, the rest through `full`.
+pub(crate) fn main(full: Full) -> ExitCode {
     let cli = Cli::parse();
     init_logging(cli.log_json);
     match cli.command {
@@ -455,77 +437,11 @@ pub fn main() -> ExitCode {
         Command::Schema { out, check } => schema(&out, check),
         Command::Sql { db, query, csv } => sql::run(&db, &query, csv),
         Command::Report(args) => report_cmd::report(args),
-        Command::Doctor => doctor(),
-        Command::Train(args) => learn_cmd::train(args),
-        Command::Demos { command } => match command {
-            DemosCommand::Collect { task, episodes, seed, out, dagger, stage_timeout, kind } => {
-                let dagger = dagger.as_deref().map(|checkpoint| (checkpoint, stage_timeout));
-                demos_cmd::collect(&task, episodes, seed, out, dagger, &kind)
-            }
-            DemosCommand::List { dataset } => demos_cmd::list(&dataset),
-            DemosCommand::Show { dataset, episode, out } => demos_cmd::show(&dataset, episode, out),
-            DemosCommand::Replay { dataset, episode, task } => demos_cmd::replay(&dataset, episode, &task),
-        },
-        Command::Teleop { task, out, seed, input, pace } => {
-            teleop_cmd::teleop(teleop_cmd::TeleopArgs { task, out, seed, input, pace })
-        }
-        Command::Ask { db, study, experiment, json } => {
-            learn_cmd::ask(learn_cmd::AskArgs { db, study, experiment, json })
-        }
+        Command::Ask { db, study, experiment, json } => ask_cmd::ask(ask_cmd::AskArgs { db, study, experiment, json }),
         Command::Tell { db, study, trial, value, failed } => {
-            learn_cmd::tell(learn_cmd::TellArgs { db, study, trial, value, failed })
+            ask_cmd::tell(ask_cmd::TellArgs { db, study, trial, value, failed })
         }
-        Command::Run { experiment, db, episodes, seed, pace, localisation } => {
-            use aquabot_spec::rig::LocalisationMode as Localisation;
-            let localisation =
-                localisation.map(|l| if l == "cameras" { Localisation::Cameras } else { Localisation::Emulated });
-            run_cmd::run(run_cmd::RunArgs { experiment, db, episodes, seed, pace, localisation })
-        }
-        Command::Episode { task, params, seed, json } => match run_cmd::parse_params(&params) {
-            Ok(params) => run_cmd::episode(run_cmd::EpisodeArgs { task, params, seed, json }),
-            Err(e) => {
-                eprintln!("error: --params: {e}");
-                ExitCode::from(EXIT_BAD_INPUT)
-            }
-        },
-        Command::Sim { command: SimCommand::Snapshot { task, seed, out, resolution } } => {
-            sim_cmd::snapshot(&task, seed, &out, resolution)
-        }
-        Command::Calibrate { which: CalibrateCommand::Intrinsics { pattern, square_m, out, images } } => {
-            perception_cmd::calibrate_intrinsics(&pattern, square_m, &out, &images)
-        }
-        Command::Classifier { which: ClassifierCommand::Collect { task, episodes, frames, seed, out } } => {
-            classifier_cmd::collect(&task, episodes, frames, seed, &out)
-        }
-        Command::Classifier { which: ClassifierCommand::Train { data, epochs, seed, out } } => {
-            classifier_cmd::train(&data, epochs, seed, &out)
-        }
-        Command::Rig { which: RigCommand::Check { rig, seconds, json } } => {
-            perception_cmd::rig_check(&rig, seconds, json)
-        }
-        Command::Calibrate { which: CalibrateCommand::Jaws { out, max_value, max_chroma, samples } } => {
-            perception_cmd::calibrate_jaws(&out, max_value, max_chroma, &samples)
-        }
-        Command::Calibrate { which: CalibrateCommand::Rig { views, out_dir } } => {
-            perception_cmd::calibrate_rig(&views, &out_dir)
-        }
-        Command::Sim { command: SimCommand::Survey { task, out, views, seed } } => {
-            perception_cmd::sim_survey(&task, &out, views, seed)
-        }
-        Command::Bench { which: BenchCommand::Sim { json, seconds, task } } => bench_cmd::bench_sim(&task, seconds, json),
-        Command::Bench { which: BenchCommand::Engine { json, episodes, task } } => {
-            bench_cmd::bench_engine(&task, episodes, json)
-        }
-        Command::Bench { which: BenchCommand::Policy { json, steps } } => bench_cmd::bench_policy(steps, json),
-        Command::Bench { which: BenchCommand::Localisation { json, fixes, seed, task } } => {
-            bench_cmd::bench_localisation(&task, fixes, seed, json)
-        }
-        Command::Bench { which: BenchCommand::Surrogate { json, trials, repeats } } => {
-            bench_cmd::bench_surrogate(trials, repeats, json)
-        }
-        Command::Bench { which: BenchCommand::SelfLearning { json, experiment, episodes, seeds, db } } => {
-            bench_cmd::bench_self_learning(&experiment, episodes, seeds, db, json)
-        }
+        other => full(other),
     }
 }
 
@@ -578,40 +494,39 @@ fn schema(out: &std::path::Path, check: bool) -> ExitCode {
     ExitCode::SUCCESS
 }
 
-fn doctor() -> ExitCode {
-    let torch_threads = tch::get_num_threads();
-    let cuda = tch::Cuda::is_available();
-    let t = tch::Tensor::from_slice(&[1.0f32, 2.0, 3.0]);
-    let sum = t.sum(tch::Kind::Float).double_value(&[]);
-    println!(
-        "libtorch: ok (intra-op threads {torch_threads}, CUDA {}, test sum {sum})",
-        if cuda { "available" } else { "not available" }
-    );
-    match aquabot_perception::opencv_version() {
-        Ok(v) => println!("opencv:   {v}"),
-        Err(e) => {
-            println!("opencv:   error: {e}");
-            return ExitCode::from(EXIT_FAILED);
-        }
-    }
-    println!("sqlite:   {}", sqlite_version());
-    ExitCode::SUCCESS
+/// `aquabot train`: the task's `training` settings, each overridable.
+#[derive(clap::Args, Debug)]
+pub struct TrainArgs {
+    #[arg(long)]
+    pub task: PathBuf,
+    #[arg(long)]
+    pub dataset: PathBuf,
+    /// The checkpoint (default: runs/checkpoints/<task>.safetensors).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Overrides the task's `training.epochs`.
+    #[arg(long)]
+    pub epochs: Option<u32>,
+    /// Overrides the task's `training.batch`.
+    #[arg(long)]
+    pub batch: Option<u32>,
+    /// Overrides the task's `training.lr`.
+    #[arg(long)]
+    pub lr: Option<f64>,
+    /// The paper's network size (ResNet-18 width at 224x224) whatever the task says.
+    #[arg(long)]
+    pub paper_size: bool,
+    /// Overrides the task's `training.action_horizon`.
+    #[arg(long)]
+    pub action_horizon: Option<u32>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Cap the optimiser steps per epoch (quick runs).
+    #[arg(long)]
+    pub max_steps_per_epoch: Option<usize>,
+    /// Start from this checkpoint's weights and action statistics (e.g. a DAgger round's
+    /// policy, fine-tuned on the grown dataset); its network must match the task's settings.
+    #[arg(long)]
+    pub init: Option<PathBuf>,
 }
 
-fn sqlite_version() -> String {
-    let rt = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
-        Ok(rt) => rt,
-        Err(e) => return format!("error: {e}"),
-    };
-    rt.block_on(async {
-        use sqlx::ConnectOptions;
-        let opts = sqlx::sqlite::SqliteConnectOptions::new().in_memory(true);
-        match opts.connect().await {
-            Ok(mut c) => sqlx::query_scalar::<_, String>("SELECT sqlite_version()")
-                .fetch_one(&mut c)
-                .await
-                .unwrap_or_else(|e| format!("error: {e}")),
-            Err(e) => format!("error: {e}"),
-        }
-    })
-}

@@ -7,6 +7,7 @@
 
 pub mod mlp;
 pub mod random;
+pub mod study;
 pub mod surrogate;
 
 use std::collections::BTreeMap;

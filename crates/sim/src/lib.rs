@@ -15,6 +15,10 @@ use nalgebra::{Matrix3, Vector3};
 
 pub use world::{World, TICK_S};
 
+/// Square resolution of the simulated onboard cameras unless asked otherwise (224 is the paper's;
+/// smaller is faster on CPU).
+pub const DEFAULT_ONBOARD_RESOLUTION: usize = 96;
+
 use aquabot_robot::CameraId;
 
 /// Where a camera sits.

@@ -65,7 +65,7 @@ pub struct SimConfig {
 impl Default for SimConfig {
     fn default() -> Self {
         SimConfig {
-            onboard_resolution: 96,
+            onboard_resolution: crate::DEFAULT_ONBOARD_RESOLUTION,
             pool_resolution: (640, 480),
             fix_noise_m: 0.01,
             fix_latency_s: 0.1,

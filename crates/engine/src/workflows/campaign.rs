@@ -15,15 +15,16 @@ use crate::core::clock::SimClock;
 use crate::core::telemetry::spawn_writer;
 use crate::episode::{run_episode, EpisodePlan, EpisodeResult, Outcome};
 use crate::EngineError;
-use aquabot_optim::random::{GridSearch, RandomSearch};
-use aquabot_optim::surrogate::{Settings, SurrogateOptimizer};
+use aquabot_optim::random::GridSearch;
+use aquabot_optim::surrogate::Settings;
+pub use aquabot_optim::study::{build_optimizer, param_values, spec_text, trial_attrs};
 use aquabot_optim::{trial_seed, Optimizer};
 use aquabot_robot::RobotFactory;
 use aquabot_spec::experiment::GridMode;
 use aquabot_spec::experiment::{OptimizerKind, SurrogateVariant};
 use aquabot_spec::{Axis, ExperimentKind, Loaded, LoadedExperiment, Parameter, TaskSpec};
 use aquabot_store::{
-    NewStudy, NewTrial, ParamValue, SpecText, TrialMode, TrialOutcome, TrialRecord, TrialState, TrialStore,
+    NewStudy, NewTrial, TrialMode, TrialOutcome, TrialRecord, TrialState, TrialStore,
 };
 
 /// Options of `aquabot run` that are not in the experiment file.
@@ -138,19 +139,7 @@ fn gains(task: &TaskSpec, params: &[(Axis, f64)]) -> [f64; 6] {
     g
 }
 
-pub fn spec_text<T>(kind: &'static str, l: &Loaded<T>) -> SpecText {
-    SpecText { kind, path: l.path.display().to_string(), text: l.text.clone(), sha256: l.sha256.clone() }
-}
 
-pub fn param_values(params: &[(Axis, f64)], space: &[Parameter]) -> Vec<ParamValue> {
-    params
-        .iter()
-        .map(|(a, v)| {
-            let (lo, hi) = space.iter().find(|p| p.name == *a).map(|p| (p.low, p.high)).unwrap_or((0.5, 3.0));
-            ParamValue { name: a.name().to_string(), value: *v, low: lo.min(*v), high: hi.max(*v) }
-        })
-        .collect()
-}
 
 /// The settings an experiment runs, in order (not used by self-learning, which has one).
 async fn arms<S: TrialStore>(exp: &LoadedExperiment, store: &S) -> Result<Vec<Arm>, EngineError> {
@@ -230,34 +219,6 @@ async fn arms<S: TrialStore>(exp: &LoadedExperiment, store: &S) -> Result<Vec<Ar
             out
         }
     })
-}
-
-/// The optimiser a self-learning experiment asks for (campaigns and ask/tell share it).
-pub fn build_optimizer(
-    exp: &LoadedExperiment,
-    seed: u64,
-    budget: u64,
-    optimizer: Option<OptimizerKind>,
-    variant: Option<SurrogateVariant>,
-) -> Box<dyn Optimizer> {
-    let e = &exp.experiment.spec;
-    let space = exp.parameter_space();
-    match optimizer.or(e.optimizer).unwrap_or_default() {
-        OptimizerKind::Random => Box::new(RandomSearch { space, seed }),
-        OptimizerKind::Surrogate => {
-            let mut s = e.surrogate.clone().unwrap_or_default();
-            if let Some(v) = variant {
-                s.variant = v;
-            }
-            Box::new(SurrogateOptimizer {
-                space,
-                seed,
-                exploration: e.exploration.clone().unwrap_or_default(),
-                settings: Settings::resolve(&s),
-                budget,
-            })
-        }
-    }
 }
 
 /// The COMPLETE trials of a study, and an error naming it when it has no successful one.
@@ -461,9 +422,7 @@ where
             }
             _ => None,
         };
-        let mut system_attrs: BTreeMap<String, serde_json::Value> =
-            attrs.into_iter().map(|(k, v)| (format!("aquabot:{k}"), v)).collect();
-        system_attrs.insert("aquabot:mode".into(), serde_json::json!(mode.as_str()));
+        let system_attrs = trial_attrs(&attrs, mode);
 
         // Record the trial before anything moves.
         let number_guess = history.len() as i64;

@@ -1,4 +1,5 @@
-//! `aquabot bench surrogate`, `aquabot bench self-learning`, `aquabot ask` and `aquabot tell`.
+//! `aquabot ask` and `aquabot tell`: a study's optimiser used from outside a campaign (a person
+//! with a stopwatch, another tool).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -6,11 +7,6 @@ use std::process::ExitCode;
 use super::{EXIT_BAD_INPUT, EXIT_FAILED};
 use aquabot_store::SqliteStore;
 
-pub(super) fn tempdir_path() -> PathBuf {
-    let p = std::env::temp_dir().join(format!("aquabot-compare-{}", std::process::id()));
-    let _ = std::fs::create_dir_all(&p);
-    p
-}
 
 pub struct AskArgs {
     pub db: PathBuf,
@@ -40,7 +36,7 @@ pub fn ask(args: AskArgs) -> ExitCode {
 }
 
 async fn ask_inner(args: &AskArgs) -> Result<String, (u8, String)> {
-    use aquabot_engine::workflows::campaign::{build_optimizer, param_values, spec_text};
+    use aquabot_optim::study::{build_optimizer, param_values, spec_text, trial_attrs};
     use aquabot_store::{NewStudy, NewTrial, TrialStore};
     let fail = |e: aquabot_store::StoreError| (EXIT_FAILED, e.to_string());
     let exists = args.db.is_file();
@@ -96,9 +92,7 @@ async fn ask_inner(args: &AskArgs) -> Result<String, (u8, String)> {
     let history = store.trials(study).await.map_err(fail)?;
     let number = history.len() as i64;
     let s = optimizer.suggest(&history, number).map_err(|e| (EXIT_FAILED, e.to_string()))?;
-    let mut attrs: std::collections::BTreeMap<String, serde_json::Value> =
-        s.attrs.iter().map(|(k, v)| (format!("aquabot:{k}"), v.clone())).collect();
-    attrs.insert("aquabot:mode".into(), serde_json::json!(s.mode.as_str()));
+    let attrs = trial_attrs(&s.attrs, s.mode);
     let trial = store
         .start_trial(
             study,
@@ -216,119 +210,3 @@ pub fn tell(args: TellArgs) -> ExitCode {
     })
 }
 
-/// `aquabot train`: the task's `training` settings, each overridable.
-#[derive(clap::Args, Debug)]
-pub struct TrainArgs {
-    #[arg(long)]
-    pub task: PathBuf,
-    #[arg(long)]
-    pub dataset: PathBuf,
-    /// The checkpoint (default: runs/checkpoints/<task>.safetensors).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Overrides the task's `training.epochs`.
-    #[arg(long)]
-    pub epochs: Option<u32>,
-    /// Overrides the task's `training.batch`.
-    #[arg(long)]
-    pub batch: Option<u32>,
-    /// Overrides the task's `training.lr`.
-    #[arg(long)]
-    pub lr: Option<f64>,
-    /// The paper's network size (ResNet-18 width at 224x224) whatever the task says.
-    #[arg(long)]
-    pub paper_size: bool,
-    /// Overrides the task's `training.action_horizon`.
-    #[arg(long)]
-    pub action_horizon: Option<u32>,
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Cap the optimiser steps per epoch (quick runs).
-    #[arg(long)]
-    pub max_steps_per_epoch: Option<usize>,
-    /// Start from this checkpoint's weights and action statistics (e.g. a DAgger round's
-    /// policy, fine-tuned on the grown dataset); its network must match the task's settings.
-    #[arg(long)]
-    pub init: Option<PathBuf>,
-}
-
-/// Trains BC on a dataset; prints per-epoch train and validation losses; keeps the best.
-pub fn train(args: TrainArgs) -> ExitCode {
-    use aquabot_bc::bc_train::{load_dataset, train, TrainConfig};
-    let task = match aquabot_spec::load_task(&args.task) {
-        Ok(t) => t,
-        Err(e) => {
-            eprintln!("{e}");
-            return ExitCode::from(EXIT_BAD_INPUT);
-        }
-    };
-    let mut settings = task.spec.training.clone();
-    if args.paper_size {
-        let paper = aquabot_spec::task::Training::default();
-        (settings.encoder_width, settings.image) = (paper.encoder_width, paper.image);
-    }
-    settings.epochs = args.epochs.unwrap_or(settings.epochs);
-    settings.batch = args.batch.unwrap_or(settings.batch);
-    settings.lr = args.lr.unwrap_or(settings.lr);
-    settings.action_horizon = args.action_horizon.unwrap_or(settings.action_horizon);
-    let mut cfg = TrainConfig::from_spec(&settings, args.seed);
-    cfg.max_steps_per_epoch = args.max_steps_per_epoch;
-    cfg.init = args.init.clone();
-    let out =
-        args.out.unwrap_or_else(|| PathBuf::from("runs/checkpoints").join(format!("{}.safetensors", task.spec.name)));
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        if let Err(e) = std::fs::create_dir_all(dir) {
-            eprintln!("error: {}: {e}", dir.display());
-            return ExitCode::from(EXIT_FAILED);
-        }
-    }
-    let rt = match super::runtime() {
-        Ok(rt) => rt,
-        Err(code) => return code,
-    };
-    let loading = std::time::Instant::now();
-    // The stages the cloned policy drives: those without a policy of their own.
-    let driven: Vec<usize> =
-        task.spec.stages.iter().enumerate().filter(|(_, s)| s.policy.is_none()).map(|(i, _)| i).collect();
-    let ds = match rt.block_on(load_dataset(&args.dataset, &cfg.net, Some(&driven))) {
-        Ok(d) => d,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_BAD_INPUT);
-        }
-    };
-    println!(
-        "{}: {} episodes, {} samples, decoded in {:.1} s",
-        args.dataset.display(),
-        ds.episodes(),
-        ds.samples(),
-        loading.elapsed().as_secs_f64()
-    );
-    let bar = indicatif::ProgressBar::new(cfg.epochs as u64);
-    let started = std::time::Instant::now();
-    let result = train(&ds, &cfg, &out, |r| {
-        super::bar_line(
-            &bar,
-            format!("epoch {:>3}  train {:.4}  validation {:.4}", r.epoch, r.train_loss, r.validation_loss),
-        );
-        bar.inc(1);
-    });
-    bar.finish_and_clear();
-    match result {
-        Ok(reports) => {
-            let best = reports.iter().map(|r| r.validation_loss).fold(f64::INFINITY, f64::min);
-            println!(
-                "{}: best validation loss {best:.4} after {} epochs in {:.1} s (task {})",
-                out.display(),
-                reports.len(),
-                started.elapsed().as_secs_f64(),
-                task.spec.name
-            );
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(EXIT_FAILED)
-        }
-    }
-}

@@ -165,8 +165,9 @@ pub fn sim_survey(task: &Path, out: &Path, views: usize, seed: u64) -> ExitCode 
     }
 }
 
-pub fn calibrate_jaws(out: &Path, max_value: u8, max_chroma: u8, samples: &[String]) -> ExitCode {
-    use aquabot_perception::gripper::JawGauge;
+pub fn calibrate_jaws(out: &Path, max_value: Option<u8>, max_chroma: Option<u8>, samples: &[String]) -> ExitCode {
+    use aquabot_perception::gripper::{JawGauge, DEFAULT_MAX_CHROMA, DEFAULT_MAX_VALUE};
+    let (max_value, max_chroma) = (max_value.unwrap_or(DEFAULT_MAX_VALUE), max_chroma.unwrap_or(DEFAULT_MAX_CHROMA));
     let mut frames = Vec::with_capacity(samples.len());
     for s in samples {
         let parsed = s.rsplit_once('=').and_then(|(p, o)| o.trim().parse::<f64>().ok().map(|o| (p, o)));

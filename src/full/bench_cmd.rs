@@ -97,7 +97,7 @@ pub fn bench_self_learning(experiment: &Path, episodes: u32, seeds: u64, db: Opt
             return ExitCode::from(EXIT_FAILED);
         }
     };
-    let tmp = super::learn_cmd::tempdir_path();
+    let tmp = tempdir_path();
     let db = db.unwrap_or_else(|| tmp.join("compare.db"));
     let rt = match super::runtime() {
         Ok(rt) => rt,
@@ -268,4 +268,10 @@ pub fn bench_engine(task: &Path, episodes: u32, json: bool) -> ExitCode {
             ExitCode::from(EXIT_FAILED)
         }
     }
+}
+
+fn tempdir_path() -> PathBuf {
+    let p = std::env::temp_dir().join(format!("aquabot-compare-{}", std::process::id()));
+    let _ = std::fs::create_dir_all(&p);
+    p
 }

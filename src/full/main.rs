@@ -1,0 +1,157 @@
+//! `aquabot-full`: the `aquabot` commands that need libtorch or OpenCV (training, campaigns and
+//! episodes, demonstrations, teleoperation, perception, the simulator's tools, benchmarks). The
+//! light `aquabot` binary hands them here by `exec`; run directly it does everything `aquabot`
+//! does.
+
+#[path = "../cli/mod.rs"]
+mod cli;
+
+mod bench_cmd;
+mod classifier_cmd;
+mod demos_cmd;
+mod perception_cmd;
+mod run_cmd;
+mod sim_cmd;
+mod teleop_cmd;
+mod train_cmd;
+
+use std::process::ExitCode;
+
+use cli::{runtime, EXIT_BAD_INPUT, EXIT_FAILED};
+
+fn main() -> ExitCode {
+    cli::main(run)
+}
+
+/// Every command the light binary does not run itself.
+fn run(command: cli::Command) -> ExitCode {
+    match command {
+        cli::Command::Doctor => doctor(),
+        cli::Command::Train(args) => train_cmd::train(args),
+        cli::Command::Demos { command } => match command {
+            cli::DemosCommand::Collect { task, episodes, seed, out, dagger, stage_timeout, kind } => {
+                let dagger = dagger.as_deref().map(|checkpoint| (checkpoint, stage_timeout));
+                demos_cmd::collect(&task, episodes, seed, out, dagger, &kind)
+            }
+            cli::DemosCommand::List { dataset } => demos_cmd::list(&dataset),
+            cli::DemosCommand::Show { dataset, episode, out } => demos_cmd::show(&dataset, episode, out),
+            cli::DemosCommand::Replay { dataset, episode, task } => demos_cmd::replay(&dataset, episode, &task),
+        },
+        cli::Command::Teleop { task, out, seed, input, pace } => {
+            teleop_cmd::teleop(teleop_cmd::TeleopArgs { task, out, seed, input, pace })
+        }
+        cli::Command::Run { experiment, db, episodes, seed, pace, localisation } => {
+            use aquabot_spec::rig::LocalisationMode as Localisation;
+            let localisation =
+                localisation.map(|l| if l == "cameras" { Localisation::Cameras } else { Localisation::Emulated });
+            run_cmd::run(run_cmd::RunArgs { experiment, db, episodes, seed, pace, localisation })
+        }
+        cli::Command::Episode { task, params, seed, json } => match run_cmd::parse_params(&params) {
+            Ok(params) => run_cmd::episode(run_cmd::EpisodeArgs { task, params, seed, json }),
+            Err(e) => {
+                eprintln!("error: --params: {e}");
+                ExitCode::from(EXIT_BAD_INPUT)
+            }
+        },
+        cli::Command::Sim { command: cli::SimCommand::Snapshot { task, seed, out, resolution } } => {
+            sim_cmd::snapshot(&task, seed, &out, resolution)
+        }
+        cli::Command::Calibrate { which: cli::CalibrateCommand::Intrinsics { pattern, square_m, out, images } } => {
+            perception_cmd::calibrate_intrinsics(&pattern, square_m, &out, &images)
+        }
+        cli::Command::Classifier { which: cli::ClassifierCommand::Collect { task, episodes, frames, seed, out } } => {
+            classifier_cmd::collect(&task, episodes, frames, seed, &out)
+        }
+        cli::Command::Classifier { which: cli::ClassifierCommand::Train { data, epochs, seed, out } } => {
+            classifier_cmd::train(&data, epochs, seed, &out)
+        }
+        cli::Command::Rig { which: cli::RigCommand::Check { rig, seconds, json } } => {
+            perception_cmd::rig_check(&rig, seconds, json)
+        }
+        cli::Command::Calibrate { which: cli::CalibrateCommand::Jaws { out, max_value, max_chroma, samples } } => {
+            perception_cmd::calibrate_jaws(&out, max_value, max_chroma, &samples)
+        }
+        cli::Command::Calibrate { which: cli::CalibrateCommand::Rig { views, out_dir } } => {
+            perception_cmd::calibrate_rig(&views, &out_dir)
+        }
+        cli::Command::Sim { command: cli::SimCommand::Survey { task, out, views, seed } } => {
+            perception_cmd::sim_survey(&task, &out, views, seed)
+        }
+        cli::Command::Bench { which: cli::BenchCommand::Sim { json, seconds, task } } => bench_cmd::bench_sim(&task, seconds, json),
+        cli::Command::Bench { which: cli::BenchCommand::Engine { json, episodes, task } } => {
+            bench_cmd::bench_engine(&task, episodes, json)
+        }
+        cli::Command::Bench { which: cli::BenchCommand::Policy { json, steps } } => bench_cmd::bench_policy(steps, json),
+        cli::Command::Bench { which: cli::BenchCommand::Localisation { json, fixes, seed, task } } => {
+            bench_cmd::bench_localisation(&task, fixes, seed, json)
+        }
+        cli::Command::Bench { which: cli::BenchCommand::Surrogate { json, trials, repeats } } => {
+            bench_cmd::bench_surrogate(trials, repeats, json)
+        }
+        cli::Command::Bench { which: cli::BenchCommand::SelfLearning { json, experiment, episodes, seeds, db } } => {
+            bench_cmd::bench_self_learning(&experiment, episodes, seeds, db, json)
+        }
+        light => {
+            eprintln!("error: {light:?} is run by `aquabot` itself");
+            ExitCode::from(EXIT_FAILED)
+        }
+    }
+}
+
+/// The robots of the default rig (the embedded simulator), with `request` on top.
+fn default_robots(
+    request: &aquabot_robot::RobotRequest,
+) -> Result<Box<dyn aquabot_robot::RobotFactory>, ExitCode> {
+    aquabot_backends::for_rig(None, request).map_err(|e| {
+        eprintln!("error: {e}");
+        ExitCode::from(EXIT_FAILED)
+    })
+}
+
+fn doctor() -> ExitCode {
+    let torch_threads = tch::get_num_threads();
+    let cuda = tch::Cuda::is_available();
+    let t = tch::Tensor::from_slice(&[1.0f32, 2.0, 3.0]);
+    let sum = t.sum(tch::Kind::Float).double_value(&[]);
+    println!(
+        "libtorch: ok (intra-op threads {torch_threads}, CUDA {}, test sum {sum})",
+        if cuda { "available" } else { "not available" }
+    );
+    match aquabot_perception::opencv_version() {
+        Ok(v) => println!("opencv:   {v}"),
+        Err(e) => {
+            println!("opencv:   error: {e}");
+            return ExitCode::from(EXIT_FAILED);
+        }
+    }
+    println!("sqlite:   {}", sqlite_version());
+    ExitCode::SUCCESS
+}
+
+fn sqlite_version() -> String {
+    let rt = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
+        Ok(rt) => rt,
+        Err(e) => return format!("error: {e}"),
+    };
+    rt.block_on(async {
+        use sqlx::ConnectOptions;
+        let opts = sqlx::sqlite::SqliteConnectOptions::new().in_memory(true);
+        match opts.connect().await {
+            Ok(mut c) => sqlx::query_scalar::<_, String>("SELECT sqlite_version()")
+                .fetch_one(&mut c)
+                .await
+                .unwrap_or_else(|e| format!("error: {e}")),
+            Err(e) => format!("error: {e}"),
+        }
+    })
+}
+
+/// Prints a line above a progress bar, or plainly when the bar is hidden (no terminal: CI logs,
+/// pipes), where indicatif would drop it.
+fn bar_line(bar: &indicatif::ProgressBar, line: String) {
+    if bar.is_hidden() {
+        println!("{line}");
+    } else {
+        bar.println(line);
+    }
+}

@@ -1,0 +1,87 @@
+//! `aquabot train`: behaviour cloning on a demonstration dataset.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use crate::cli::{TrainArgs, EXIT_BAD_INPUT, EXIT_FAILED};
+
+/// Trains BC on a dataset; prints per-epoch train and validation losses; keeps the best.
+pub fn train(args: TrainArgs) -> ExitCode {
+    use aquabot_bc::bc_train::{load_dataset, train, TrainConfig};
+    let task = match aquabot_spec::load_task(&args.task) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("{e}");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    let mut settings = task.spec.training.clone();
+    if args.paper_size {
+        let paper = aquabot_spec::task::Training::default();
+        (settings.encoder_width, settings.image) = (paper.encoder_width, paper.image);
+    }
+    settings.epochs = args.epochs.unwrap_or(settings.epochs);
+    settings.batch = args.batch.unwrap_or(settings.batch);
+    settings.lr = args.lr.unwrap_or(settings.lr);
+    settings.action_horizon = args.action_horizon.unwrap_or(settings.action_horizon);
+    let mut cfg = TrainConfig::from_spec(&settings, args.seed);
+    cfg.max_steps_per_epoch = args.max_steps_per_epoch;
+    cfg.init = args.init.clone();
+    let out =
+        args.out.unwrap_or_else(|| PathBuf::from("runs/checkpoints").join(format!("{}.safetensors", task.spec.name)));
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        if let Err(e) = std::fs::create_dir_all(dir) {
+            eprintln!("error: {}: {e}", dir.display());
+            return ExitCode::from(EXIT_FAILED);
+        }
+    }
+    let rt = match super::runtime() {
+        Ok(rt) => rt,
+        Err(code) => return code,
+    };
+    let loading = std::time::Instant::now();
+    // The stages the cloned policy drives: those without a policy of their own.
+    let driven: Vec<usize> =
+        task.spec.stages.iter().enumerate().filter(|(_, s)| s.policy.is_none()).map(|(i, _)| i).collect();
+    let ds = match rt.block_on(load_dataset(&args.dataset, &cfg.net, Some(&driven))) {
+        Ok(d) => d,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    println!(
+        "{}: {} episodes, {} samples, decoded in {:.1} s",
+        args.dataset.display(),
+        ds.episodes(),
+        ds.samples(),
+        loading.elapsed().as_secs_f64()
+    );
+    let bar = indicatif::ProgressBar::new(cfg.epochs as u64);
+    let started = std::time::Instant::now();
+    let result = train(&ds, &cfg, &out, |r| {
+        super::bar_line(
+            &bar,
+            format!("epoch {:>3}  train {:.4}  validation {:.4}", r.epoch, r.train_loss, r.validation_loss),
+        );
+        bar.inc(1);
+    });
+    bar.finish_and_clear();
+    match result {
+        Ok(reports) => {
+            let best = reports.iter().map(|r| r.validation_loss).fold(f64::INFINITY, f64::min);
+            println!(
+                "{}: best validation loss {best:.4} after {} epochs in {:.1} s (task {})",
+                out.display(),
+                reports.len(),
+                started.elapsed().as_secs_f64(),
+                task.spec.name
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_FAILED)
+        }
+    }
+}
