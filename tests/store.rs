@@ -208,3 +208,14 @@ fn sql_reads_and_refuses_writes_leaving_the_file_unchanged() {
     assert_eq!(missing.status.code(), Some(2));
     assert!(!dir.path().join("nope.db").exists(), "sql must not create a database");
 }
+
+#[test]
+fn every_event_kind_has_one_stored_name_that_reads_back() {
+    use aquabot_store::EventKind;
+    let names: std::collections::BTreeSet<&str> = EventKind::ALL.iter().map(|k| k.as_str()).collect();
+    assert_eq!(names.len(), EventKind::ALL.len(), "two kinds share a name");
+    for k in EventKind::ALL {
+        assert_eq!(EventKind::from_name(k.as_str()), Some(k));
+    }
+    assert_eq!(EventKind::from_name("no_such_event"), None);
+}

@@ -233,13 +233,7 @@ pub fn episode(args: EpisodeArgs) -> ExitCode {
         Ok(rt) => rt,
         Err(code) => return code,
     };
-    let mut gains = [1.0; 6];
-    for a in &task.spec.speed.dimensions {
-        gains[a.action_index()] = task.spec.speed.base;
-    }
-    for (a, v) in &args.params {
-        gains[a.action_index()] = *v;
-    }
+    let gains = task.spec.speed.gains(&args.params);
     let built = aquabot_backends::for_rig(None, &RobotRequest::default()).map_err(|e| e.to_string()).and_then(|robots| {
         let gauge = aquabot_engine::jaw_gauge(&task.spec, None, robots.as_ref()).map_err(|e| e.to_string())?;
         Ok((robots.build().map_err(|e| e.to_string())?, gauge))

@@ -46,16 +46,16 @@ pub struct LocalisationBench {
 const WAYPOINTS_M: [[f64; 3]; 6] =
     [[0.5, 0.0, 0.3], [0.5, 0.5, 0.45], [-0.2, 0.6, 0.6], [-0.6, 0.0, 0.45], [-0.3, -0.6, 0.3], [0.4, -0.5, 0.5]];
 
+/// Flies the trajectory on ground truth with the engine's pose steering (the `navigate` policy's).
 fn steer(truth: &aquabot_robot::GroundTruth, goal: &[f64; 3], t_s: f64) -> Command {
-    let yaw = truth.rpy_rad[2];
-    let (dx, dy, dz) = (goal[0] - truth.position_m[0], goal[1] - truth.position_m[1], goal[2] - truth.position_m[2]);
-    let (c, s) = (yaw.cos(), yaw.sin());
+    let pose = aquabot_robot::PoseEstimate {
+        t_s: truth.t_s,
+        position_m: truth.position_m,
+        rpy_rad: truth.rpy_rad,
+        quality: FixQuality::Good,
+    };
     let mut cmd = Command::IDLE;
-    cmd.action[0] = (1.5 * (c * dx + s * dy)).clamp(-0.6, 0.6);
-    cmd.action[1] = (1.5 * (-s * dx + c * dy)).clamp(-0.6, 0.6);
-    cmd.action[2] = (2.0 * dz).clamp(-0.6, 0.6);
-    let yaw_goal = 0.2 * t_s;
-    cmd.action[5] = (1.2 * aquabot_types::wrap_angle(yaw_goal - yaw)).clamp(-0.5, 0.5);
+    cmd.action[..6].copy_from_slice(&aquabot_engine::core::control::pose_pd(&pose, *goal, Some(0.2 * t_s), 0.1, 0.6));
     cmd
 }
 

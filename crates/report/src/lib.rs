@@ -54,14 +54,8 @@ impl ReportError {
     }
 }
 
-/// Mean and population std of `x`.
-pub fn mean_std(x: &[f64]) -> Option<(f64, f64)> {
-    if x.is_empty() {
-        return None;
-    }
-    let m = x.iter().sum::<f64>() / x.len() as f64;
-    Some((m, (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / x.len() as f64).sqrt()))
-}
+pub use aquabot_types::mean_std;
+
 
 /// What [`write`] wrote.
 #[derive(Clone, Debug)]

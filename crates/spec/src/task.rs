@@ -553,6 +553,21 @@ pub struct Speed {
 fn paper_axes() -> Vec<Axis> {
     Axis::PAPER.to_vec()
 }
+impl Speed {
+    /// The per-axis gains (surge, sway, heave, roll, pitch, yaw) of a trial that sets `params`:
+    /// each tuned dimension at `base` unless set, the others at 1.
+    pub fn gains(&self, params: &[(Axis, f64)]) -> [f64; 6] {
+        let mut g = [1.0; 6];
+        for a in &self.dimensions {
+            g[a.action_index()] = self.base;
+        }
+        for (a, v) in params {
+            g[a.action_index()] = *v;
+        }
+        g
+    }
+}
+
 impl Default for Speed {
     fn default() -> Self {
         Speed { dimensions: paper_axes(), base: 1.0 }

@@ -150,8 +150,90 @@ pub struct NewTrial {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Event {
     pub t_s: f64,
+    /// One of [`EventKind`]'s names as the engine writes them (`aquabot_events.kind`).
     pub kind: String,
     pub detail: serde_json::Value,
+}
+
+impl Event {
+    pub fn new(t_s: f64, kind: EventKind, detail: serde_json::Value) -> Self {
+        Event { t_s, kind: kind.as_str().to_string(), detail }
+    }
+}
+
+/// What can happen in an episode: the contract between the engine, which writes these into
+/// `aquabot_events.kind`, and every query that reads them back (here, the report, users' SQL).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum EventKind {
+    /// A reset attempt begins (`attempt`).
+    ResetStart,
+    /// A reset step begins (`index`, `kind`).
+    ResetStep,
+    ResetDone,
+    /// A reset attempt failed (`attempt`, `reason`).
+    ResetFailed,
+    /// The objects this episode meets (`objects`: `name`, `kind`); simulators only.
+    Scene,
+    /// The localisation fix changed quality (`quality`, ...).
+    Localisation,
+    /// A stage begins (`stage`, `policy`).
+    StageStart,
+    /// A classifier decided (`category`).
+    Classified,
+    /// A stage's detector fired (`stage`, `t_stage_s`).
+    StageSuccess,
+    StageTimeout,
+    EpisodeTimeout,
+    /// The last stage succeeded (`completion_time_s`).
+    EpisodeSuccess,
+    /// The robot faulted or a safety limit was hit (`stage`, `reason`).
+    Fault,
+    /// Control ticks came late on the wall clock (`count`).
+    MissedTicks,
+}
+
+impl EventKind {
+    pub const ALL: [EventKind; 14] = [
+        EventKind::ResetStart,
+        EventKind::ResetStep,
+        EventKind::ResetDone,
+        EventKind::ResetFailed,
+        EventKind::Scene,
+        EventKind::Localisation,
+        EventKind::StageStart,
+        EventKind::Classified,
+        EventKind::StageSuccess,
+        EventKind::StageTimeout,
+        EventKind::EpisodeTimeout,
+        EventKind::EpisodeSuccess,
+        EventKind::Fault,
+        EventKind::MissedTicks,
+    ];
+
+    /// The name stored in `aquabot_events.kind`.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            EventKind::ResetStart => "reset_start",
+            EventKind::ResetStep => "reset_step",
+            EventKind::ResetDone => "reset_done",
+            EventKind::ResetFailed => "reset_failed",
+            EventKind::Scene => "scene",
+            EventKind::Localisation => "localisation",
+            EventKind::StageStart => "stage_start",
+            EventKind::Classified => "classified",
+            EventKind::StageSuccess => "stage_success",
+            EventKind::StageTimeout => "stage_timeout",
+            EventKind::EpisodeTimeout => "episode_timeout",
+            EventKind::EpisodeSuccess => "episode_success",
+            EventKind::Fault => "fault",
+            EventKind::MissedTicks => "missed_ticks",
+        }
+    }
+
+    /// The kind a stored name names, if it is one of ours.
+    pub fn from_name(name: &str) -> Option<EventKind> {
+        EventKind::ALL.into_iter().find(|k| k.as_str() == name)
+    }
 }
 
 /// One telemetry sample.

@@ -125,10 +125,11 @@ pub async fn trial_extras(store: &SqliteStore, study: StudyId) -> Result<BTreeMa
     let kinds = sqlx::query(
         "SELECT DISTINCT e.trial_id, json_extract(o.value, '$.kind') AS object_kind
          FROM aquabot_events e JOIN trials t ON t.trial_id = e.trial_id, json_each(e.detail, '$.objects') o
-         WHERE t.study_id = ? AND e.kind = 'scene' AND json_valid(e.detail) AND object_kind IS NOT NULL
+         WHERE t.study_id = ? AND e.kind = ? AND json_valid(e.detail) AND object_kind IS NOT NULL
          ORDER BY e.trial_id, object_kind",
     )
     .bind(study.0)
+    .bind(crate::EventKind::Scene.as_str())
     .fetch_all(store.pool())
     .await?;
     for r in kinds {

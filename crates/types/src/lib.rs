@@ -18,6 +18,15 @@ pub use robot::*;
 /// Control period of the vehicle's control box (100 Hz), s.
 pub const TICK_S: f64 = 0.01;
 
+/// Mean and population standard deviation; `None` for no samples.
+pub fn mean_std(x: &[f64]) -> Option<(f64, f64)> {
+    if x.is_empty() {
+        return None;
+    }
+    let m = x.iter().sum::<f64>() / x.len() as f64;
+    Some((m, (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / x.len() as f64).sqrt()))
+}
+
 /// Wraps an angle to (-pi, pi].
 pub fn wrap_angle(a: f64) -> f64 {
     let t = std::f64::consts::TAU;

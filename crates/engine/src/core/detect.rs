@@ -48,24 +48,32 @@ pub trait Detector: Send {
     }
 }
 
+/// Why a detector could not be built on this robot: a setup error, before anything moves.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum DetectorError {
+    #[error(
+        "gripper_stall with `opening: front_camera` needs a jaw gauge (the rig's `jaw_gauge:`; on the simulator, its own)"
+    )]
+    NoJawGauge,
+    #[error("{0} needs object positions, which this backend cannot report yet")]
+    NeedsGroundTruth(&'static str),
+}
+
 /// Builds a detector tree from its spec.
-pub fn build(spec: &task::Detector, env: &DetectorEnv) -> Result<Box<dyn Detector>, String> {
+pub fn build(spec: &task::Detector, env: &DetectorEnv) -> Result<Box<dyn Detector>, DetectorError> {
     let has_truth = env.has_truth;
     Ok(match spec {
         task::Detector::GripperStall { hold_s, closed_below, moving_above, opening } => {
             let mut d = GripperStall::new(*hold_s, *closed_below, *moving_above);
             if *opening == task::OpeningSource::FrontCamera {
-                let gauge = env.jaw_gauge.ok_or(
-                    "gripper_stall with `opening: front_camera` needs a jaw gauge (the rig's `jaw_gauge:`; \
-                     on the simulator, its own)",
-                )?;
+                let gauge = env.jaw_gauge.ok_or(DetectorError::NoJawGauge)?;
                 d.camera = Some(CameraOpening { gauge: gauge.clone(), readings: VecDeque::new(), last_s: f64::NAN });
             }
             Box::new(d)
         }
         task::Detector::ObjectInRegion { object, zone, hold_s, released } => {
             if !has_truth {
-                return Err("object_in_region needs object positions, which this backend cannot report yet".into());
+                return Err(DetectorError::NeedsGroundTruth("object_in_region"));
             }
             Box::new(ObjectInRegion {
                 object: object.clone(),
@@ -87,7 +95,7 @@ pub fn build(spec: &task::Detector, env: &DetectorEnv) -> Result<Box<dyn Detecto
     })
 }
 
-fn build_all(of: &[task::Detector], env: &DetectorEnv) -> Result<Vec<Box<dyn Detector>>, String> {
+fn build_all(of: &[task::Detector], env: &DetectorEnv) -> Result<Vec<Box<dyn Detector>>, DetectorError> {
     of.iter().map(|d| build(d, env)).collect()
 }
 

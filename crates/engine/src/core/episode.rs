@@ -15,7 +15,7 @@ use aquabot_robot::{action, CameraId, Command, Frame, PoseEstimate, Propriocepti
 use aquabot_types::rng::Rng;
 use aquabot_types::TICK_S;
 use aquabot_spec::task::{Policy as PolicySpec, Reward, TaskSpec};
-use aquabot_store::{Event, TelemetryRow};
+use aquabot_store::{Event, EventKind, TelemetryRow};
 
 /// What to run.
 pub struct EpisodePlan<'a> {
@@ -90,9 +90,9 @@ struct Recorder {
 }
 
 impl Recorder {
-    fn event(&mut self, now: f64, kind: &str, detail: serde_json::Value) {
-        tracing::debug!(kind, %detail, t = now - self.t0, "episode event");
-        self.events.push(Event { t_s: now - self.t0, kind: kind.to_string(), detail });
+    fn event(&mut self, now: f64, kind: EventKind, detail: serde_json::Value) {
+        tracing::debug!(kind = kind.as_str(), %detail, t = now - self.t0, "episode event");
+        self.events.push(Event::new(now - self.t0, kind, detail));
     }
 }
 
@@ -134,7 +134,7 @@ impl<C: Clock> Loop<'_, C> {
             // Losing the fix (a pool camera, or both) and getting it back are part of the story.
             let now = self.clock.now_s();
             let detail = serde_json::json!({"quality": quality.name(), "was": self.fix_quality.name()});
-            self.rec.event(now, "localisation", detail);
+            self.rec.event(now, EventKind::Localisation, detail);
             self.fix_quality = quality;
         }
         if let Err(e) = sent {
@@ -263,7 +263,7 @@ pub async fn run<C: Clock>(
             if missed > 0 {
                 let now = lp.clock.now_s();
                 tracing::warn!(missed, "control ticks came late");
-                lp.rec.event(now, "missed_ticks", serde_json::json!({"count": missed}));
+                lp.rec.event(now, EventKind::MissedTicks, serde_json::json!({"count": missed}));
             }
             EpisodeResult {
                 outcome,
@@ -283,18 +283,18 @@ pub async fn run<C: Clock>(
     loop {
         attempts += 1;
         let now = lp.clock.now_s();
-        lp.rec.event(now, "reset_start", serde_json::json!({"attempt": attempts}));
+        lp.rec.event(now, EventKind::ResetStart, serde_json::json!({"attempt": attempts}));
         match run_reset(&mut lp, task, plan.seed.wrapping_add(attempts as u64 - 1), &mut rng).await {
             Ok(()) => {
                 let now = lp.clock.now_s();
-                lp.rec.event(now, "reset_done", serde_json::json!({"attempt": attempts}));
+                lp.rec.event(now, EventKind::ResetDone, serde_json::json!({"attempt": attempts}));
                 // The scene this episode meets (which object a `one_of` spawn chose, by name and
                 // category), so results can be grouped by object from the store alone. Only a
                 // backend with ground truth (the simulator) knows it.
                 if let Some(truth) = lp.robot.privileged() {
                     let objects: Vec<_> =
                         truth.objects.iter().map(|o| serde_json::json!({"name": o.name, "kind": o.category})).collect();
-                    lp.rec.event(now, "scene", serde_json::json!({"objects": objects}));
+                    lp.rec.event(now, EventKind::Scene, serde_json::json!({"objects": objects}));
                 }
                 break;
             }
@@ -303,7 +303,7 @@ pub async fn run<C: Clock>(
             }
             Err(TickEnd::Fault(reason)) => {
                 let now = lp.clock.now_s();
-                lp.rec.event(now, "reset_failed", serde_json::json!({"attempt": attempts, "reason": reason}));
+                lp.rec.event(now, EventKind::ResetFailed, serde_json::json!({"attempt": attempts, "reason": reason}));
                 if attempts >= attempts_allowed {
                     let reason = format!("reset_failed: {reason}");
                     return Ok(end(lp, Outcome::ResetFailed, None, Some(reason), attempts));
@@ -319,7 +319,7 @@ pub async fn run<C: Clock>(
     let mut recorded: Vec<Frame> = Vec::new();
     for (i, (stage, pol, det)) in stages.iter_mut().enumerate() {
         let stage_t0 = lp.clock.now_s();
-        lp.rec.event(stage_t0, "stage_start", serde_json::json!({"stage": stage.name, "policy": pol.kind()}));
+        lp.rec.event(stage_t0, EventKind::StageStart, serde_json::json!({"stage": stage.name, "policy": pol.kind()}));
         pol.start(plan.seed ^ (i as u64 + 1).wrapping_mul(0xA5A5));
         det.reset();
         let needs = pol.needs();
@@ -349,7 +349,7 @@ pub async fn run<C: Clock>(
                     if let Some(d) = pol.decision() {
                         if ctx.classified.as_deref() != Some(d.as_str()) {
                             let now = lp.clock.now_s();
-                            lp.rec.event(now, "classified", serde_json::json!({"category": d}));
+                            lp.rec.event(now, EventKind::Classified, serde_json::json!({"category": d}));
                             ctx.classified = Some(d);
                         }
                     }
@@ -369,7 +369,7 @@ pub async fn run<C: Clock>(
                     TickEnd::Interrupted => end(lp, Outcome::Interrupted, None, Some("interrupted".into()), attempts),
                     TickEnd::Fault(reason) => {
                         let now = lp.clock.now_s();
-                        lp.rec.event(now, "fault", serde_json::json!({"stage": stage.name, "reason": reason}));
+                        lp.rec.event(now, EventKind::Fault, serde_json::json!({"stage": stage.name, "reason": reason}));
                         end(lp, Outcome::Fault, None, Some(reason), attempts)
                     }
                 });
@@ -397,26 +397,26 @@ pub async fn run<C: Clock>(
             if det.update(&input) {
                 lp.rec.event(
                     now,
-                    "stage_success",
+                    EventKind::StageSuccess,
                     serde_json::json!({"stage": stage.name, "t_stage_s": now - stage_t0}),
                 );
                 break;
             }
             if now - stage_t0 > stage.timeout_s {
                 let reason = format!("timeout: stage `{}` did not succeed within {} s", stage.name, stage.timeout_s);
-                lp.rec.event(now, "stage_timeout", serde_json::json!({"stage": stage.name}));
+                lp.rec.event(now, EventKind::StageTimeout, serde_json::json!({"stage": stage.name}));
                 return Ok(end(lp, Outcome::Failure, None, Some(reason), attempts));
             }
             if now - t0 > episode_timeout {
                 let reason = format!("timeout: the episode exceeded the reward's {episode_timeout} s");
-                lp.rec.event(now, "episode_timeout", serde_json::json!({"stage": stage.name}));
+                lp.rec.event(now, EventKind::EpisodeTimeout, serde_json::json!({"stage": stage.name}));
                 return Ok(end(lp, Outcome::Failure, None, Some(reason), attempts));
             }
         }
     }
     let completion = lp.clock.now_s() - t0;
     let now = lp.clock.now_s();
-    lp.rec.event(now, "episode_success", serde_json::json!({"completion_time_s": completion}));
+    lp.rec.event(now, EventKind::EpisodeSuccess, serde_json::json!({"completion_time_s": completion}));
     Ok(end(lp, Outcome::Success, Some(completion), None, attempts))
 }
 
@@ -455,7 +455,7 @@ async fn run_reset<C: Clock>(
     for (i, spec) in task.reset.steps.iter().enumerate() {
         let mut step = reset::build(spec, &task.scene, seed);
         let now = lp.clock.now_s();
-        lp.rec.event(now, "reset_step", serde_json::json!({"index": i, "kind": step.kind()}));
+        lp.rec.event(now, EventKind::ResetStep, serde_json::json!({"index": i, "kind": step.kind()}));
         step.start(lp.robot, now, rng).map_err(TickEnd::Fault)?;
         loop {
             let now = lp.clock.now_s();

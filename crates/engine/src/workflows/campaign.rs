@@ -128,16 +128,6 @@ struct Arm {
     params: Vec<(Axis, f64)>,
 }
 
-fn gains(task: &TaskSpec, params: &[(Axis, f64)]) -> [f64; 6] {
-    let mut g = [1.0; 6];
-    for a in &task.speed.dimensions {
-        g[a.action_index()] = task.speed.base;
-    }
-    for (a, v) in params {
-        g[a.action_index()] = *v;
-    }
-    g
-}
 
 
 
@@ -463,7 +453,7 @@ where
             task: task_spec,
             task_dir: task.dir(),
             policy_override,
-            gains: gains(&task.spec, &params),
+            gains: task.spec.speed.gains(&params),
             seed: trial_seed_value,
             telemetry_hz: opts.telemetry_hz,
             record_cameras: Vec::new(),
@@ -555,14 +545,6 @@ pub fn to_outcome(r: &EpisodeResult, task: &TaskSpec, telemetry_rows: u64) -> Tr
     }
 }
 
-fn mean_std(x: &[f64]) -> (Option<f64>, Option<f64>) {
-    if x.is_empty() {
-        return (None, None);
-    }
-    let m = x.iter().sum::<f64>() / x.len() as f64;
-    let v = x.iter().map(|a| (a - m).powi(2)).sum::<f64>() / x.len() as f64;
-    (Some(m), Some(v.sqrt()))
-}
 
 fn summarize(
     study: String,
@@ -581,7 +563,7 @@ fn summarize(
                 complete.iter().filter(|t| kind == ExperimentKind::SelfLearning || arm_label_matches(t, arm)).collect();
             let times: Vec<f64> =
                 mine.iter().filter(|t| t.success == Some(true)).filter_map(|t| t.completion_time_s).collect();
-            let (mean, std) = mean_std(&times);
+            let (mean, std) = aquabot_types::mean_std(&times).unzip();
             let best = mine.iter().filter(|t| t.success == Some(true)).min_by(|a, b| {
                 a.completion_time_s.unwrap_or(f64::INFINITY).total_cmp(&b.completion_time_s.unwrap_or(f64::INFINITY))
             });

@@ -331,11 +331,7 @@ pub async fn collect(
 
 /// The task's base speed on its tuned axes (1 elsewhere).
 pub(crate) fn base_gains(task: &TaskSpec) -> [f64; 6] {
-    let mut g = [1.0; 6];
-    for a in &task.speed.dimensions {
-        g[a.action_index()] = task.speed.base;
-    }
-    g
+    task.speed.gains(&[])
 }
 
 /// Plays recorded actions back by time (each held until the next).

@@ -1,0 +1,161 @@
+//! The house's layering, as ARCHITECTURE.md draws it: which crate may use which, what only the
+//! simulator's crates name, what the light binary links, and the engine's one-way roles.
+//! Cargo already refuses a cycle between crates; this holds each crate to its row of the table.
+
+mod common;
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use common::repo;
+
+/// Each crate and the crates of ours it may depend on (ARCHITECTURE.md's module map).
+const ALLOWED: &[(&str, &[&str])] = &[
+    ("types", &[]),
+    ("store", &[]),
+    ("spec", &["types"]),
+    ("robot", &["types", "spec"]),
+    ("sim", &["types", "robot", "spec"]),
+    ("optim", &["types", "spec", "store"]),
+    ("perception", &["types", "robot", "spec"]),
+    ("report", &["types", "spec", "store"]),
+    ("bc", &["types", "spec", "store", "perception"]),
+    ("backends", &["types", "robot", "spec", "sim", "perception"]),
+    ("engine", &["types", "robot", "spec", "store", "perception", "optim", "bc"]),
+    ("bench", &["types", "robot", "spec", "store", "perception", "optim", "bc", "engine", "backends"]),
+];
+
+/// The `aquabot-*` names in a Cargo.toml's `[dependencies]` section.
+fn our_dependencies(manifest: &Path) -> BTreeSet<String> {
+    let text = std::fs::read_to_string(manifest).unwrap();
+    let mut in_deps = false;
+    let mut out = BTreeSet::new();
+    for line in text.lines() {
+        if line.starts_with('[') {
+            in_deps = line.trim() == "[dependencies]";
+        } else if in_deps {
+            if let Some(name) = line.split(['.', ' ', '=']).next().and_then(|n| n.strip_prefix("aquabot-")) {
+                out.insert(name.to_string());
+            }
+        }
+    }
+    out
+}
+
+/// A source file without its comment lines (docs may name what the code must not use).
+fn code(path: &Path) -> String {
+    let text = std::fs::read_to_string(path).unwrap();
+    text.lines().filter(|l| !l.trim_start().starts_with("//")).collect::<Vec<_>>().join("\n")
+}
+
+fn rust_files(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.extension().is_some_and(|x| x == "rs") {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn every_crate_uses_only_the_crates_below_it() {
+    let crates: BTreeSet<String> = std::fs::read_dir(repo().join("crates"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    let listed: BTreeSet<String> = ALLOWED.iter().map(|(c, _)| c.to_string()).collect();
+    assert_eq!(crates, listed, "every crate has a row in the table, and every row a crate");
+    for (krate, allowed) in ALLOWED {
+        let deps = our_dependencies(&repo().join("crates").join(krate).join("Cargo.toml"));
+        let allowed: BTreeSet<String> = allowed.iter().map(|s| s.to_string()).collect();
+        let extra: Vec<_> = deps.difference(&allowed).collect();
+        assert!(extra.is_empty(), "crate `{krate}` depends on {extra:?}, which ARCHITECTURE.md says it must never use");
+    }
+}
+
+#[test]
+fn only_the_simulator_and_the_robot_factory_name_the_simulated_robot() {
+    let allowed = [repo().join("crates/sim"), repo().join("crates/backends")];
+    let mut offenders = Vec::new();
+    for dir in ["src", "crates", "tests"] {
+        for f in rust_files(&repo().join(dir)) {
+            if allowed.iter().any(|a| f.starts_with(a)) || f.ends_with("tests/layers.rs") {
+                continue;
+            }
+            let text = std::fs::read_to_string(&f).unwrap();
+            if text.contains("SimRobot") || text.contains("SimConfig") {
+                offenders.push(f);
+            }
+        }
+    }
+    assert!(offenders.is_empty(), "outside the sim crate and the robot factory: {offenders:?}");
+}
+
+#[test]
+fn the_light_binary_names_no_crate_that_links_libtorch_or_opencv() {
+    let heavy = ["aquabot_engine", "aquabot_bc", "aquabot_perception", "aquabot_backends", "aquabot_bench", "tch::", "opencv::"];
+    let mut files = rust_files(&repo().join("src/cli"));
+    files.push(repo().join("src/main.rs"));
+    for f in files {
+        let text = code(&f);
+        for h in heavy {
+            assert!(!text.contains(h), "{} names `{h}`: the light `aquabot` binary would load it", f.display());
+        }
+    }
+}
+
+#[test]
+fn the_engine_core_names_no_policy_kind_workflow_or_driver() {
+    for f in rust_files(&repo().join("crates/engine/src/core")) {
+        let text = code(&f);
+        for upper in ["crate::policies", "crate::workflows", "crate::teleop", "crate::episode", "aquabot_bc"] {
+            assert!(!text.contains(upper), "{} uses `{upper}`: the core is below the roles that use it", f.display());
+        }
+    }
+    for f in rust_files(&repo().join("crates/engine/src/policies")) {
+        let text = code(&f);
+        for upper in ["crate::workflows", "crate::teleop", "crate::episode"] {
+            assert!(!text.contains(upper), "{} uses `{upper}`", f.display());
+        }
+    }
+}
+
+#[test]
+fn the_light_binary_loads_neither_libtorch_nor_opencv_and_the_full_one_both() {
+    let libs = |exe: &str| {
+        let out = std::process::Command::new("ldd").arg(exe).output().expect("ldd");
+        assert!(out.status.success(), "ldd {exe}: {}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let light = libs(env!("CARGO_BIN_EXE_aquabot"));
+    assert!(!light.contains("libtorch") && !light.contains("libopencv"), "aquabot links:\n{light}");
+    let full = libs(env!("CARGO_BIN_EXE_aquabot-full"));
+    assert!(full.contains("libtorch") && full.contains("libopencv_core"), "aquabot-full links:\n{full}");
+}
+
+#[test]
+fn a_command_the_light_binary_leaves_runs_in_the_full_one_in_the_same_process() {
+    // `sim snapshot` needs OpenCV (PNG): handed over by exec, with the arguments and exit code.
+    let dir = tempfile::tempdir().unwrap();
+    let out = common::aquabot()
+        .args(["sim", "snapshot"])
+        .arg(repo().join("tasks/grasping.yaml"))
+        .arg("--out")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(dir.path().join("front.png").is_file());
+    // Bad input in the handed-over command is still exit 2 with its message.
+    let out = common::aquabot().args(["sim", "snapshot", "no/such/task.yaml", "--out"]).arg(dir.path()).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no/such/task.yaml"));
+}
