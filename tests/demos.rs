@@ -1,5 +1,7 @@
 //! Demonstrations: collected from the scripted expert, stored at 10 Hz frames / 30 Hz actions,
 //! listed, shown and replayed through the simulator.
+// Scenario tests read as one story each, however long.
+#![allow(clippy::too_many_lines)]
 
 mod common;
 
@@ -72,7 +74,9 @@ fn collected_demos_have_frames_and_actions_at_their_rates_and_replay_closely() {
 
     // Replaying the recorded actions from the same seed reproduces the demo closely.
     let loaded = aquabot_spec::load_task(&task).unwrap();
-    let (dev, success, _) = rt().block_on(aquabot_engine::workflows::demos::replay(&loaded, sim_robots().as_ref(), e.seed, &[], &steps)).unwrap();
+    let (dev, success, _) = rt()
+        .block_on(aquabot_engine::workflows::demos::replay(&loaded, sim_robots().as_ref(), e.seed, &[], &steps))
+        .unwrap();
     assert!(success, "the replay should grasp too");
     assert!(dev < 0.15, "replay drifted {dev:.3} m from the recording");
 }

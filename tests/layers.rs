@@ -101,7 +101,15 @@ fn only_the_simulator_and_the_robot_factory_name_the_simulated_robot() {
 
 #[test]
 fn the_light_binary_names_no_crate_that_links_libtorch_or_opencv() {
-    let heavy = ["aquabot_engine", "aquabot_bc", "aquabot_perception", "aquabot_backends", "aquabot_bench", "tch::", "opencv::"];
+    let heavy = [
+        "aquabot_engine",
+        "aquabot_bc",
+        "aquabot_perception",
+        "aquabot_backends",
+        "aquabot_bench",
+        "tch::",
+        "opencv::",
+    ];
     let mut files = rust_files(&repo().join("src/cli"));
     files.push(repo().join("src/main.rs"));
     for f in files {
@@ -155,7 +163,8 @@ fn a_command_the_light_binary_leaves_runs_in_the_full_one_in_the_same_process() 
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(dir.path().join("front.png").is_file());
     // Bad input in the handed-over command is still exit 2 with its message.
-    let out = common::aquabot().args(["sim", "snapshot", "no/such/task.yaml", "--out"]).arg(dir.path()).output().unwrap();
+    let out =
+        common::aquabot().args(["sim", "snapshot", "no/such/task.yaml", "--out"]).arg(dir.path()).output().unwrap();
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no/such/task.yaml"));
 }

@@ -6,10 +6,10 @@ use std::collections::BTreeMap;
 
 use aquabot_optim::surrogate::{synthetic_value, Settings, SurrogateOptimizer};
 use aquabot_optim::{random::RandomSearch, Optimizer};
-use aquabot_types::rng::Rng;
 use aquabot_spec::experiment::{Exploration, Surrogate, SurrogateVariant};
 use aquabot_spec::{Axis, Parameter};
 use aquabot_store::{TrialRecord, TrialState};
+use aquabot_types::rng::Rng;
 use common::*;
 
 const OPTIMUM: [f64; 5] = [1.8, 1.2, 2.4, 1.0, 1.5];
@@ -149,7 +149,8 @@ fn ask_and_tell_drive_the_same_optimiser_as_a_campaign() {
     let e = &loaded.experiment.spec;
     let mut exploits = 0;
     for n in 0..30usize {
-        let mut opt = aquabot_engine::workflows::campaign::build_optimizer(&loaded, e.seed, e.episodes as u64, None, None);
+        let mut opt =
+            aquabot_engine::workflows::campaign::build_optimizer(&loaded, e.seed, e.episodes as u64, None, None);
         let s = opt.suggest(&history[..n], n as i64).unwrap();
         exploits += (s.mode == aquabot_store::TrialMode::Exploit) as usize;
         for (a, v) in &s.params {

@@ -1,6 +1,8 @@
 //! Teleoperation: a scripted operator drives takes through re-record, save, discard, a success
 //! that waits for the operator's decision, and quit; the dataset holds exactly the saved episodes,
 //! in the format `demos collect` writes.
+// Scenario tests read as one story each, however long.
+#![allow(clippy::too_many_lines)]
 
 mod common;
 
@@ -11,8 +13,8 @@ use aquabot_engine::clock::SimClock;
 use aquabot_engine::teleop::{
     teleop_session, Control, Operator, ScriptedSource, ScriptedTake, TeleopEvent, TimedAction, TimedControl,
 };
-use aquabot_types::rng::trial_seed;
 use aquabot_store::demos::DemoStore;
+use aquabot_types::rng::trial_seed;
 use common::*;
 
 /// grasping.yaml with a short reset that starts with the rock held (no navigation): closing the

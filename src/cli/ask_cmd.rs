@@ -7,7 +7,6 @@ use std::process::ExitCode;
 use super::{EXIT_BAD_INPUT, EXIT_FAILED};
 use aquabot_store::SqliteStore;
 
-
 pub struct AskArgs {
     pub db: PathBuf,
     pub study: String,
@@ -209,4 +208,3 @@ pub fn tell(args: TellArgs) -> ExitCode {
         }
     })
 }
-

@@ -417,7 +417,6 @@ pub(crate) fn runtime() -> Result<tokio::runtime::Runtime, ExitCode> {
     })
 }
 
-
 fn init_logging(json: bool) {
     use tracing_subscriber::EnvFilter;
     let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
@@ -529,4 +528,3 @@ pub struct TrainArgs {
     #[arg(long)]
     pub init: Option<PathBuf>,
 }
-

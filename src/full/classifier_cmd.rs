@@ -21,7 +21,14 @@ pub fn collect(task: &Path, episodes: usize, frames: usize, seed: u64, out: &Pat
         Ok(rt) => rt,
         Err(code) => return code,
     };
-    match rt.block_on(aquabot_engine::workflows::classify::collect_held_frames(&task, episodes, frames, seed, robots.as_ref(), out)) {
+    match rt.block_on(aquabot_engine::workflows::classify::collect_held_frames(
+        &task,
+        episodes,
+        frames,
+        seed,
+        robots.as_ref(),
+        out,
+    )) {
         Ok(h) => {
             println!(
                 "{} episodes ({} grasped by the expert, the rest placed in the jaws), {} images {:?} -> {}",

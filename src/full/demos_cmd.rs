@@ -77,9 +77,17 @@ pub fn collect(
             Some((checkpoint, stage_timeout_s)) => Demonstrator::Dagger { checkpoint, stage_timeout_s },
             None => Demonstrator::Expert,
         };
-        let r =
-            aquabot_engine::workflows::demos::collect(&loaded, robot.as_mut(), &store, episodes, seed, who, &only, |_, _| bar.inc(1))
-                .await;
+        let r = aquabot_engine::workflows::demos::collect(
+            &loaded,
+            robot.as_mut(),
+            &store,
+            episodes,
+            seed,
+            who,
+            &only,
+            |_, _| bar.inc(1),
+        )
+        .await;
         bar.finish_and_clear();
         store.close().await;
         r.map_err(|e| aquabot_store::StoreError::Invalid(e.to_string()))

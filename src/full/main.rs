@@ -77,11 +77,15 @@ fn run(command: cli::Command) -> ExitCode {
         cli::Command::Sim { command: cli::SimCommand::Survey { task, out, views, seed } } => {
             perception_cmd::sim_survey(&task, &out, views, seed)
         }
-        cli::Command::Bench { which: cli::BenchCommand::Sim { json, seconds, task } } => bench_cmd::bench_sim(&task, seconds, json),
+        cli::Command::Bench { which: cli::BenchCommand::Sim { json, seconds, task } } => {
+            bench_cmd::bench_sim(&task, seconds, json)
+        }
         cli::Command::Bench { which: cli::BenchCommand::Engine { json, episodes, task } } => {
             bench_cmd::bench_engine(&task, episodes, json)
         }
-        cli::Command::Bench { which: cli::BenchCommand::Policy { json, steps } } => bench_cmd::bench_policy(steps, json),
+        cli::Command::Bench { which: cli::BenchCommand::Policy { json, steps } } => {
+            bench_cmd::bench_policy(steps, json)
+        }
         cli::Command::Bench { which: cli::BenchCommand::Localisation { json, fixes, seed, task } } => {
             bench_cmd::bench_localisation(&task, fixes, seed, json)
         }
@@ -99,9 +103,7 @@ fn run(command: cli::Command) -> ExitCode {
 }
 
 /// The robots of the default rig (the embedded simulator), with `request` on top.
-fn default_robots(
-    request: &aquabot_robot::RobotRequest,
-) -> Result<Box<dyn aquabot_robot::RobotFactory>, ExitCode> {
+fn default_robots(request: &aquabot_robot::RobotRequest) -> Result<Box<dyn aquabot_robot::RobotFactory>, ExitCode> {
     aquabot_backends::for_rig(None, request).map_err(|e| {
         eprintln!("error: {e}");
         ExitCode::from(EXIT_FAILED)

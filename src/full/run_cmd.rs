@@ -8,9 +8,9 @@ use std::sync::Arc;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::{EXIT_BAD_INPUT, EXIT_FAILED};
-use aquabot_engine::workflows::campaign::{run_campaign, CampaignSummary, Progress, RunOptions, TrialReport};
 use aquabot_engine::clock::SimClock;
 use aquabot_engine::episode::{run_episode, EpisodePlan};
+use aquabot_engine::workflows::campaign::{run_campaign, CampaignSummary, Progress, RunOptions, TrialReport};
 use aquabot_robot::RobotRequest;
 use aquabot_spec::Axis;
 use aquabot_store::{SqliteStore, TelemetryRow};
@@ -234,10 +234,11 @@ pub fn episode(args: EpisodeArgs) -> ExitCode {
         Err(code) => return code,
     };
     let gains = task.spec.speed.gains(&args.params);
-    let built = aquabot_backends::for_rig(None, &RobotRequest::default()).map_err(|e| e.to_string()).and_then(|robots| {
-        let gauge = aquabot_engine::jaw_gauge(&task.spec, None, robots.as_ref()).map_err(|e| e.to_string())?;
-        Ok((robots.build().map_err(|e| e.to_string())?, gauge))
-    });
+    let built =
+        aquabot_backends::for_rig(None, &RobotRequest::default()).map_err(|e| e.to_string()).and_then(|robots| {
+            let gauge = aquabot_engine::jaw_gauge(&task.spec, None, robots.as_ref()).map_err(|e| e.to_string())?;
+            Ok((robots.build().map_err(|e| e.to_string())?, gauge))
+        });
     let (mut robot, jaw_gauge) = match built {
         Ok(b) => b,
         Err(e) => {

@@ -49,4 +49,3 @@ pub fn snapshot(task: &Path, seed: u64, out: &Path, resolution: usize) -> ExitCo
     }
     ExitCode::SUCCESS
 }
-

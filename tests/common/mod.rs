@@ -67,4 +67,3 @@ pub fn expert_trial(params: &[(&str, f64)]) -> aquabot_store::NewTrial {
         system_attrs: std::collections::BTreeMap::new(),
     }
 }
-

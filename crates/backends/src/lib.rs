@@ -171,4 +171,3 @@ pub fn write_sim_survey(
     std::fs::write(&path, text + "\n").map_err(|e| io_err(&path, e))?;
     Ok(path)
 }
-

@@ -10,9 +10,9 @@ use std::time::{Duration, Instant};
 use aquabot_perception::source::{
     CaptureOptions, FrameSource, RobotCameraSource, SourceFrame, StreamLocation, VideoCaptureSource,
 };
-use aquabot_sim::robot::{Localisation, SimConfig, SimRobot};
-use aquabot_robot::{CameraId, FixQuality, Robot};
 use aquabot_robot::Simulation;
+use aquabot_robot::{CameraId, FixQuality, Robot};
+use aquabot_sim::robot::{Localisation, SimConfig, SimRobot};
 
 fn repo() -> std::path::PathBuf {
     std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")

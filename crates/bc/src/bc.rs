@@ -487,7 +487,6 @@ impl FeatureCache {
     }
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

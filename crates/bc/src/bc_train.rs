@@ -14,8 +14,8 @@ use std::path::Path;
 use tch::{Kind, Tensor};
 
 use super::bc::{image_input, BcConfig, BcError, BcNet};
-use aquabot_types::rng::Rng;
 use aquabot_store::demos::DemoStore;
+use aquabot_types::rng::Rng;
 
 /// Settings of `aquabot train`.
 #[derive(Clone, Debug)]

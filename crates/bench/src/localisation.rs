@@ -39,7 +39,6 @@ pub struct LocalisationBench {
     pub sim_seconds: f64,
 }
 
-
 /// The trajectory: waypoints around the grasping workspace (the middle 1.2 x 1.2 m of the pool,
 /// 0.3 to 0.6 m above the floor), flown on ground truth with a slow turn, so the marker is seen
 /// at every heading.
@@ -87,7 +86,8 @@ pub fn measure(scene: &Scene, fixes: usize, seed: u64) -> Result<LocalisationBen
         robot.send(&steer(&truth, &goal, k as f64 * 0.1))?;
         robot.advance(0.1)?;
         let sim = robot.simulation_mut().ok_or_else(no_sim)?;
-        let (Some(left), Some(right)) = (sim.render_now(CameraId::PoolLeft), sim.render_now(CameraId::PoolRight)) else {
+        let (Some(left), Some(right)) = (sim.render_now(CameraId::PoolLeft), sim.render_now(CameraId::PoolRight))
+        else {
             return Err(BenchError::Setup("the rig has no pool cameras".into()));
         };
         (width, height) = (left.width, left.height);

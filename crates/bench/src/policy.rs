@@ -27,4 +27,3 @@ pub fn step_ms(config: BcConfig, steps: usize, bf16: bool) -> f64 {
     times.sort_by(|a, b| a.total_cmp(b));
     times[times.len() / 2]
 }
-

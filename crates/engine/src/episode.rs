@@ -8,8 +8,8 @@ use std::sync::atomic::AtomicBool;
 use aquabot_robot::Robot;
 use aquabot_spec::task;
 
-pub use crate::core::episode::{EpisodePlan, EpisodeRecorder, EpisodeResult, Outcome};
 use crate::core::clock::Clock;
+pub use crate::core::episode::{EpisodePlan, EpisodeRecorder, EpisodeResult, Outcome};
 use crate::core::policy::{Policy, PolicyError, PolicySource};
 use crate::core::telemetry::TelemetryOut;
 use crate::policies::Registry;
@@ -21,7 +21,13 @@ pub type PolicyFactory<'a> = &'a (dyn Fn(usize) -> Box<dyn Policy> + Sync);
 struct Factory<'a>(PolicyFactory<'a>);
 
 impl PolicySource for Factory<'_> {
-    fn policy(&self, stage: usize, _: &task::Policy, _: &Path, _: &task::Scene) -> Result<Box<dyn Policy>, PolicyError> {
+    fn policy(
+        &self,
+        stage: usize,
+        _: &task::Policy,
+        _: &Path,
+        _: &task::Scene,
+    ) -> Result<Box<dyn Policy>, PolicyError> {
         Ok((self.0)(stage))
     }
 }

@@ -175,10 +175,11 @@ fn navigate_to_reaches_its_tolerance_and_fails_at_its_timeout() {
         yaw_tolerance_deg: 15.0,
         timeout_s: 5.0,
     };
-    let scene = aquabot_spec::load_task(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tasks/grasping.yaml"))
-        .unwrap()
-        .spec
-        .scene;
+    let scene =
+        aquabot_spec::load_task(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tasks/grasping.yaml"))
+            .unwrap()
+            .spec
+            .scene;
     let mut step = reset::build(&spec, &scene, 1);
     let mut robot = sim_robot();
     aquabot_robot::reset_scene(robot.as_mut(), &scene, 1, None).unwrap();
@@ -226,10 +227,11 @@ fn back_off_runs_its_velocity_for_its_duration() {
         velocity: [(aquabot_spec::Axis::Surge, -0.5), (aquabot_spec::Axis::Heave, 0.5)].into_iter().collect(),
         duration_s: 2.0,
     };
-    let scene = aquabot_spec::load_task(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tasks/grasping.yaml"))
-        .unwrap()
-        .spec
-        .scene;
+    let scene =
+        aquabot_spec::load_task(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tasks/grasping.yaml"))
+            .unwrap()
+            .spec
+            .scene;
     let mut step = reset::build(&spec, &scene, 1);
     let mut robot = sim_robot();
     let mut rng = aquabot_types::rng::Rng::new(1);

@@ -57,7 +57,10 @@ pub fn param_values(params: &[(Axis, f64)], space: &[Parameter]) -> Vec<ParamVal
 }
 
 /// A trial's system attributes: how its params were chosen (`aquabot:<key>`) and its mode.
-pub fn trial_attrs(attrs: &BTreeMap<String, serde_json::Value>, mode: TrialMode) -> BTreeMap<String, serde_json::Value> {
+pub fn trial_attrs(
+    attrs: &BTreeMap<String, serde_json::Value>,
+    mode: TrialMode,
+) -> BTreeMap<String, serde_json::Value> {
     let mut out: BTreeMap<String, serde_json::Value> =
         attrs.iter().map(|(k, v)| (format!("aquabot:{k}"), v.clone())).collect();
     out.insert("aquabot:mode".into(), serde_json::json!(mode.as_str()));

@@ -21,8 +21,8 @@ use std::collections::BTreeMap;
 
 use super::mlp::{AdamW, Loss, Mlp, Workspace};
 use super::{trial_seed, Axis, LearnError, Optimizer, Parameter, Suggestion, TrialMode, TrialRecord};
-use aquabot_types::rng::Rng;
 use aquabot_spec::experiment::{EpsilonSchedule, Exploration, Loss as SpecLoss, Surrogate, SurrogateVariant};
+use aquabot_types::rng::Rng;
 
 /// Fully resolved settings of one variant.
 #[derive(Clone, Debug, PartialEq)]
@@ -119,88 +119,11 @@ pub fn fit_and_propose(settings: &Settings, space: &[Parameter], data: &[(Vec<f6
     let mut xs: Vec<Vec<f32>> = data.iter().map(|(p, _)| to_unit(p)).collect();
     let mut ys: Vec<f32> = data.iter().map(|(_, v)| encode(*v)).collect();
     if settings.variant == SurrogateVariant::AuthorsCode {
-        // 100 synthetic points outside the box, labelled worse than anything seen.
-        let worst = raw.iter().cloned().fold(f64::MIN, f64::max);
-        let best = raw.iter().cloned().fold(f64::MAX, f64::min);
-        let bad = worst + (worst - best).max(1.0);
-        for _ in 0..100 {
-            let mut p: Vec<f32> = (0..d).map(|_| rng.range(-0.5, 1.5) as f32).collect();
-            if p.iter().all(|x| (0.0..=1.0).contains(x)) {
-                let k = rng.below(d);
-                p[k] = if rng.uniform() < 0.5 { -0.25 } else { 1.25 };
-            }
-            xs.push(p);
-            ys.push(bad as f32);
-        }
+        outside_points(&raw, d, rng, &mut xs, &mut ys);
     }
-    let n = xs.len();
-    let batch = settings.batch_size.unwrap_or_else(|| (n / 5).max(8));
-    let mut dims = vec![d];
-    dims.extend(std::iter::repeat_n(settings.hidden, settings.layers.saturating_sub(1)));
-    dims.push(1);
-    let opt = AdamW::new(settings.lr, settings.weight_decay);
+    let (mut nets, train_loss) = train_ensemble(settings, d, &xs, &ys, rng);
+    let starts = start_points(settings, &raw, &xs, d, (u0, u1), rng);
 
-    // Train the members, two at a time on the machine's cores.
-    let seeds: Vec<u64> = (0..settings.ensemble).map(|_| rng.next_u64()).collect();
-    let train = |seed: u64| -> (Mlp, f64) {
-        let mut r = Rng::new(seed);
-        let mut m = Mlp::new(&dims, &mut r);
-        let mut ws = Workspace::default();
-        let mut bx = vec![0f32; batch * d];
-        let mut by = vec![0f32; batch];
-        let mut tail = 0.0;
-        let tail_len = (settings.iterations / 10).max(1);
-        for it in 0..settings.iterations {
-            for bi in 0..batch {
-                let k = r.below(n);
-                bx[bi * d..(bi + 1) * d].copy_from_slice(&xs[k]);
-                by[bi] = ys[k];
-            }
-            let l = m.train_step(&bx, &by, batch, settings.loss, &opt, &mut ws);
-            if it + tail_len >= settings.iterations {
-                tail += l as f64;
-            }
-        }
-        (m, tail / tail_len as f64)
-    };
-    let mut members: Vec<(Mlp, f64)> = Vec::with_capacity(seeds.len());
-    if seeds.len() > 1 {
-        std::thread::scope(|s| {
-            let handles: Vec<_> = seeds
-                .chunks(seeds.len().div_ceil(2))
-                .map(|c| s.spawn(move || c.iter().map(|&sd| train(sd)).collect::<Vec<_>>()))
-                .collect();
-            for h in handles {
-                members.extend(h.join().unwrap_or_default());
-            }
-        });
-    } else {
-        members.push(train(seeds[0]));
-    }
-    let train_loss = members.iter().map(|m| m.1).sum::<f64>() / members.len() as f64;
-    let mut nets: Vec<Mlp> = members.into_iter().map(|m| m.0).collect();
-
-    // Starting points.
-    let mut starts: Vec<Vec<f32>> = Vec::new();
-    match settings.variant {
-        SurrogateVariant::AuthorsCode => starts.push(vec![(0.5 * (u0 + u1)) as f32; d]),
-        SurrogateVariant::Paper => {
-            for _ in 0..settings.restarts {
-                starts.push((0..d).map(|_| rng.range(u0, u1) as f32).collect());
-            }
-        }
-        SurrogateVariant::Aquabot => {
-            let mut order: Vec<usize> = (0..data.len()).collect();
-            order.sort_by(|&a, &b| raw[a].total_cmp(&raw[b]));
-            let best_k = (settings.restarts / 3).max(1);
-            for &i in order.iter().take(best_k) {
-                starts.push(xs[i].clone());
-            }
-            while starts.len() < settings.restarts {
-                starts.push((0..d).map(|_| rng.range(u0, u1) as f32).collect());
-            }
-        }
-    }
     // Ours: each search stays within a radius of the data point nearest its start.
     let radius = 0.35f32 * (u1 - u0) as f32;
     let anchors: Vec<Vec<f32>> = starts
@@ -262,6 +185,104 @@ pub fn fit_and_propose(settings: &Settings, space: &[Parameter], data: &[(Vec<f6
     let point = &x[best * d..(best + 1) * d];
     let (mean_pred, spread) = ensemble_stats(&mut nets, point, &mut ws);
     Proposal { params: from_unit(point), predicted_value: decode(mean_pred as f64), train_loss, spread: spread as f64 }
+}
+
+/// The authors' code's 100 synthetic points outside the box, labelled worse than anything seen.
+fn outside_points(raw: &[f64], d: usize, rng: &mut Rng, xs: &mut Vec<Vec<f32>>, ys: &mut Vec<f32>) {
+    let worst = raw.iter().cloned().fold(f64::MIN, f64::max);
+    let best = raw.iter().cloned().fold(f64::MAX, f64::min);
+    let bad = worst + (worst - best).max(1.0);
+    for _ in 0..100 {
+        let mut p: Vec<f32> = (0..d).map(|_| rng.range(-0.5, 1.5) as f32).collect();
+        if p.iter().all(|x| (0.0..=1.0).contains(x)) {
+            let k = rng.below(d);
+            p[k] = if rng.uniform() < 0.5 { -0.25 } else { 1.25 };
+        }
+        xs.push(p);
+        ys.push(bad as f32);
+    }
+}
+
+/// Trains the ensemble's members on (xs, ys), two at a time on the machine's cores; returns them
+/// and their mean loss over the last tenth of the iterations.
+fn train_ensemble(settings: &Settings, d: usize, xs: &[Vec<f32>], ys: &[f32], rng: &mut Rng) -> (Vec<Mlp>, f64) {
+    let n = xs.len();
+    let batch = settings.batch_size.unwrap_or_else(|| (n / 5).max(8));
+    let mut dims = vec![d];
+    dims.extend(std::iter::repeat_n(settings.hidden, settings.layers.saturating_sub(1)));
+    dims.push(1);
+    let opt = AdamW::new(settings.lr, settings.weight_decay);
+    let seeds: Vec<u64> = (0..settings.ensemble).map(|_| rng.next_u64()).collect();
+    let train = |seed: u64| -> (Mlp, f64) {
+        let mut r = Rng::new(seed);
+        let mut m = Mlp::new(&dims, &mut r);
+        let mut ws = Workspace::default();
+        let mut bx = vec![0f32; batch * d];
+        let mut by = vec![0f32; batch];
+        let mut tail = 0.0;
+        let tail_len = (settings.iterations / 10).max(1);
+        for it in 0..settings.iterations {
+            for bi in 0..batch {
+                let k = r.below(n);
+                bx[bi * d..(bi + 1) * d].copy_from_slice(&xs[k]);
+                by[bi] = ys[k];
+            }
+            let l = m.train_step(&bx, &by, batch, settings.loss, &opt, &mut ws);
+            if it + tail_len >= settings.iterations {
+                tail += l as f64;
+            }
+        }
+        (m, tail / tail_len as f64)
+    };
+    let mut members: Vec<(Mlp, f64)> = Vec::with_capacity(seeds.len());
+    if seeds.len() > 1 {
+        std::thread::scope(|s| {
+            let handles: Vec<_> = seeds
+                .chunks(seeds.len().div_ceil(2))
+                .map(|c| s.spawn(move || c.iter().map(|&sd| train(sd)).collect::<Vec<_>>()))
+                .collect();
+            for h in handles {
+                members.extend(h.join().unwrap_or_default());
+            }
+        });
+    } else {
+        members.push(train(seeds[0]));
+    }
+    let train_loss = members.iter().map(|m| m.1).sum::<f64>() / members.len() as f64;
+    (members.into_iter().map(|m| m.0).collect(), train_loss)
+}
+
+/// Where the inverse optimisation starts, per variant: the box's centre (authors' code), random
+/// points (paper), or the best third of the data and random points (ours).
+fn start_points(
+    settings: &Settings,
+    raw: &[f64],
+    xs: &[Vec<f32>],
+    d: usize,
+    (u0, u1): (f64, f64),
+    rng: &mut Rng,
+) -> Vec<Vec<f32>> {
+    let mut starts: Vec<Vec<f32>> = Vec::new();
+    match settings.variant {
+        SurrogateVariant::AuthorsCode => starts.push(vec![(0.5 * (u0 + u1)) as f32; d]),
+        SurrogateVariant::Paper => {
+            for _ in 0..settings.restarts {
+                starts.push((0..d).map(|_| rng.range(u0, u1) as f32).collect());
+            }
+        }
+        SurrogateVariant::Aquabot => {
+            let mut order: Vec<usize> = (0..raw.len()).collect();
+            order.sort_by(|&a, &b| raw[a].total_cmp(&raw[b]));
+            let best_k = (settings.restarts / 3).max(1);
+            for &i in order.iter().take(best_k) {
+                starts.push(xs[i].clone());
+            }
+            while starts.len() < settings.restarts {
+                starts.push((0..d).map(|_| rng.range(u0, u1) as f32).collect());
+            }
+        }
+    }
+    starts
 }
 
 fn dist2(a: &[f32], b: &[f32]) -> f32 {
@@ -406,4 +427,3 @@ pub fn synthetic_value(p: &[f64], optimum: &[f64], noise: f64, fail: f64, rng: &
     }
     5.0 + 4.0 * d2 + noise * rng.normal()
 }
-

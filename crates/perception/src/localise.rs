@@ -174,7 +174,8 @@ impl Localiser {
     /// The default pipeline for a setup: the hull's ArUco marker as the detector.
     pub fn from_setup(setup: &LocaliserSetup) -> Result<Self, PerceptionError> {
         use aquabot_types::marker::{HULL_MARKER_ID, HULL_MARKER_SIDE_M};
-        let detector = ArucoHullDetector::new(HULL_MARKER_ID, HULL_MARKER_SIDE_M, Vector3::from(setup.marker_centre_body_m))?;
+        let detector =
+            ArucoHullDetector::new(HULL_MARKER_ID, HULL_MARKER_SIDE_M, Vector3::from(setup.marker_centre_body_m))?;
         Localiser::new(setup.cameras.clone(), Box::new(detector), setup.pool_depth_m)
     }
 

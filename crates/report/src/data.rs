@@ -167,7 +167,8 @@ async fn read_all(store: &SqliteStore) -> Result<Vec<StudyData>, ReportError> {
             .collect();
         let (experiment, task) = match store.study_specs(info.id).await? {
             Some(((e_path, e_text), (t_path, t_text))) => {
-                let parsed = aquabot_spec::experiment_from_texts(Path::new(&e_path), e_text, Path::new(&t_path), t_text);
+                let parsed =
+                    aquabot_spec::experiment_from_texts(Path::new(&e_path), e_text, Path::new(&t_path), t_text);
                 match parsed {
                     Ok(l) => (Some(l.experiment.spec), Some(l.task.spec)),
                     Err(e) => {

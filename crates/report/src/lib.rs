@@ -56,7 +56,6 @@ impl ReportError {
 
 pub use aquabot_types::mean_std;
 
-
 /// What [`write`] wrote.
 #[derive(Clone, Debug)]
 pub struct Written {

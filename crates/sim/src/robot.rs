@@ -168,7 +168,10 @@ impl SimRobot {
     /// The front camera's view of the jaws alone at openings 0, 0.1, .., 1 in `scene`'s pool
     /// emptied of objects, at `resolution` pixels square: the simulator's counterpart of a jaw
     /// gauge calibration session.
-    pub fn jaw_calibration_frames(scene: &aquabot_spec::task::Scene, resolution: usize) -> Result<Vec<(Frame, f64)>, RobotError> {
+    pub fn jaw_calibration_frames(
+        scene: &aquabot_spec::task::Scene,
+        resolution: usize,
+    ) -> Result<Vec<(Frame, f64)>, RobotError> {
         let mut robot = SimRobot::new(SimConfig { onboard_resolution: resolution, ..SimConfig::default() });
         let mut empty = scene.clone();
         empty.objects.clear();
@@ -189,7 +192,11 @@ impl SimRobot {
     pub fn localiser_setup(&self) -> Option<LocaliserSetup> {
         let cameras = self.config.pool_calibration.clone().or_else(|| self.pool_calibration())?;
         let (world, marker) = (self.world.as_ref()?, self.hull_marker_centre_body_m()?);
-        Some(LocaliserSetup { cameras, marker_centre_body_m: [marker.x, marker.y, marker.z], pool_depth_m: world.pool_m.z })
+        Some(LocaliserSetup {
+            cameras,
+            marker_centre_body_m: [marker.x, marker.y, marker.z],
+            pool_depth_m: world.pool_m.z,
+        })
     }
 
     /// The configured localiser, built for the current scene.

@@ -12,10 +12,10 @@
 use nalgebra::{UnitQuaternion, Vector3, Vector6};
 
 use super::params::{GripperParams, VehicleParams, G, RHO_WATER};
-use aquabot_types::rng::Rng;
 use super::vehicle::Vehicle;
 use aquabot_robot::Fault;
 use aquabot_spec::task::{ObjectKind, Scene, Shape, Spawn, Zone};
+use aquabot_types::rng::Rng;
 
 pub use aquabot_types::{wrap_angle, TICK_S};
 const SUBSTEPS: usize = 4;
@@ -94,11 +94,7 @@ type HumanoidArms = (Vec<Limb>, Vec<Grip>, Vec<(Vector3<f64>, f64)>);
 /// A humanoid lying on its back (the body is the object's main shape, along its long horizontal
 /// axis) with both arms spread sideways from the shoulders, `arm_width` thick, resting at half
 /// the body's height. Each forearm is a grip, faced from the hand toward the body.
-fn humanoid_arms(
-    size: &Vector3<f64>,
-    body_radius: f64,
-    arm_width: f64,
-) -> HumanoidArms {
+fn humanoid_arms(size: &Vector3<f64>, body_radius: f64, arm_width: f64) -> HumanoidArms {
     let along_x = size.x >= size.y;
     let long = size.x.max(size.y);
     let (axis, side) = if along_x { (Vector3::x(), Vector3::y()) } else { (Vector3::y(), -Vector3::x()) };

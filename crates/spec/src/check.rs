@@ -160,6 +160,35 @@ fn list_or_none(v: &[String]) -> String {
 
 pub fn task(c: &mut Checker, t: &TaskSpec) {
     c.identifier("name", &t.name);
+    scene(c, t);
+    let names = TaskNames::of(t);
+    policy(c, "policy", &t.policy, &names);
+
+    for (i, s) in t.reset.steps.iter().enumerate() {
+        reset_step(c, &format!("reset.steps[{i}]"), s, &names);
+    }
+    stages(c, t, &names);
+    let super::task::Reward::CompletionTime { timeout_s, failure_value } = t.reward;
+    c.positive("reward.timeout_s", timeout_s);
+    if failure_value < timeout_s {
+        c.error("reward.failure_value", format!("must be >= timeout_s ({timeout_s}): a failure may not score better than a slow success, got {failure_value}"));
+    }
+    if !failure_value.is_finite() {
+        c.error("reward.failure_value", format!("must be a finite number, got {failure_value}"));
+    }
+
+    if t.speed.dimensions.is_empty() {
+        c.error("speed.dimensions", "list at least one axis");
+    }
+    c.unique(|i| format!("speed.dimensions[{i}]"), t.speed.dimensions.iter().map(|a| a.name()));
+    c.positive("speed.base", t.speed.base);
+
+    training(c, &t.training);
+    safety(c, t);
+}
+
+/// The pool, the robot's start, the objects and the zones.
+fn scene(c: &mut Checker, t: &TaskSpec) {
     let pool = t.scene.pool.size_m;
     for (i, v) in pool.iter().enumerate() {
         c.positive(&format!("scene.pool.size_m[{i}]"), *v);
@@ -199,14 +228,11 @@ pub fn task(c: &mut Checker, t: &TaskSpec) {
         c.identifier(&format!("scene.zones[{i}].name"), &z.name);
         c.region(&format!("scene.zones[{i}].region"), &z.region, pool);
     }
+}
 
-    let names = TaskNames::of(t);
-    policy(c, "policy", &t.policy, &names);
-
-    for (i, s) in t.reset.steps.iter().enumerate() {
-        reset_step(c, &format!("reset.steps[{i}]"), s, &names);
-    }
-
+/// Each stage: its name, timeout, policy and success detector, and that the detector can fire
+/// under that policy.
+fn stages(c: &mut Checker, t: &TaskSpec, names: &TaskNames) {
     if t.stages.is_empty() {
         c.error("stages", "a task needs at least one stage");
     }
@@ -216,9 +242,9 @@ pub fn task(c: &mut Checker, t: &TaskSpec) {
         c.identifier(&format!("{p}.name"), &s.name);
         c.positive(&format!("{p}.timeout_s"), s.timeout_s);
         if let Some(pol) = &s.policy {
-            policy(c, &format!("{p}.policy"), pol, &names);
+            policy(c, &format!("{p}.policy"), pol, names);
         }
-        detector(c, &format!("{p}.success"), &s.success, &names);
+        detector(c, &format!("{p}.success"), &s.success, names);
         let stage_policy = s.policy.as_ref().unwrap_or(&t.policy);
         if uses(&s.success, "classified") && !matches!(stage_policy, Policy::Classifier { .. }) {
             c.error(&format!("{p}.success"), "`classified` fires only in a stage whose policy is a `classifier`");
@@ -227,23 +253,10 @@ pub fn task(c: &mut Checker, t: &TaskSpec) {
             c.error(&format!("{p}.success"), "`policy_done` fires only for a policy with a fixed routine (`release`)");
         }
     }
+}
 
-    let super::task::Reward::CompletionTime { timeout_s, failure_value } = t.reward;
-    c.positive("reward.timeout_s", timeout_s);
-    if failure_value < timeout_s {
-        c.error("reward.failure_value", format!("must be >= timeout_s ({timeout_s}): a failure may not score better than a slow success, got {failure_value}"));
-    }
-    if !failure_value.is_finite() {
-        c.error("reward.failure_value", format!("must be a finite number, got {failure_value}"));
-    }
-
-    if t.speed.dimensions.is_empty() {
-        c.error("speed.dimensions", "list at least one axis");
-    }
-    c.unique(|i| format!("speed.dimensions[{i}]"), t.speed.dimensions.iter().map(|a| a.name()));
-    c.positive("speed.base", t.speed.base);
-
-    let tr = &t.training;
+/// Behaviour cloning's settings.
+fn training(c: &mut Checker, tr: &super::task::Training) {
     c.at_least("training.demos", tr.demos, 2);
     if let Some(n) = tr.demo_action_noise {
         c.non_negative("training.demo_action_noise", n);
@@ -268,7 +281,11 @@ pub fn task(c: &mut Checker, t: &TaskSpec) {
     if !(tr.validation > 0.0 && tr.validation < 1.0) {
         c.error("training.validation", format!("must be a fraction in (0, 1), got {}", tr.validation));
     }
+}
 
+/// Safety limits, and that the robot starts within them.
+fn safety(c: &mut Checker, t: &TaskSpec) {
+    let pool = t.scene.pool.size_m;
     if let Some(m) = t.safety.max_depth_m {
         c.positive("safety.max_depth_m", m);
         if m > pool[2] {
@@ -484,6 +501,42 @@ pub fn experiment_alone(c: &mut Checker, e: &ExperimentSpec) {
             }
         }
     }
+    optimiser_settings(c, e);
+    if let Some(params) = &e.params {
+        for (axis, v) in params {
+            c.positive(&format!("params.{axis}"), *v);
+        }
+    }
+    if let Some(vs) = &e.variants {
+        if vs.is_empty() {
+            c.error("variants", "list at least one variant, or leave `variants` out");
+        }
+        c.unique(|i| format!("variants[{i}].name"), vs.iter().map(|v| v.name.as_str()));
+        for (i, v) in vs.iter().enumerate() {
+            c.identifier(&format!("variants[{i}].name"), &v.name);
+        }
+    }
+    if let Some(g) = &e.grid {
+        if g.values.is_empty() {
+            c.error("grid.values", "list at least one gain");
+        }
+        for (i, v) in g.values.iter().enumerate() {
+            c.positive(&format!("grid.values[{i}]"), *v);
+            if g.values[..i].contains(v) {
+                c.error(&format!("grid.values[{i}]"), format!("{v} is listed twice"));
+            }
+        }
+        if let Some(d) = &g.dimensions {
+            c.unique(|i| format!("grid.dimensions[{i}]"), d.iter().map(|a| a.name()));
+        }
+    }
+    if let Some(s) = &e.source {
+        c.identifier("source.study", &s.study);
+    }
+}
+
+/// A self-learning experiment's exploration and surrogate settings.
+fn optimiser_settings(c: &mut Checker, e: &ExperimentSpec) {
     if let Some(x) = &e.exploration {
         c.within("exploration.epsilon", x.epsilon, 0.0, 1.0);
         match (x.schedule, x.epsilon_final) {
@@ -529,37 +582,6 @@ pub fn experiment_alone(c: &mut Checker, e: &ExperimentSpec) {
         if let Some(v) = s.ascent_lr {
             c.positive("surrogate.ascent_lr", v);
         }
-    }
-    if let Some(params) = &e.params {
-        for (axis, v) in params {
-            c.positive(&format!("params.{axis}"), *v);
-        }
-    }
-    if let Some(vs) = &e.variants {
-        if vs.is_empty() {
-            c.error("variants", "list at least one variant, or leave `variants` out");
-        }
-        c.unique(|i| format!("variants[{i}].name"), vs.iter().map(|v| v.name.as_str()));
-        for (i, v) in vs.iter().enumerate() {
-            c.identifier(&format!("variants[{i}].name"), &v.name);
-        }
-    }
-    if let Some(g) = &e.grid {
-        if g.values.is_empty() {
-            c.error("grid.values", "list at least one gain");
-        }
-        for (i, v) in g.values.iter().enumerate() {
-            c.positive(&format!("grid.values[{i}]"), *v);
-            if g.values[..i].contains(v) {
-                c.error(&format!("grid.values[{i}]"), format!("{v} is listed twice"));
-            }
-        }
-        if let Some(d) = &g.dimensions {
-            c.unique(|i| format!("grid.dimensions[{i}]"), d.iter().map(|a| a.name()));
-        }
-    }
-    if let Some(s) = &e.source {
-        c.identifier("source.study", &s.study);
     }
 }
 

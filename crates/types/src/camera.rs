@@ -43,5 +43,4 @@ impl PoolCamera {
         let k = &self.intrinsics.camera_matrix;
         Some([k[(0, 0)] * c.x / c.z + k[(0, 2)], k[(1, 1)] * c.y / c.z + k[(1, 2)]])
     }
-
 }

@@ -29,4 +29,3 @@ pub fn pose_pd(pose: &PoseEstimate, goal: [f64; 3], yaw_goal: Option<f64>, toler
     m[5] = (1.2 * yaw_err).clamp(-max_cmd, max_cmd);
     m
 }
-

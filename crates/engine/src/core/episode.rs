@@ -12,10 +12,10 @@ use super::reset::{self, StepStatus};
 use super::telemetry::TelemetryOut;
 use crate::EngineError;
 use aquabot_robot::{action, CameraId, Command, Frame, PoseEstimate, Proprioception, Robot, RobotError};
-use aquabot_types::rng::Rng;
-use aquabot_types::TICK_S;
 use aquabot_spec::task::{Policy as PolicySpec, Reward, TaskSpec};
 use aquabot_store::{Event, EventKind, TelemetryRow};
+use aquabot_types::rng::Rng;
+use aquabot_types::TICK_S;
 
 /// What to run.
 pub struct EpisodePlan<'a> {
@@ -111,6 +111,9 @@ struct Loop<'a, C: Clock> {
     last_cmd: Command,
     /// The localisation fix's quality at the last tick; each change is an event.
     fix_quality: aquabot_robot::FixQuality,
+    /// When the episode started, and the clock's late ticks then.
+    t_start: f64,
+    missed_before: u64,
 }
 
 enum TickEnd {
@@ -118,7 +121,66 @@ enum TickEnd {
     Interrupted,
 }
 
-impl<C: Clock> Loop<'_, C> {
+impl<'a, C: Clock> Loop<'a, C> {
+    fn new(
+        robot: &'a mut dyn Robot,
+        clock: &'a mut C,
+        telemetry: &'a mut dyn TelemetryOut,
+        stop: &'a AtomicBool,
+        task: &TaskSpec,
+        telemetry_hz: f64,
+    ) -> Self {
+        let pool = task.scene.pool.size_m;
+        let geofence = task.safety.geofence.clone().unwrap_or(aquabot_spec::Region {
+            min: [-0.5 * pool[0] + 0.1, -0.5 * pool[1] + 0.1, 0.0],
+            max: [0.5 * pool[0] - 0.1, 0.5 * pool[1] - 0.1, pool[2]],
+        });
+        let (t_start, missed_before) = (clock.now_s(), clock.missed_ticks());
+        Loop {
+            rec: Recorder { t0: t_start, events: Vec::new() },
+            robot,
+            clock,
+            telemetry,
+            stop,
+            telemetry_every: ((100.0 / telemetry_hz.max(0.01)).round() as u64).max(1),
+            ticks: 0,
+            thrust_cap: task.safety.thrust_cap,
+            max_depth_m: task.safety.max_depth(pool[2]),
+            geofence,
+            last_cmd: Command::IDLE,
+            fix_quality: aquabot_robot::FixQuality::Good,
+            t_start,
+            missed_before,
+        }
+    }
+
+    /// The episode's result, with the control ticks that came late counted in its story.
+    fn finish(
+        mut self,
+        outcome: Outcome,
+        completion: Option<f64>,
+        reason: Option<String>,
+        attempts: u32,
+    ) -> EpisodeResult {
+        let dropped = self.telemetry.dropped();
+        // On the wall clock a late tick is a control-loop overrun: count it in the episode's story.
+        let missed = self.clock.missed_ticks() - self.missed_before;
+        if missed > 0 {
+            let now = self.clock.now_s();
+            tracing::warn!(missed, "control ticks came late");
+            self.rec.event(now, EventKind::MissedTicks, serde_json::json!({"count": missed}));
+        }
+        EpisodeResult {
+            outcome,
+            completion_time_s: completion,
+            failure_reason: reason,
+            duration_s: self.clock.now_s() - self.t_start,
+            events: self.rec.events,
+            reset_attempts: attempts,
+            telemetry_dropped: dropped,
+        }
+    }
+
     /// Sends `cmd`, lets one 10 ms tick pass, checks safety, logs telemetry.
     async fn tick(&mut self, mut cmd: Command, check_safety: bool) -> Result<(), TickEnd> {
         if self.stop.load(Ordering::Relaxed) {
@@ -195,6 +257,12 @@ impl<C: Clock> Loop<'_, C> {
     }
 }
 
+/// A stage as it runs: its spec, policy and success detector.
+type Stage<'a> = (&'a aquabot_spec::task::Stage, Box<dyn super::policy::Policy>, Box<dyn detect::Detector>);
+
+/// How an episode ended early: the outcome and why.
+type EarlyEnd = (Outcome, String);
+
 /// Runs one episode on `robot`: the reset, then every stage with the policy `policies` gives it.
 pub async fn run<C: Clock>(
     robot: &mut dyn Robot,
@@ -206,8 +274,36 @@ pub async fn run<C: Clock>(
     policies: &dyn PolicySource,
 ) -> Result<EpisodeResult, EngineError> {
     let task = plan.task;
+    let mut stages = build_stages(robot, plan, policies)?;
+    let mut lp = Loop::new(robot, clock, telemetry, stop, task, plan.telemetry_hz);
+    let attempts = match reset_with_retries(&mut lp, task, plan.seed).await {
+        Ok(attempts) => attempts,
+        Err((attempts, (outcome, reason))) => return Ok(lp.finish(outcome, None, Some(reason), attempts)),
+    };
+    let t0 = lp.clock.now_s();
+    let mut ctx = EpisodeContext { pool_m: task.scene.pool.size_m, zones: task.scene.zones.clone(), classified: None };
+    for (i, stage) in stages.iter_mut().enumerate() {
+        let run = StageRun { plan, index: i, t0 };
+        if let Some((outcome, reason)) = run_stage(&mut lp, &run, stage, &mut ctx, recorder.as_deref_mut()).await {
+            return Ok(lp.finish(outcome, None, Some(reason), attempts));
+        }
+    }
+    let completion = lp.clock.now_s() - t0;
+    let now = lp.clock.now_s();
+    lp.rec.event(now, EventKind::EpisodeSuccess, serde_json::json!({"completion_time_s": completion}));
+    Ok(lp.finish(Outcome::Success, Some(completion), None, attempts))
+}
+
+/// Builds every stage's policy and detector (a bad component is a setup error, not a failed
+/// trial), places the scene on a simulator whose reset will not, and streams the cameras the
+/// stages and the recorder need.
+fn build_stages<'a>(
+    robot: &mut dyn Robot,
+    plan: &EpisodePlan<'a>,
+    policies: &dyn PolicySource,
+) -> Result<Vec<Stage<'a>>, EngineError> {
+    let task = plan.task;
     let has_truth = robot.simulation().is_some();
-    // Build every component first: a bad component is a setup error, not a failed trial.
     let mut stages = Vec::with_capacity(task.stages.len());
     for (i, stage) in task.stages.iter().enumerate() {
         let spec = stage.policy.as_ref().or(plan.policy_override).unwrap_or(&task.policy);
@@ -232,59 +328,24 @@ pub async fn run<C: Clock>(
     cameras.sort();
     cameras.dedup();
     robot.stream_cameras(&cameras);
+    Ok(stages)
+}
 
-    let pool = task.scene.pool.size_m;
-    let geofence = task.safety.geofence.clone().unwrap_or(aquabot_spec::Region {
-        min: [-0.5 * pool[0] + 0.1, -0.5 * pool[1] + 0.1, 0.0],
-        max: [0.5 * pool[0] - 0.1, 0.5 * pool[1] - 0.1, pool[2]],
-    });
-    let mut lp = Loop {
-        rec: Recorder { t0: clock.now_s(), events: Vec::new() },
-        robot,
-        clock,
-        telemetry,
-        stop,
-        telemetry_every: ((100.0 / plan.telemetry_hz.max(0.01)).round() as u64).max(1),
-        ticks: 0,
-        thrust_cap: task.safety.thrust_cap,
-        max_depth_m: task.safety.max_depth(pool[2]),
-        geofence,
-        last_cmd: Command::IDLE,
-        fix_quality: aquabot_robot::FixQuality::Good,
-    };
-    let t_start = lp.clock.now_s();
-    let missed_before = lp.clock.missed_ticks();
-    let mut ctx = EpisodeContext { pool_m: pool, zones: task.scene.zones.clone(), classified: None };
-    let end =
-        |mut lp: Loop<'_, C>, outcome: Outcome, completion: Option<f64>, reason: Option<String>, attempts: u32| {
-            let dropped = lp.telemetry.dropped();
-            // On the wall clock a late tick is a control-loop overrun: count it in the episode's story.
-            let missed = lp.clock.missed_ticks() - missed_before;
-            if missed > 0 {
-                let now = lp.clock.now_s();
-                tracing::warn!(missed, "control ticks came late");
-                lp.rec.event(now, EventKind::MissedTicks, serde_json::json!({"count": missed}));
-            }
-            EpisodeResult {
-                outcome,
-                completion_time_s: completion,
-                failure_reason: reason,
-                duration_s: lp.clock.now_s() - t_start,
-                events: lp.rec.events,
-                reset_attempts: attempts,
-                telemetry_dropped: dropped,
-            }
-        };
-
-    // ---- reset, with retries
-    let mut rng = Rng::derive(plan.seed, 0x7E5E7);
+/// The reset routine, retried as the task allows. Returns the attempts it took, or how many it
+/// made and how the episode ends.
+async fn reset_with_retries<C: Clock>(
+    lp: &mut Loop<'_, C>,
+    task: &TaskSpec,
+    seed: u64,
+) -> Result<u32, (u32, EarlyEnd)> {
+    let mut rng = Rng::derive(seed, 0x7E5E7);
     let attempts_allowed = task.reset.retries + 1;
     let mut attempts = 0;
     loop {
         attempts += 1;
         let now = lp.clock.now_s();
         lp.rec.event(now, EventKind::ResetStart, serde_json::json!({"attempt": attempts}));
-        match run_reset(&mut lp, task, plan.seed.wrapping_add(attempts as u64 - 1), &mut rng).await {
+        match run_reset(lp, task, seed.wrapping_add(attempts as u64 - 1), &mut rng).await {
             Ok(()) => {
                 let now = lp.clock.now_s();
                 lp.rec.event(now, EventKind::ResetDone, serde_json::json!({"attempt": attempts}));
@@ -296,128 +357,142 @@ pub async fn run<C: Clock>(
                         truth.objects.iter().map(|o| serde_json::json!({"name": o.name, "kind": o.category})).collect();
                     lp.rec.event(now, EventKind::Scene, serde_json::json!({"objects": objects}));
                 }
-                break;
+                return Ok(attempts);
             }
-            Err(TickEnd::Interrupted) => {
-                return Ok(end(lp, Outcome::Interrupted, None, Some("interrupted".into()), attempts))
-            }
+            Err(TickEnd::Interrupted) => return Err((attempts, (Outcome::Interrupted, "interrupted".into()))),
             Err(TickEnd::Fault(reason)) => {
                 let now = lp.clock.now_s();
                 lp.rec.event(now, EventKind::ResetFailed, serde_json::json!({"attempt": attempts, "reason": reason}));
                 if attempts >= attempts_allowed {
-                    let reason = format!("reset_failed: {reason}");
-                    return Ok(end(lp, Outcome::ResetFailed, None, Some(reason), attempts));
+                    return Err((attempts, (Outcome::ResetFailed, format!("reset_failed: {reason}"))));
                 }
             }
         }
     }
+}
 
-    // ---- stages
-    let Reward::CompletionTime { timeout_s: episode_timeout, .. } = task.reward;
-    let t0 = lp.clock.now_s();
-    let mut frames: Vec<Frame> = Vec::new();
-    let mut recorded: Vec<Frame> = Vec::new();
-    for (i, (stage, pol, det)) in stages.iter_mut().enumerate() {
-        let stage_t0 = lp.clock.now_s();
-        lp.rec.event(stage_t0, EventKind::StageStart, serde_json::json!({"stage": stage.name, "policy": pol.kind()}));
-        pol.start(plan.seed ^ (i as u64 + 1).wrapping_mul(0xA5A5));
-        det.reset();
-        let needs = pol.needs();
-        let ticks_per_step = ((100.0 / pol.control_hz()).round() as u64).max(1);
-        let mut chunk: Vec<[f64; action::DIM]> = Vec::new();
-        let mut next = 0usize;
-        let mut cmd = Command { action: [0.0; action::DIM], speed_gains: plan.gains, thrust_cap: 1.0 };
-        let mut k = 0u64;
-        loop {
-            if k.is_multiple_of(ticks_per_step) {
-                if next >= chunk.len() {
-                    // Observe and act.
-                    let proprio = lp.robot.proprioception();
-                    let pose = lp.robot.pose_estimate();
-                    refresh_frames(lp.robot, &needs.cameras, &mut frames);
-                    let truth = if needs.privileged { lp.robot.privileged() } else { None };
-                    let obs = Observation {
-                        t_s: lp.clock.now_s() - t0,
-                        proprio,
-                        pose,
-                        frames: &frames,
-                        privileged: truth.as_ref(),
-                        context: &ctx,
-                    };
-                    chunk = pol.act(&obs);
-                    next = 0;
-                    if let Some(d) = pol.decision() {
-                        if ctx.classified.as_deref() != Some(d.as_str()) {
-                            let now = lp.clock.now_s();
-                            lp.rec.event(now, EventKind::Classified, serde_json::json!({"category": d}));
-                            ctx.classified = Some(d);
-                        }
-                    }
-                }
-                if let Some(a) = chunk.get(next) {
-                    cmd.action = sanitize(a);
-                }
-                next += 1;
-                if let Some(r) = recorder.as_deref_mut() {
-                    refresh_frames(lp.robot, &plan.record_cameras, &mut recorded);
-                    r.frames(i, lp.clock.now_s() - t0, &recorded);
-                }
-            }
-            k += 1;
-            if let Err(e) = lp.tick(cmd, true).await {
-                return Ok(match e {
-                    TickEnd::Interrupted => end(lp, Outcome::Interrupted, None, Some("interrupted".into()), attempts),
-                    TickEnd::Fault(reason) => {
+/// Where a stage sits in its episode.
+struct StageRun<'p, 'a> {
+    plan: &'p EpisodePlan<'a>,
+    index: usize,
+    /// When the first stage started (the episode's completion clock).
+    t0: f64,
+}
+
+/// Frames reused across control steps: the policy's cameras and the recorder's.
+#[derive(Default)]
+struct FrameBuffers {
+    policy: Vec<Frame>,
+    recorded: Vec<Frame>,
+}
+
+/// One stage, closed loop: the policy at its control rate, its chunk executed one action per
+/// control period, the detector and the timeouts every tick. `None` when the stage succeeded.
+async fn run_stage<'r, C: Clock>(
+    lp: &mut Loop<'_, C>,
+    run: &StageRun<'_, '_>,
+    (stage, pol, det): &mut Stage<'_>,
+    ctx: &mut EpisodeContext,
+    mut recorder: Option<&mut (dyn EpisodeRecorder + 'r)>,
+) -> Option<EarlyEnd> {
+    let (plan, i, t0) = (run.plan, run.index, run.t0);
+    let Reward::CompletionTime { timeout_s: episode_timeout, .. } = plan.task.reward;
+    let stage_t0 = lp.clock.now_s();
+    lp.rec.event(stage_t0, EventKind::StageStart, serde_json::json!({"stage": stage.name, "policy": pol.kind()}));
+    pol.start(plan.seed ^ (i as u64 + 1).wrapping_mul(0xA5A5));
+    det.reset();
+    let needs = pol.needs();
+    let ticks_per_step = ((100.0 / pol.control_hz()).round() as u64).max(1);
+    let mut frames = FrameBuffers::default();
+    let mut chunk: Vec<[f64; action::DIM]> = Vec::new();
+    let mut next = 0usize;
+    let mut cmd = Command { action: [0.0; action::DIM], speed_gains: plan.gains, thrust_cap: 1.0 };
+    let mut k = 0u64;
+    loop {
+        if k.is_multiple_of(ticks_per_step) {
+            if next >= chunk.len() {
+                // Observe and act.
+                let proprio = lp.robot.proprioception();
+                let pose = lp.robot.pose_estimate();
+                refresh_frames(lp.robot, &needs.cameras, &mut frames.policy);
+                let truth = if needs.privileged { lp.robot.privileged() } else { None };
+                let obs = Observation {
+                    t_s: lp.clock.now_s() - t0,
+                    proprio,
+                    pose,
+                    frames: &frames.policy,
+                    privileged: truth.as_ref(),
+                    context: ctx,
+                };
+                chunk = pol.act(&obs);
+                next = 0;
+                if let Some(d) = pol.decision() {
+                    if ctx.classified.as_deref() != Some(d.as_str()) {
                         let now = lp.clock.now_s();
-                        lp.rec.event(now, EventKind::Fault, serde_json::json!({"stage": stage.name, "reason": reason}));
-                        end(lp, Outcome::Fault, None, Some(reason), attempts)
+                        lp.rec.event(now, EventKind::Classified, serde_json::json!({"category": d}));
+                        ctx.classified = Some(d);
                     }
-                });
+                }
             }
-            let now = lp.clock.now_s();
-            let proprio = lp.robot.proprioception();
-            let pose = lp.robot.pose_estimate();
+            if let Some(a) = chunk.get(next) {
+                cmd.action = sanitize(a);
+            }
+            next += 1;
             if let Some(r) = recorder.as_deref_mut() {
-                r.tick(i, now - t0, &lp.last_cmd, &proprio, &pose);
-            }
-            let truth = if det.needs_truth() { lp.robot.privileged() } else { None };
-            let front = if det.needs_front() { lp.robot.frame(CameraId::Front) } else { None };
-            let decision = pol.decision();
-            let input = DetectorInput {
-                t_s: now - t0,
-                proprio: &proprio,
-                pose: &pose,
-                command: &lp.last_cmd,
-                truth: truth.as_ref(),
-                policy_done: pol.done(),
-                decision: decision.as_deref(),
-                context: &ctx,
-                front,
-            };
-            if det.update(&input) {
-                lp.rec.event(
-                    now,
-                    EventKind::StageSuccess,
-                    serde_json::json!({"stage": stage.name, "t_stage_s": now - stage_t0}),
-                );
-                break;
-            }
-            if now - stage_t0 > stage.timeout_s {
-                let reason = format!("timeout: stage `{}` did not succeed within {} s", stage.name, stage.timeout_s);
-                lp.rec.event(now, EventKind::StageTimeout, serde_json::json!({"stage": stage.name}));
-                return Ok(end(lp, Outcome::Failure, None, Some(reason), attempts));
-            }
-            if now - t0 > episode_timeout {
-                let reason = format!("timeout: the episode exceeded the reward's {episode_timeout} s");
-                lp.rec.event(now, EventKind::EpisodeTimeout, serde_json::json!({"stage": stage.name}));
-                return Ok(end(lp, Outcome::Failure, None, Some(reason), attempts));
+                refresh_frames(lp.robot, &plan.record_cameras, &mut frames.recorded);
+                r.frames(i, lp.clock.now_s() - t0, &frames.recorded);
             }
         }
+        k += 1;
+        if let Err(e) = lp.tick(cmd, true).await {
+            return Some(match e {
+                TickEnd::Interrupted => (Outcome::Interrupted, "interrupted".into()),
+                TickEnd::Fault(reason) => {
+                    let now = lp.clock.now_s();
+                    lp.rec.event(now, EventKind::Fault, serde_json::json!({"stage": stage.name, "reason": reason}));
+                    (Outcome::Fault, reason)
+                }
+            });
+        }
+        let now = lp.clock.now_s();
+        let proprio = lp.robot.proprioception();
+        let pose = lp.robot.pose_estimate();
+        if let Some(r) = recorder.as_deref_mut() {
+            r.tick(i, now - t0, &lp.last_cmd, &proprio, &pose);
+        }
+        let truth = if det.needs_truth() { lp.robot.privileged() } else { None };
+        let front = if det.needs_front() { lp.robot.frame(CameraId::Front) } else { None };
+        let decision = pol.decision();
+        let input = DetectorInput {
+            t_s: now - t0,
+            proprio: &proprio,
+            pose: &pose,
+            command: &lp.last_cmd,
+            truth: truth.as_ref(),
+            policy_done: pol.done(),
+            decision: decision.as_deref(),
+            context: ctx,
+            front,
+        };
+        if det.update(&input) {
+            lp.rec.event(
+                now,
+                EventKind::StageSuccess,
+                serde_json::json!({"stage": stage.name, "t_stage_s": now - stage_t0}),
+            );
+            return None;
+        }
+        if now - stage_t0 > stage.timeout_s {
+            let reason = format!("timeout: stage `{}` did not succeed within {} s", stage.name, stage.timeout_s);
+            lp.rec.event(now, EventKind::StageTimeout, serde_json::json!({"stage": stage.name}));
+            return Some((Outcome::Failure, reason));
+        }
+        if now - t0 > episode_timeout {
+            let reason = format!("timeout: the episode exceeded the reward's {episode_timeout} s");
+            lp.rec.event(now, EventKind::EpisodeTimeout, serde_json::json!({"stage": stage.name}));
+            return Some((Outcome::Failure, reason));
+        }
     }
-    let completion = lp.clock.now_s() - t0;
-    let now = lp.clock.now_s();
-    lp.rec.event(now, EventKind::EpisodeSuccess, serde_json::json!({"completion_time_s": completion}));
-    Ok(end(lp, Outcome::Success, Some(completion), None, attempts))
 }
 
 /// NaN-safe, range-limited copy of a policy's action.
@@ -446,12 +521,7 @@ fn refresh_frames(robot: &mut dyn Robot, cameras: &[CameraId], frames: &mut Vec<
     frames.sort_by_key(|f| cameras.iter().position(|c| *c == f.camera));
 }
 
-async fn run_reset<C: Clock>(
-    lp: &mut Loop<'_, C>,
-    task: &TaskSpec,
-    seed: u64,
-    rng: &mut Rng,
-) -> Result<(), TickEnd> {
+async fn run_reset<C: Clock>(lp: &mut Loop<'_, C>, task: &TaskSpec, seed: u64, rng: &mut Rng) -> Result<(), TickEnd> {
     for (i, spec) in task.reset.steps.iter().enumerate() {
         let mut step = reset::build(spec, &task.scene, seed);
         let now = lp.clock.now_s();

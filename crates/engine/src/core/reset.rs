@@ -3,10 +3,10 @@
 //! backward and upward for 2 s). They run at base speed, not at the trial's gains.
 
 use super::control::pose_pd;
-use aquabot_types::wrap_angle as wrap;
 use aquabot_robot::{action, PoseEstimate, Proprioception, Robot};
-use aquabot_types::rng::Rng;
 use aquabot_spec::task::{self, Scene};
+use aquabot_types::rng::Rng;
+use aquabot_types::wrap_angle as wrap;
 
 /// What a reset step wants this tick.
 #[derive(Clone, Debug, PartialEq)]
@@ -74,7 +74,8 @@ impl ResetAction for SceneReset {
         "scene_reset"
     }
     fn start(&mut self, robot: &mut dyn Robot, _t_s: f64, _rng: &mut Rng) -> Result<(), String> {
-        aquabot_robot::reset_scene(robot, &self.scene, self.seed, self.object_in_gripper.as_deref()).map_err(|e| e.to_string())
+        aquabot_robot::reset_scene(robot, &self.scene, self.seed, self.object_in_gripper.as_deref())
+            .map_err(|e| e.to_string())
     }
     fn step(&mut self, _t_s: f64, _pose: &PoseEstimate, _p: &Proprioception) -> StepStatus {
         StepStatus::Done

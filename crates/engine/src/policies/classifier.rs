@@ -84,4 +84,3 @@ impl Policy for ClassifierPolicy {
         self.decision.clone()
     }
 }
-

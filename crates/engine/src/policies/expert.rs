@@ -11,10 +11,10 @@
 use std::collections::VecDeque;
 
 use crate::core::policy::{ActionChunk, Needs, Observation, Policy};
-use aquabot_types::wrap_angle as wrap;
-use aquabot_robot::{action, GroundTruth};
-use aquabot_types::rng::Rng;
+use aquabot_robot::{action, GroundTruth, ObjectTruth};
 use aquabot_spec::task::{Scene, Skill, ZoneKind};
+use aquabot_types::rng::Rng;
+use aquabot_types::wrap_angle as wrap;
 
 /// Stick per metre of remaining distance, and per m/s of the vehicle's own speed.
 const KP: f64 = 0.7;
@@ -120,79 +120,39 @@ fn to_body(gt: &GroundTruth, v: [f64; 3]) -> [f64; 3] {
     [b.x, b.y, b.z]
 }
 
-impl Policy for ScriptedExpert {
-    fn kind(&self) -> &'static str {
-        "scripted_expert"
-    }
-    fn needs(&self) -> Needs {
-        Needs { cameras: Vec::new(), privileged: true }
-    }
-    fn control_hz(&self) -> f64 {
-        self.control_hz
-    }
-    fn start(&mut self, seed: u64) {
-        self.history.clear();
-        self.rng = Rng::derive(seed, 0xE4);
-        self.noise_state = [0.0; 6];
-        self.closing = false;
-        self.reopening = false;
-        self.grip = None;
-        self.staged = false;
-        self.grasp_height = None;
-    }
-
-    fn act(&mut self, obs: &Observation) -> ActionChunk {
-        let mut a = [0.0; action::DIM];
-        let Some(now) = obs.privileged else { return vec![a] };
-        let gt = self.perceived(now);
-        let opening = obs.proprio.gripper_opening;
+impl ScriptedExpert {
+    /// Holding the object: keep the jaws shut and drag it into the area (`skill: drag`), or hold
+    /// still.
+    fn hold(&mut self, gt: &GroundTruth, obj: &ObjectTruth, a: &mut [f64; action::DIM]) {
         let cruise = self.cruise;
         let clamp = |x: f64| x.clamp(-cruise, cruise);
         let v = gt.velocity_body;
-        let found =
-            if self.target.is_empty() { gt.objects.first() } else { gt.objects.iter().find(|o| o.name == self.target) };
-        let Some(obj) = found.cloned() else { return vec![a] };
-        let holding = gt.held.as_deref() == Some(obj.name.as_str());
-
-        if holding {
-            a[action::CLOSE] = 1.0;
-            let grasp_height = *self.grasp_height.get_or_insert(gt.jaw_center_m[2]);
-            if let (Skill::Drag, Some(area)) = (self.skill, &self.area) {
-                // Pull the object into the area, a margin inside its nearest edges, a little
-                // above where it was grasped.
-                let target: [f64; 2] = std::array::from_fn(|i| {
-                    let m = DRAG_MARGIN_M.min(0.5 * (area.max[i] - area.min[i]));
-                    obj.position_m[i].clamp(area.min[i] + m, area.max[i] - m)
-                });
-                let e = to_body(&gt, [target[0] - obj.position_m[0], target[1] - obj.position_m[1], 0.0]);
-                a[action::SURGE] = clamp(1.0 * e[0] - 2.0 * v[0]);
-                a[action::SWAY] = clamp(1.0 * e[1] - 2.0 * v[1]);
-                a[action::HEAVE] = clamp(KP * (grasp_height + DRAG_LIFT_M - gt.jaw_center_m[2]) - KD * v[2]);
-            } else {
-                a[action::SURGE] = clamp(-2.5 * v[0]);
-                a[action::SWAY] = clamp(-2.5 * v[1]);
-                a[action::HEAVE] = clamp(-2.5 * v[2]);
-            }
-            a[action::YAW] = clamp(-0.5 * v[5]);
-            return vec![a];
+        a[action::CLOSE] = 1.0;
+        let grasp_height = *self.grasp_height.get_or_insert(gt.jaw_center_m[2]);
+        if let (Skill::Drag, Some(area)) = (self.skill, &self.area) {
+            // Pull the object into the area, a margin inside its nearest edges, a little
+            // above where it was grasped.
+            let target: [f64; 2] = std::array::from_fn(|i| {
+                let m = DRAG_MARGIN_M.min(0.5 * (area.max[i] - area.min[i]));
+                obj.position_m[i].clamp(area.min[i] + m, area.max[i] - m)
+            });
+            let e = to_body(gt, [target[0] - obj.position_m[0], target[1] - obj.position_m[1], 0.0]);
+            a[action::SURGE] = clamp(1.0 * e[0] - 2.0 * v[0]);
+            a[action::SWAY] = clamp(1.0 * e[1] - 2.0 * v[1]);
+            a[action::HEAVE] = clamp(KP * (grasp_height + DRAG_LIFT_M - gt.jaw_center_m[2]) - KD * v[2]);
+        } else {
+            a[action::SURGE] = clamp(-2.5 * v[0]);
+            a[action::SWAY] = clamp(-2.5 * v[1]);
+            a[action::HEAVE] = clamp(-2.5 * v[2]);
         }
+        a[action::YAW] = clamp(-0.5 * v[5]);
+    }
 
-        // Missed (closed on nothing): open up and back off before trying again.
-        if opening < 0.15 && self.closing {
-            self.closing = false;
-            self.reopening = true;
-        }
-        if self.reopening {
-            a[action::OPEN] = 1.0;
-            a[action::SURGE] = -0.3 * cruise;
-            if opening > 0.9 {
-                self.reopening = false;
-                self.staged = false;
-            }
-            return vec![a];
-        }
-
-        let to_obj = to_body(&gt, [obj.position_m[0] - gt.position_m[0], obj.position_m[1] - gt.position_m[1], 0.0]);
+    /// Where the jaws should go for `obj` (its grip's stand-off point or the grip itself, or an
+    /// elongated object's near end), the bearing to it in the body frame, and the heading error
+    /// to square up with, if any.
+    fn aim(&mut self, gt: &GroundTruth, obj: &ObjectTruth) -> ([f64; 3], f64, Option<f64>) {
+        let to_obj = to_body(gt, [obj.position_m[0] - gt.position_m[0], obj.position_m[1] - gt.position_m[1], 0.0]);
         let mut bearing = wrap(to_obj[1].atan2(to_obj[0]));
         // An elongated object is grasped across its narrow side: its long axis along the jaws,
         // approached from whichever end faces the robot, the jaws' centre short of its middle
@@ -230,7 +190,7 @@ impl Policy for ScriptedExpert {
                 && across < 0.04 * slack
                 && yaw_err.abs() < 0.15 * slack;
             grip_point = if self.staged { g.position_m } else { stand_off };
-            let to_grip = to_body(&gt, [grip_point[0] - gt.position_m[0], grip_point[1] - gt.position_m[1], 0.0]);
+            let to_grip = to_body(gt, [grip_point[0] - gt.position_m[0], grip_point[1] - gt.position_m[1], 0.0]);
             bearing = wrap(to_grip[1].atan2(to_grip[0]));
             yaw_error = Some(yaw_err);
         } else if let Some([sx, sy]) = footprint {
@@ -250,6 +210,65 @@ impl Policy for ScriptedExpert {
                 yaw_error = Some(wrap(axis - yaw));
             }
         }
+        (grip_point, bearing, yaw_error)
+    }
+}
+
+impl Policy for ScriptedExpert {
+    fn kind(&self) -> &'static str {
+        "scripted_expert"
+    }
+    fn needs(&self) -> Needs {
+        Needs { cameras: Vec::new(), privileged: true }
+    }
+    fn control_hz(&self) -> f64 {
+        self.control_hz
+    }
+    fn start(&mut self, seed: u64) {
+        self.history.clear();
+        self.rng = Rng::derive(seed, 0xE4);
+        self.noise_state = [0.0; 6];
+        self.closing = false;
+        self.reopening = false;
+        self.grip = None;
+        self.staged = false;
+        self.grasp_height = None;
+    }
+
+    fn act(&mut self, obs: &Observation) -> ActionChunk {
+        let mut a = [0.0; action::DIM];
+        let Some(now) = obs.privileged else { return vec![a] };
+        let gt = self.perceived(now);
+        let opening = obs.proprio.gripper_opening;
+        let cruise = self.cruise;
+        let clamp = |x: f64| x.clamp(-cruise, cruise);
+        let v = gt.velocity_body;
+        let found =
+            if self.target.is_empty() { gt.objects.first() } else { gt.objects.iter().find(|o| o.name == self.target) };
+        let Some(obj) = found.cloned() else { return vec![a] };
+        let holding = gt.held.as_deref() == Some(obj.name.as_str());
+
+        if holding {
+            self.hold(&gt, &obj, &mut a);
+            return vec![a];
+        }
+
+        // Missed (closed on nothing): open up and back off before trying again.
+        if opening < 0.15 && self.closing {
+            self.closing = false;
+            self.reopening = true;
+        }
+        if self.reopening {
+            a[action::OPEN] = 1.0;
+            a[action::SURGE] = -0.3 * cruise;
+            if opening > 0.9 {
+                self.reopening = false;
+                self.staged = false;
+            }
+            return vec![a];
+        }
+
+        let (grip_point, bearing, yaw_error) = self.aim(&gt, &obj);
         let e = to_body(
             &gt,
             [

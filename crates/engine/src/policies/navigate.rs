@@ -38,4 +38,3 @@ impl Policy for Navigate {
         vec![a]
     }
 }
-

@@ -29,7 +29,6 @@
 //! The input drivers (gamepad, keyboard, script) and their mappings are in [`input`]. This module
 //! reads input devices but never the clock: time comes from the episode.
 
-
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 
@@ -45,12 +44,12 @@ use crate::core::policy::{ActionChunk, Needs, Observation, Policy};
 use crate::episode::{run_episode_with, EpisodePlan, Outcome};
 use crate::workflows::demos::{DemoRecorder, ACTION_HZ, DEMO_CAMERAS, FRAME_HZ};
 use crate::EngineError;
-use aquabot_types::rng::trial_seed;
 use aquabot_robot::action::DIM;
 use aquabot_robot::Robot;
 use aquabot_spec::{Loaded, TaskSpec};
 use aquabot_store::demos::{DemoStore, NewDemo};
 use aquabot_store::TelemetryRow;
+use aquabot_types::rng::trial_seed;
 
 /// The teleop policy reads the operator every low-level tick (100 Hz), so input latency stays
 /// one tick; the recorder still keeps actions at [`ACTION_HZ`].
@@ -240,13 +239,7 @@ pub async fn teleop_session<C: Clock>(
     let mut attempt = 1u32;
     while !stop.load(Ordering::Relaxed) {
         let episode_seed = trial_seed(seed, episode);
-        {
-            let mut sh = lock(&shared);
-            sh.source.start_take();
-            sh.control = None;
-            sh.seed = episode_seed;
-            sh.attempt = attempt;
-        }
+        lock(&shared).start_take(episode_seed, attempt);
         let plan = EpisodePlan {
             task: &task.spec,
             task_dir: task.dir(),
@@ -287,20 +280,7 @@ pub async fn teleop_session<C: Clock>(
         match control {
             Control::Save => {
                 let (steps, frames) = (rec.steps.len(), rec.frames.len());
-                let episode_id = store
-                    .save(&NewDemo {
-                        task_name: task.spec.name.clone(),
-                        task_sha256: task.sha256.clone(),
-                        seed: episode_seed,
-                        source: source_label.clone(),
-                        success: r.success(),
-                        completion_time_s: r.completion_time_s,
-                        frame_hz: FRAME_HZ,
-                        action_hz: ACTION_HZ,
-                        frames: rec.frames,
-                        steps: rec.steps,
-                    })
-                    .await?;
+                let episode_id = save_take(store, task, episode_seed, &source_label, &r, rec).await?;
                 report.saved.push(SavedEpisode { episode_id, seed: episode_seed, success: r.success() });
                 lock(&shared).saved = report.saved.len();
                 let saved = TeleopEvent::Saved { seed: episode_seed, episode_id, success: r.success(), steps, frames };
@@ -326,6 +306,41 @@ pub async fn teleop_session<C: Clock>(
         report.interrupted = true;
     }
     Ok(report)
+}
+
+impl Shared {
+    /// A new take of `seed`: the source is reset and no control is pending.
+    fn start_take(&mut self, seed: u64, attempt: u32) {
+        self.source.start_take();
+        self.control = None;
+        self.seed = seed;
+        self.attempt = attempt;
+    }
+}
+
+/// Stores a take the operator saved, in one transaction; returns its episode id.
+async fn save_take(
+    store: &DemoStore,
+    task: &Loaded<TaskSpec>,
+    seed: u64,
+    source: &str,
+    r: &crate::episode::EpisodeResult,
+    rec: DemoRecorder,
+) -> Result<i64, EngineError> {
+    Ok(store
+        .save(&NewDemo {
+            task_name: task.spec.name.clone(),
+            task_sha256: task.sha256.clone(),
+            seed,
+            source: source.to_string(),
+            success: r.success(),
+            completion_time_s: r.completion_time_s,
+            frame_hz: FRAME_HZ,
+            action_hz: ACTION_HZ,
+            frames: rec.frames,
+            steps: rec.steps,
+        })
+        .await?)
 }
 
 fn emit(shared: &Mutex<Shared>, event: &TeleopEvent<'_>) {

@@ -16,16 +16,14 @@ use crate::core::telemetry::spawn_writer;
 use crate::episode::{run_episode, EpisodePlan, EpisodeResult, Outcome};
 use crate::EngineError;
 use aquabot_optim::random::GridSearch;
-use aquabot_optim::surrogate::Settings;
 pub use aquabot_optim::study::{build_optimizer, param_values, spec_text, trial_attrs};
+use aquabot_optim::surrogate::Settings;
 use aquabot_optim::{trial_seed, Optimizer};
 use aquabot_robot::RobotFactory;
 use aquabot_spec::experiment::GridMode;
 use aquabot_spec::experiment::{OptimizerKind, SurrogateVariant};
 use aquabot_spec::{Axis, ExperimentKind, Loaded, LoadedExperiment, Parameter, TaskSpec};
-use aquabot_store::{
-    NewStudy, NewTrial, TrialMode, TrialOutcome, TrialRecord, TrialState, TrialStore,
-};
+use aquabot_store::{NewStudy, NewTrial, TrialMode, TrialOutcome, TrialRecord, TrialState, TrialStore};
 
 /// Options of `aquabot run` that are not in the experiment file.
 #[derive(Clone, Debug)]
@@ -127,9 +125,6 @@ struct Arm {
     variant: Option<usize>,
     params: Vec<(Axis, f64)>,
 }
-
-
-
 
 /// The settings an experiment runs, in order (not used by self-learning, which has one).
 async fn arms<S: TrialStore>(exp: &LoadedExperiment, store: &S) -> Result<Vec<Arm>, EngineError> {
@@ -312,25 +307,7 @@ where
     let tasks: Vec<&Loaded<TaskSpec>> = std::iter::once(&exp.task).chain(exp.transfer_tasks.iter()).collect();
 
     let study_name = opts.study.clone().unwrap_or_else(|| e.name.clone());
-    let study = store
-        .get_or_create_study(&NewStudy {
-            name: study_name.clone(),
-            kind: e.kind.name().to_string(),
-            experiment: Some(spec_text("experiment", &exp.experiment)),
-            task: Some(spec_text("task", &exp.task)),
-            episode_budget: Some(budget as i64),
-            user_attrs: BTreeMap::from([
-                ("aquabot:kind".to_string(), serde_json::json!(e.kind.name())),
-                ("aquabot:task".to_string(), serde_json::json!(exp.task.spec.name)),
-            ]),
-        })
-        .await?;
-    let aborted = store.abort_stale_trials(study).await?;
-    if !aborted.is_empty() {
-        progress.note(&format!(
-            "resumed: trial(s) {aborted:?} were left RUNNING by an earlier process and are now FAIL/aborted"
-        ));
-    }
+    let (study, aborted) = open_study(exp, store, &study_name, budget, progress).await?;
 
     let mut optimizer = build_optimizer(exp, seed, budget, opts.optimizer, opts.variant);
     let mut grid = GridSearch {
@@ -338,8 +315,10 @@ where
         per_point: per_setting,
     };
     let localisation = robots.localisation().name();
-    let jaw_gauges =
-        tasks.iter().map(|t| super::gauge::jaw_gauge(&t.spec, exp.rig.as_ref(), robots)).collect::<Result<Vec<_>, _>>()?;
+    let jaw_gauges = tasks
+        .iter()
+        .map(|t| super::gauge::jaw_gauge(&t.spec, exp.rig.as_ref(), robots))
+        .collect::<Result<Vec<_>, _>>()?;
     let mut robot = robots.build()?;
     let mut clock = match opts.pace {
         Some(f) => SimClock::paced(f),
@@ -360,58 +339,11 @@ where
             interrupted = true;
             break;
         }
-        // Choose the setting and params.
-        let (arm, params, mode, attrs) = if e.kind == ExperimentKind::SelfLearning {
-            let number = history.len() as i64;
-            let s = optimizer.suggest(&history, number)?;
-            (arms[0].clone(), s.params, s.mode, s.attrs)
-        } else if e.kind == ExperimentKind::Sweep {
-            let s = grid.suggest(&history, history.len() as i64)?;
-            let label = s.attrs.get("grid_point").and_then(|v| v.as_str()).unwrap_or_default().to_string();
-            let arm = arms
-                .iter()
-                .find(|a| a.label.as_deref() == Some(label.as_str()))
-                .cloned()
-                .ok_or_else(|| EngineError::Setup(format!("grid point {label} unknown")))?;
-            (arm, s.params, s.mode, s.attrs)
-        } else {
-            let arm = arms
-                .iter()
-                .find(|a| {
-                    (history.iter().filter(|t| t.state == TrialState::Complete && arm_label_matches(t, a)).count()
-                        as u64)
-                        < per_setting
-                })
-                .cloned()
-                .ok_or_else(|| EngineError::Setup("no setting left to run".into()))?;
-            let mode = if e.kind == ExperimentKind::Sweep { TrialMode::Sweep } else { TrialMode::Eval };
-            let p = arm.params.clone();
-            (arm, p, mode, BTreeMap::new())
-        };
+        let (arm, params, mode, attrs) = choose(e.kind, &arms, &history, optimizer.as_mut(), &mut grid, per_setting)?;
         let task = tasks[arm.task];
-        let variant = arm.variant.and_then(|i| e.variants.as_ref().and_then(|v| v.get(i)));
-        // A variant that keeps only some categories runs on the task with only their objects.
-        let filtered = variant.and_then(|v| v.categories.as_ref()).map(|cats| {
-            let mut t = task.spec.clone();
-            t.scene.objects.retain(|o| cats.contains(&o.category_name()));
-            t
-        });
-        let task_spec = filtered.as_ref().unwrap_or(&task.spec);
-        let policy_override = match (variant, arm.task) {
-            (Some(v), _) => v.policy.as_ref().or(e.policy.as_ref()),
-            // The experiment's policy replaces its own task's, not a transfer task's.
-            (None, 0) => e.policy.as_ref(),
-            (None, _) => None,
-        };
-        let policy_spec = policy_override.unwrap_or(&task.spec.policy);
-        let policy_kind = policy_spec.kind().to_string();
-        // Which weights acted: the checkpoint's SHA-256 goes with the trial.
-        let checkpoint_sha256 = match policy_spec {
-            aquabot_spec::task::Policy::Bc { checkpoint, .. } => {
-                aquabot_spec::sha256_file(&task.resolve(checkpoint)).ok()
-            }
-            _ => None,
-        };
+        let setting = Setting::of(e, task, &arm);
+        let task_spec = setting.task.as_ref().unwrap_or(&task.spec);
+        let policy_override = setting.policy;
         let system_attrs = trial_attrs(&attrs, mode);
 
         // Record the trial before anything moves.
@@ -427,8 +359,8 @@ where
                     backend: robot.backend().into(),
                     task_name: Some(task.spec.name.clone()),
                     task_sha256: Some(task.sha256.clone()),
-                    policy_kind: Some(policy_kind),
-                    checkpoint_sha256,
+                    policy_kind: Some(setting.policy_kind),
+                    checkpoint_sha256: setting.checkpoint_sha256,
                     variant: arm.label.clone(),
                     localisation: Some(localisation.to_string()),
                     system_attrs,
@@ -436,19 +368,6 @@ where
             )
             .await?;
         progress.trial_started(trial.number, &params);
-
-        let heartbeat = {
-            let store = store.clone();
-            tokio::spawn(async move {
-                loop {
-                    tokio::time::sleep(std::time::Duration::from_secs(10)).await;
-                    if store.heartbeat(trial).await.is_err() {
-                        break;
-                    }
-                }
-            })
-        };
-        let (mut sink, writer) = spawn_writer(store.clone(), trial, 4096, 256);
         let plan = EpisodePlan {
             task: task_spec,
             task_dir: task.dir(),
@@ -459,33 +378,8 @@ where
             record_cameras: Vec::new(),
             jaw_gauge: jaw_gauges[arm.task].as_ref(),
         };
-        let result = run_episode(robot.as_mut(), &mut clock, &plan, &mut sink, &stop).await;
-        drop(sink);
-        heartbeat.abort();
-        let written = writer.await.map_err(|e| EngineError::Setup(format!("telemetry writer: {e}")))??;
-        let result = match result {
-            Ok(r) => r,
-            Err(err) => {
-                // A setup error: the trial never ran. Record why, then stop the campaign.
-                let outcome = fail_outcome(format!("setup: {err}"));
-                store.finish_trial(trial, &outcome).await?;
-                return Err(err);
-            }
-        };
-        let outcome = to_outcome(&result, &task.spec, written);
-        store.finish_trial(trial, &outcome).await?;
-        let report = TrialReport {
-            number: trial.number,
-            mode,
-            arm: arm.label.clone(),
-            params: params.clone(),
-            state: outcome.state,
-            success: outcome.success,
-            completion_time_s: outcome.completion_time_s,
-            value: outcome.value,
-            failure_reason: outcome.failure_reason.clone(),
-        };
-        progress.trial_finished(&report);
+        let (result, outcome) = run_trial(store, trial, robot.as_mut(), &mut clock, &plan, &task.spec, &stop).await?;
+        progress.trial_finished(&TrialReport::of(trial.number, mode, &arm, &params, &outcome));
         if result.outcome == Outcome::Interrupted {
             interrupted = true;
             break;
@@ -504,6 +398,169 @@ where
     }
     let history = store.trials(study).await?;
     Ok(summarize(study_name, e.kind, budget, &history, &arms, aborted, interrupted))
+}
+
+/// What a trial of one setting runs: its task (only some categories' objects, for a variant
+/// that keeps only those), the policy replacing the task's, and which weights act.
+struct Setting<'e> {
+    task: Option<TaskSpec>,
+    policy: Option<&'e aquabot_spec::task::Policy>,
+    policy_kind: String,
+    /// The checkpoint's SHA-256, recorded with the trial.
+    checkpoint_sha256: Option<String>,
+}
+
+impl<'e> Setting<'e> {
+    fn of(e: &'e aquabot_spec::ExperimentSpec, task: &'e Loaded<TaskSpec>, arm: &Arm) -> Self {
+        let variant = arm.variant.and_then(|i| e.variants.as_ref().and_then(|v| v.get(i)));
+        let filtered = variant.and_then(|v| v.categories.as_ref()).map(|cats| {
+            let mut t = task.spec.clone();
+            t.scene.objects.retain(|o| cats.contains(&o.category_name()));
+            t
+        });
+        let policy = match (variant, arm.task) {
+            (Some(v), _) => v.policy.as_ref().or(e.policy.as_ref()),
+            // The experiment's policy replaces its own task's, not a transfer task's.
+            (None, 0) => e.policy.as_ref(),
+            (None, _) => None,
+        };
+        let spec = policy.unwrap_or(&task.spec.policy);
+        let checkpoint_sha256 = match spec {
+            aquabot_spec::task::Policy::Bc { checkpoint, .. } => {
+                aquabot_spec::sha256_file(&task.resolve(checkpoint)).ok()
+            }
+            _ => None,
+        };
+        Setting { task: filtered, policy, policy_kind: spec.kind().to_string(), checkpoint_sha256 }
+    }
+}
+
+/// The study (created on the first run, with its specs and budget), and the trials an earlier
+/// process left RUNNING, now FAIL/aborted.
+async fn open_study<S: TrialStore>(
+    exp: &LoadedExperiment,
+    store: &S,
+    name: &str,
+    budget: u64,
+    progress: &mut dyn Progress,
+) -> Result<(aquabot_store::StudyId, Vec<i64>), EngineError> {
+    let e = &exp.experiment.spec;
+    let study = store
+        .get_or_create_study(&NewStudy {
+            name: name.to_string(),
+            kind: e.kind.name().to_string(),
+            experiment: Some(spec_text("experiment", &exp.experiment)),
+            task: Some(spec_text("task", &exp.task)),
+            episode_budget: Some(budget as i64),
+            user_attrs: BTreeMap::from([
+                ("aquabot:kind".to_string(), serde_json::json!(e.kind.name())),
+                ("aquabot:task".to_string(), serde_json::json!(exp.task.spec.name)),
+            ]),
+        })
+        .await?;
+    let aborted = store.abort_stale_trials(study).await?;
+    if !aborted.is_empty() {
+        progress.note(&format!(
+            "resumed: trial(s) {aborted:?} were left RUNNING by an earlier process and are now FAIL/aborted"
+        ));
+    }
+    Ok((study, aborted))
+}
+
+/// The next trial's setting, its params, its mode, and how they were chosen.
+type Choice = (Arm, Vec<(Axis, f64)>, TrialMode, BTreeMap<String, serde_json::Value>);
+
+/// The next trial's setting, params, mode and how they were chosen: the optimiser's suggestion
+/// (self-learning), the next grid point (sweeps), or the first setting short of its episodes.
+fn choose(
+    kind: ExperimentKind,
+    arms: &[Arm],
+    history: &[TrialRecord],
+    optimizer: &mut dyn Optimizer,
+    grid: &mut GridSearch,
+    per_setting: u64,
+) -> Result<Choice, EngineError> {
+    if kind == ExperimentKind::SelfLearning {
+        let s = optimizer.suggest(history, history.len() as i64)?;
+        return Ok((arms[0].clone(), s.params, s.mode, s.attrs));
+    }
+    if kind == ExperimentKind::Sweep {
+        let s = grid.suggest(history, history.len() as i64)?;
+        let label = s.attrs.get("grid_point").and_then(|v| v.as_str()).unwrap_or_default().to_string();
+        let arm = arms
+            .iter()
+            .find(|a| a.label.as_deref() == Some(label.as_str()))
+            .cloned()
+            .ok_or_else(|| EngineError::Setup(format!("grid point {label} unknown")))?;
+        return Ok((arm, s.params, s.mode, s.attrs));
+    }
+    let arm = arms
+        .iter()
+        .find(|a| {
+            (history.iter().filter(|t| t.state == TrialState::Complete && arm_label_matches(t, a)).count() as u64)
+                < per_setting
+        })
+        .cloned()
+        .ok_or_else(|| EngineError::Setup("no setting left to run".into()))?;
+    let p = arm.params.clone();
+    Ok((arm, p, TrialMode::Eval, BTreeMap::new()))
+}
+
+/// Runs a recorded trial's episode with its heartbeat and telemetry writer, and tells the store
+/// its outcome (one transaction). A setup error is recorded as the trial's failure, then returned.
+async fn run_trial<S: TrialStore + Clone + 'static, C: crate::core::clock::Clock>(
+    store: &S,
+    trial: aquabot_store::TrialRef,
+    robot: &mut dyn aquabot_robot::Robot,
+    clock: &mut C,
+    plan: &EpisodePlan<'_>,
+    task: &TaskSpec,
+    stop: &AtomicBool,
+) -> Result<(EpisodeResult, TrialOutcome), EngineError> {
+    let heartbeat = {
+        let store = store.clone();
+        tokio::spawn(async move {
+            loop {
+                tokio::time::sleep(std::time::Duration::from_secs(10)).await;
+                if store.heartbeat(trial).await.is_err() {
+                    break;
+                }
+            }
+        })
+    };
+    let (mut sink, writer) = spawn_writer(store.clone(), trial, 4096, 256);
+    let result = run_episode(robot, clock, plan, &mut sink, stop).await;
+    drop(sink);
+    heartbeat.abort();
+    let written = writer.await.map_err(|e| EngineError::Setup(format!("telemetry writer: {e}")))??;
+    let result = match result {
+        Ok(r) => r,
+        Err(err) => {
+            // A setup error: the trial never ran. Record why, then stop the campaign.
+            let outcome = fail_outcome(format!("setup: {err}"));
+            store.finish_trial(trial, &outcome).await?;
+            return Err(err);
+        }
+    };
+    let outcome = to_outcome(&result, task, written);
+    store.finish_trial(trial, &outcome).await?;
+    Ok((result, outcome))
+}
+
+impl TrialReport {
+    fn of(number: i64, mode: TrialMode, arm: &Arm, params: &[(Axis, f64)], outcome: &TrialOutcome) -> Self {
+        TrialReport {
+            number,
+            mode,
+            arm: arm.label.clone(),
+            params: params.to_vec(),
+            state: outcome.state,
+            success: outcome.success,
+            completion_time_s: outcome.completion_time_s,
+            value: outcome.value,
+            failure_reason: outcome.failure_reason.clone(),
+        }
+    }
 }
 
 fn fail_outcome(reason: String) -> TrialOutcome {
@@ -544,7 +601,6 @@ pub fn to_outcome(r: &EpisodeResult, task: &TaskSpec, telemetry_rows: u64) -> Tr
         user_attrs,
     }
 }
-
 
 fn summarize(
     study: String,

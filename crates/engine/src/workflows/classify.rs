@@ -8,9 +8,9 @@ use crate::core::clock::SimClock;
 use crate::episode::{run_episode, EpisodePlan};
 use crate::EngineError;
 use aquabot_robot::{action, CameraId, Command, RobotFactory};
-use aquabot_types::rng::Rng;
 use aquabot_spec::task::Policy as PolicySpec;
 use aquabot_spec::{Loaded, TaskSpec};
+use aquabot_types::rng::Rng;
 
 /// What [`collect_held_frames`] wrote.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -55,7 +55,9 @@ pub async fn collect_held_frames(
     let mut robot = robots.build()?;
     let backend = robots.backend();
     let no_sim = || {
-        EngineError::Setup(format!("backend `{backend}`: collecting held frames places objects in the jaws: it needs a simulator"))
+        EngineError::Setup(format!(
+            "backend `{backend}`: collecting held frames places objects in the jaws: it needs a simulator"
+        ))
     };
     let (mut per_class, mut images, mut grasped) = (std::collections::BTreeMap::new(), 0, 0);
     for e in 0..episodes {

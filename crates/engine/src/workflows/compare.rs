@@ -5,9 +5,9 @@ use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
 use super::campaign::{run_campaign, LogProgress, RunOptions};
-use aquabot_robot::RobotFactory;
 use crate::EngineError;
 use aquabot_optim::surrogate::variant_name;
+use aquabot_robot::RobotFactory;
 use aquabot_spec::experiment::{ExperimentKind, OptimizerKind, SurrogateVariant};
 use aquabot_spec::LoadedExperiment;
 use aquabot_store::{SqliteStore, TrialState, TrialStore};

@@ -11,13 +11,13 @@ use crate::core::clock::SimClock;
 use crate::core::policy::{ActionChunk, Needs, Observation, Policy};
 use crate::episode::{run_episode_with, EpisodePlan, EpisodeRecorder, PolicyFactory};
 use crate::EngineError;
-use aquabot_types::rng::trial_seed;
-use aquabot_robot::{Robot, RobotFactory};
 use aquabot_robot::{CameraId, Command, Frame, PoseEstimate, Proprioception};
+use aquabot_robot::{Robot, RobotFactory};
 use aquabot_spec::task::ObjectKind;
 use aquabot_spec::{Loaded, TaskSpec};
 use aquabot_store::demos::{DemoFrame, DemoStep, DemoStore, NewDemo};
 use aquabot_store::TelemetryRow;
+use aquabot_types::rng::trial_seed;
 
 pub const ACTION_HZ: f64 = 30.0;
 pub const FRAME_HZ: f64 = 10.0;
@@ -196,6 +196,50 @@ pub fn restrict_kinds(spec: &mut TaskSpec, kinds: &[ObjectKind]) -> Result<(), E
     Ok(())
 }
 
+/// The task as demonstrations record it: only the objects of `kinds` (if any), the policy the
+/// task's `training.demonstrator` names, with its hand noise.
+fn recording_task(task: &TaskSpec, kinds: &[ObjectKind]) -> Result<TaskSpec, EngineError> {
+    let mut spec = task.clone();
+    restrict_kinds(&mut spec, kinds)?;
+    if let Some(d) = &spec.training.demonstrator {
+        spec.policy = d.clone();
+    }
+    if let (Some(n), aquabot_spec::task::Policy::ScriptedExpert { action_noise, .. }) =
+        (spec.training.demo_action_noise, &mut spec.policy)
+    {
+        *action_noise = n;
+    }
+    Ok(spec)
+}
+
+/// DAgger's driver: the checkpoint as a `bc` policy on both cameras, with the stages cut at
+/// `stage_timeout_s`. Fails before the first episode when it or a stage's policy does not load.
+fn dagger_driver(
+    spec: &mut TaskSpec,
+    task_dir: &Path,
+    checkpoint: &Path,
+    stage_timeout_s: Option<f64>,
+) -> Result<aquabot_spec::task::Policy, EngineError> {
+    if let Some(t) = stage_timeout_s {
+        for stage in &mut spec.stages {
+            stage.timeout_s = stage.timeout_s.min(t);
+        }
+    }
+    let driver_spec = aquabot_spec::task::Policy::Bc {
+        checkpoint: checkpoint.to_path_buf(),
+        cameras: vec![aquabot_spec::task::CameraName::Top, aquabot_spec::task::CameraName::Front],
+        obs_horizon: 2,
+        action_horizon: 1,
+        control_hz: 10.0,
+    };
+    let setup = |e: crate::core::policy::PolicyError| EngineError::Setup(e.to_string());
+    crate::policies::build(&driver_spec, Path::new("."), &spec.scene).map_err(setup)?;
+    for p in std::iter::once(&spec.policy).chain(spec.stages.iter().filter_map(|s| s.policy.as_ref())) {
+        crate::policies::build(p, task_dir, &spec.scene).map_err(setup)?;
+    }
+    Ok(driver_spec)
+}
+
 /// Runs `episodes` episodes at base speed and saves them, each in one transaction: the
 /// successful ones of the task's own policy (the scripted expert), or every DAgger episode.
 /// Episode k has the seed `trial_seed(seed, k)`; an episode whose seed the dataset already holds
@@ -216,47 +260,19 @@ pub async fn collect(
     let mut report = CollectReport::default();
     let mut clock = SimClock::new();
     let stop = AtomicBool::new(false);
-    let mut spec = task.spec.clone();
-    restrict_kinds(&mut spec, kinds)?;
+    let mut spec = recording_task(&task.spec, kinds)?;
     let only = if kinds.is_empty() {
         String::new()
     } else {
         format!("{KINDS}{}", kinds.iter().map(|k| k.name()).collect::<Vec<_>>().join(","))
     };
-    // The demonstrator's hand noise while recording, if the task's training section sets it.
-    if let Some(d) = &spec.training.demonstrator {
-        spec.policy = d.clone();
-    }
-    if let (Some(n), aquabot_spec::task::Policy::ScriptedExpert { action_noise, .. }) =
-        (spec.training.demo_action_noise, &mut spec.policy)
-    {
-        *action_noise = n;
-    }
     let stored: std::collections::HashSet<u64> =
         store.episodes().await?.into_iter().filter(|e| e.task_name == task.spec.name).map(|e| e.seed).collect();
     let label: SharedLabel = Arc::new(Mutex::new(None));
     let dagger_factory = match demonstrator {
         Demonstrator::Expert => None,
         Demonstrator::Dagger { checkpoint, stage_timeout_s } => {
-            if let Some(t) = stage_timeout_s {
-                for stage in &mut spec.stages {
-                    stage.timeout_s = stage.timeout_s.min(t);
-                }
-            }
-            let driver_spec = aquabot_spec::task::Policy::Bc {
-                checkpoint: checkpoint.to_path_buf(),
-                cameras: vec![aquabot_spec::task::CameraName::Top, aquabot_spec::task::CameraName::Front],
-                obs_horizon: 2,
-                action_horizon: 1,
-                control_hz: 10.0,
-            };
-            // Fail before the first episode when the checkpoint or a stage's policy does not load.
-            let setup = |e: crate::core::policy::PolicyError| EngineError::Setup(e.to_string());
-            crate::policies::build(&driver_spec, Path::new("."), &spec.scene).map_err(setup)?;
-            for p in std::iter::once(&spec.policy).chain(spec.stages.iter().filter_map(|s| s.policy.as_ref())) {
-                crate::policies::build(p, task.dir(), &spec.scene).map_err(setup)?;
-            }
-            Some((driver_spec, label.clone()))
+            Some((dagger_driver(&mut spec, task.dir(), checkpoint, stage_timeout_s)?, label.clone()))
         }
     };
     let spec_ref = &spec;
@@ -389,9 +405,8 @@ pub async fn replay(
     let factory = move |stage: usize| -> Box<dyn Policy> { Box::new(Replay { steps: recorded.clone(), stage }) };
     let mut rec = DemoRecorder::default();
     let mut telemetry: Vec<TelemetryRow> = Vec::new();
-    let r =
-        run_episode_with(robot.as_mut(), &mut clock, &plan, &mut telemetry, &stop, Some(&mut rec), Some(&factory))
-            .await?;
+    let r = run_episode_with(robot.as_mut(), &mut clock, &plan, &mut telemetry, &stop, Some(&mut rec), Some(&factory))
+        .await?;
     let n = steps.len().min(rec.steps.len());
     let dev = (0..n)
         .map(|i| {

@@ -37,4 +37,3 @@ pub fn jaw_gauge(
         },
     }
 }
-
