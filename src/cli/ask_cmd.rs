@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use super::{EXIT_BAD_INPUT, EXIT_FAILED};
+use super::{CliError, CliResult};
 use aquabot_store::SqliteStore;
 
 pub struct AskArgs {
@@ -15,35 +15,22 @@ pub struct AskArgs {
 }
 
 /// Records a RUNNING trial with the optimiser's next params and prints its number and params.
-pub fn ask(args: AskArgs) -> ExitCode {
-    let rt = match super::runtime() {
-        Ok(rt) => rt,
-        Err(code) => return code,
-    };
-    rt.block_on(async {
-        match ask_inner(&args).await {
-            Ok(out) => {
-                println!("{out}");
-                ExitCode::SUCCESS
-            }
-            Err((code, msg)) => {
-                eprintln!("error: {msg}");
-                ExitCode::from(code)
-            }
-        }
-    })
+pub fn ask(args: AskArgs) -> CliResult {
+    let out = super::runtime_or_fail()?.block_on(ask_inner(&args))?;
+    println!("{out}");
+    Ok(ExitCode::SUCCESS)
 }
 
-async fn ask_inner(args: &AskArgs) -> Result<String, (u8, String)> {
+async fn ask_inner(args: &AskArgs) -> Result<String, CliError> {
     use aquabot_optim::study::{build_optimizer, param_values, spec_text, trial_attrs};
     use aquabot_store::{NewStudy, NewTrial, TrialStore};
-    let fail = |e: aquabot_store::StoreError| (EXIT_FAILED, e.to_string());
+    let fail = CliError::failed;
     let exists = args.db.is_file();
     if !exists && args.experiment.is_none() {
-        return Err((
-            EXIT_BAD_INPUT,
-            format!("{} does not exist: create the study with --experiment FILE", args.db.display()),
-        ));
+        return Err(CliError::bad(format!(
+            "{} does not exist: create the study with --experiment FILE",
+            args.db.display()
+        )));
     }
     let store = SqliteStore::open(&args.db).await.map_err(fail)?;
     let study = match store.find_study(&args.study).await.map_err(fail)? {
@@ -58,14 +45,15 @@ async fn ask_inner(args: &AskArgs) -> Result<String, (u8, String)> {
         }
         None => {
             let Some(path) = &args.experiment else {
-                return Err((
-                    EXIT_BAD_INPUT,
-                    format!("no study `{}` in {}: create it with --experiment FILE", args.study, args.db.display()),
-                ));
+                return Err(CliError::bad(format!(
+                    "no study `{}` in {}: create it with --experiment FILE",
+                    args.study,
+                    args.db.display()
+                )));
             };
-            let exp = aquabot_spec::load_experiment(path).map_err(|e| (EXIT_BAD_INPUT, e.to_string()))?;
+            let exp = aquabot_spec::load_experiment(path).map_err(CliError::bad)?;
             if exp.experiment.spec.kind != aquabot_spec::ExperimentKind::SelfLearning {
-                return Err((EXIT_BAD_INPUT, format!("{}: ask/tell needs a self_learning experiment", path.display())));
+                return Err(CliError::bad(format!("{}: ask/tell needs a self_learning experiment", path.display())));
             }
             store
                 .get_or_create_study(&NewStudy {
@@ -80,17 +68,15 @@ async fn ask_inner(args: &AskArgs) -> Result<String, (u8, String)> {
                 .map_err(fail)?
         }
     };
-    let ((ep, et), (tp, tt)) = store.study_specs(study).await.map_err(fail)?.ok_or((
-        EXIT_BAD_INPUT,
-        format!("study `{}` was not created by AquaBot: it has no stored experiment", args.study),
-    ))?;
-    let exp = aquabot_spec::experiment_from_texts(Path::new(&ep), et, Path::new(&tp), tt)
-        .map_err(|e| (EXIT_BAD_INPUT, e.to_string()))?;
+    let ((ep, et), (tp, tt)) = store.study_specs(study).await.map_err(fail)?.ok_or_else(|| {
+        CliError::bad(format!("study `{}` was not created by AquaBot: it has no stored experiment", args.study))
+    })?;
+    let exp = aquabot_spec::experiment_from_texts(Path::new(&ep), et, Path::new(&tp), tt).map_err(CliError::bad)?;
     let e = &exp.experiment.spec;
     let mut optimizer = build_optimizer(&exp, e.seed, e.episodes as u64, None, None);
     let history = store.trials(study).await.map_err(fail)?;
     let number = history.len() as i64;
-    let s = optimizer.suggest(&history, number).map_err(|e| (EXIT_FAILED, e.to_string()))?;
+    let s = optimizer.suggest(&history, number).map_err(CliError::failed)?;
     let attrs = trial_attrs(&s.attrs, s.mode);
     let trial = store
         .start_trial(
@@ -132,34 +118,19 @@ pub struct TellArgs {
 }
 
 /// Completes a RUNNING trial with its value (or as failed).
-pub fn tell(args: TellArgs) -> ExitCode {
+pub fn tell(args: TellArgs) -> CliResult {
     use aquabot_store::{TrialOutcome, TrialState, TrialStore};
-    let rt = match super::runtime() {
-        Ok(rt) => rt,
-        Err(code) => return code,
-    };
-    rt.block_on(async {
-        let store = match SqliteStore::open_existing(&args.db).await {
-            Ok(s) => s,
-            Err(e) => {
-                eprintln!("error: {e}");
-                return ExitCode::from(EXIT_BAD_INPUT);
-            }
-        };
+    super::runtime_or_fail()?.block_on(async {
+        let store = SqliteStore::open_existing(&args.db).await.map_err(CliError::bad)?;
         let Ok(Some(study)) = store.find_study(&args.study).await else {
-            eprintln!("error: no study `{}` in {}", args.study, args.db.display());
-            return ExitCode::from(EXIT_BAD_INPUT);
+            return Err(CliError::bad(format!("no study `{}` in {}", args.study, args.db.display())));
         };
         let Ok(Some(trial)) = store.trial_by_number(study, args.trial).await else {
-            eprintln!("error: study `{}` has no trial {}", args.study, args.trial);
-            return ExitCode::from(EXIT_BAD_INPUT);
+            return Err(CliError::bad(format!("study `{}` has no trial {}", args.study, args.trial)));
         };
         let value = match (args.value, &args.failed) {
             (Some(v), _) if v.is_finite() => v,
-            (Some(v), _) => {
-                eprintln!("error: --value must be finite, got {v}");
-                return ExitCode::from(EXIT_BAD_INPUT);
-            }
+            (Some(v), _) => return Err(CliError::bad(format!("--value must be finite, got {v}"))),
             (None, Some(_)) => {
                 // A failure without a value scores the task's failure value.
                 let fv = match store.study_specs(study).await {
@@ -169,18 +140,11 @@ pub fn tell(args: TellArgs) -> ExitCode {
                     }),
                     _ => None,
                 };
-                match fv {
-                    Some(v) => v,
-                    None => {
-                        eprintln!("error: give --value: the study has no stored task to take the failure value from");
-                        return ExitCode::from(EXIT_BAD_INPUT);
-                    }
-                }
+                fv.ok_or_else(|| {
+                    CliError::bad("give --value: the study has no stored task to take the failure value from")
+                })?
             }
-            (None, None) => {
-                eprintln!("error: give --value V, or --failed REASON");
-                return ExitCode::from(EXIT_BAD_INPUT);
-            }
+            (None, None) => return Err(CliError::bad("give --value V, or --failed REASON")),
         };
         let success = args.failed.is_none();
         let outcome = TrialOutcome {
@@ -196,15 +160,8 @@ pub fn tell(args: TellArgs) -> ExitCode {
         };
         let r = store.finish_trial(trial, &outcome).await;
         store.close().await;
-        match r {
-            Ok(()) => {
-                println!("trial {} of {}: COMPLETE, value {value}", args.trial, args.study);
-                ExitCode::SUCCESS
-            }
-            Err(e) => {
-                eprintln!("error: {e}");
-                ExitCode::from(EXIT_BAD_INPUT)
-            }
-        }
+        r.map_err(CliError::bad)?;
+        println!("trial {} of {}: COMPLETE, value {value}", args.trial, args.study);
+        Ok(ExitCode::SUCCESS)
     })
 }

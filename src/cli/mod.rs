@@ -22,6 +22,45 @@ pub const EXIT_FAILED: u8 = 1;
 /// Exit code for bad input.
 pub const EXIT_BAD_INPUT: u8 = 2;
 
+/// Why a command did not succeed: what stderr says, and so which exit code it ends with. The
+/// codes are given here and nowhere else (the commands of `src/full` still build theirs; they
+/// move onto this path one by one).
+#[derive(Debug)]
+pub(crate) enum CliError {
+    /// Bad input (a spec error, a refused query, a missing study): exit 2. Printed as it is.
+    BadInput(String),
+    /// A failed run or check: exit 1. Printed as it is.
+    Failed(String),
+    /// A check that has listed its findings on stderr already: exit 1.
+    CheckFailed,
+}
+
+impl CliError {
+    /// `error: {e}`, exit 2.
+    pub(crate) fn bad(e: impl std::fmt::Display) -> Self {
+        CliError::BadInput(format!("error: {e}"))
+    }
+    /// `error: {e}`, exit 1.
+    pub(crate) fn failed(e: impl std::fmt::Display) -> Self {
+        CliError::Failed(format!("error: {e}"))
+    }
+    /// Prints the message (if not told already) and gives the exit code.
+    pub(crate) fn report(self) -> ExitCode {
+        let (message, code) = match self {
+            CliError::BadInput(m) => (Some(m), EXIT_BAD_INPUT),
+            CliError::Failed(m) => (Some(m), EXIT_FAILED),
+            CliError::CheckFailed => (None, EXIT_FAILED),
+        };
+        if let Some(m) = message {
+            eprintln!("{m}");
+        }
+        ExitCode::from(code)
+    }
+}
+
+/// What a command returns: success (0, or the code a handed-over command ended with), or why not.
+pub(crate) type CliResult = Result<ExitCode, CliError>;
+
 #[derive(Parser, Debug)]
 #[command(
     name = "aquabot",
@@ -410,11 +449,12 @@ pub(crate) enum BenchCommand {
 
 /// The async runtime every command that talks to a store or runs the engine uses (two workers:
 /// this project's machines have two cores). Failing to start it is a failed run, reported once.
-pub(crate) fn runtime() -> Result<tokio::runtime::Runtime, ExitCode> {
-    tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().map_err(|e| {
-        eprintln!("error: cannot start the async runtime: {e}");
-        ExitCode::from(EXIT_FAILED)
-    })
+pub(crate) fn runtime_or_fail() -> Result<tokio::runtime::Runtime, CliError> {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(|e| CliError::failed(format!("cannot start the async runtime: {e}")))
 }
 
 fn init_logging(json: bool) {
@@ -427,11 +467,16 @@ fn init_logging(json: bool) {
 /// The commands that `aquabot` leaves to `aquabot-full` (or, there, runs).
 pub(crate) type Full = fn(Command) -> ExitCode;
 
-/// Entry point of both binaries: the light commands here, the rest through `full`.
+/// Entry point of both binaries: the light commands here, the rest through `full`; the one
+/// place where an error becomes its message and exit code.
 pub(crate) fn main(full: Full) -> ExitCode {
     let cli = Cli::parse();
     init_logging(cli.log_json);
-    match cli.command {
+    run(cli.command, full).unwrap_or_else(CliError::report)
+}
+
+fn run(command: Command, full: Full) -> CliResult {
+    match command {
         Command::Validate { files } => validate(&files),
         Command::Schema { out, check } => schema(&out, check),
         Command::Sql { db, query, csv } => sql::run(&db, &query, csv),
@@ -440,11 +485,11 @@ pub(crate) fn main(full: Full) -> ExitCode {
         Command::Tell { db, study, trial, value, failed } => {
             ask_cmd::tell(ask_cmd::TellArgs { db, study, trial, value, failed })
         }
-        other => full(other),
+        other => Ok(full(other)),
     }
 }
 
-fn validate(files: &[PathBuf]) -> ExitCode {
+fn validate(files: &[PathBuf]) -> CliResult {
     let mut bad = 0usize;
     for f in files {
         match aquabot_spec::validate_file(f) {
@@ -455,15 +500,13 @@ fn validate(files: &[PathBuf]) -> ExitCode {
             }
         }
     }
-    if bad == 0 {
-        ExitCode::SUCCESS
-    } else {
-        eprintln!("{bad} of {} file(s) have errors", files.len());
-        ExitCode::from(EXIT_BAD_INPUT)
+    if bad > 0 {
+        return Err(CliError::BadInput(format!("{bad} of {} file(s) have errors", files.len())));
     }
+    Ok(ExitCode::SUCCESS)
 }
 
-fn schema(out: &std::path::Path, check: bool) -> ExitCode {
+fn schema(out: &std::path::Path, check: bool) -> CliResult {
     let schemas = aquabot_spec::json_schemas();
     if check {
         let mut stale = false;
@@ -474,23 +517,19 @@ fn schema(out: &std::path::Path, check: bool) -> ExitCode {
                 stale = true;
             }
         }
-        return if stale { ExitCode::from(EXIT_FAILED) } else { ExitCode::SUCCESS };
+        return if stale { Err(CliError::CheckFailed) } else { Ok(ExitCode::SUCCESS) };
     }
-    if let Err(e) = std::fs::create_dir_all(out) {
-        eprintln!("cannot create {}: {e}", out.display());
-        return ExitCode::from(EXIT_FAILED);
-    }
+    std::fs::create_dir_all(out).map_err(|e| CliError::Failed(format!("cannot create {}: {e}", out.display())))?;
     for (name, text) in &schemas {
         let path = out.join(name);
         // Write beside, then rename: a reader never sees half a schema.
         let tmp = out.join(format!(".{name}.tmp"));
-        if let Err(e) = std::fs::write(&tmp, text).and_then(|_| std::fs::rename(&tmp, &path)) {
-            eprintln!("cannot write {}: {e}", path.display());
-            return ExitCode::from(EXIT_FAILED);
-        }
+        std::fs::write(&tmp, text)
+            .and_then(|_| std::fs::rename(&tmp, &path))
+            .map_err(|e| CliError::Failed(format!("cannot write {}: {e}", path.display())))?;
         println!("wrote {}", path.display());
     }
-    ExitCode::SUCCESS
+    Ok(ExitCode::SUCCESS)
 }
 
 /// `aquabot train`: the task's `training` settings, each overridable.

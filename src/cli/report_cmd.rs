@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use super::{EXIT_BAD_INPUT, EXIT_FAILED};
+use super::{CliError, CliResult};
 use aquabot_report::{ReportError, Table};
 
 /// The long help: which study feeds which table or figure.
@@ -42,35 +42,22 @@ pub struct ReportArgs {
     pub window: u16,
 }
 
-pub fn report(args: ReportArgs) -> ExitCode {
-    let rt = match super::runtime() {
-        Ok(rt) => rt,
-        Err(code) => return code,
-    };
-    let written = rt
+pub fn report(args: ReportArgs) -> CliResult {
+    let w = super::runtime_or_fail()?
         .block_on(aquabot_report::load(&args.db))
-        .and_then(|r| aquabot_report::write(&r, &args.studies, &args.out, usize::from(args.window)));
-    match written {
-        Ok(w) => {
-            for t in &w.tables {
-                print_table(t);
-            }
-            for n in &w.notes {
-                eprintln!("warning: {n}");
-            }
-            println!("wrote {}", w.markdown.display());
-            for f in &w.figures {
-                println!("wrote {}", f.display());
-            }
-            ExitCode::SUCCESS
-        }
-        Err(e) => fail(&e),
+        .and_then(|r| aquabot_report::write(&r, &args.studies, &args.out, usize::from(args.window)))
+        .map_err(|e: ReportError| if e.is_bad_input() { CliError::bad(e) } else { CliError::failed(e) })?;
+    for t in &w.tables {
+        print_table(t);
     }
-}
-
-fn fail(e: &ReportError) -> ExitCode {
-    eprintln!("error: {e}");
-    ExitCode::from(if e.is_bad_input() { EXIT_BAD_INPUT } else { EXIT_FAILED })
+    for n in &w.notes {
+        eprintln!("warning: {n}");
+    }
+    println!("wrote {}", w.markdown.display());
+    for f in &w.figures {
+        println!("wrote {}", f.display());
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn print_table(t: &Table) {

@@ -6,31 +6,17 @@ use std::process::ExitCode;
 use aquabot_store::query::{run_read_only, QueryResult};
 use aquabot_store::StoreError;
 
-pub fn run(db: &Path, query: &str, csv: bool) -> ExitCode {
-    let rt = match super::runtime() {
-        Ok(rt) => rt,
-        Err(code) => return code,
-    };
-    match rt.block_on(run_read_only(db, query)) {
-        Ok(result) => {
-            let printed = if csv { print_csv(&result) } else { print_table(&result) };
-            match printed {
-                Ok(()) => ExitCode::SUCCESS,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    ExitCode::from(super::EXIT_FAILED)
-                }
-            }
+use super::{CliError, CliResult};
+
+pub fn run(db: &Path, query: &str, csv: bool) -> CliResult {
+    let result = super::runtime_or_fail()?.block_on(run_read_only(db, query)).map_err(|e| match e {
+        StoreError::Invalid(_) | StoreError::Open { .. } | StoreError::Sql(sqlx::Error::Database(_)) => {
+            CliError::bad(e)
         }
-        Err(e @ (StoreError::Invalid(_) | StoreError::Open { .. } | StoreError::Sql(sqlx::Error::Database(_)))) => {
-            eprintln!("error: {e}");
-            ExitCode::from(super::EXIT_BAD_INPUT)
-        }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(super::EXIT_FAILED)
-        }
-    }
+        other => CliError::failed(other),
+    })?;
+    if csv { print_csv(&result) } else { print_table(&result) }.map_err(CliError::failed)?;
+    Ok(ExitCode::SUCCESS)
 }
 
 fn print_table(r: &QueryResult) -> std::io::Result<()> {

@@ -17,7 +17,13 @@ mod train_cmd;
 
 use std::process::ExitCode;
 
-use cli::{runtime, EXIT_BAD_INPUT, EXIT_FAILED};
+use cli::{EXIT_BAD_INPUT, EXIT_FAILED};
+
+/// The async runtime, its failure reported at once (these commands build their exit codes
+/// themselves, not yet through `cli::CliError`).
+fn runtime() -> Result<tokio::runtime::Runtime, ExitCode> {
+    cli::runtime_or_fail().map_err(cli::CliError::report)
+}
 
 fn main() -> ExitCode {
     cli::main(run)
