@@ -23,15 +23,14 @@ pub const EXIT_FAILED: u8 = 1;
 pub const EXIT_BAD_INPUT: u8 = 2;
 
 /// Why a command did not succeed: what stderr says, and so which exit code it ends with. The
-/// codes are given here and nowhere else (the commands of `src/full` still build theirs; they
-/// move onto this path one by one).
+/// codes are given here and nowhere else.
 #[derive(Debug)]
 pub(crate) enum CliError {
     /// Bad input (a spec error, a refused query, a missing study): exit 2. Printed as it is.
     BadInput(String),
     /// A failed run or check: exit 1. Printed as it is.
     Failed(String),
-    /// A check that has listed its findings on stderr already: exit 1.
+    /// A check or an episode that failed, having said so on stdout or stderr already: exit 1.
     CheckFailed,
 }
 
@@ -465,7 +464,7 @@ fn init_logging(json: bool) {
 }
 
 /// The commands that `aquabot` leaves to `aquabot-full` (or, there, runs).
-pub(crate) type Full = fn(Command) -> ExitCode;
+pub(crate) type Full = fn(Command) -> CliResult;
 
 /// Entry point of both binaries: the light commands here, the rest through `full`; the one
 /// place where an error becomes its message and exit code.
@@ -485,7 +484,7 @@ fn run(command: Command, full: Full) -> CliResult {
         Command::Tell { db, study, trial, value, failed } => {
             ask_cmd::tell(ask_cmd::TellArgs { db, study, trial, value, failed })
         }
-        other => Ok(full(other)),
+        other => full(other),
     }
 }
 

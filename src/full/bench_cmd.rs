@@ -4,12 +4,13 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use super::{EXIT_BAD_INPUT, EXIT_FAILED};
+use crate::cli::{CliError, CliResult};
+
 use aquabot_optim::surrogate::variant_name;
 use aquabot_spec::experiment::SurrogateVariant;
 use aquabot_store::SqliteStore;
 
-pub fn bench_surrogate(trials: usize, repeats: usize, json: bool) -> ExitCode {
+pub fn bench_surrogate(trials: usize, repeats: usize, json: bool) -> CliResult {
     let variants = [SurrogateVariant::Aquabot, SurrogateVariant::Paper, SurrogateVariant::AuthorsCode];
     let times = aquabot_bench::surrogate::measure(&variants, trials, repeats);
     if json {
@@ -28,10 +29,10 @@ pub fn bench_surrogate(trials: usize, repeats: usize, json: bool) -> ExitCode {
         println!("{t}");
         println!("(fit + inverse optimisation at {trials} trials, median of {repeats}, this machine's 2 cores)");
     }
-    ExitCode::SUCCESS
+    Ok(ExitCode::SUCCESS)
 }
 
-pub fn bench_policy(steps: usize, json: bool) -> ExitCode {
+pub fn bench_policy(steps: usize, json: bool) -> CliResult {
     use aquabot_bc::bc::{cpu_has_bf16, prefers_bf16, BcConfig};
     use aquabot_bench::policy::step_ms as bench_step_ms;
     // Each size as the `bc` policy runs it here (bf16 encoders where that is faster), and fp32.
@@ -79,30 +80,16 @@ pub fn bench_policy(steps: usize, json: bool) -> ExitCode {
             tch::get_num_threads()
         );
     }
-    ExitCode::SUCCESS
+    Ok(ExitCode::SUCCESS)
 }
 
-pub fn bench_self_learning(experiment: &Path, episodes: u32, seeds: u64, db: Option<PathBuf>, json: bool) -> ExitCode {
-    let exp = match aquabot_spec::load_experiment(experiment) {
-        Ok(e) => e,
-        Err(e) => {
-            eprintln!("{e}");
-            return ExitCode::from(EXIT_BAD_INPUT);
-        }
-    };
-    let robots = match aquabot_backends::for_rig(exp.rig.as_ref(), &aquabot_robot::RobotRequest::default()) {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_FAILED);
-        }
-    };
+pub fn bench_self_learning(experiment: &Path, episodes: u32, seeds: u64, db: Option<PathBuf>, json: bool) -> CliResult {
+    let exp = aquabot_spec::load_experiment(experiment).map_err(|e| CliError::BadInput(e.to_string()))?;
+    let robots = aquabot_backends::for_rig(exp.rig.as_ref(), &aquabot_robot::RobotRequest::default())
+        .map_err(CliError::failed)?;
     let tmp = tempdir_path();
     let db = db.unwrap_or_else(|| tmp.join("compare.db"));
-    let rt = match super::runtime() {
-        Ok(rt) => rt,
-        Err(code) => return code,
-    };
+    let rt = super::runtime()?;
     let seeds: Vec<u64> = (1..=seeds).collect();
     let result = rt.block_on(async {
         let store = SqliteStore::open(&db).await?;
@@ -138,26 +125,16 @@ pub fn bench_self_learning(experiment: &Path, episodes: u32, seeds: u64, db: Opt
                 println!("{t}");
                 println!("(final mean: the last 10 exploit trials of {episodes}; random search: its last 10 trials)");
             }
-            ExitCode::SUCCESS
+            Ok(ExitCode::SUCCESS)
         }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(EXIT_FAILED)
-        }
+        Err(e) => Err(CliError::failed(e)),
     }
 }
 
-pub fn bench_localisation(task: &Path, fixes: usize, seed: u64, json: bool) -> ExitCode {
-    let task = match aquabot_spec::load_task(task) {
-        Ok(t) => t,
-        Err(e) => {
-            eprintln!("{e}");
-            return ExitCode::from(EXIT_BAD_INPUT);
-        }
-    };
+pub fn bench_localisation(task: &Path, fixes: usize, seed: u64, json: bool) -> CliResult {
+    let task = aquabot_spec::load_task(task).map_err(|e| CliError::BadInput(e.to_string()))?;
     if fixes == 0 {
-        eprintln!("error: --fixes must be > 0");
-        return ExitCode::from(EXIT_BAD_INPUT);
+        return Err(CliError::bad("--fixes must be > 0"));
     }
     match aquabot_bench::localisation::measure(&task.spec.scene, fixes, seed) {
         Ok(b) => {
@@ -189,23 +166,14 @@ pub fn bench_localisation(task: &Path, fixes: usize, seed: u64, json: bool) -> E
                 println!("{t}");
                 println!("({} fixes over {:.0} simulated seconds)", b.fixes, b.sim_seconds);
             }
-            ExitCode::SUCCESS
+            Ok(ExitCode::SUCCESS)
         }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(EXIT_FAILED)
-        }
+        Err(e) => Err(CliError::failed(e)),
     }
 }
 
-pub fn bench_sim(task: &Path, seconds: f64, json: bool) -> ExitCode {
-    let task = match aquabot_spec::load_task(task) {
-        Ok(t) => t,
-        Err(e) => {
-            eprintln!("{e}");
-            return ExitCode::from(EXIT_BAD_INPUT);
-        }
-    };
+pub fn bench_sim(task: &Path, seconds: f64, json: bool) -> CliResult {
+    let task = aquabot_spec::load_task(task).map_err(|e| CliError::BadInput(e.to_string()))?;
     match aquabot_bench::sim::measure(&task.spec.scene, seconds) {
         Ok(b) => {
             if json {
@@ -227,27 +195,15 @@ pub fn bench_sim(task: &Path, seconds: f64, json: bool) -> ExitCode {
                 println!("{t}");
                 println!("({} simulated seconds each, one core)", b.sim_seconds);
             }
-            ExitCode::SUCCESS
+            Ok(ExitCode::SUCCESS)
         }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(EXIT_FAILED)
-        }
+        Err(e) => Err(CliError::failed(e)),
     }
 }
 
-pub fn bench_engine(task: &Path, episodes: u32, json: bool) -> ExitCode {
-    let task = match aquabot_spec::load_task(task) {
-        Ok(t) => t,
-        Err(e) => {
-            eprintln!("{e}");
-            return ExitCode::from(EXIT_BAD_INPUT);
-        }
-    };
-    let rt = match super::runtime() {
-        Ok(rt) => rt,
-        Err(code) => return code,
-    };
+pub fn bench_engine(task: &Path, episodes: u32, json: bool) -> CliResult {
+    let task = aquabot_spec::load_task(task).map_err(|e| CliError::BadInput(e.to_string()))?;
+    let rt = super::runtime()?;
     match rt.block_on(aquabot_bench::engine::measure(&task, episodes)) {
         Ok(b) => {
             if json {
@@ -261,12 +217,9 @@ pub fn bench_engine(task: &Path, episodes: u32, json: bool) -> ExitCode {
                 t.add_row(["cameras".to_string(), format!("top + front at {0}x{0}, 10 Hz", b.resolution)]);
                 println!("{t}");
             }
-            ExitCode::SUCCESS
+            Ok(ExitCode::SUCCESS)
         }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(EXIT_FAILED)
-        }
+        Err(e) => Err(CliError::failed(e)),
     }
 }
 

@@ -3,24 +3,12 @@
 use std::path::Path;
 use std::process::ExitCode;
 
-use super::{EXIT_BAD_INPUT, EXIT_FAILED};
+use crate::cli::{CliError, CliResult};
 
-pub fn collect(task: &Path, episodes: usize, frames: usize, seed: u64, out: &Path) -> ExitCode {
-    let task = match aquabot_spec::load_task(task) {
-        Ok(t) => t,
-        Err(e) => {
-            eprintln!("{e}");
-            return ExitCode::from(EXIT_BAD_INPUT);
-        }
-    };
-    let robots = match super::default_robots(&aquabot_robot::RobotRequest::default()) {
-        Ok(r) => r,
-        Err(code) => return code,
-    };
-    let rt = match super::runtime() {
-        Ok(rt) => rt,
-        Err(code) => return code,
-    };
+pub fn collect(task: &Path, episodes: usize, frames: usize, seed: u64, out: &Path) -> CliResult {
+    let task = aquabot_spec::load_task(task).map_err(|e| CliError::BadInput(e.to_string()))?;
+    let robots = super::default_robots(&aquabot_robot::RobotRequest::default())?;
+    let rt = super::runtime()?;
     match rt.block_on(aquabot_engine::workflows::classify::collect_held_frames(
         &task,
         episodes,
@@ -38,25 +26,21 @@ pub fn collect(task: &Path, episodes: usize, frames: usize, seed: u64, out: &Pat
                 h.per_class,
                 out.display()
             );
-            ExitCode::SUCCESS
+            Ok(ExitCode::SUCCESS)
         }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(EXIT_FAILED)
-        }
+        Err(e) => Err(CliError::failed(e)),
     }
 }
 
-pub fn train(data: &Path, epochs: usize, seed: i64, out: &Path) -> ExitCode {
+pub fn train(data: &Path, epochs: usize, seed: i64, out: &Path) -> CliResult {
     if !data.is_dir() {
-        eprintln!("error: {}: not a folder (an image folder from `aquabot classifier collect`)", data.display());
-        return ExitCode::from(EXIT_BAD_INPUT);
+        return Err(CliError::BadInput(format!(
+            "error: {}: not a folder (an image folder from `aquabot classifier collect`)",
+            data.display()
+        )));
     }
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        if let Err(e) = std::fs::create_dir_all(dir) {
-            eprintln!("error: cannot create {}: {e}", dir.display());
-            return ExitCode::from(EXIT_FAILED);
-        }
+        std::fs::create_dir_all(dir).map_err(|e| CliError::failed(format!("cannot create {}: {e}", dir.display())))?;
     }
     match aquabot_bc::classifier::train(data, epochs, seed, out) {
         Ok(r) => {
@@ -74,11 +58,8 @@ pub fn train(data: &Path, epochs: usize, seed: i64, out: &Path) -> ExitCode {
                 r.seconds,
                 out.display()
             );
-            ExitCode::SUCCESS
+            Ok(ExitCode::SUCCESS)
         }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(EXIT_FAILED)
-        }
+        Err(e) => Err(CliError::failed(e)),
     }
 }

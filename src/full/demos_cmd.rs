@@ -3,7 +3,8 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use super::{EXIT_BAD_INPUT, EXIT_FAILED};
+use crate::cli::{CliError, CliResult};
+
 use aquabot_engine::workflows::demos::Demonstrator;
 use aquabot_spec::task::ObjectKind;
 use aquabot_store::demos::DemoStore;
@@ -21,14 +22,8 @@ pub fn collect(
     out: Option<PathBuf>,
     dagger: Option<(&Path, Option<f64>)>,
     kinds: &[String],
-) -> ExitCode {
-    let loaded = match aquabot_spec::load_task(task) {
-        Ok(t) => t,
-        Err(e) => {
-            eprintln!("{e}");
-            return ExitCode::from(EXIT_BAD_INPUT);
-        }
-    };
+) -> CliResult {
+    let loaded = aquabot_spec::load_task(task).map_err(|e| CliError::BadInput(e.to_string()))?;
     // --kind: each must name a kind of the task's objects.
     let present: Vec<ObjectKind> = loaded.spec.scene.objects.iter().map(|o| o.kind).collect();
     let mut only = Vec::new();
@@ -39,36 +34,28 @@ pub fn collect(
                 let mut names: Vec<&str> = present.iter().map(|p| p.name()).collect();
                 names.sort_unstable();
                 names.dedup();
-                eprintln!(
-                    "error: --kind {k}: task `{}` ({}) has no object of that kind (its kinds: {})",
+                return Err(CliError::bad(format!(
+                    "--kind {k}: task `{}` ({}) has no object of that kind (its kinds: {})",
                     loaded.spec.name,
                     task.display(),
                     names.join(", ")
-                );
-                return ExitCode::from(EXIT_BAD_INPUT);
+                )));
             }
         }
     }
     let demonstrator = loaded.spec.training.demonstrator.as_ref().unwrap_or(&loaded.spec.policy);
     if demonstrator.kind() != "scripted_expert" {
-        eprintln!(
-            "error: {}: demos are collected from a scripted_expert policy, this task's is `{}` \
+        return Err(CliError::bad(format!(
+            "{}: demos are collected from a scripted_expert policy, this task's is `{}` \
              (name one in `training.demonstrator`)",
             task.display(),
             demonstrator.kind()
-        );
-        return ExitCode::from(EXIT_BAD_INPUT);
+        )));
     }
     let out = out.unwrap_or_else(|| default_dataset(task));
     let episodes = episodes.unwrap_or(loaded.spec.training.demos);
-    let robots = match super::default_robots(&aquabot_robot::RobotRequest::default()) {
-        Ok(r) => r,
-        Err(code) => return code,
-    };
-    let rt = match super::runtime() {
-        Ok(rt) => rt,
-        Err(code) => return code,
-    };
+    let robots = super::default_robots(&aquabot_robot::RobotRequest::default())?;
+    let rt = super::runtime()?;
     let result = rt.block_on(async {
         let store = DemoStore::open(&out, true).await?;
         let mut robot = robots.build().map_err(|e| aquabot_store::StoreError::Invalid(e.to_string()))?;
@@ -106,30 +93,20 @@ pub fn collect(
                 r.frames,
                 r.steps
             );
-            ExitCode::SUCCESS
+            Ok(ExitCode::SUCCESS)
         }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(EXIT_FAILED)
-        }
+        Err(e) => Err(CliError::failed(e)),
     }
 }
 
-pub fn list(dataset: &Path) -> ExitCode {
-    let rt = match super::runtime() {
-        Ok(rt) => rt,
-        Err(code) => return code,
-    };
+pub fn list(dataset: &Path) -> CliResult {
+    let rt = super::runtime()?;
     rt.block_on(async {
-        let store = match open_dataset(dataset).await {
-            Ok(s) => s,
-            Err(code) => return code,
-        };
+        let store = open_dataset(dataset).await?;
         let eps = match store.episodes().await {
             Ok(e) => e,
             Err(e) => {
-                eprintln!("error: {e}");
-                return ExitCode::from(EXIT_FAILED);
+                return Err(CliError::failed(e));
             }
         };
         let mut t = comfy_table::Table::new();
@@ -148,25 +125,18 @@ pub fn list(dataset: &Path) -> ExitCode {
         println!("{t}");
         println!("({} episodes)", eps.len());
         store.close().await;
-        ExitCode::SUCCESS
+        Ok(ExitCode::SUCCESS)
     })
 }
 
 /// Prints an episode's steps summary and writes its first and last frames per camera as PNG.
-pub fn show(dataset: &Path, episode: i64, out: Option<PathBuf>) -> ExitCode {
-    let rt = match super::runtime() {
-        Ok(rt) => rt,
-        Err(code) => return code,
-    };
+pub fn show(dataset: &Path, episode: i64, out: Option<PathBuf>) -> CliResult {
+    let rt = super::runtime()?;
     rt.block_on(async {
-        let store = match open_dataset(dataset).await {
-            Ok(s) => s,
-            Err(code) => return code,
-        };
-        let Ok(steps) = store.steps(episode).await else { return ExitCode::from(EXIT_FAILED) };
+        let store = open_dataset(dataset).await?;
+        let steps = store.steps(episode).await.map_err(CliError::failed)?;
         if steps.is_empty() {
-            eprintln!("error: {} has no episode {episode}", dataset.display());
-            return ExitCode::from(EXIT_BAD_INPUT);
+            return Err(CliError::bad(format!("{} has no episode {episode}", dataset.display())));
         }
         let last = steps.last().map_or(0.0, |s| s.t_s);
         println!("episode {episode}: {} steps over {last:.2} s", steps.len());
@@ -181,9 +151,8 @@ pub fn show(dataset: &Path, episode: i64, out: Option<PathBuf>) -> ExitCode {
             );
         }
         if let Some(dir) = out {
-            if std::fs::create_dir_all(&dir).is_err() {
-                return ExitCode::from(EXIT_FAILED);
-            }
+            std::fs::create_dir_all(&dir)
+                .map_err(|e| CliError::failed(format!("cannot create {}: {e}", dir.display())))?;
             for cam in aquabot_engine::workflows::demos::DEMO_CAMERAS {
                 let Ok(frames) = store.frames(episode, cam.name()).await else { continue };
                 for (tag, f) in [("first", frames.first()), ("last", frames.last())] {
@@ -205,38 +174,26 @@ pub fn show(dataset: &Path, episode: i64, out: Option<PathBuf>) -> ExitCode {
             }
         }
         store.close().await;
-        ExitCode::SUCCESS
+        Ok(ExitCode::SUCCESS)
     })
 }
 
-pub fn replay(dataset: &Path, episode: i64, task: &Path) -> ExitCode {
+pub fn replay(dataset: &Path, episode: i64, task: &Path) -> CliResult {
     let loaded = match aquabot_spec::load_task(task) {
         Ok(t) => t,
         Err(e) => {
-            eprintln!("{e}");
-            return ExitCode::from(EXIT_BAD_INPUT);
+            return Err(CliError::BadInput(e.to_string()));
         }
     };
-    let robots = match super::default_robots(&aquabot_robot::RobotRequest::default()) {
-        Ok(r) => r,
-        Err(code) => return code,
-    };
-    let rt = match super::runtime() {
-        Ok(rt) => rt,
-        Err(code) => return code,
-    };
+    let robots = super::default_robots(&aquabot_robot::RobotRequest::default())?;
+    let rt = super::runtime()?;
     rt.block_on(async {
-        let store = match open_dataset(dataset).await {
-            Ok(s) => s,
-            Err(code) => return code,
-        };
-        let (Ok(eps), Ok(steps)) = (store.episodes().await, store.steps(episode).await) else {
-            return ExitCode::from(EXIT_FAILED);
-        };
+        let store = open_dataset(dataset).await?;
+        let eps = store.episodes().await.map_err(CliError::failed)?;
+        let steps = store.steps(episode).await.map_err(CliError::failed)?;
         store.close().await;
         let Some(ep) = eps.iter().find(|e| e.episode_id == episode) else {
-            eprintln!("error: {} has no episode {episode}", dataset.display());
-            return ExitCode::from(EXIT_BAD_INPUT);
+            return Err(CliError::bad(format!("{} has no episode {episode}", dataset.display())));
         };
         if ep.task_sha256 != loaded.sha256 {
             eprintln!("warning: {} differs from the task text the demo was recorded with", task.display());
@@ -248,20 +205,14 @@ pub fn replay(dataset: &Path, episode: i64, task: &Path) -> ExitCode {
                     "replayed episode {episode}: success {success}, largest pose deviation {dev:.4} m over {} steps",
                     steps.len()
                 );
-                ExitCode::SUCCESS
+                Ok(ExitCode::SUCCESS)
             }
-            Err(e) => {
-                eprintln!("error: {e}");
-                ExitCode::from(EXIT_FAILED)
-            }
+            Err(e) => Err(CliError::failed(e)),
         }
     })
 }
 
 /// Opens an existing dataset read-only; a missing or unreadable file is bad input (exit 2).
-async fn open_dataset(dataset: &Path) -> Result<DemoStore, ExitCode> {
-    DemoStore::open(dataset, false).await.map_err(|e| {
-        eprintln!("error: {e}");
-        ExitCode::from(EXIT_BAD_INPUT)
-    })
+async fn open_dataset(dataset: &Path) -> Result<DemoStore, CliError> {
+    DemoStore::open(dataset, false).await.map_err(CliError::bad)
 }

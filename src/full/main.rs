@@ -17,12 +17,10 @@ mod train_cmd;
 
 use std::process::ExitCode;
 
-use cli::{EXIT_BAD_INPUT, EXIT_FAILED};
+use cli::{CliError, CliResult};
 
-/// The async runtime, its failure reported at once (these commands build their exit codes
-/// themselves, not yet through `cli::CliError`).
-fn runtime() -> Result<tokio::runtime::Runtime, ExitCode> {
-    cli::runtime_or_fail().map_err(cli::CliError::report)
+fn runtime() -> Result<tokio::runtime::Runtime, CliError> {
+    cli::runtime_or_fail()
 }
 
 fn main() -> ExitCode {
@@ -30,7 +28,7 @@ fn main() -> ExitCode {
 }
 
 /// Every command the light binary does not run itself.
-fn run(command: cli::Command) -> ExitCode {
+fn run(command: cli::Command) -> CliResult {
     match command {
         cli::Command::Doctor => doctor(),
         cli::Command::Train(args) => train_cmd::train(args),
@@ -54,10 +52,7 @@ fn run(command: cli::Command) -> ExitCode {
         }
         cli::Command::Episode { task, params, seed, json } => match run_cmd::parse_params(&params) {
             Ok(params) => run_cmd::episode(run_cmd::EpisodeArgs { task, params, seed, json }),
-            Err(e) => {
-                eprintln!("error: --params: {e}");
-                ExitCode::from(EXIT_BAD_INPUT)
-            }
+            Err(e) => Err(CliError::bad(format!("--params: {e}"))),
         },
         cli::Command::Sim { command: cli::SimCommand::Snapshot { task, seed, out, resolution } } => {
             sim_cmd::snapshot(&task, seed, &out, resolution)
@@ -101,22 +96,16 @@ fn run(command: cli::Command) -> ExitCode {
         cli::Command::Bench { which: cli::BenchCommand::SelfLearning { json, experiment, episodes, seeds, db } } => {
             bench_cmd::bench_self_learning(&experiment, episodes, seeds, db, json)
         }
-        light => {
-            eprintln!("error: {light:?} is run by `aquabot` itself");
-            ExitCode::from(EXIT_FAILED)
-        }
+        light => Err(CliError::failed(format!("{light:?} is run by `aquabot` itself"))),
     }
 }
 
 /// The robots of the default rig (the embedded simulator), with `request` on top.
-fn default_robots(request: &aquabot_robot::RobotRequest) -> Result<Box<dyn aquabot_robot::RobotFactory>, ExitCode> {
-    aquabot_backends::for_rig(None, request).map_err(|e| {
-        eprintln!("error: {e}");
-        ExitCode::from(EXIT_FAILED)
-    })
+fn default_robots(request: &aquabot_robot::RobotRequest) -> Result<Box<dyn aquabot_robot::RobotFactory>, CliError> {
+    aquabot_backends::for_rig(None, request).map_err(CliError::failed)
 }
 
-fn doctor() -> ExitCode {
+fn doctor() -> CliResult {
     let torch_threads = tch::get_num_threads();
     let cuda = tch::Cuda::is_available();
     let t = tch::Tensor::from_slice(&[1.0f32, 2.0, 3.0]);
@@ -129,11 +118,11 @@ fn doctor() -> ExitCode {
         Ok(v) => println!("opencv:   {v}"),
         Err(e) => {
             println!("opencv:   error: {e}");
-            return ExitCode::from(EXIT_FAILED);
+            return Err(CliError::CheckFailed);
         }
     }
     println!("sqlite:   {}", sqlite_version());
-    ExitCode::SUCCESS
+    Ok(ExitCode::SUCCESS)
 }
 
 fn sqlite_version() -> String {

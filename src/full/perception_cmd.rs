@@ -3,7 +3,7 @@
 use std::path::Path;
 use std::process::ExitCode;
 
-use super::{EXIT_BAD_INPUT, EXIT_FAILED};
+use crate::cli::{CliError, CliResult};
 
 /// Reads `9x6` as (9, 6).
 fn parse_pattern(s: &str) -> Option<(usize, usize)> {
@@ -12,60 +12,48 @@ fn parse_pattern(s: &str) -> Option<(usize, usize)> {
     (a >= 2 && b >= 2).then_some((a, b))
 }
 
-pub fn calibrate_intrinsics(pattern: &str, square_m: f64, out: &Path, images: &[std::path::PathBuf]) -> ExitCode {
+pub fn calibrate_intrinsics(pattern: &str, square_m: f64, out: &Path, images: &[std::path::PathBuf]) -> CliResult {
     use aquabot_perception::calib::{calibrate_intrinsics, find_chessboard, save_intrinsics, BoardGeometry};
     let Some(inner_corners) = parse_pattern(pattern) else {
-        eprintln!("error: --pattern: expected inner corners as COLSxROWS (each >= 2), e.g. 9x6, got `{pattern}`");
-        return ExitCode::from(EXIT_BAD_INPUT);
+        return Err(CliError::BadInput(format!(
+            "error: --pattern: expected inner corners as COLSxROWS (each >= 2), e.g. 9x6, got `{pattern}`"
+        )));
     };
     if !(square_m.is_finite() && square_m > 0.0) {
-        eprintln!("error: --square-m must be > 0, got {square_m}");
-        return ExitCode::from(EXIT_BAD_INPUT);
+        return Err(CliError::bad(format!("--square-m must be > 0, got {square_m}")));
     }
     let board = BoardGeometry { inner_corners, square_m };
     let mut views = Vec::new();
     let mut size = None;
     for path in images {
-        let bytes = match std::fs::read(path) {
-            Ok(b) => b,
-            Err(e) => {
-                eprintln!("error: {}: {e}", path.display());
-                return ExitCode::from(EXIT_BAD_INPUT);
-            }
-        };
+        let bytes = std::fs::read(path).map_err(|e| CliError::bad(format!("{}: {e}", path.display())))?;
         let (w, h, rgb) = match aquabot_perception::decode_image(&bytes) {
             Ok(img) => img,
             Err(e) => {
-                eprintln!("error: {}: {e}", path.display());
-                return ExitCode::from(EXIT_BAD_INPUT);
+                return Err(CliError::bad(format!("{}: {e}", path.display())));
             }
         };
         if *size.get_or_insert((w, h)) != (w, h) {
-            eprintln!("error: {}: {w}x{h}, the first image is {:?}: one camera at a time", path.display(), size);
-            return ExitCode::from(EXIT_BAD_INPUT);
+            return Err(CliError::BadInput(format!(
+                "error: {}: {w}x{h}, the first image is {:?}: one camera at a time",
+                path.display(),
+                size
+            )));
         }
         match find_chessboard(w, h, &rgb, &board) {
             Ok(Some(corners)) => views.push(corners),
             Ok(None) => println!("no {pattern} board in {}", path.display()),
             Err(e) => {
-                eprintln!("error: {}: {e}", path.display());
-                return ExitCode::from(EXIT_FAILED);
+                return Err(CliError::failed(format!("{}: {e}", path.display())));
             }
         }
     }
     println!("found the board in {} of {} images", views.len(), images.len());
-    let Some((w, h)) = size else { return ExitCode::from(EXIT_BAD_INPUT) };
-    let calib = match calibrate_intrinsics(&views, &board, w, h) {
-        Ok(c) => c,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_FAILED);
-        }
+    let Some((w, h)) = size else {
+        return Err(CliError::bad("no image could be read: nothing to calibrate"));
     };
-    if let Err(e) = save_intrinsics(out, &calib) {
-        eprintln!("error: {e}");
-        return ExitCode::from(EXIT_FAILED);
-    }
+    let calib = calibrate_intrinsics(&views, &board, w, h).map_err(CliError::failed)?;
+    save_intrinsics(out, &calib).map_err(CliError::failed)?;
     let k = &calib.intrinsics.camera_matrix;
     println!(
         "fx {:.2} fy {:.2} cx {:.2} cy {:.2} px, distortion {:?}, RMS reprojection {:.3} px",
@@ -77,40 +65,27 @@ pub fn calibrate_intrinsics(pattern: &str, square_m: f64, out: &Path, images: &[
         calib.rms_px
     );
     println!("wrote {}", out.display());
-    ExitCode::SUCCESS
+    Ok(ExitCode::SUCCESS)
 }
 
-pub fn calibrate_rig(views: &Path, out_dir: &Path) -> ExitCode {
+pub fn calibrate_rig(views: &Path, out_dir: &Path) -> CliResult {
     use aquabot_perception::rig::{calibrate_rig, save_pool_camera, Survey};
     let survey: Survey = match aquabot_spec::load_data(views) {
         Ok(s) => s,
         Err(e) => {
-            eprintln!("{e}");
-            return ExitCode::from(EXIT_BAD_INPUT);
+            return Err(CliError::BadInput(e.to_string()));
         }
     };
     if let Some(problem) = survey_problem(&survey) {
-        eprintln!("{}: {problem}", views.display());
-        return ExitCode::from(EXIT_BAD_INPUT);
+        return Err(CliError::BadInput(format!("{}: {problem}", views.display())));
     }
     let dir = views.parent().unwrap_or(Path::new("."));
-    let fits = match calibrate_rig(&survey, dir) {
-        Ok(f) => f,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_FAILED);
-        }
-    };
-    if let Err(e) = std::fs::create_dir_all(out_dir) {
-        eprintln!("error: cannot create {}: {e}", out_dir.display());
-        return ExitCode::from(EXIT_FAILED);
-    }
+    let fits = calibrate_rig(&survey, dir).map_err(CliError::failed)?;
+    std::fs::create_dir_all(out_dir)
+        .map_err(|e| CliError::failed(format!("cannot create {}: {e}", out_dir.display())))?;
     for (cam, fit) in &fits {
         let path = out_dir.join(format!("{}.yaml", cam.name));
-        if let Err(e) = save_pool_camera(&path, cam, fit) {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_FAILED);
-        }
+        save_pool_camera(&path, cam, fit).map_err(CliError::failed)?;
         println!(
             "{}: eye at [{:.3}, {:.3}, {:.3}] m, {} corners from {} views, RMS reprojection {:.3} px -> {}",
             cam.name,
@@ -123,7 +98,7 @@ pub fn calibrate_rig(views: &Path, out_dir: &Path) -> ExitCode {
             path.display()
         );
     }
-    ExitCode::SUCCESS
+    Ok(ExitCode::SUCCESS)
 }
 
 /// What is wrong with a survey beyond its types, if anything.
@@ -145,35 +120,27 @@ fn survey_problem(s: &aquabot_perception::rig::Survey) -> Option<String> {
     None
 }
 
-pub fn sim_survey(task: &Path, out: &Path, views: usize, seed: u64) -> ExitCode {
-    let task = match aquabot_spec::load_task(task) {
-        Ok(t) => t,
-        Err(e) => {
-            eprintln!("{e}");
-            return ExitCode::from(EXIT_BAD_INPUT);
-        }
-    };
+pub fn sim_survey(task: &Path, out: &Path, views: usize, seed: u64) -> CliResult {
+    let task = aquabot_spec::load_task(task).map_err(|e| CliError::BadInput(e.to_string()))?;
     match aquabot_backends::write_sim_survey(&task.spec.scene, out, views, seed) {
         Ok(path) => {
             println!("wrote {views} views of 2 cameras; next: aquabot calibrate rig {} --out-dir DIR", path.display());
-            ExitCode::SUCCESS
+            Ok(ExitCode::SUCCESS)
         }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(EXIT_FAILED)
-        }
+        Err(e) => Err(CliError::failed(e)),
     }
 }
 
-pub fn calibrate_jaws(out: &Path, max_value: Option<u8>, max_chroma: Option<u8>, samples: &[String]) -> ExitCode {
+pub fn calibrate_jaws(out: &Path, max_value: Option<u8>, max_chroma: Option<u8>, samples: &[String]) -> CliResult {
     use aquabot_perception::gripper::{JawGauge, DEFAULT_MAX_CHROMA, DEFAULT_MAX_VALUE};
     let (max_value, max_chroma) = (max_value.unwrap_or(DEFAULT_MAX_VALUE), max_chroma.unwrap_or(DEFAULT_MAX_CHROMA));
     let mut frames = Vec::with_capacity(samples.len());
     for s in samples {
         let parsed = s.rsplit_once('=').and_then(|(p, o)| o.trim().parse::<f64>().ok().map(|o| (p, o)));
         let Some((path, opening)) = parsed.filter(|(_, o)| (0.0..=1.0).contains(o)) else {
-            eprintln!("error: `{s}`: expected IMAGE=OPENING with the opening in [0, 1], e.g. open.png=1");
-            return ExitCode::from(EXIT_BAD_INPUT);
+            return Err(CliError::BadInput(format!(
+                "error: `{s}`: expected IMAGE=OPENING with the opening in [0, 1], e.g. open.png=1"
+            )));
         };
         let decoded = std::fs::read(path)
             .map_err(|e| e.to_string())
@@ -181,8 +148,7 @@ pub fn calibrate_jaws(out: &Path, max_value: Option<u8>, max_chroma: Option<u8>,
         let (width, height, rgb) = match decoded {
             Ok(img) => img,
             Err(e) => {
-                eprintln!("error: {path}: {e}");
-                return ExitCode::from(EXIT_BAD_INPUT);
+                return Err(CliError::bad(format!("{path}: {e}")));
             }
         };
         let frame = aquabot_robot::Frame {
@@ -196,17 +162,8 @@ pub fn calibrate_jaws(out: &Path, max_value: Option<u8>, max_chroma: Option<u8>,
         frames.push((frame, opening));
     }
     let refs: Vec<(&aquabot_robot::Frame, f64)> = frames.iter().map(|(f, o)| (f, *o)).collect();
-    let gauge = match JawGauge::calibrate(&refs, max_value, max_chroma) {
-        Ok(g) => g,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_FAILED);
-        }
-    };
-    if let Err(e) = gauge.save(out) {
-        eprintln!("error: {e}");
-        return ExitCode::from(EXIT_FAILED);
-    }
+    let gauge = JawGauge::calibrate(&refs, max_value, max_chroma).map_err(CliError::failed)?;
+    gauge.save(out).map_err(CliError::failed)?;
     println!(
         "{} images, {} rows, opening = {:.3} + {:.3} x gap, RMS {:.3}; wrote {}",
         frames.len(),
@@ -216,24 +173,12 @@ pub fn calibrate_jaws(out: &Path, max_value: Option<u8>, max_chroma: Option<u8>,
         gauge.rms,
         out.display()
     );
-    ExitCode::SUCCESS
+    Ok(ExitCode::SUCCESS)
 }
 
-pub fn rig_check(rig: &Path, seconds: f64, json: bool) -> ExitCode {
-    let rig = match aquabot_spec::load_rig(rig) {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("{e}");
-            return ExitCode::from(EXIT_BAD_INPUT);
-        }
-    };
-    let check = match aquabot_perception::rig::check_rig(&rig, seconds) {
-        Ok(c) => c,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_FAILED);
-        }
-    };
+pub fn rig_check(rig: &Path, seconds: f64, json: bool) -> CliResult {
+    let rig = aquabot_spec::load_rig(rig).map_err(|e| CliError::BadInput(e.to_string()))?;
+    let check = aquabot_perception::rig::check_rig(&rig, seconds).map_err(CliError::failed)?;
     if json {
         println!("{}", serde_json::to_string(&check).unwrap_or_default());
     } else {
@@ -249,8 +194,8 @@ pub fn rig_check(rig: &Path, seconds: f64, json: bool) -> ExitCode {
         println!("{} fixes: {} good, {} degraded, {} none", check.fixes.len(), check.good, check.degraded, check.none);
     }
     if check.good > 0 {
-        ExitCode::SUCCESS
+        Ok(ExitCode::SUCCESS)
     } else {
-        ExitCode::from(EXIT_FAILED)
+        Err(CliError::CheckFailed)
     }
 }

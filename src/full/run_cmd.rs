@@ -2,12 +2,13 @@
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+
+use crate::cli::{CliError, CliResult};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::{EXIT_BAD_INPUT, EXIT_FAILED};
 use aquabot_engine::clock::SimClock;
 use aquabot_engine::episode::{run_episode, EpisodePlan};
 use aquabot_engine::workflows::campaign::{run_campaign, CampaignSummary, Progress, RunOptions, TrialReport};
@@ -76,37 +77,21 @@ pub struct RunArgs {
     pub localisation: Option<aquabot_spec::rig::LocalisationMode>,
 }
 
-pub fn run(args: RunArgs) -> ExitCode {
+pub fn run(args: RunArgs) -> CliResult {
     let exp = match aquabot_spec::load_experiment(&args.experiment) {
         Ok(e) => e,
         Err(e) => {
-            eprintln!("{e}");
-            return ExitCode::from(EXIT_BAD_INPUT);
+            return Err(CliError::BadInput(e.to_string()));
         }
     };
-    let rt = match super::runtime() {
-        Ok(rt) => rt,
-        Err(code) => return code,
-    };
+    let rt = super::runtime()?;
     let db = args.db.unwrap_or_else(|| exp.store_path());
     let opts = RunOptions { episodes: args.episodes, seed: args.seed, pace: args.pace, ..RunOptions::default() };
     let request = RobotRequest { localisation: args.localisation, ..RobotRequest::default() };
-    let robots = match aquabot_backends::for_rig(exp.rig.as_ref(), &request) {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_FAILED);
-        }
-    };
+    let robots = aquabot_backends::for_rig(exp.rig.as_ref(), &request).map_err(CliError::failed)?;
     let stop = Arc::new(AtomicBool::new(false));
     rt.block_on(async {
-        let store = match SqliteStore::open(&db).await {
-            Ok(s) => s,
-            Err(e) => {
-                eprintln!("error: {e}");
-                return ExitCode::from(EXIT_FAILED);
-            }
-        };
+        let store = SqliteStore::open(&db).await.map_err(CliError::failed)?;
         {
             let stop = stop.clone();
             tokio::spawn(async move {
@@ -133,16 +118,14 @@ pub fn run(args: RunArgs) -> ExitCode {
                     learning_curve_png(&db, &summary.study).await;
                 }
                 if summary.interrupted {
-                    eprintln!("stopped before the budget was met; run the same command again to carry on");
-                    ExitCode::from(EXIT_FAILED)
+                    Err(CliError::Failed(
+                        "stopped before the budget was met; run the same command again to carry on".into(),
+                    ))
                 } else {
-                    ExitCode::SUCCESS
+                    Ok(ExitCode::SUCCESS)
                 }
             }
-            Err(e) => {
-                eprintln!("error: {e}");
-                ExitCode::from(EXIT_FAILED)
-            }
+            Err(e) => Err(CliError::failed(e)),
         }
     })
 }
@@ -215,24 +198,17 @@ pub fn parse_params(s: &str) -> Result<Vec<(Axis, f64)>, String> {
         .collect()
 }
 
-pub fn episode(args: EpisodeArgs) -> ExitCode {
-    let task = match aquabot_spec::load_task(&args.task) {
-        Ok(t) => t,
-        Err(e) => {
-            eprintln!("{e}");
-            return ExitCode::from(EXIT_BAD_INPUT);
-        }
-    };
+pub fn episode(args: EpisodeArgs) -> CliResult {
+    let task = aquabot_spec::load_task(&args.task).map_err(|e| CliError::BadInput(e.to_string()))?;
     for (a, _) in &args.params {
         if !task.spec.speed.dimensions.contains(a) {
-            eprintln!("error: --params: `{a}` is not a speed dimension of task `{}`", task.spec.name);
-            return ExitCode::from(EXIT_BAD_INPUT);
+            return Err(CliError::BadInput(format!(
+                "error: --params: `{a}` is not a speed dimension of task `{}`",
+                task.spec.name
+            )));
         }
     }
-    let rt = match super::runtime() {
-        Ok(rt) => rt,
-        Err(code) => return code,
-    };
+    let rt = super::runtime()?;
     let gains = task.spec.speed.gains(&args.params);
     let built =
         aquabot_backends::for_rig(None, &RobotRequest::default()).map_err(|e| e.to_string()).and_then(|robots| {
@@ -242,8 +218,7 @@ pub fn episode(args: EpisodeArgs) -> ExitCode {
     let (mut robot, jaw_gauge) = match built {
         Ok(b) => b,
         Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_FAILED);
+            return Err(CliError::failed(e));
         }
     };
     let plan = EpisodePlan {
@@ -290,14 +265,11 @@ pub fn episode(args: EpisodeArgs) -> ExitCode {
                 }
             }
             if r.success() {
-                ExitCode::SUCCESS
+                Ok(ExitCode::SUCCESS)
             } else {
-                ExitCode::from(EXIT_FAILED)
+                Err(CliError::CheckFailed)
             }
         }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(EXIT_FAILED)
-        }
+        Err(e) => Err(CliError::failed(e)),
     }
 }

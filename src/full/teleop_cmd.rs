@@ -3,10 +3,11 @@
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
+
+use crate::cli::{CliError, CliResult};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-use super::{EXIT_BAD_INPUT, EXIT_FAILED};
 use aquabot_engine::clock::SimClock;
 use aquabot_engine::episode::Outcome;
 use aquabot_engine::teleop::{
@@ -23,34 +24,15 @@ pub struct TeleopArgs {
     pub pace: f64,
 }
 
-pub fn teleop(args: TeleopArgs) -> ExitCode {
-    let loaded = match aquabot_spec::load_task(&args.task) {
-        Ok(t) => t,
-        Err(e) => {
-            eprintln!("{e}");
-            return ExitCode::from(EXIT_BAD_INPUT);
-        }
-    };
+pub fn teleop(args: TeleopArgs) -> CliResult {
+    let loaded = aquabot_spec::load_task(&args.task).map_err(|e| CliError::BadInput(e.to_string()))?;
     if !(args.pace.is_finite() && args.pace > 0.0) {
-        eprintln!("error: --pace must be a positive number, got {}", args.pace);
-        return ExitCode::from(EXIT_BAD_INPUT);
+        return Err(CliError::bad(format!("--pace must be a positive number, got {}", args.pace)));
     }
-    let rt = match super::runtime() {
-        Ok(rt) => rt,
-        Err(code) => return code,
-    };
+    let rt = super::runtime()?;
     // Opened last: the keyboard puts the terminal in raw mode until the source is dropped.
-    let source = match open_source(args.input.as_deref()) {
-        Ok(s) => s,
-        Err(message) => {
-            eprintln!("error: {message}");
-            return ExitCode::from(EXIT_BAD_INPUT);
-        }
-    };
-    let robots = match super::default_robots(&aquabot_robot::RobotRequest::default()) {
-        Ok(r) => r,
-        Err(code) => return code,
-    };
+    let source = open_source(args.input.as_deref()).map_err(CliError::bad)?;
+    let robots = super::default_robots(&aquabot_robot::RobotRequest::default())?;
     let line = StatusLine::new();
     line.event(&format!("{}: {}", loaded.spec.name, source.describe()));
     let stop = Arc::new(AtomicBool::new(false));
@@ -91,12 +73,9 @@ pub fn teleop(args: TeleopArgs) -> ExitCode {
                 if r.reset_failures > 0 { format!(", {} failed resets", r.reset_failures) } else { String::new() },
                 if r.interrupted { " (interrupted)" } else { "" }
             );
-            ExitCode::SUCCESS
+            Ok(ExitCode::SUCCESS)
         }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(EXIT_FAILED)
-        }
+        Err(e) => Err(CliError::failed(e)),
     }
 }
 

@@ -3,18 +3,14 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use crate::cli::{TrainArgs, EXIT_BAD_INPUT, EXIT_FAILED};
+use crate::cli::{CliError, CliResult};
+
+use crate::cli::TrainArgs;
 
 /// Trains BC on a dataset; prints per-epoch train and validation losses; keeps the best.
-pub fn train(args: TrainArgs) -> ExitCode {
+pub fn train(args: TrainArgs) -> CliResult {
     use aquabot_bc::bc_train::{load_dataset, train, TrainConfig};
-    let task = match aquabot_spec::load_task(&args.task) {
-        Ok(t) => t,
-        Err(e) => {
-            eprintln!("{e}");
-            return ExitCode::from(EXIT_BAD_INPUT);
-        }
-    };
+    let task = aquabot_spec::load_task(&args.task).map_err(|e| CliError::BadInput(e.to_string()))?;
     let mut settings = task.spec.training.clone();
     if args.paper_size {
         let paper = aquabot_spec::task::Training::default();
@@ -30,26 +26,14 @@ pub fn train(args: TrainArgs) -> ExitCode {
     let out =
         args.out.unwrap_or_else(|| PathBuf::from("runs/checkpoints").join(format!("{}.safetensors", task.spec.name)));
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        if let Err(e) = std::fs::create_dir_all(dir) {
-            eprintln!("error: {}: {e}", dir.display());
-            return ExitCode::from(EXIT_FAILED);
-        }
+        std::fs::create_dir_all(dir).map_err(|e| CliError::failed(format!("{}: {e}", dir.display())))?;
     }
-    let rt = match super::runtime() {
-        Ok(rt) => rt,
-        Err(code) => return code,
-    };
+    let rt = super::runtime()?;
     let loading = std::time::Instant::now();
     // The stages the cloned policy drives: those without a policy of their own.
     let driven: Vec<usize> =
         task.spec.stages.iter().enumerate().filter(|(_, s)| s.policy.is_none()).map(|(i, _)| i).collect();
-    let ds = match rt.block_on(load_dataset(&args.dataset, &cfg.net, Some(&driven))) {
-        Ok(d) => d,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_BAD_INPUT);
-        }
-    };
+    let ds = rt.block_on(load_dataset(&args.dataset, &cfg.net, Some(&driven))).map_err(CliError::bad)?;
     println!(
         "{}: {} episodes, {} samples, decoded in {:.1} s",
         args.dataset.display(),
@@ -77,11 +61,8 @@ pub fn train(args: TrainArgs) -> ExitCode {
                 started.elapsed().as_secs_f64(),
                 task.spec.name
             );
-            ExitCode::SUCCESS
+            Ok(ExitCode::SUCCESS)
         }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(EXIT_FAILED)
-        }
+        Err(e) => Err(CliError::failed(e)),
     }
 }
