@@ -85,7 +85,7 @@ async fn ask_inner(args: &AskArgs) -> Result<String, CliError> {
                 params: param_values(&s.params, &exp.parameter_space()),
                 mode: s.mode,
                 seed: aquabot_types::rng::trial_seed(e.seed, number) as i64,
-                backend: "external".into(),
+                backend: aquabot_types::Backend::External.name().into(),
                 task_name: Some(exp.task.spec.name.clone()),
                 task_sha256: Some(exp.task.sha256.clone()),
                 policy_kind: None,

@@ -92,8 +92,8 @@ impl SimRobots {
 }
 
 impl RobotFactory for SimRobots {
-    fn backend(&self) -> &'static str {
-        "sim"
+    fn backend(&self) -> aquabot_types::Backend {
+        aquabot_types::Backend::Sim
     }
     fn localisation(&self) -> LocalisationMode {
         self.config.localisation

@@ -315,8 +315,8 @@ struct FlakyCameras {
 }
 
 impl Robot for FlakyCameras {
-    fn backend(&self) -> &'static str {
-        "sim"
+    fn backend(&self) -> aquabot_robot::Backend {
+        aquabot_robot::Backend::Sim
     }
     fn time_s(&self) -> f64 {
         self.sim.time_s()

@@ -17,14 +17,14 @@
 use aquabot_spec::rig::LocalisationMode;
 use aquabot_spec::task::Scene;
 pub use aquabot_types::{
-    action, CameraId, Command, Fault, FixQuality, Frame, GripTruth, GroundTruth, ObjectTruth, PoseEstimate,
+    action, Backend, CameraId, Command, Fault, FixQuality, Frame, GripTruth, GroundTruth, ObjectTruth, PoseEstimate,
     Proprioception, RobotError,
 };
 
 /// A vehicle the engine can drive.
 pub trait Robot: Send {
-    /// The backend's name as recorded with each trial: `sim`, `mavlink`, ...
-    fn backend(&self) -> &'static str;
+    /// Which kind of robot this is, as recorded with each trial.
+    fn backend(&self) -> Backend;
     /// Robot time now, seconds.
     fn time_s(&self) -> f64;
     /// Sets the command held until the next call.
@@ -97,7 +97,7 @@ pub struct RobotRequest {
 /// Where workflows get their robot: chosen by the rig's backend, never named by the engine.
 pub trait RobotFactory: Send + Sync {
     /// The backend's name, as each robot it builds reports it.
-    fn backend(&self) -> &'static str;
+    fn backend(&self) -> Backend;
     /// How the robots it builds localise (recorded with each trial).
     fn localisation(&self) -> LocalisationMode;
     /// Square resolution of the onboard cameras the robots it builds render.

@@ -13,8 +13,8 @@ use nalgebra::Vector3;
 use aquabot_robot::{Robot, Simulation};
 use aquabot_types::rng::Rng;
 use aquabot_types::{
-    CameraId, Command, Fault, FixQuality, Frame, GripTruth, GroundTruth, Intrinsics, LocaliserSetup, ObjectTruth,
-    PoolCamera, PoolLocaliser, PoseEstimate, Proprioception, RobotError,
+    Backend, CameraId, Command, Fault, FixQuality, Frame, GripTruth, GroundTruth, Intrinsics, LocaliserSetup,
+    ObjectTruth, PoolCamera, PoolLocaliser, PoseEstimate, Proprioception, RobotError,
 };
 
 use crate::render::{CameraModel, Renderer, HULL_MARKER_THICKNESS_M};
@@ -412,8 +412,8 @@ impl SimRobot {
 }
 
 impl Robot for SimRobot {
-    fn backend(&self) -> &'static str {
-        "sim"
+    fn backend(&self) -> Backend {
+        Backend::Sim
     }
 
     fn time_s(&self) -> f64 {

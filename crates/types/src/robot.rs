@@ -176,11 +176,36 @@ pub enum Fault {
     LinkLost(String),
 }
 
+/// Which kind of robot acted in a trial, as `aquabot_trials.backend` records it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Backend {
+    /// The embedded simulator.
+    Sim,
+    /// A robot the engine does not drive: a trial told through ask/tell (a person, another tool).
+    External,
+}
+
+impl Backend {
+    /// The name stored with each trial.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Backend::Sim => "sim",
+            Backend::External => "external",
+        }
+    }
+}
+
+impl std::fmt::Display for Backend {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// Errors of robot operations other than faults.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum RobotError {
     #[error("{backend} does not support {what}")]
-    Unsupported { backend: &'static str, what: &'static str },
+    Unsupported { backend: Backend, what: &'static str },
     #[error("robot faulted: {0}")]
     Faulted(#[from] Fault),
     #[error("bad scene: {0}")]

@@ -356,7 +356,7 @@ where
                     params: param_values(&params, &space),
                     mode,
                     seed: trial_seed_value as i64,
-                    backend: robot.backend().into(),
+                    backend: robot.backend().name().into(),
                     task_name: Some(task.spec.name.clone()),
                     task_sha256: Some(task.sha256.clone()),
                     policy_kind: Some(setting.policy_kind),
