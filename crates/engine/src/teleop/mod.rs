@@ -42,17 +42,17 @@ pub use input::{
 use crate::core::clock::Clock;
 use crate::core::policy::{ActionChunk, Needs, Observation, Policy};
 use crate::episode::{run_episode_with, EpisodePlan, Outcome};
-use crate::workflows::demos::{DemoRecorder, ACTION_HZ, DEMO_CAMERAS, FRAME_HZ};
+use crate::workflows::demos::{DemoRecorder, DEMO_CAMERAS};
 use crate::EngineError;
 use aquabot_robot::action::DIM;
 use aquabot_robot::Robot;
 use aquabot_spec::{Loaded, TaskSpec};
-use aquabot_store::demos::{DemoStore, NewDemo};
+use aquabot_store::demos::DemoStore;
 use aquabot_store::TelemetryRow;
 use aquabot_types::rng::trial_seed;
 
 /// The teleop policy reads the operator every low-level tick (100 Hz), so input latency stays
-/// one tick; the recorder still keeps actions at [`ACTION_HZ`].
+/// one tick; the recorder still keeps actions at [`crate::workflows::demos::ACTION_HZ`].
 pub const TELEOP_CONTROL_HZ: f64 = 100.0;
 
 /// Why an input source could not be opened.
@@ -233,7 +233,7 @@ pub async fn teleop_session<C: Clock>(
         }
     };
     // The task's base speed on its tuned axes, as `demos collect` records the expert.
-    let gains = crate::workflows::demos::base_gains(&task.spec);
+    let gains = task.spec.speed.gains(&[]);
     let mut report = TeleopReport::default();
     let mut episode = 0i64;
     let mut attempt = 1u32;
@@ -280,7 +280,7 @@ pub async fn teleop_session<C: Clock>(
         match control {
             Control::Save => {
                 let (steps, frames) = (rec.steps.len(), rec.frames.len());
-                let episode_id = save_take(store, task, episode_seed, &source_label, &r, rec).await?;
+                let episode_id = store.save(&rec.into_demo(task, episode_seed, source_label.clone(), &r)).await?;
                 report.saved.push(SavedEpisode { episode_id, seed: episode_seed, success: r.success() });
                 lock(&shared).saved = report.saved.len();
                 let saved = TeleopEvent::Saved { seed: episode_seed, episode_id, success: r.success(), steps, frames };
@@ -316,31 +316,6 @@ impl Shared {
         self.seed = seed;
         self.attempt = attempt;
     }
-}
-
-/// Stores a take the operator saved, in one transaction; returns its episode id.
-async fn save_take(
-    store: &DemoStore,
-    task: &Loaded<TaskSpec>,
-    seed: u64,
-    source: &str,
-    r: &crate::episode::EpisodeResult,
-    rec: DemoRecorder,
-) -> Result<i64, EngineError> {
-    Ok(store
-        .save(&NewDemo {
-            task_name: task.spec.name.clone(),
-            task_sha256: task.sha256.clone(),
-            seed,
-            source: source.to_string(),
-            success: r.success(),
-            completion_time_s: r.completion_time_s,
-            frame_hz: FRAME_HZ,
-            action_hz: ACTION_HZ,
-            frames: rec.frames,
-            steps: rec.steps,
-        })
-        .await?)
 }
 
 fn emit(shared: &Mutex<Shared>, event: &TeleopEvent<'_>) {

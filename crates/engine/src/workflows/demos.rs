@@ -9,7 +9,7 @@ use std::sync::{Arc, Mutex};
 
 use crate::core::clock::SimClock;
 use crate::core::policy::{ActionChunk, Needs, Observation, Policy};
-use crate::episode::{run_episode_with, EpisodePlan, EpisodeRecorder, PolicyFactory};
+use crate::episode::{run_episode_with, EpisodePlan, EpisodeRecorder, EpisodeResult, PolicyFactory};
 use crate::EngineError;
 use aquabot_robot::{CameraId, Command, Frame, PoseEstimate, Proprioception};
 use aquabot_robot::{Robot, RobotFactory};
@@ -36,6 +36,24 @@ pub struct DemoRecorder {
     pub encode_errors: usize,
     /// Where the label comes from when the executed action is not the demonstrator's (DAgger).
     pub label: Option<SharedLabel>,
+}
+
+impl DemoRecorder {
+    /// The recorded episode as a dataset stores it (one transaction), from `source`.
+    pub fn into_demo(self, task: &Loaded<TaskSpec>, seed: u64, source: String, r: &EpisodeResult) -> NewDemo {
+        NewDemo {
+            task_name: task.spec.name.clone(),
+            task_sha256: task.sha256.clone(),
+            seed,
+            source,
+            success: r.success(),
+            completion_time_s: r.completion_time_s,
+            frame_hz: FRAME_HZ,
+            action_hz: ACTION_HZ,
+            frames: self.frames,
+            steps: self.steps,
+        }
+    }
 }
 
 impl EpisodeRecorder for DemoRecorder {
@@ -304,7 +322,7 @@ pub async fn collect(
             task: &spec,
             task_dir: task.dir(),
             policy_override: None,
-            gains: base_gains(&spec),
+            gains: spec.speed.gains(&[]),
             seed: episode_seed,
             telemetry_hz: 1.0,
             record_cameras: DEMO_CAMERAS.to_vec(),
@@ -323,31 +341,14 @@ pub async fn collect(
         }
         report.frames += rec.frames.len();
         report.steps += rec.steps.len();
-        store
-            .save(&NewDemo {
-                task_name: task.spec.name.clone(),
-                task_sha256: task.sha256.clone(),
-                seed: episode_seed,
-                source: match demonstrator {
-                    Demonstrator::Expert => format!("{}{only}", spec.policy.kind()),
-                    Demonstrator::Dagger { checkpoint, .. } => format!("dagger:{}{only}", checkpoint.display()),
-                },
-                success: r.success(),
-                completion_time_s: r.completion_time_s,
-                frame_hz: FRAME_HZ,
-                action_hz: ACTION_HZ,
-                frames: rec.frames,
-                steps: rec.steps,
-            })
-            .await?;
+        let source = match demonstrator {
+            Demonstrator::Expert => format!("{}{only}", spec.policy.kind()),
+            Demonstrator::Dagger { checkpoint, .. } => format!("dagger:{}{only}", checkpoint.display()),
+        };
+        store.save(&rec.into_demo(task, episode_seed, source, &r)).await?;
         report.saved += 1;
     }
     Ok(report)
-}
-
-/// The task's base speed on its tuned axes (1 elsewhere).
-pub(crate) fn base_gains(task: &TaskSpec) -> [f64; 6] {
-    task.speed.gains(&[])
 }
 
 /// Plays recorded actions back by time (each held until the next).
@@ -395,7 +396,7 @@ pub async fn replay(
         task: &spec,
         task_dir: task.dir(),
         policy_override: None,
-        gains: base_gains(&spec),
+        gains: spec.speed.gains(&[]),
         seed,
         telemetry_hz: 1.0,
         record_cameras: Vec::new(),
