@@ -136,6 +136,20 @@ fn the_engine_core_names_no_policy_kind_workflow_or_driver() {
     }
 }
 
+/// Setup errors are types a caller can match on, not strings: no `Setup(String)` variant, and no
+/// engine or factory function returns `Result<_, String>`.
+#[test]
+fn engine_and_factory_errors_are_types_not_strings() {
+    for dir in ["crates/engine/src", "crates/backends/src"] {
+        for f in rust_files(&repo().join(dir)) {
+            let text = code(&f);
+            for stringly in ["Setup(String)", ", String>"] {
+                assert!(!text.contains(stringly), "{} has `{stringly}`: give the error a type", f.display());
+            }
+        }
+    }
+}
+
 #[test]
 fn the_light_binary_loads_neither_libtorch_nor_opencv_and_the_full_one_both() {
     let libs = |exe: &str| {

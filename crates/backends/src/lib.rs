@@ -26,16 +26,25 @@ use aquabot_types::{CameraId, Frame, PoolLocaliser, RobotError};
 
 #[derive(Debug, thiserror::Error)]
 pub enum BackendError {
-    #[error("{0}")]
-    Setup(String),
+    /// The rig names a backend that cannot connect a vehicle.
+    #[error("{}: backend `external`: no backend connects a real vehicle yet (MAVLink and vendor \
+             bridges are planned); campaigns run on `backend: sim`", .rig.display())]
+    NoVehicle { rig: PathBuf },
+    /// The rig's pool cameras (calibration, pose) do not load.
+    #[error("rig {}: {source}", .rig.display())]
+    Rig { rig: PathBuf, source: PerceptionError },
+    #[error("{}: {source}", .path.display())]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("the simulator has no pool cameras")]
+    NoPoolCameras,
     #[error(transparent)]
     Robot(#[from] RobotError),
     #[error(transparent)]
     Perception(#[from] PerceptionError),
 }
 
-fn io_err(path: &Path, what: impl std::fmt::Display) -> BackendError {
-    BackendError::Setup(format!("{}: {what}", path.display()))
+fn io_err(path: &Path, source: std::io::Error) -> BackendError {
+    BackendError::Io { path: path.to_path_buf(), source }
 }
 
 /// The simulated robot's default onboard camera resolution (square, pixels).
@@ -49,16 +58,12 @@ pub fn for_rig(rig: Option<&Loaded<RigSpec>>, request: &RobotRequest) -> Result<
     let mut sim = SimConfig::default();
     if let Some(rig) = rig {
         if rig.spec.backend == RigBackend::External {
-            return Err(BackendError::Setup(format!(
-                "{}: backend `external`: no backend connects a real vehicle yet (MAVLink and vendor \
-                 bridges are planned); campaigns run on `backend: sim`",
-                rig.path.display()
-            )));
+            return Err(BackendError::NoVehicle { rig: rig.path.clone() });
         }
         sim.localisation = rig.spec.localisation;
         if rig.spec.pool_cameras.iter().all(|c| c.calibration.is_some()) {
             let cameras =
-                rig_cameras(rig, None).map_err(|e| BackendError::Setup(format!("rig {}: {e}", rig.path.display())))?;
+                rig_cameras(rig, None).map_err(|source| BackendError::Rig { rig: rig.path.clone(), source })?;
             sim.pool_calibration = Some(cameras);
         }
     }
@@ -123,7 +128,7 @@ pub fn write_sim_survey(
     std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
     let mut robot = SimRobot::new(SimConfig::default());
     robot.reset_scene(scene, seed, None)?;
-    let setup = || BackendError::Setup("the simulator has no pool cameras".into());
+    let setup = || BackendError::NoPoolCameras;
     let exact = robot.pool_calibration().ok_or_else(setup)?;
     let centre = robot.hull_marker_centre_body_m().ok_or_else(setup)?;
     let mut cameras = BTreeMap::new();
@@ -167,7 +172,7 @@ pub fn write_sim_survey(
     };
     // JSON is YAML: the views file is written as JSON, readable by the YAML loader.
     let path = dir.join("views.yaml");
-    let text = serde_json::to_string_pretty(&survey).map_err(|e| io_err(&path, e))?;
+    let text = serde_json::to_string_pretty(&survey).map_err(|e| io_err(&path, e.into()))?;
     std::fs::write(&path, text + "\n").map_err(|e| io_err(&path, e))?;
     Ok(path)
 }

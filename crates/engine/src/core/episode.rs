@@ -309,10 +309,10 @@ fn build_stages<'a>(
         let spec = stage.policy.as_ref().or(plan.policy_override).unwrap_or(&task.policy);
         let pol = policies
             .policy(i, spec, plan.task_dir, &task.scene)
-            .map_err(|e| EngineError::Setup(format!("stage `{}`: {e}", stage.name)))?;
+            .map_err(|e| EngineError::Stage { stage: stage.name.clone(), source: e.into() })?;
         let env = detect::DetectorEnv { has_truth, jaw_gauge: plan.jaw_gauge };
         let det = detect::build(&stage.success, &env)
-            .map_err(|e| EngineError::Setup(format!("stage `{}`: {e}", stage.name)))?;
+            .map_err(|e| EngineError::Stage { stage: stage.name.clone(), source: e.into() })?;
         stages.push((stage, pol, det));
     }
     // A simulator with no scene yet, for a task whose reset does not place one.
@@ -526,7 +526,7 @@ async fn run_reset<C: Clock>(lp: &mut Loop<'_, C>, task: &TaskSpec, seed: u64, r
         let mut step = reset::build(spec, &task.scene, seed);
         let now = lp.clock.now_s();
         lp.rec.event(now, EventKind::ResetStep, serde_json::json!({"index": i, "kind": step.kind()}));
-        step.start(lp.robot, now, rng).map_err(TickEnd::Fault)?;
+        step.start(lp.robot, now, rng).map_err(|e| TickEnd::Fault(e.to_string()))?;
         loop {
             let now = lp.clock.now_s();
             let pose = lp.robot.pose_estimate();

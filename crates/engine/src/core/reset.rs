@@ -3,7 +3,7 @@
 //! backward and upward for 2 s). They run at base speed, not at the trial's gains.
 
 use super::control::pose_pd;
-use aquabot_robot::{action, PoseEstimate, Proprioception, Robot};
+use aquabot_robot::{action, PoseEstimate, Proprioception, Robot, RobotError};
 use aquabot_spec::task::{self, Scene};
 use aquabot_types::rng::Rng;
 use aquabot_types::wrap_angle as wrap;
@@ -19,7 +19,7 @@ pub enum StepStatus {
 pub trait ResetAction: Send {
     fn kind(&self) -> &'static str;
     /// Called once when the step begins; may act on the robot directly (placing the scene).
-    fn start(&mut self, _robot: &mut dyn Robot, _t_s: f64, _rng: &mut Rng) -> Result<(), String> {
+    fn start(&mut self, _robot: &mut dyn Robot, _t_s: f64, _rng: &mut Rng) -> Result<(), RobotError> {
         Ok(())
     }
     fn step(&mut self, t_s: f64, pose: &PoseEstimate, proprio: &Proprioception) -> StepStatus;
@@ -73,9 +73,8 @@ impl ResetAction for SceneReset {
     fn kind(&self) -> &'static str {
         "scene_reset"
     }
-    fn start(&mut self, robot: &mut dyn Robot, _t_s: f64, _rng: &mut Rng) -> Result<(), String> {
+    fn start(&mut self, robot: &mut dyn Robot, _t_s: f64, _rng: &mut Rng) -> Result<(), RobotError> {
         aquabot_robot::reset_scene(robot, &self.scene, self.seed, self.object_in_gripper.as_deref())
-            .map_err(|e| e.to_string())
     }
     fn step(&mut self, _t_s: f64, _pose: &PoseEstimate, _p: &Proprioception) -> StepStatus {
         StepStatus::Done
@@ -100,7 +99,7 @@ impl ResetAction for NavigateTo {
     fn kind(&self) -> &'static str {
         "navigate_to"
     }
-    fn start(&mut self, _robot: &mut dyn Robot, t_s: f64, rng: &mut Rng) -> Result<(), String> {
+    fn start(&mut self, _robot: &mut dyn Robot, t_s: f64, rng: &mut Rng) -> Result<(), RobotError> {
         self.goal = std::array::from_fn(|i| self.position_m[i] + rng.range(-self.jitter_m[i], self.jitter_m[i]));
         self.started_s = t_s;
         self.settled_since = None;
@@ -143,7 +142,7 @@ impl ResetAction for Timed {
     fn kind(&self) -> &'static str {
         self.kind
     }
-    fn start(&mut self, _robot: &mut dyn Robot, t_s: f64, _rng: &mut Rng) -> Result<(), String> {
+    fn start(&mut self, _robot: &mut dyn Robot, t_s: f64, _rng: &mut Rng) -> Result<(), RobotError> {
         self.started_s = t_s;
         Ok(())
     }

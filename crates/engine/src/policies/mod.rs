@@ -42,7 +42,7 @@ pub fn build(spec: &task::Policy, spec_dir: &Path, scene: &task::Scene) -> Resul
         task::Policy::Release { duration_s } => Box::new(release::Release::new(*duration_s)),
         task::Policy::Bc { checkpoint: file, action_horizon, control_hz, .. } => {
             let path = checkpoint("bc", file, "train it with `aquabot train`")?;
-            Box::new(bc::BcPolicy::load(&path, *action_horizon, *control_hz).map_err(PolicyError::Load)?)
+            Box::new(bc::BcPolicy::load(&path, *action_horizon, *control_hz)?)
         }
         task::Policy::Classifier { checkpoint: file, frames } => {
             let path = checkpoint("classifier", file, "`aquabot classifier collect` then `aquabot classifier train`")?;

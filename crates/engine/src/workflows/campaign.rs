@@ -14,7 +14,7 @@ use std::sync::Arc;
 use crate::core::clock::SimClock;
 use crate::core::telemetry::spawn_writer;
 use crate::episode::{run_episode, EpisodePlan, EpisodeResult, Outcome};
-use crate::EngineError;
+use crate::{EngineError, ExperimentError};
 use aquabot_optim::random::GridSearch;
 pub use aquabot_optim::study::{build_optimizer, param_values, spec_text, trial_attrs};
 use aquabot_optim::surrogate::Settings;
@@ -143,7 +143,7 @@ async fn arms<S: TrialStore>(exp: &LoadedExperiment, store: &S) -> Result<Vec<Ar
             None => vec![Arm { label: None, task: 0, variant: None, params: fixed }],
         },
         ExperimentKind::Sweep => {
-            let Some(grid) = &e.grid else { return Err(EngineError::Setup("a sweep needs a grid".into())) };
+            let Some(grid) = &e.grid else { return Err(ExperimentError::SweepNeedsGrid.into()) };
             let dims = grid.dimensions.clone().unwrap_or_else(|| task.speed.dimensions.clone());
             let points: Vec<Vec<(Axis, f64)>> = match grid.mode {
                 GridMode::Tied => grid.values.iter().map(|v| dims.iter().map(|a| (*a, *v)).collect()).collect(),
@@ -177,7 +177,7 @@ async fn arms<S: TrialStore>(exp: &LoadedExperiment, store: &S) -> Result<Vec<Ar
                 .collect()
         }
         ExperimentKind::Transfer => {
-            let Some(source) = &e.source else { return Err(EngineError::Setup("a transfer needs a source".into())) };
+            let Some(source) = &e.source else { return Err(ExperimentError::TransferNeedsSource.into()) };
             let learned = match &source.store {
                 Some(path) => {
                     let other = aquabot_store::SqliteStore::open_read_only(&exp.experiment.resolve(path)).await?;
@@ -211,11 +211,11 @@ async fn source_trials<S: TrialStore>(store: &S, study: &str) -> Result<Vec<Tria
     let id = store
         .find_study(study)
         .await?
-        .ok_or_else(|| EngineError::Setup(format!("source study `{study}` is not in the store: run it first")))?;
+        .ok_or_else(|| ExperimentError::NoSourceStudy(study.to_string()))?;
     let trials: Vec<TrialRecord> =
         store.trials(id).await?.into_iter().filter(|t| t.state == TrialState::Complete).collect();
     if !trials.iter().any(|t| t.success == Some(true)) {
-        return Err(EngineError::Setup(format!("source study `{study}` has no successful trial yet")));
+        return Err(ExperimentError::NoSuccessfulSourceTrial(study.to_string()).into());
     }
     Ok(trials)
 }
@@ -262,11 +262,7 @@ pub async fn learned_params<S: TrialStore>(
                 .collect();
             let data = aquabot_optim::surrogate::history_data(&space, &trials);
             if space.is_empty() || data.len() < 2 {
-                return Err(EngineError::Setup(format!(
-                    "source study `{}` has too few trials ({}) over a common set of speed axes for a surrogate",
-                    source.study,
-                    data.len()
-                )));
+                return Err(ExperimentError::TooFewSourceTrials { study: source.study.clone(), trials: data.len() }.into());
             }
             let settings = Settings::resolve(&Surrogate::default());
             let mut rng = aquabot_types::rng::Rng::derive(seed, 0x7472_616e_7366_6572);
@@ -387,10 +383,10 @@ where
         if outcome.state == TrialState::Fail {
             consecutive_failures += 1;
             if consecutive_failures >= opts.max_consecutive_failures {
-                return Err(EngineError::Setup(format!(
-                    "{consecutive_failures} trials in a row failed to run (last: {}); stopping",
-                    outcome.failure_reason.unwrap_or_default()
-                )));
+                return Err(EngineError::TooManyFailures {
+                    count: consecutive_failures,
+                    last: outcome.failure_reason.unwrap_or_default(),
+                });
             }
         } else {
             consecutive_failures = 0;
@@ -491,7 +487,7 @@ fn choose(
             .iter()
             .find(|a| a.label.as_deref() == Some(label.as_str()))
             .cloned()
-            .ok_or_else(|| EngineError::Setup(format!("grid point {label} unknown")))?;
+            .ok_or_else(|| ExperimentError::UnknownGridPoint(label.clone()))?;
         return Ok((arm, s.params, s.mode, s.attrs));
     }
     let arm = arms
@@ -501,7 +497,7 @@ fn choose(
                 < per_setting
         })
         .cloned()
-        .ok_or_else(|| EngineError::Setup("no setting left to run".into()))?;
+        .ok_or(ExperimentError::NoSettingLeft)?;
     let p = arm.params.clone();
     Ok((arm, p, TrialMode::Eval, BTreeMap::new()))
 }
@@ -532,7 +528,7 @@ async fn run_trial<S: TrialStore + Clone + 'static, C: crate::core::clock::Clock
     let result = run_episode(robot, clock, plan, &mut sink, stop).await;
     drop(sink);
     heartbeat.abort();
-    let written = writer.await.map_err(|e| EngineError::Setup(format!("telemetry writer: {e}")))??;
+    let written = writer.await??;
     let result = match result {
         Ok(r) => r,
         Err(err) => {

@@ -37,9 +37,9 @@ pub async fn collect_held_frames(
     robots: &dyn RobotFactory,
     out: &Path,
 ) -> Result<HeldFrames, EngineError> {
-    let io = |p: &Path, e: std::io::Error| EngineError::Setup(format!("{}: {e}", p.display()));
+    let io = |p: &Path, source: std::io::Error| EngineError::Io { path: p.to_path_buf(), source };
     if out.exists() {
-        return Err(EngineError::Setup(format!("{} exists: choose another folder or remove it", out.display())));
+        return Err(EngineError::OutputExists(out.to_path_buf()));
     }
     let tmp = out.with_extension("partial");
     if tmp.exists() {
@@ -49,15 +49,14 @@ pub async fn collect_held_frames(
     let mut grasp_task = task.spec.clone();
     grasp_task.stages.truncate(1);
     let expert: PolicySpec = serde_json::from_value(serde_json::json!({"scripted_expert": {"skill": "grasp"}}))
-        .map_err(|e| EngineError::Setup(format!("expert policy: {e}")))?;
+        .expect("the grasp expert's spec is a constant that parses");
     let jaw_gauge = super::gauge::jaw_gauge(&grasp_task, None, robots)?;
     let stop = AtomicBool::new(false);
     let mut robot = robots.build()?;
     let backend = robots.backend();
-    let no_sim = || {
-        EngineError::Setup(format!(
-            "backend `{backend}`: collecting held frames places objects in the jaws: it needs a simulator"
-        ))
+    let no_sim = || EngineError::Unsupported {
+        backend,
+        what: "collecting held frames places objects in the jaws: it needs a simulator",
     };
     let (mut per_class, mut images, mut grasped) = (std::collections::BTreeMap::new(), 0, 0);
     for e in 0..episodes {
@@ -73,9 +72,9 @@ pub async fn collect_held_frames(
             jaw_gauge: jaw_gauge.as_ref(),
         };
         let result = run_episode(robot.as_mut(), &mut SimClock::new(), &plan, &mut Vec::new(), &stop).await?;
-        let truth = robot.privileged().ok_or_else(|| EngineError::Setup("the simulator has no ground truth".into()))?;
+        let truth = robot.privileged().ok_or_else(no_sim)?;
         let Some(obj) = truth.objects.first().cloned() else {
-            return Err(EngineError::Setup("the scene has no objects".into()));
+            return Err(EngineError::EmptyScene(grasp_task.name.clone()));
         };
         if result.success() && truth.held.as_deref() == Some(obj.name.as_str()) {
             grasped += 1;
@@ -97,9 +96,9 @@ pub async fn collect_held_frames(
                 .simulation_mut()
                 .ok_or_else(no_sim)?
                 .render_now(CameraId::Front)
-                .ok_or_else(|| EngineError::Setup("no front camera".into()))?;
+                .ok_or(EngineError::Unsupported { backend, what: "it renders no front camera" })?;
             let path = dir.join(format!("{}_{ep_seed}_{k:02}.png", obj.name));
-            aquabot_perception::write_png(&path, &frame).map_err(|e| EngineError::Setup(e.to_string()))?;
+            aquabot_perception::write_png(&path, &frame)?;
             images += 1;
             *per_class.entry(obj.category.clone()).or_insert(0) += 1;
         }

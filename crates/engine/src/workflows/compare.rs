@@ -5,7 +5,7 @@ use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
 use super::campaign::{run_campaign, LogProgress, RunOptions};
-use crate::EngineError;
+use crate::{EngineError, ExperimentError};
 use aquabot_optim::surrogate::variant_name;
 use aquabot_robot::RobotFactory;
 use aquabot_spec::experiment::{ExperimentKind, OptimizerKind, SurrogateVariant};
@@ -37,7 +37,7 @@ async fn mean_of_study(
     last: usize,
     exploit_only: bool,
 ) -> Result<(f64, std::collections::BTreeMap<String, f64>), EngineError> {
-    let id = store.find_study(study).await?.ok_or_else(|| EngineError::Setup(format!("no study {study}")))?;
+    let id = store.find_study(study).await?.ok_or_else(|| ExperimentError::NoStudy(study.to_string()))?;
     let trials = store.trials(id).await?;
     let complete: Vec<_> = trials
         .iter()

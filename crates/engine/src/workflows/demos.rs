@@ -209,7 +209,7 @@ pub fn restrict_kinds(spec: &mut TaskSpec, kinds: &[ObjectKind]) -> Result<(), E
     spec.scene.objects.retain(|o| kinds.contains(&o.kind));
     if spec.scene.objects.is_empty() {
         let names: Vec<&str> = kinds.iter().map(|k| k.name()).collect();
-        return Err(EngineError::Setup(format!("task `{}` has no object of kind {}", spec.name, names.join(" or "))));
+        return Err(EngineError::NoObjectOfKind { task: spec.name.clone(), kinds: names.join(" or ") });
     }
     Ok(())
 }
@@ -250,10 +250,9 @@ fn dagger_driver(
         action_horizon: 1,
         control_hz: 10.0,
     };
-    let setup = |e: crate::core::policy::PolicyError| EngineError::Setup(e.to_string());
-    crate::policies::build(&driver_spec, Path::new("."), &spec.scene).map_err(setup)?;
+    crate::policies::build(&driver_spec, Path::new("."), &spec.scene)?;
     for p in std::iter::once(&spec.policy).chain(spec.stages.iter().filter_map(|s| s.policy.as_ref())) {
-        crate::policies::build(p, task_dir, &spec.scene).map_err(setup)?;
+        crate::policies::build(p, task_dir, &spec.scene)?;
     }
     Ok(driver_spec)
 }

@@ -24,16 +24,14 @@ pub fn jaw_gauge(
     if !task.stages.iter().any(|s| reads_front_camera(&s.success)) {
         return Ok(None);
     }
-    let setup = |e: aquabot_perception::PerceptionError| EngineError::Setup(format!("jaw gauge: {e}"));
     match (rig, rig.and_then(|r| r.spec.jaw_gauge.as_ref().map(|f| r.resolve(f)))) {
-        (_, Some(path)) => JawGauge::load(&path).map(Some).map_err(setup),
+        (_, Some(path)) => Ok(Some(JawGauge::load(&path)?)),
         (rig, None) => match robots.jaw_calibration_frames(&task.scene)? {
-            Some(frames) => JawGauge::from_frames(&frames).map(Some).map_err(setup),
-            None => Err(EngineError::Setup(format!(
-                "{}: task `{}` reads the jaws from the front camera: give the rig a `jaw_gauge:` (aquabot calibrate jaws)",
-                rig.map_or_else(|| "the robot".to_string(), |r| r.path.display().to_string()),
-                task.name
-            ))),
+            Some(frames) => Ok(Some(JawGauge::from_frames(&frames)?)),
+            None => Err(EngineError::NoJawGauge {
+                place: rig.map_or_else(|| "the robot".to_string(), |r| r.path.display().to_string()),
+                task: task.name.clone(),
+            }),
         },
     }
 }
