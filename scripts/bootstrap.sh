@@ -2,7 +2,8 @@
 # Installs what AquaBot needs on a fresh Debian machine, idempotently:
 #   1. Debian packages for the opencv, tch and gilrs builds;
 #   2. a project-local Python venv (.venv, ignored by git) with torch (for libtorch, which tch links)
-#      and optuna (used by the tests to read our trial store);
+#      and optuna (used by the tests to read our trial store), pymavlink and MAVProxy (the tests'
+#      independent MAVLink peers);
 #   3. the release build of the `aquabot` binary.
 # Sourced by ./run.sh and ./test.sh; safe to run again at any time.
 set -euo pipefail
@@ -11,6 +12,7 @@ cd "$ROOT"
 
 TORCH_VERSION="2.13.0"   # tch 0.26 expects exactly this libtorch
 OPTUNA_VERSION="5.1.0"   # the Optuna release whose RDB schema migrations/ follows
+PYMAVLINK_VERSION="2.4.50"  # an independent MAVLink implementation: the tests' ground station and vehicle
 DEB_PACKAGES=(libopencv-dev clang libclang-dev libudev-dev pkg-config libfontconfig1-dev libfreetype-dev fonts-dejavu-core libsqlite3-dev)
 
 log() { printf '[bootstrap] %s\n' "$*" >&2; }
@@ -31,6 +33,10 @@ if ! "$VENV/bin/python" -c "import torch, optuna, sys; sys.exit(0 if torch.__ver
   log "creating the Python venv at .venv with torch==$TORCH_VERSION and optuna==$OPTUNA_VERSION (a few minutes)"
   [ -x "$VENV/bin/python" ] || python3 -m venv "$VENV"
   "$VENV/bin/pip" install -q --disable-pip-version-check "torch==$TORCH_VERSION" "optuna==$OPTUNA_VERSION"
+fi
+if ! "$VENV/bin/python" -c "import pymavlink, sys; sys.exit(0 if pymavlink.__version__=='$PYMAVLINK_VERSION' else 1)" 2>/dev/null; then
+  log "installing pymavlink==$PYMAVLINK_VERSION into .venv"
+  "$VENV/bin/pip" install -q --disable-pip-version-check "pymavlink==$PYMAVLINK_VERSION"
 fi
 
 # tch's build script (torch-sys) finds libtorch through this venv's torch; build.rs bakes its path

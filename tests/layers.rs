@@ -20,7 +20,8 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("perception", &["types", "robot", "spec"]),
     ("report", &["types", "spec", "store"]),
     ("bc", &["types", "spec", "store", "perception"]),
-    ("backends", &["types", "robot", "spec", "sim", "perception"]),
+    ("mavlink", &["types", "robot", "spec"]),
+    ("backends", &["types", "robot", "spec", "sim", "perception", "mavlink"]),
     ("engine", &["types", "robot", "spec", "store", "perception", "optim", "bc"]),
     ("bench", &["types", "robot", "spec", "store", "perception", "optim", "bc", "engine", "backends"]),
 ];

@@ -362,6 +362,28 @@ pub(crate) enum SimCommand {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// Serve the simulated ROV, the task's scene placed, as an ArduSub vehicle over MAVLink in
+    /// real time, as a BlueROV2 is to its topside: HEARTBEAT (a submarine, ArduPilot's modes),
+    /// ATTITUDE, VFR_HUD, SCALED_PRESSURE2, SERVO_OUTPUT_RAW; MANUAL_CONTROL from system 255;
+    /// arm, disarm and mode commands with ACKs; disarmed after 2.5 s without the ground station.
+    Serve {
+        task: PathBuf,
+        /// Where the ground station is: `udpout:HOST:PORT` sends to it (a vehicle sends to the
+        /// topside's 14550), `udpin:ADDR:PORT` listens.
+        #[arg(long, default_value = "udpout:127.0.0.1:14550")]
+        mavlink: String,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Start with this object in the jaws (as a person hands it to the robot once).
+        #[arg(long)]
+        in_gripper: Option<String>,
+        /// Stop after this many seconds (default: until Ctrl-C).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// The vehicle's system id (SYSID_THISMAV).
+        #[arg(long, default_value_t = 1)]
+        system_id: u8,
+    },
     /// Write the camera images of a task's start state as PNG (same seed, same bytes).
     Snapshot {
         task: PathBuf,

@@ -1,4 +1,4 @@
-//! `aquabot sim snapshot` and `aquabot bench sim`.
+//! `aquabot sim snapshot` and `aquabot sim serve`.
 
 use std::path::Path;
 use std::process::ExitCode;
@@ -25,5 +25,52 @@ pub fn snapshot(task: &Path, seed: u64, out: &Path, resolution: usize) -> CliRes
         aquabot_perception::write_png(&path, &frame).map_err(CliError::failed)?;
         println!("wrote {} ({}x{})", path.display(), frame.width, frame.height);
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `aquabot sim serve`: the simulator as an ArduSub vehicle until Ctrl-C or `duration`.
+pub fn serve(
+    task: &Path,
+    url: String,
+    seed: u64,
+    in_gripper: Option<String>,
+    duration: Option<f64>,
+    system_id: u8,
+) -> CliResult {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    let task = aquabot_spec::load_task(task).map_err(|e| CliError::BadInput(e.to_string()))?;
+    if let Some(name) = &in_gripper {
+        if !task.spec.scene.objects.iter().any(|o| &o.name == name) {
+            let names: Vec<&str> = task.spec.scene.objects.iter().map(|o| o.name.as_str()).collect();
+            return Err(CliError::bad(format!("--in-gripper: no object `{name}` in {} (objects: {names:?})", task.path.display())));
+        }
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            let rt = tokio::runtime::Builder::new_current_thread().enable_all().build();
+            if let Ok(rt) = rt {
+                if rt.block_on(tokio::signal::ctrl_c()).is_ok() {
+                    stop.store(true, Ordering::Relaxed);
+                }
+            }
+        });
+    }
+    let opts = aquabot_mavlink::vehicle::ServeOptions { url: url.clone(), system_id, duration_s: duration, ..Default::default() };
+    let placed = aquabot_backends::ServeScene { seed, object_in_gripper: in_gripper };
+    eprintln!("serving {} as MAVLink system {system_id} on {url} (Ctrl-C stops)", task.spec.name);
+    let stats = aquabot_backends::serve_sim(&task.spec.scene, &placed, opts, &stop).map_err(CliError::failed)?;
+    eprintln!(
+        "served {:.1} s: {} MANUAL_CONTROL applied, {} ignored, {} arms, {} disarms, {} failsafes, {} late ticks",
+        stats.ticks as f64 * aquabot_types::TICK_S,
+        stats.manual_controls,
+        stats.ignored_manual_controls,
+        stats.arms,
+        stats.disarms,
+        stats.failsafes,
+        stats.late_ticks
+    );
     Ok(ExitCode::SUCCESS)
 }

@@ -2,9 +2,10 @@
 //! simulator-only tools that need both the simulator and perception.
 //!
 //! A rig's `backend:` picks the factory ([`for_rig`]); the engine sees only
-//! [`aquabot_robot::RobotFactory`] and never names a backend. The simulator is the only backend
-//! today; it gets its pool-camera localisation from perception here, so neither the simulator
-//! nor the engine depends on the other.
+//! [`aquabot_robot::RobotFactory`] and never names a backend. Two backends: the simulator, which
+//! gets its pool-camera localisation from perception here (so neither the simulator nor the
+//! engine depends on the other), and ArduSub vehicles over MAVLink ([`MavlinkRobots`]); and the
+//! simulator served as such a vehicle ([`serve_sim`]).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -16,9 +17,11 @@ use aquabot_perception::calib::{save_intrinsics, IntrinsicsCalibration};
 use aquabot_perception::localise::Localiser;
 use aquabot_perception::rig::{rig_cameras, Survey, SurveyCamera, SurveyTarget, SurveyView};
 use aquabot_perception::PerceptionError;
+use aquabot_mavlink::vehicle::{ServeOptions, ServeStats};
+use aquabot_mavlink::MavlinkRobot;
 use aquabot_robot::{Robot, RobotFactory, RobotRequest, Simulation};
 use aquabot_sim::robot::{LocaliserBuilder, SimConfig, SimRobot};
-use aquabot_spec::rig::{LocalisationMode, RigBackend, RigSpec};
+use aquabot_spec::rig::{LocalisationMode, MavlinkSpec, RigBackend, RigSpec};
 use aquabot_spec::task::Scene;
 use aquabot_spec::Loaded;
 use aquabot_types::rng::Rng;
@@ -27,8 +30,8 @@ use aquabot_types::{CameraId, Frame, PoolLocaliser, RobotError};
 #[derive(Debug, thiserror::Error)]
 pub enum BackendError {
     /// The rig names a backend that cannot connect a vehicle.
-    #[error("{}: backend `external`: no backend connects a real vehicle yet (MAVLink and vendor \
-             bridges are planned); campaigns run on `backend: sim`", .rig.display())]
+    #[error("{}: backend `external` is a vehicle the engine does not drive (trials told through \
+             ask/tell): campaigns run on `backend: sim` or `backend: mavlink`", .rig.display())]
     NoVehicle { rig: PathBuf },
     /// The rig's pool cameras (calibration, pose) do not load.
     #[error("rig {}: {source}", .rig.display())]
@@ -41,6 +44,8 @@ pub enum BackendError {
     Robot(#[from] RobotError),
     #[error(transparent)]
     Perception(#[from] PerceptionError),
+    #[error(transparent)]
+    Mavlink(aquabot_mavlink::MavlinkError),
 }
 
 fn io_err(path: &Path, source: std::io::Error) -> BackendError {
@@ -57,8 +62,15 @@ pub fn default_onboard_resolution() -> usize {
 pub fn for_rig(rig: Option<&Loaded<RigSpec>>, request: &RobotRequest) -> Result<Box<dyn RobotFactory>, BackendError> {
     let mut sim = SimConfig::default();
     if let Some(rig) = rig {
-        if rig.spec.backend == RigBackend::External {
-            return Err(BackendError::NoVehicle { rig: rig.path.clone() });
+        match (rig.spec.backend, &rig.spec.mavlink) {
+            (RigBackend::External, _) => return Err(BackendError::NoVehicle { rig: rig.path.clone() }),
+            (RigBackend::Mavlink, Some(link)) => {
+                let localisation = request.localisation.unwrap_or(rig.spec.localisation);
+                return Ok(Box::new(MavlinkRobots { link: link.clone(), localisation }));
+            }
+            // The rig's check refuses `backend: mavlink` without its section.
+            (RigBackend::Mavlink, None) => return Err(BackendError::NoVehicle { rig: rig.path.clone() }),
+            (RigBackend::Sim, _) => {}
         }
         sim.localisation = rig.spec.localisation;
         if rig.spec.pool_cameras.iter().all(|c| c.calibration.is_some()) {
@@ -112,6 +124,52 @@ impl RobotFactory for SimRobots {
     fn jaw_calibration_frames(&self, scene: &Scene) -> Result<Option<Vec<(Frame, f64)>>, RobotError> {
         SimRobot::jaw_calibration_frames(scene, self.config.onboard_resolution).map(Some)
     }
+}
+
+/// Vehicles over MAVLink: each `build` connects, sets the rig's mode and arms.
+pub struct MavlinkRobots {
+    link: MavlinkSpec,
+    localisation: LocalisationMode,
+}
+
+impl RobotFactory for MavlinkRobots {
+    fn backend(&self) -> aquabot_types::Backend {
+        aquabot_types::Backend::Mavlink
+    }
+    fn localisation(&self) -> LocalisationMode {
+        self.localisation
+    }
+    fn onboard_resolution(&self) -> usize {
+        // The vehicle's cameras come as they are; this is what a frame is resized to for models.
+        default_onboard_resolution()
+    }
+    fn build(&self) -> Result<Box<dyn Robot>, RobotError> {
+        MavlinkRobot::connect(&self.link).map(|r| Box::new(r) as Box<dyn Robot>).map_err(|e| RobotError::Connect(e.to_string()))
+    }
+    fn jaw_calibration_frames(&self, _scene: &Scene) -> Result<Option<Vec<(Frame, f64)>>, RobotError> {
+        Ok(None)
+    }
+}
+
+/// How `aquabot sim serve` places its scene.
+#[derive(Clone, Debug, Default)]
+pub struct ServeScene {
+    pub seed: u64,
+    /// The object a person hands the robot before the first trial (held in the jaws).
+    pub object_in_gripper: Option<String>,
+}
+
+/// Serves the simulator, with `scene` placed, as an ArduSub vehicle until `stop` or the
+/// options' duration: `aquabot sim serve`.
+pub fn serve_sim(
+    scene: &Scene,
+    placed: &ServeScene,
+    opts: ServeOptions,
+    stop: &std::sync::atomic::AtomicBool,
+) -> Result<ServeStats, BackendError> {
+    let mut robot = SimRobot::new(SimConfig::default());
+    robot.reset_scene(scene, placed.seed, placed.object_in_gripper.as_deref())?;
+    aquabot_mavlink::vehicle::serve(&mut robot, opts, stop).map_err(BackendError::Mavlink)
 }
 
 /// Writes a survey of the simulator's pool cameras into `dir`: the robot placed at `views`

@@ -11,7 +11,7 @@
 //! all. Learned policies never get it; scripted experts, scene resets and some success detectors
 //! ask for it, and a task that needs it is refused on a backend without it.
 //!
-//! Backends implement [`Robot`] (the simulator in `aquabot-sim` now; MAVLink later); workflows
+//! Backends implement [`Robot`] (the simulator in `aquabot-sim`, ArduSub in `aquabot-mavlink`); workflows
 //! get theirs from a [`RobotFactory`] chosen by the rig (`aquabot-backends`), never by name.
 
 use aquabot_spec::rig::LocalisationMode;
@@ -41,6 +41,10 @@ pub trait Robot: Send {
     fn stream_cameras(&mut self, cameras: &[CameraId]);
     /// The fault that stopped the robot, if any.
     fn fault(&self) -> Option<Fault>;
+    /// The engine stops commanding for a while (an episode ended): a real backend holds still
+    /// (neutral commands) and does not take the silence for a stalled control loop. A
+    /// simulator, whose time stops with the engine, needs nothing.
+    fn hold(&mut self) {}
     /// The simulator's extension, where this backend is a simulator.
     fn simulation(&self) -> Option<&dyn Simulation> {
         None

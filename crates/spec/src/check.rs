@@ -660,7 +660,8 @@ pub fn rig(c: &mut Checker<'_>, r: &super::rig::RigSpec) {
         let d = MarkerSpec::default();
         c.error("marker", format!("the simulator renders marker id {} with side {} m on the hull", d.id, d.side_m));
     }
-    if r.backend == RigBackend::External && r.localisation == LocalisationMode::Emulated {
+    let real = r.backend != RigBackend::Sim;
+    if real && r.localisation == LocalisationMode::Emulated {
         c.error("localisation", "`emulated` needs the simulator's ground truth: a real rig localises with `cameras`");
     }
     let calibrated = r.pool_cameras.iter().filter(|c| c.calibration.is_some()).count();
@@ -682,14 +683,14 @@ pub fn rig(c: &mut Checker<'_>, r: &super::rig::RigSpec) {
                     );
                 }
             }
-            (true, RigBackend::External) => {
+            (true, RigBackend::External | RigBackend::Mavlink) => {
                 c.error(&format!("{p}.source"), "`sim` is the simulator's camera: it needs `backend: sim`")
             }
             (false, RigBackend::Sim) => c.error(
                 &format!("{p}.source"),
                 "the simulator renders its own pool cameras: use `source: sim` with `backend: sim`",
             ),
-            (false, RigBackend::External) => {}
+            (false, RigBackend::External | RigBackend::Mavlink) => {}
         }
         if !cam.is_sim() && cam.calibration.is_none() {
             c.error(
@@ -702,5 +703,95 @@ pub fn rig(c: &mut Checker<'_>, r: &super::rig::RigSpec) {
                 c.error(&format!("{p}.size"), format!("width and height must be > 0, got [{w}, {h}]"));
             }
         }
+    }
+    mavlink(c, r);
+}
+
+/// The `mavlink:` section: present exactly when the backend is MAVLink, and well formed.
+fn mavlink(c: &mut Checker<'_>, r: &super::rig::RigSpec) {
+    use super::rig::RigBackend;
+    let Some(m) = &r.mavlink else {
+        if r.backend == RigBackend::Mavlink {
+            c.error("backend", "`backend: mavlink` needs a `mavlink:` section (at least `url:`)");
+        }
+        return;
+    };
+    if r.backend != RigBackend::Mavlink {
+        c.error("mavlink", "a `mavlink:` link is for `backend: mavlink`");
+    }
+    let scheme_ok = ["udpin:", "udpout:", "udpbcast:"].iter().any(|s| m.url.starts_with(s));
+    let addr = m.url.split_once(':').map_or("", |(_, a)| a);
+    if !scheme_ok || addr.parse::<std::net::SocketAddr>().is_err() {
+        c.error("mavlink.url", format!("expected udpin:ADDR:PORT, udpout:ADDR:PORT or udpbcast:ADDR:PORT, got `{}`", m.url));
+    }
+    for (field, b) in [("mavlink.gripper.open_button", m.gripper.open_button), ("mavlink.gripper.close_button", m.gripper.close_button)] {
+        if b > 31 {
+            c.error(field, format!("MANUAL_CONTROL has buttons 0-31, got {b}"));
+        }
+    }
+    if m.gripper.open_button == m.gripper.close_button {
+        c.error("mavlink.gripper.close_button", "opening and closing need two different buttons");
+    }
+    if !(1..=16).contains(&m.gripper.servo_channel) {
+        c.error("mavlink.gripper.servo_channel", format!("SERVO_OUTPUT_RAW reports channels 1-16, got {}", m.gripper.servo_channel));
+    }
+    if m.gripper.closed_pwm == m.gripper.open_pwm {
+        c.error("mavlink.gripper.open_pwm", "the open and closed PWM must differ");
+    }
+    if m.system_id == m.target_system {
+        c.error("mavlink.system_id", format!("our system id {} is the vehicle's: a ground station needs its own", m.system_id));
+    }
+    if m.link_timeout_ms < 50 {
+        c.error("mavlink.link_timeout_ms", format!("must be >= 50 ms (telemetry comes at 10-50 Hz), got {}", m.link_timeout_ms));
+    }
+    if m.control_timeout_ms < 20 {
+        c.error("mavlink.control_timeout_ms", format!("must be >= 20 ms (two control ticks), got {}", m.control_timeout_ms));
+    }
+    if !(m.command_hz >= 5.0 && m.command_hz <= 200.0) {
+        c.error("mavlink.command_hz", format!("must be in [5, 200], got {}", m.command_hz));
+    }
+    if !(m.connect_timeout_s > 0.0) {
+        c.error("mavlink.connect_timeout_s", format!("must be > 0, got {}", m.connect_timeout_s));
+    }
+}
+
+/// What a task asks of its robot that a real vehicle (`backend`, from `rig`) cannot give: a
+/// scene placed by the simulator, ground truth for the scripted expert or a detector. Each is
+/// an error at its field in the task, before anything moves.
+pub fn task_on_real_vehicle(c: &mut Checker, t: &TaskSpec, backend: &str, rig: &Path) {
+    let on = format!("the rig `{}` drives a real vehicle (backend `{backend}`)", rig.display());
+    for (i, s) in t.reset.steps.iter().enumerate() {
+        if let ResetStep::SceneReset { .. } = s {
+            c.error(
+                &format!("reset.steps[{i}]"),
+                format!("scene_reset places objects by magic, which {on} cannot: reset with navigate_to, release and back_off"),
+            );
+        }
+    }
+    let expert = |c: &mut Checker, p: &str, pol: &Policy| {
+        if let Policy::ScriptedExpert { .. } = pol {
+            c.error(p, format!("scripted_expert reads the simulator's ground truth, which {on} does not report: use a learned policy (bc)"));
+        }
+    };
+    expert(c, "policy", &t.policy);
+    for (i, stage) in t.stages.iter().enumerate() {
+        if let Some(pol) = &stage.policy {
+            expert(c, &format!("stages[{i}].policy"), pol);
+        }
+        truth_detectors(c, &format!("stages[{i}].success"), &stage.success, &on);
+    }
+}
+
+fn truth_detectors(c: &mut Checker, p: &str, d: &Detector, on: &str) {
+    match d {
+        Detector::ObjectInRegion { .. } => {
+            c.error(p, format!("object_in_region needs the objects' positions, which {on} does not report"))
+        }
+        Detector::All { of } | Detector::Any { of } | Detector::Sequence { of } => {
+            for (i, inner) in of.iter().enumerate() {
+                truth_detectors(c, &format!("{p}.of[{i}]"), inner, on);
+            }
+        }
+        _ => {}
     }
 }

@@ -222,6 +222,14 @@ pub fn load_experiment(path: &Path) -> Result<LoadedExperiment, SpecErrors> {
         Some(rel) => Some(load_referenced(&experiment, &root, "rig", rel, "rig", load_rig)?),
         None => None,
     };
+    if let Some(r) = rig.as_ref().filter(|r| r.spec.backend != rig::RigBackend::Sim) {
+        for t in std::iter::once(&task).chain(&transfer_tasks) {
+            let (_, task_root): (TaskSpec, _) = parse_typed(&t.path, &t.text)?;
+            let mut c = check::Checker::new(&t.path, &task_root);
+            check::task_on_real_vehicle(&mut c, &t.spec, r.spec.backend.name(), &r.path);
+            c.finish()?;
+        }
+    }
     let mut loaded = with_task(experiment, &root, task, transfer_tasks)?;
     loaded.rig = rig;
     Ok(loaded)

@@ -4,7 +4,8 @@
 //!
 //! ```yaml
 //! name: lab_pool
-//! backend: external          # sim | external (a real vehicle; its backends are planned)
+//! backend: mavlink           # sim | mavlink (ArduSub over MAVLink) | external (told by ask/tell)
+//! mavlink: {url: "udpin:0.0.0.0:14550", mode: manual, gripper: {open_button: 9, close_button: 10}}
 //! localisation: cameras      # cameras | emulated (sim only: ground truth plus noise)
 //! marker: {id: 0, side_m: 0.30}
 //! pool_cameras:
@@ -45,6 +46,169 @@ pub struct RigSpec {
     /// this is not given.
     #[serde(default)]
     pub jaw_gauge: Option<PathBuf>,
+    /// The vehicle's link, for `backend: mavlink`.
+    #[serde(default)]
+    pub mavlink: Option<MavlinkSpec>,
+}
+
+/// How the topside reaches an ArduSub vehicle (BlueROV2 class) over MAVLink 2, as a ground
+/// station does: MANUAL_CONTROL for the sticks, buttons for the gripper, HEARTBEAT both ways.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MavlinkSpec {
+    /// `udpin:ADDR:PORT` (listen, as QGroundControl does on 14550: the vehicle sends to it),
+    /// `udpout:ADDR:PORT` (send to a vehicle that listens) or `udpbcast:ADDR:PORT`.
+    #[serde(default = "default_url")]
+    pub url: String,
+    /// Our system id: ArduSub takes MANUAL_CONTROL only from its SYSID_MYGCS (default 255).
+    #[serde(default = "gcs_system_id")]
+    pub system_id: u8,
+    /// Our component id (190: a mission planner / ground station).
+    #[serde(default = "gcs_component_id")]
+    pub component_id: u8,
+    /// The vehicle's system id (SYSID_THISMAV, default 1).
+    #[serde(default = "one")]
+    pub target_system: u8,
+    #[serde(default = "one")]
+    pub target_component: u8,
+    /// The flight mode the vehicle is put in before each trial.
+    #[serde(default)]
+    pub mode: FlightMode,
+    #[serde(default)]
+    pub gripper: MavlinkGripper,
+    /// Where depth comes from: VFR_HUD's altitude (negative underwater) or the external
+    /// pressure sensor's SCALED_PRESSURE2.
+    #[serde(default)]
+    pub depth: DepthSource,
+    /// Telemetry silent this long is a lost link: neutral sticks at once, the trial a fault.
+    #[serde(default = "link_timeout_ms")]
+    pub link_timeout_ms: u64,
+    /// The control loop silent this long (no command from the engine) is a stalled loop:
+    /// neutral sticks at once, the trial a fault.
+    #[serde(default = "control_timeout_ms")]
+    pub control_timeout_ms: u64,
+    /// MANUAL_CONTROL messages per second (the engine's newest command, repeated).
+    #[serde(default = "command_hz")]
+    pub command_hz: f64,
+    /// Seconds to wait for the vehicle's first HEARTBEAT and for each command's ACK.
+    #[serde(default = "connect_timeout_s")]
+    pub connect_timeout_s: f64,
+}
+
+fn default_url() -> String {
+    "udpin:0.0.0.0:14550".into()
+}
+fn gcs_system_id() -> u8 {
+    255
+}
+fn gcs_component_id() -> u8 {
+    190
+}
+fn one() -> u8 {
+    1
+}
+fn link_timeout_ms() -> u64 {
+    500
+}
+fn control_timeout_ms() -> u64 {
+    250
+}
+fn command_hz() -> f64 {
+    50.0
+}
+fn connect_timeout_s() -> f64 {
+    10.0
+}
+
+/// ArduSub's flight modes a campaign may use (HEARTBEAT.custom_mode numbers).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum FlightMode {
+    /// Direct pilot control (19).
+    #[default]
+    Manual,
+    /// Self-levelling attitude (0).
+    Stabilize,
+    /// Holds depth when heave is neutral (ALT_HOLD, 2).
+    DepthHold,
+}
+
+impl FlightMode {
+    /// ArduSub's custom mode number.
+    pub fn custom_mode(self) -> u32 {
+        match self {
+            FlightMode::Manual => 19,
+            FlightMode::Stabilize => 0,
+            FlightMode::DepthHold => 2,
+        }
+    }
+    pub fn from_custom_mode(mode: u32) -> Option<FlightMode> {
+        [FlightMode::Manual, FlightMode::Stabilize, FlightMode::DepthHold].into_iter().find(|m| m.custom_mode() == mode)
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            FlightMode::Manual => "manual",
+            FlightMode::Stabilize => "stabilize",
+            FlightMode::DepthHold => "depth_hold",
+        }
+    }
+}
+
+/// The gripper as ArduSub drives it: joystick buttons whose functions (BTNn_FUNCTION, e.g.
+/// servo_N_min / servo_N_max) open and close it, and the servo output that reports it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MavlinkGripper {
+    /// Button (0-31) held while the policy opens the jaws.
+    #[serde(default = "open_button")]
+    pub open_button: u8,
+    /// Button (0-31) held while the policy closes the jaws.
+    #[serde(default = "close_button")]
+    pub close_button: u8,
+    /// SERVO_OUTPUT_RAW channel (1-16) of the gripper's servo: its PWM is the jaw opening.
+    #[serde(default = "servo_channel")]
+    pub servo_channel: u8,
+    /// PWM (us) of the servo with the jaws closed and fully open.
+    #[serde(default = "closed_pwm")]
+    pub closed_pwm: u16,
+    #[serde(default = "open_pwm")]
+    pub open_pwm: u16,
+}
+
+fn open_button() -> u8 {
+    9
+}
+fn close_button() -> u8 {
+    10
+}
+fn servo_channel() -> u8 {
+    9
+}
+fn closed_pwm() -> u16 {
+    1100
+}
+fn open_pwm() -> u16 {
+    1900
+}
+
+impl Default for MavlinkGripper {
+    fn default() -> Self {
+        MavlinkGripper {
+            open_button: open_button(),
+            close_button: close_button(),
+            servo_channel: servo_channel(),
+            closed_pwm: closed_pwm(),
+            open_pwm: open_pwm(),
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum DepthSource {
+    #[default]
+    VfrHud,
+    ScaledPressure2,
 }
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
@@ -53,9 +217,21 @@ pub enum RigBackend {
     /// The embedded simulator.
     #[default]
     Sim,
-    /// A real vehicle (MAVLink or a vendor bridge). The rig validates and its cameras stream,
-    /// but campaigns need a robot backend, which is planned.
+    /// An ArduSub vehicle over MAVLink (its link in `mavlink:`).
+    Mavlink,
+    /// A vehicle the engine does not drive (trials told through `aquabot ask`/`tell`). The rig
+    /// validates and its cameras stream; campaigns refuse it.
     External,
+}
+
+impl RigBackend {
+    pub fn name(self) -> &'static str {
+        match self {
+            RigBackend::Sim => "sim",
+            RigBackend::Mavlink => "mavlink",
+            RigBackend::External => "external",
+        }
+    }
 }
 
 /// Where the robot's pose fix comes from.

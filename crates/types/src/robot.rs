@@ -174,6 +174,9 @@ pub enum Fault {
     LeftPool(String),
     #[error("link lost: {0}")]
     LinkLost(String),
+    /// The control loop stopped commanding the vehicle (a real backend's watchdog saw it).
+    #[error("control stalled: {0}")]
+    ControlStalled(String),
 }
 
 /// Which kind of robot acted in a trial, as `aquabot_trials.backend` records it.
@@ -181,6 +184,8 @@ pub enum Fault {
 pub enum Backend {
     /// The embedded simulator.
     Sim,
+    /// A vehicle over MAVLink (ArduSub), or the simulator served behind it.
+    Mavlink,
     /// A robot the engine does not drive: a trial told through ask/tell (a person, another tool).
     External,
 }
@@ -190,6 +195,7 @@ impl Backend {
     pub const fn name(self) -> &'static str {
         match self {
             Backend::Sim => "sim",
+            Backend::Mavlink => "mavlink",
             Backend::External => "external",
         }
     }
@@ -210,4 +216,7 @@ pub enum RobotError {
     Faulted(#[from] Fault),
     #[error("bad scene: {0}")]
     Scene(String),
+    /// A real vehicle could not be reached or set up (its link, arming, mode).
+    #[error("cannot reach the vehicle: {0}")]
+    Connect(String),
 }

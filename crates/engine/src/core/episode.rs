@@ -162,6 +162,8 @@ impl<'a, C: Clock> Loop<'a, C> {
         reason: Option<String>,
         attempts: u32,
     ) -> EpisodeResult {
+        // Until the next episode nothing commands the robot: a real one holds still.
+        self.robot.hold();
         let dropped = self.telemetry.dropped();
         // On the wall clock a late tick is a control-loop overrun: count it in the episode's story.
         let missed = self.clock.missed_ticks() - self.missed_before;
