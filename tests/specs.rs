@@ -43,8 +43,9 @@ fn committed_json_schemas_are_current() {
 
 struct Case {
     file: PathBuf,
-    /// None for a valid case.
-    expect: Option<(usize, usize, String, String)>,
+    /// None for a valid case; else the file the error is in (when not the case itself),
+    /// line, column, field path and a part of the message.
+    expect: Option<(Option<PathBuf>, usize, usize, String, String)>,
 }
 
 fn cases() -> Vec<Case> {
@@ -61,9 +62,16 @@ fn cases() -> Vec<Case> {
                 None
             } else {
                 let (loc, rest) = spec.split_once(' ').unwrap();
-                let (line, col) = loc.split_once(':').unwrap();
+                // `LINE:COL`, or `FILE:LINE:COL` for an error in a file the case references.
+                let mut parts: Vec<&str> = loc.rsplitn(3, ':').collect();
+                parts.reverse();
+                let (in_file, line, col) = match parts.as_slice() {
+                    [f, l, c] => (Some(PathBuf::from(f)), *l, *c),
+                    [l, c] => (None, *l, *c),
+                    _ => panic!("{}: bad location `{loc}`", file.display()),
+                };
                 let (path, msg) = rest.split_once(": ").unwrap();
-                Some((line.parse().unwrap(), col.parse().unwrap(), path.to_string(), msg.to_string()))
+                Some((in_file, line.parse().unwrap(), col.parse().unwrap(), path.to_string(), msg.to_string()))
             };
             Case { file, expect }
         })
@@ -90,10 +98,11 @@ fn fixtures_give_the_stated_location_field_and_message() {
         let stderr = String::from_utf8_lossy(&out.stderr);
         match &case.expect {
             None => assert!(out.status.success(), "{}: expected ok, got {stderr}", case.file.display()),
-            Some((line, col, path, msg)) => {
+            Some((in_file, line, col, path, msg)) => {
                 assert_eq!(out.status.code(), Some(2), "{}: expected exit 2; stderr: {stderr}", case.file.display());
                 let first = stderr.lines().next().unwrap_or("");
-                let prefix = format!("{}:{line}:{col}: {path}: ", case.file.display());
+                let located = in_file.as_ref().map_or_else(|| case.file.clone(), |f| case.file.parent().unwrap().join(f));
+                let prefix = format!("{}:{line}:{col}: {path}: ", located.display());
                 assert!(
                     first.starts_with(&prefix),
                     "{}:\n  expected `{prefix}...`\n  got      `{first}`",

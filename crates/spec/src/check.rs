@@ -759,12 +759,12 @@ fn mavlink(c: &mut Checker<'_>, r: &super::rig::RigSpec) {
 /// scene placed by the simulator, ground truth for the scripted expert or a detector. Each is
 /// an error at its field in the task, before anything moves.
 pub fn task_on_real_vehicle(c: &mut Checker, t: &TaskSpec, backend: &str, rig: &Path) {
-    let on = format!("the rig `{}` drives a real vehicle (backend `{backend}`)", rig.display());
+    let on = format!("a real vehicle (the rig `{}`, backend `{backend}`)", rig.display());
     for (i, s) in t.reset.steps.iter().enumerate() {
         if let ResetStep::SceneReset { .. } = s {
             c.error(
                 &format!("reset.steps[{i}]"),
-                format!("scene_reset places objects by magic, which {on} cannot: reset with navigate_to, release and back_off"),
+                format!("scene_reset places objects by magic, which {on} cannot do: reset with navigate_to, release and back_off"),
             );
         }
     }
