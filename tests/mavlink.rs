@@ -7,7 +7,7 @@ mod common;
 use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
-use aquabot_robot::{Robot, RobotRequest};
+use aquabot_robot::RobotRequest;
 use aquabot_types::{action, Backend, Command};
 
 use common::{aquabot, repo, venv_python};

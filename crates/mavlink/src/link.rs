@@ -5,7 +5,6 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::MavMessage;
-use mavlink::error::MessageReadError;
 use mavlink::{Connectable, ConnectionAddress, MavConnection, MavHeader, MavlinkVersion};
 
 use crate::MavlinkError;
@@ -50,9 +49,7 @@ impl Link {
 
     /// The next message, or `None` when the read timed out or a frame did not parse.
     pub fn recv(&self) -> Option<(MavHeader, MavMessage)> {
-        match self.conn.recv() {
-            Ok(m) => Some(m),
-            Err(MessageReadError::Io(_) | MessageReadError::Parse(_)) => None,
-        }
+        // A timeout (Io) or a frame that does not parse: nothing this time.
+        self.conn.recv().ok()
     }
 }

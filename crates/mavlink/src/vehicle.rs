@@ -137,10 +137,10 @@ impl Vehicle<'_> {
             if t % 100 == 1 {
                 self.link.send(&ardusub::vehicle_heartbeat(self.armed, self.mode))?;
             }
-            if t % attitude_every == 0 {
+            if t.is_multiple_of(attitude_every) {
                 self.send_attitude(start)?;
             }
-            if t % 10 == 0 {
+            if t.is_multiple_of(10) {
                 self.send_slow_telemetry(start)?;
             }
             // Real time: the next tick is due t ticks after the start.

@@ -747,12 +747,10 @@ fn mavlink(c: &mut Checker<'_>, r: &super::rig::RigSpec) {
     if m.control_timeout_ms < 20 {
         c.error("mavlink.control_timeout_ms", format!("must be >= 20 ms (two control ticks), got {}", m.control_timeout_ms));
     }
-    if !(m.command_hz >= 5.0 && m.command_hz <= 200.0) {
+    if !(5.0..=200.0).contains(&m.command_hz) {
         c.error("mavlink.command_hz", format!("must be in [5, 200], got {}", m.command_hz));
     }
-    if !(m.connect_timeout_s > 0.0) {
-        c.error("mavlink.connect_timeout_s", format!("must be > 0, got {}", m.connect_timeout_s));
-    }
+    c.positive("mavlink.connect_timeout_s", m.connect_timeout_s);
 }
 
 /// What a task asks of its robot that a real vehicle (`backend`, from `rig`) cannot give: a

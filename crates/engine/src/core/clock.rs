@@ -100,3 +100,43 @@ impl Clock for WallClock {
         self.missed
     }
 }
+
+/// The clock a robot needs: simulated time for a simulator (optionally paced), the wall clock
+/// for a robot that moves in real time (a vehicle over MAVLink).
+#[derive(Debug)]
+pub enum RobotClock {
+    Sim(SimClock),
+    Wall(WallClock),
+}
+
+impl RobotClock {
+    /// For robots of `backend`, with `pace` (simulated-time factor) where simulated.
+    pub fn for_backend(backend: aquabot_types::Backend, pace: Option<f64>) -> Self {
+        match (backend, pace) {
+            (aquabot_types::Backend::Sim, Some(f)) => RobotClock::Sim(SimClock::paced(f)),
+            (aquabot_types::Backend::Sim, None) => RobotClock::Sim(SimClock::new()),
+            _ => RobotClock::Wall(WallClock::new()),
+        }
+    }
+}
+
+impl Clock for RobotClock {
+    fn now_s(&self) -> f64 {
+        match self {
+            RobotClock::Sim(c) => c.now_s(),
+            RobotClock::Wall(c) => c.now_s(),
+        }
+    }
+    async fn tick(&mut self, dt_s: f64) {
+        match self {
+            RobotClock::Sim(c) => c.tick(dt_s).await,
+            RobotClock::Wall(c) => c.tick(dt_s).await,
+        }
+    }
+    fn missed_ticks(&self) -> u64 {
+        match self {
+            RobotClock::Sim(c) => c.missed_ticks(),
+            RobotClock::Wall(c) => c.missed_ticks(),
+        }
+    }
+}

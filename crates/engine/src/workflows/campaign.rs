@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-use crate::core::clock::SimClock;
+use crate::core::clock::RobotClock;
 use crate::core::telemetry::spawn_writer;
 use crate::episode::{run_episode, EpisodePlan, EpisodeResult, Outcome};
 use crate::{EngineError, ExperimentError};
@@ -316,10 +316,8 @@ where
         .map(|t| super::gauge::jaw_gauge(&t.spec, exp.rig.as_ref(), robots))
         .collect::<Result<Vec<_>, _>>()?;
     let mut robot = robots.build()?;
-    let mut clock = match opts.pace {
-        Some(f) => SimClock::paced(f),
-        None => SimClock::new(),
-    };
+    // Simulated time for the simulator; a real vehicle moves on the wall clock.
+    let mut clock = RobotClock::for_backend(robots.backend(), opts.pace);
     let history = store.trials(study).await?;
     let complete_count = |h: &[TrialRecord]| h.iter().filter(|t| t.state == TrialState::Complete).count() as u64;
     progress.begin(&study_name, budget, complete_count(&history).min(budget));
