@@ -23,7 +23,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("mavlink", &["types", "robot", "spec"]),
     ("backends", &["types", "robot", "spec", "sim", "perception", "mavlink"]),
     ("engine", &["types", "robot", "spec", "store", "perception", "optim", "bc"]),
-    ("bench", &["types", "robot", "spec", "store", "perception", "optim", "bc", "engine", "backends"]),
+    ("bench", &["types", "robot", "spec", "store", "perception", "optim", "bc", "engine", "backends", "mavlink"]),
 ];
 
 /// The `aquabot-*` names in a Cargo.toml's `[dependencies]` section.

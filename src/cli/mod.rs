@@ -457,6 +457,18 @@ pub(crate) enum BenchCommand {
         #[arg(long, default_value = "tasks/grasping.yaml")]
         task: PathBuf,
     },
+    /// The MAVLink link over loopback: the simulator served as an ArduSub vehicle and driven by
+    /// the MAVLink robot at 100 Hz (keys command_latency_ms_p50, command_latency_ms_p99,
+    /// telemetry_hz).
+    Mavlink {
+        #[arg(long)]
+        json: bool,
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// The task whose scene is simulated.
+        #[arg(long, default_value = "tasks/grasping.yaml")]
+        task: PathBuf,
+    },
     /// Simulated episodes per second with the scripted expert and cameras on (key episodes_per_s).
     Engine {
         #[arg(long)]

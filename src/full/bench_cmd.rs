@@ -228,3 +228,25 @@ fn tempdir_path() -> PathBuf {
     let _ = std::fs::create_dir_all(&p);
     p
 }
+
+pub fn bench_mavlink(task: &Path, seconds: f64, json: bool) -> CliResult {
+    let task = aquabot_spec::load_task(task).map_err(|e| CliError::BadInput(e.to_string()))?;
+    if !(seconds > 0.5) {
+        return Err(CliError::bad("--seconds must be > 0.5"));
+    }
+    let b = aquabot_bench::mavlink::measure(&task.spec.scene, seconds).map_err(CliError::failed)?;
+    if json {
+        println!("{}", serde_json::to_string(&b).unwrap_or_default());
+    } else {
+        let mut t = comfy_table::Table::new();
+        t.set_header(["measurement", "value"]);
+        t.add_row([
+            "command latency (send -> applied), p50 / p99 / max".to_string(),
+            format!("{:.1} / {:.1} / {:.1} ms", b.command_latency_ms_p50, b.command_latency_ms_p99, b.command_latency_ms_max),
+        ]);
+        t.add_row(["commands timed / lost".to_string(), format!("{} / {}", b.commands, b.commands_lost)]);
+        t.add_row(["ATTITUDE received".to_string(), format!("{:.1} Hz", b.telemetry_hz)]);
+        println!("{t}");
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -90,6 +90,9 @@ fn run(command: cli::Command) -> CliResult {
         cli::Command::Bench { which: cli::BenchCommand::Policy { json, steps } } => {
             bench_cmd::bench_policy(steps, json)
         }
+        cli::Command::Bench { which: cli::BenchCommand::Mavlink { json, seconds, task } } => {
+            bench_cmd::bench_mavlink(&task, seconds, json)
+        }
         cli::Command::Bench { which: cli::BenchCommand::Localisation { json, fixes, seed, task } } => {
             bench_cmd::bench_localisation(&task, fixes, seed, json)
         }

@@ -61,7 +61,7 @@ pub fn serve(
     let opts = aquabot_mavlink::vehicle::ServeOptions { url: url.clone(), system_id, duration_s: duration, ..Default::default() };
     let placed = aquabot_backends::ServeScene { seed, object_in_gripper: in_gripper };
     eprintln!("serving {} as MAVLink system {system_id} on {url} (Ctrl-C stops)", task.spec.name);
-    let stats = aquabot_backends::serve_sim(&task.spec.scene, &placed, opts, &stop).map_err(CliError::failed)?;
+    let stats = aquabot_backends::serve_sim(&task.spec.scene, &placed, opts, &stop, &mut aquabot_mavlink::vehicle::NoHooks).map_err(CliError::failed)?;
     eprintln!(
         "served {:.1} s: {} MANUAL_CONTROL applied, {} ignored, {} arms, {} disarms, {} failsafes, {} late ticks",
         stats.ticks as f64 * aquabot_types::TICK_S,

@@ -17,7 +17,7 @@ use aquabot_perception::calib::{save_intrinsics, IntrinsicsCalibration};
 use aquabot_perception::localise::Localiser;
 use aquabot_perception::rig::{rig_cameras, Survey, SurveyCamera, SurveyTarget, SurveyView};
 use aquabot_perception::PerceptionError;
-use aquabot_mavlink::vehicle::{ServeOptions, ServeStats};
+use aquabot_mavlink::vehicle::{ServeHooks, ServeOptions, ServeStats};
 use aquabot_mavlink::MavlinkRobot;
 use aquabot_robot::{Robot, RobotFactory, RobotRequest, Simulation};
 use aquabot_sim::robot::{LocaliserBuilder, SimConfig, SimRobot};
@@ -166,10 +166,11 @@ pub fn serve_sim(
     placed: &ServeScene,
     opts: ServeOptions,
     stop: &std::sync::atomic::AtomicBool,
+    hooks: &mut dyn ServeHooks,
 ) -> Result<ServeStats, BackendError> {
     let mut robot = SimRobot::new(SimConfig::default());
     robot.reset_scene(scene, placed.seed, placed.object_in_gripper.as_deref())?;
-    aquabot_mavlink::vehicle::serve(&mut robot, opts, stop).map_err(BackendError::Mavlink)
+    aquabot_mavlink::vehicle::serve_with(&mut robot, opts, stop, hooks).map_err(BackendError::Mavlink)
 }
 
 /// Writes a survey of the simulator's pool cameras into `dir`: the robot placed at `views`

@@ -4,6 +4,7 @@
 //! - [`sim`]: the simulator's real-time factors (physics alone, with cameras);
 //! - [`engine`]: simulated episodes per second with the scripted expert;
 //! - [`localisation`]: pool-camera localisation on the simulator's renders;
+//! - [`mavlink`]: command latency and telemetry rate of the MAVLink link over loopback;
 //! - [`surrogate`]: one step of each surrogate variant at 120 trials;
 //! - [`policy`]: one BC inference step (libtorch).
 //!
@@ -12,6 +13,7 @@
 
 pub mod engine;
 pub mod localisation;
+pub mod mavlink;
 pub mod policy;
 pub mod sim;
 pub mod surrogate;
@@ -29,6 +31,8 @@ pub enum BenchError {
     Backend(#[from] aquabot_backends::BackendError),
     #[error(transparent)]
     Engine(#[from] aquabot_engine::EngineError),
+    #[error(transparent)]
+    Mavlink(#[from] aquabot_mavlink::MavlinkError),
     #[error("{0}")]
     Setup(String),
 }

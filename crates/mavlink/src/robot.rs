@@ -35,6 +35,8 @@ pub struct Telemetry {
     /// When any message of the vehicle last arrived.
     pub last_rx: Option<Instant>,
     pub heartbeats: u64,
+    /// ATTITUDE messages received (the fastest telemetry stream).
+    pub attitudes: u64,
     pub armed: bool,
     pub mode: Option<FlightMode>,
     /// Roll, pitch, yaw in AquaBot's frame (FLU), rad; and the body rates, rad/s.
@@ -225,6 +227,7 @@ fn receive(link: &Link, shared: &Shared) {
                 t.mode = FlightMode::from_custom_mode(h.custom_mode);
             }
             MavMessage::ATTITUDE(a) => {
+                t.attitudes += 1;
                 t.rpy_rad = [f64::from(a.roll), -f64::from(a.pitch), -f64::from(a.yaw)];
                 t.rates_radps = [f64::from(a.rollspeed), -f64::from(a.pitchspeed), -f64::from(a.yawspeed)];
             }

@@ -71,8 +71,24 @@ pub struct ServeStats {
     pub late_ticks: u64,
 }
 
+/// What a caller may watch or add to each tick of a served robot (a bench's clock, camera
+/// streams); every method does nothing by default.
+pub trait ServeHooks {
+    /// A new MANUAL_CONTROL's action reached the robot at `at`.
+    fn applied(&mut self, _at: Instant, _action: &[f64; action::DIM]) {}
+    /// The robot has advanced one tick (it may be asked for frames now).
+    fn ticked(&mut self, _robot: &mut dyn Robot) {}
+}
+
+/// No hooks.
+pub struct NoHooks;
+impl ServeHooks for NoHooks {}
+
 struct Vehicle<'a> {
     robot: &'a mut dyn Robot,
+    hooks: &'a mut dyn ServeHooks,
+    /// A MANUAL_CONTROL arrived since the last tick applied one.
+    fresh: bool,
     link: Link,
     opts: ServeOptions,
     armed: bool,
@@ -86,6 +102,16 @@ struct Vehicle<'a> {
 /// duration passes. Each 10 ms tick it applies the newest sticks, advances the robot one tick
 /// and sends the telemetry that is due.
 pub fn serve(robot: &mut dyn Robot, opts: ServeOptions, stop: &AtomicBool) -> Result<ServeStats, MavlinkError> {
+    serve_with(robot, opts, stop, &mut NoHooks)
+}
+
+/// [`serve`], with `hooks` called as the robot is driven.
+pub fn serve_with(
+    robot: &mut dyn Robot,
+    opts: ServeOptions,
+    stop: &AtomicBool,
+    hooks: &mut dyn ServeHooks,
+) -> Result<ServeStats, MavlinkError> {
     let link = Link::open(&opts.url, opts.system_id, 1, Duration::from_millis(20))?;
     let (tx, rx) = mpsc::channel();
     let rx_stop = std::sync::Arc::new(AtomicBool::new(false));
@@ -106,6 +132,8 @@ pub fn serve(robot: &mut dyn Robot, opts: ServeOptions, stop: &AtomicBool) -> Re
     };
     let mut v = Vehicle {
         robot,
+        hooks,
+        fresh: false,
         link,
         opts,
         armed: false,
@@ -131,7 +159,11 @@ impl Vehicle<'_> {
             self.failsafe()?;
             let cmd = Command { action: if self.armed { self.action } else { [0.0; action::DIM] }, ..Command::IDLE };
             self.robot.send(&cmd).map_err(|e| MavlinkError::Vehicle(e.to_string()))?;
+            if std::mem::take(&mut self.fresh) && self.armed {
+                self.hooks.applied(Instant::now(), &cmd.action);
+            }
             self.robot.advance(TICK_S).map_err(|e| MavlinkError::Vehicle(e.to_string()))?;
+            self.hooks.ticked(&mut *self.robot);
             self.stats.ticks += 1;
             let t = self.stats.ticks;
             if t % 100 == 1 {
@@ -166,6 +198,7 @@ impl Vehicle<'_> {
                     self.last_gcs = Some(at);
                     self.stats.manual_controls += 1;
                     self.action = ardusub::action_from_manual_control(&m, &self.opts.gripper);
+                    self.fresh = true;
                 } else {
                     self.stats.ignored_manual_controls += 1;
                 }
