@@ -20,7 +20,7 @@ fn free_port() -> u16 {
 fn serve(port: u16, secs: u32) -> Child {
     aquabot()
         .args(["sim", "serve", "tasks/grasping.yaml", "--mavlink", &format!("udpout:127.0.0.1:{port}")])
-        .args(["--duration", &secs.to_string()])
+        .args(["--duration", &secs.to_string(), "--http", "127.0.0.1:0"])
         .current_dir(repo())
         .stderr(Stdio::piped())
         .spawn()

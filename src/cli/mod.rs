@@ -383,6 +383,12 @@ pub(crate) enum SimCommand {
         /// The vehicle's system id (SYSID_THISMAV).
         #[arg(long, default_value_t = 1)]
         system_id: u8,
+        /// Where the cameras are served as MJPEG over HTTP (`http://ADDR/<camera>.mjpg`).
+        #[arg(long, default_value = "127.0.0.1:8090")]
+        http: String,
+        /// The cameras served (pool_left, pool_right, top, front); empty: none.
+        #[arg(long, default_value = "pool_left,pool_right", value_delimiter = ',')]
+        cameras: Vec<String>,
     },
     /// Write the camera images of a task's start state as PNG (same seed, same bytes).
     Snapshot {

@@ -54,9 +54,9 @@ fn run(command: cli::Command) -> CliResult {
             Ok(params) => run_cmd::episode(run_cmd::EpisodeArgs { task, params, seed, json }),
             Err(e) => Err(CliError::bad(format!("--params: {e}"))),
         },
-        cli::Command::Sim { command: cli::SimCommand::Serve { task, mavlink, seed, in_gripper, duration, system_id } } => {
-            sim_cmd::serve(&task, mavlink, seed, in_gripper, duration, system_id)
-        }
+        cli::Command::Sim {
+            command: cli::SimCommand::Serve { task, mavlink, seed, in_gripper, duration, system_id, http, cameras },
+        } => sim_cmd::serve(sim_cmd::ServeArgs { task, url: mavlink, seed, in_gripper, duration, system_id, http, cameras }),
         cli::Command::Sim { command: cli::SimCommand::Snapshot { task, seed, out, resolution } } => {
             sim_cmd::snapshot(&task, seed, &out, resolution)
         }

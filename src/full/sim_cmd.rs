@@ -28,24 +28,47 @@ pub fn snapshot(task: &Path, seed: u64, out: &Path, resolution: usize) -> CliRes
     Ok(ExitCode::SUCCESS)
 }
 
-/// `aquabot sim serve`: the simulator as an ArduSub vehicle until Ctrl-C or `duration`.
-pub fn serve(
-    task: &Path,
-    url: String,
-    seed: u64,
-    in_gripper: Option<String>,
-    duration: Option<f64>,
-    system_id: u8,
-) -> CliResult {
+/// What `aquabot sim serve` was given.
+pub struct ServeArgs {
+    pub task: std::path::PathBuf,
+    pub url: String,
+    pub seed: u64,
+    pub in_gripper: Option<String>,
+    pub duration: Option<f64>,
+    pub system_id: u8,
+    pub http: String,
+    pub cameras: Vec<String>,
+}
+
+/// `aquabot sim serve`: the simulator as an ArduSub vehicle, its cameras as MJPEG, until Ctrl-C
+/// or the duration.
+pub fn serve(a: ServeArgs) -> CliResult {
     use std::sync::atomic::{AtomicBool, Ordering};
     use std::sync::Arc;
-    let task = aquabot_spec::load_task(task).map_err(|e| CliError::BadInput(e.to_string()))?;
-    if let Some(name) = &in_gripper {
+    let task = aquabot_spec::load_task(&a.task).map_err(|e| CliError::BadInput(e.to_string()))?;
+    if let Some(name) = &a.in_gripper {
         if !task.spec.scene.objects.iter().any(|o| &o.name == name) {
             let names: Vec<&str> = task.spec.scene.objects.iter().map(|o| o.name.as_str()).collect();
             return Err(CliError::bad(format!("--in-gripper: no object `{name}` in {} (objects: {names:?})", task.path.display())));
         }
     }
+    let mut cameras = Vec::new();
+    for name in a.cameras.iter().filter(|n| !n.is_empty()) {
+        let id = CameraId::ALL.into_iter().find(|c| c.name() == name);
+        let known: Vec<&str> = CameraId::ALL.iter().map(|c| c.name()).collect();
+        cameras.push(id.ok_or_else(|| CliError::bad(format!("--cameras: no camera `{name}` (cameras: {known:?})")))?);
+    }
+    let names: Vec<&str> = cameras.iter().map(|c| c.name()).collect();
+    let server = if cameras.is_empty() {
+        None
+    } else {
+        let s = aquabot_backends::stream::MjpegServer::bind(&a.http, &names)
+            .map_err(|e| CliError::failed(format!("--http {}: {e}", a.http)))?;
+        for n in &names {
+            eprintln!("camera {n}: {}", s.url(n));
+        }
+        Some(s)
+    };
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
@@ -58,10 +81,18 @@ pub fn serve(
             }
         });
     }
-    let opts = aquabot_mavlink::vehicle::ServeOptions { url: url.clone(), system_id, duration_s: duration, ..Default::default() };
-    let placed = aquabot_backends::ServeScene { seed, object_in_gripper: in_gripper };
-    eprintln!("serving {} as MAVLink system {system_id} on {url} (Ctrl-C stops)", task.spec.name);
-    let stats = aquabot_backends::serve_sim(&task.spec.scene, &placed, opts, &stop, &mut aquabot_mavlink::vehicle::NoHooks).map_err(CliError::failed)?;
+    let opts = aquabot_mavlink::vehicle::ServeOptions {
+        url: a.url.clone(),
+        system_id: a.system_id,
+        duration_s: a.duration,
+        ..Default::default()
+    };
+    let placed = aquabot_backends::ServeScene { seed: a.seed, object_in_gripper: a.in_gripper };
+    eprintln!("serving {} as MAVLink system {} on {} (Ctrl-C stops)", task.spec.name, a.system_id, a.url);
+    let stream = server.as_ref().map(|s| (s, cameras.as_slice()));
+    let mut hooks = aquabot_mavlink::vehicle::NoHooks;
+    let stats =
+        aquabot_backends::serve_sim(&task.spec.scene, &placed, opts, &stop, stream, &mut hooks).map_err(CliError::failed)?;
     eprintln!(
         "served {:.1} s: {} MANUAL_CONTROL applied, {} ignored, {} arms, {} disarms, {} failsafes, {} late ticks",
         stats.ticks as f64 * aquabot_types::TICK_S,

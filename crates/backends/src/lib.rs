@@ -7,6 +7,8 @@
 //! engine depends on the other), and ArduSub vehicles over MAVLink ([`MavlinkRobots`]); and the
 //! simulator served as such a vehicle ([`serve_sim`]).
 
+pub mod stream;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -160,17 +162,60 @@ pub struct ServeScene {
 }
 
 /// Serves the simulator, with `scene` placed, as an ArduSub vehicle until `stop` or the
-/// options' duration: `aquabot sim serve`.
+/// options' duration: `aquabot sim serve`. With `stream`, its `cameras` are published there as
+/// MJPEG, each frame when the camera delivers it (latency included).
 pub fn serve_sim(
     scene: &Scene,
     placed: &ServeScene,
     opts: ServeOptions,
     stop: &std::sync::atomic::AtomicBool,
+    stream: Option<(&stream::MjpegServer, &[CameraId])>,
     hooks: &mut dyn ServeHooks,
 ) -> Result<ServeStats, BackendError> {
     let mut robot = SimRobot::new(SimConfig::default());
     robot.reset_scene(scene, placed.seed, placed.object_in_gripper.as_deref())?;
-    aquabot_mavlink::vehicle::serve_with(&mut robot, opts, stop, hooks).map_err(BackendError::Mavlink)
+    let mut cams = CameraStream { server: None, cameras: Vec::new(), last: BTreeMap::new(), inner: hooks, error: None };
+    if let Some((server, cameras)) = stream {
+        robot.stream_cameras(cameras);
+        cams.server = Some(server);
+        cams.cameras = cameras.to_vec();
+    }
+    let stats = aquabot_mavlink::vehicle::serve_with(&mut robot, opts, stop, &mut cams).map_err(BackendError::Mavlink)?;
+    match cams.error {
+        Some(e) => Err(e.into()),
+        None => Ok(stats),
+    }
+}
+
+/// Publishes each new frame of the served robot's cameras, then calls the caller's hooks.
+struct CameraStream<'a> {
+    server: Option<&'a stream::MjpegServer>,
+    cameras: Vec<CameraId>,
+    last: BTreeMap<&'static str, f64>,
+    inner: &'a mut dyn ServeHooks,
+    error: Option<PerceptionError>,
+}
+
+impl ServeHooks for CameraStream<'_> {
+    fn applied(&mut self, at: std::time::Instant, action: &[f64; aquabot_types::action::DIM]) {
+        self.inner.applied(at, action);
+    }
+    fn ticked(&mut self, robot: &mut dyn Robot) {
+        if let Some(server) = self.server {
+            for cam in &self.cameras {
+                let Some(frame) = robot.frame(*cam) else { continue };
+                if self.last.get(cam.name()).is_some_and(|t| *t >= frame.captured_s) {
+                    continue;
+                }
+                self.last.insert(cam.name(), frame.captured_s);
+                match aquabot_perception::encode_jpeg(frame, 90) {
+                    Ok(jpeg) => server.publish(cam.name(), jpeg),
+                    Err(e) => self.error = Some(e),
+                }
+            }
+        }
+        self.inner.ticked(robot);
+    }
 }
 
 /// Writes a survey of the simulator's pool cameras into `dir`: the robot placed at `views`

@@ -73,7 +73,7 @@ pub fn measure(scene: &aquabot_spec::task::Scene, seconds: f64) -> Result<Mavlin
         let opts = ServeOptions { url: format!("udpout:127.0.0.1:{port}"), ..ServeOptions::default() };
         std::thread::spawn(move || {
             let placed = aquabot_backends::ServeScene::default();
-            aquabot_backends::serve_sim(&scene, &placed, opts, &stop, &mut Applied(applied))
+            aquabot_backends::serve_sim(&scene, &placed, opts, &stop, None, &mut Applied(applied))
         })
     };
     let _stop_vehicle = StopOnDrop(stop.clone());
