@@ -16,11 +16,16 @@ fn free_port() -> u16 {
     std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
 }
 
-/// `aquabot sim serve` sending to a ground station on `port`, for at most `secs`.
-fn serve(port: u16, secs: u32) -> Child {
+fn free_tcp_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+/// `aquabot sim serve` sending to a ground station on `port`, its pool cameras on `http`, for
+/// at most `secs`.
+fn serve(port: u16, http: u16, secs: u32) -> Child {
     aquabot()
         .args(["sim", "serve", "tasks/grasping.yaml", "--mavlink", &format!("udpout:127.0.0.1:{port}")])
-        .args(["--duration", &secs.to_string(), "--http", "127.0.0.1:0"])
+        .args(["--duration", &secs.to_string(), "--http", &format!("127.0.0.1:{http}")])
         .current_dir(repo())
         .stderr(Stdio::piped())
         .spawn()
@@ -38,7 +43,7 @@ fn stop(child: Child) -> String {
 #[test]
 fn a_pymavlink_ground_station_arms_the_served_simulator_and_sees_it_dive_and_turn() {
     let port = free_port();
-    let vehicle = serve(port, 30);
+    let vehicle = serve(port, free_tcp_port(), 30);
     let out = std::process::Command::new(venv_python())
         .arg(repo().join("tests/peers/gcs.py"))
         .args([format!("udpin:127.0.0.1:{port}"), "3".into()])
@@ -64,7 +69,7 @@ fn a_pymavlink_ground_station_arms_the_served_simulator_and_sees_it_dive_and_tur
 
 #[test]
 fn the_engines_robot_factory_drives_the_served_simulator_through_a_mavlink_rig() {
-    let port = free_port();
+    let (port, http) = (free_port(), free_tcp_port());
     let dir = tempfile::tempdir().unwrap();
     let rig_path = dir.path().join("rig.yaml");
     let calib = repo().join("rigs/calib");
@@ -72,19 +77,34 @@ fn the_engines_robot_factory_drives_the_served_simulator_through_a_mavlink_rig()
         &rig_path,
         format!(
             "name: served\nbackend: mavlink\nlocalisation: cameras\nmavlink: {{url: \"udpin:127.0.0.1:{port}\"}}\n\
-             pool_cameras:\n  - {{name: a, source: \"0\", calibration: {0}/pool_left.yaml}}\n  \
-             - {{name: b, source: \"1\", calibration: {0}/pool_right.yaml}}\n",
+             marker: {{id: 0, side_m: 0.3, centre_body_m: [0.0, 0.0, 0.072]}}\n\
+             pool_cameras:\n  - {{name: pool_left, source: \"http://127.0.0.1:{http}/pool_left.mjpg\", calibration: {0}/pool_left.yaml}}\n  \
+             - {{name: pool_right, source: \"http://127.0.0.1:{http}/pool_right.mjpg\", calibration: {0}/pool_right.yaml}}\n",
             calib.display()
         ),
     )
     .unwrap();
     let rig = aquabot_spec::load_rig(&rig_path).unwrap();
-    let vehicle = serve(port, 30);
+    let vehicle = serve(port, http, 30);
     let robots = aquabot_backends::for_rig(Some(&rig), &RobotRequest::default()).unwrap();
     assert_eq!(robots.backend(), Backend::Mavlink);
     let mut robot = robots.build().expect("connects, sets MANUAL, arms");
     assert_eq!(robot.backend(), Backend::Mavlink);
     assert!(robot.simulation().is_none() && robot.privileged().is_none(), "no ground truth over the wire");
+    // The fix from the served pool cameras (MJPEG), localised on this side with the rig's
+    // calibration: inside the task's start region (x, y in [-0.3, 0.3], z in [0.4, 0.6]).
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let fix = loop {
+        let p = robot.pose_estimate();
+        if p.quality == aquabot_types::FixQuality::Good || Instant::now() > deadline {
+            break p;
+        }
+        robot.send(&Command::IDLE).unwrap();
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    assert_eq!(fix.quality, aquabot_types::FixQuality::Good, "a fix from the served cameras");
+    let [x, y, z] = fix.position_m;
+    assert!(x.abs() < 0.4 && y.abs() < 0.4 && (0.3..0.7).contains(&z), "fix in the start region: {:?}", fix.position_m);
     // Dive with the jaws opening, then close them: depth and the servo follow over the wire.
     let start = robot.proprioception();
     let mut run = |heave: f64, grip: usize, secs: u64| {

@@ -231,7 +231,7 @@ fn tempdir_path() -> PathBuf {
 
 pub fn bench_mavlink(task: &Path, seconds: f64, json: bool) -> CliResult {
     let task = aquabot_spec::load_task(task).map_err(|e| CliError::BadInput(e.to_string()))?;
-    if !(seconds > 0.5) {
+    if seconds.is_nan() || seconds <= 0.5 {
         return Err(CliError::bad("--seconds must be > 0.5"));
     }
     let b = aquabot_bench::mavlink::measure(&task.spec.scene, seconds).map_err(CliError::failed)?;

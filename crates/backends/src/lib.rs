@@ -7,6 +7,7 @@
 //! engine depends on the other), and ArduSub vehicles over MAVLink ([`MavlinkRobots`]); and the
 //! simulator served as such a vehicle ([`serve_sim`]).
 
+pub mod feed;
 pub mod stream;
 
 use std::collections::BTreeMap;
@@ -68,7 +69,7 @@ pub fn for_rig(rig: Option<&Loaded<RigSpec>>, request: &RobotRequest) -> Result<
             (RigBackend::External, _) => return Err(BackendError::NoVehicle { rig: rig.path.clone() }),
             (RigBackend::Mavlink, Some(link)) => {
                 let localisation = request.localisation.unwrap_or(rig.spec.localisation);
-                return Ok(Box::new(MavlinkRobots { link: link.clone(), localisation }));
+                return Ok(Box::new(MavlinkRobots { link: link.clone(), rig: rig.clone(), localisation }));
             }
             // The rig's check refuses `backend: mavlink` without its section.
             (RigBackend::Mavlink, None) => return Err(BackendError::NoVehicle { rig: rig.path.clone() }),
@@ -128,9 +129,11 @@ impl RobotFactory for SimRobots {
     }
 }
 
-/// Vehicles over MAVLink: each `build` connects, sets the rig's mode and arms.
+/// Vehicles over MAVLink: each `build` connects, sets the rig's mode and arms, and opens the
+/// rig's pool cameras for the fix.
 pub struct MavlinkRobots {
     link: MavlinkSpec,
+    rig: Loaded<RigSpec>,
     localisation: LocalisationMode,
 }
 
@@ -146,7 +149,10 @@ impl RobotFactory for MavlinkRobots {
         default_onboard_resolution()
     }
     fn build(&self) -> Result<Box<dyn Robot>, RobotError> {
-        MavlinkRobot::connect(&self.link).map(|r| Box::new(r) as Box<dyn Robot>).map_err(|e| RobotError::Connect(e.to_string()))
+        let robot = MavlinkRobot::connect(&self.link).map_err(|e| RobotError::Connect(e.to_string()))?;
+        let feed = feed::CameraFeed::open(&self.rig)
+            .map_err(|e| RobotError::Connect(format!("pool cameras of {}: {e}", self.rig.path.display())))?;
+        Ok(Box::new(robot.with_pose_feed(Box::new(feed))))
     }
     fn jaw_calibration_frames(&self, _scene: &Scene) -> Result<Option<Vec<(Frame, f64)>>, RobotError> {
         Ok(None)

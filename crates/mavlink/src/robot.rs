@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 
 use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage, MavResult};
 
-use aquabot_robot::Robot;
+use aquabot_robot::{PoseFeed, Robot};
 use aquabot_spec::rig::{DepthSource, FlightMode, MavlinkSpec};
 use aquabot_types::{Backend, CameraId, Command, Fault, FixQuality, Frame, PoseEstimate, Proprioception, RobotError};
 
@@ -77,6 +77,8 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 /// A vehicle over MAVLink.
 pub struct MavlinkRobot {
     link: Link,
+    /// The pool cameras' fix, where the rig gives a feed.
+    pose: Option<Box<dyn PoseFeed>>,
     shared: Arc<Shared>,
     threads: Vec<JoinHandle<()>>,
     started: Instant,
@@ -105,7 +107,7 @@ impl MavlinkRobot {
                 move || drive(&link, &shared)
             })?,
         ];
-        let mut robot = MavlinkRobot { link, shared, threads, started: Instant::now() };
+        let mut robot = MavlinkRobot { link, pose: None, shared, threads, started: Instant::now() };
         let within = robot.timeout();
         robot.wait_for("HEARTBEAT from the vehicle", within, |t| t.heartbeats > 0)?;
         let mode = ardusub::mode_command(spec.target_system, spec.target_component, spec.mode);
@@ -169,6 +171,12 @@ impl MavlinkRobot {
         self.command(msg, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, within)?;
         let what = if arm { "HEARTBEAT saying armed" } else { "HEARTBEAT saying disarmed" };
         self.wait_for(what, within, |t| t.armed == arm)
+    }
+
+    /// Takes its pose fix from `feed` (the rig's pool cameras).
+    pub fn with_pose_feed(mut self, feed: Box<dyn PoseFeed>) -> Self {
+        self.pose = Some(feed);
+        self
     }
 
     /// The newest telemetry (for tools and tests).
@@ -361,9 +369,12 @@ impl Robot for MavlinkRobot {
         }
     }
     fn pose_estimate(&mut self) -> PoseEstimate {
-        // Pool-camera localisation of a real rig is not wired to this backend yet: no fix.
-        let t = lock(&self.shared.telemetry);
-        PoseEstimate { t_s: self.started.elapsed().as_secs_f64(), position_m: [0.0; 3], rpy_rad: t.rpy_rad, quality: FixQuality::None }
+        let imu = self.proprioception();
+        match self.pose.as_mut() {
+            Some(feed) => feed.latest(&imu),
+            // No pool cameras: attitude from the IMU, no position.
+            None => PoseEstimate { t_s: imu.t_s, position_m: [0.0; 3], rpy_rad: imu.rpy_rad, quality: FixQuality::None },
+        }
     }
     fn frame(&mut self, _camera: CameraId) -> Option<&Frame> {
         None

@@ -58,6 +58,13 @@ pub trait Robot: Send {
     }
 }
 
+/// A pose fix from outside the vehicle (a real rig's pool cameras), made on its own thread so
+/// the control loop only reads it.
+pub trait PoseFeed: Send {
+    /// The newest fix; `imu` is the vehicle's newest reading, for the feed to fuse with.
+    fn latest(&mut self, imu: &Proprioception) -> PoseEstimate;
+}
+
 /// What only a simulator can do.
 pub trait Simulation {
     /// Whether a scene has been placed (before that there is nothing to be true about).

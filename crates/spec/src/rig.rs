@@ -263,6 +263,10 @@ pub struct MarkerSpec {
     /// Side of the printed marker (its black border included), m.
     #[serde(default = "marker_side")]
     pub side_m: f64,
+    /// Where the marker's centre is in the vehicle's body frame (x forward, y left, z up from
+    /// its centre of gravity), m: the fix is the body origin's position. Default: the origin.
+    #[serde(default)]
+    pub centre_body_m: [f64; 3],
 }
 
 fn marker_side() -> f64 {
@@ -271,7 +275,7 @@ fn marker_side() -> f64 {
 
 impl Default for MarkerSpec {
     fn default() -> Self {
-        MarkerSpec { id: aquabot_types::marker::HULL_MARKER_ID as u32, side_m: marker_side() }
+        MarkerSpec { id: aquabot_types::marker::HULL_MARKER_ID as u32, side_m: marker_side(), centre_body_m: [0.0; 3] }
     }
 }
 
