@@ -12,6 +12,14 @@ use aquabot_types::{action, Backend, Command};
 
 use common::{aquabot, repo, venv_python};
 
+/// The tests here run one at a time: each picks free ports by binding and releasing them, and
+/// two tests at once could be handed the same port before their processes bind it.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 fn free_port() -> u16 {
     std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
 }
@@ -42,6 +50,7 @@ fn stop(child: Child) -> String {
 
 #[test]
 fn a_pymavlink_ground_station_arms_the_served_simulator_and_sees_it_dive_and_turn() {
+    let _serial = one_at_a_time();
     let port = free_port();
     let vehicle = serve(port, free_tcp_port(), 30);
     let out = std::process::Command::new(venv_python())
@@ -69,6 +78,7 @@ fn a_pymavlink_ground_station_arms_the_served_simulator_and_sees_it_dive_and_tur
 
 #[test]
 fn the_engines_robot_factory_drives_the_served_simulator_through_a_mavlink_rig() {
+    let _serial = one_at_a_time();
     let (port, http) = (free_port(), free_tcp_port());
     let dir = tempfile::tempdir().unwrap();
     let rig_path = dir.path().join("rig.yaml");
@@ -137,6 +147,7 @@ fn the_engines_robot_factory_drives_the_served_simulator_through_a_mavlink_rig()
 
 #[test]
 fn a_task_that_needs_the_simulator_is_refused_for_a_real_vehicle_at_validation() {
+    let _serial = one_at_a_time();
     let case = repo().join("tests/spec-cases/invalid-70-vehicle-scene-reset.yaml");
     let out = aquabot().arg("validate").arg(&case).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
@@ -146,4 +157,188 @@ fn a_task_that_needs_the_simulator_is_refused_for_a_real_vehicle_at_validation()
     // The same task on the simulator is fine.
     let ok = aquabot().arg("validate").arg(repo().join("experiments/grasping_expert_baseline.yaml")).output().unwrap();
     assert!(ok.status.success());
+}
+
+/// A rig and experiment like rigs/sim_mavlink.yaml and experiments/grasping_mavlink.yaml, on
+/// free ports, in `dir`; `mavlink: false` gives the in-process twin (rigs/sim_calibrated.yaml).
+fn grasping_mavlink_experiment(dir: &std::path::Path, udp: u16, http: u16, mavlink: bool) -> std::path::PathBuf {
+    let calib = repo().join("rigs/calib");
+    let rig = if mavlink {
+        format!(
+            "name: served\nbackend: mavlink\nlocalisation: cameras\npool_depth_m: 1.5\n\
+             marker: {{id: 0, side_m: 0.3, centre_body_m: [0.0, 0.0, 0.072]}}\n\
+             mavlink: {{url: \"udpin:127.0.0.1:{udp}\", depth: scaled_pressure2}}\npool_cameras:\n\
+             \x20 - {{name: pool_left, source: \"http://127.0.0.1:{http}/pool_left.mjpg\", calibration: {0}/pool_left.yaml}}\n\
+             \x20 - {{name: pool_right, source: \"http://127.0.0.1:{http}/pool_right.mjpg\", calibration: {0}/pool_right.yaml}}\n",
+            calib.display()
+        )
+    } else {
+        std::fs::read_to_string(repo().join("rigs/sim_calibrated.yaml")).unwrap().replace("calib/", &format!("{}/", calib.display()))
+    };
+    std::fs::write(dir.join("rig.yaml"), rig).unwrap();
+    let exp = std::fs::read_to_string(repo().join("experiments/grasping_mavlink.yaml"))
+        .unwrap()
+        .replace("../tasks/", &format!("{}/tasks/", repo().display()))
+        .replace("../rigs/sim_mavlink.yaml", "rig.yaml")
+        .replace("store: ../runs/aquabot.db", "store: trials.db");
+    let path = dir.join("experiment.yaml");
+    std::fs::write(&path, exp).unwrap();
+    path
+}
+
+/// (COMPLETE trials, successes, backends) of the experiment's store in `dir`.
+fn outcomes(dir: &std::path::Path) -> (usize, usize, String) {
+    let out = aquabot()
+        .args(["sql", "--db"])
+        .arg(dir.join("trials.db"))
+        .args(["--csv", "SELECT state, success, backend FROM trial_summary ORDER BY number"])
+        .output()
+        .unwrap();
+    let csv = String::from_utf8_lossy(&out.stdout).into_owned();
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    let complete = rows.iter().filter(|r| r.starts_with("COMPLETE")).count();
+    let successes = rows.iter().filter(|r| r.split(',').nth(1) == Some("1")).count();
+    (complete, successes, csv)
+}
+
+#[test]
+fn a_campaign_runs_through_mavlink_against_the_served_simulator_as_it_does_in_process() {
+    let _serial = one_at_a_time();
+    const TRIALS: &str = "3";
+    let (udp, http) = (free_port(), free_tcp_port());
+    let over = tempfile::tempdir().unwrap();
+    let exp = grasping_mavlink_experiment(over.path(), udp, http, true);
+    let vehicle = aquabot()
+        .args(["sim", "serve", "tasks/grasping_mavlink.yaml", "--mavlink", &format!("udpout:127.0.0.1:{udp}")])
+        .args(["--http", &format!("127.0.0.1:{http}"), "--duration", "300"])
+        .current_dir(repo())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let run = aquabot().arg("run").arg(&exp).args(["--episodes", TRIALS]).output().unwrap();
+    let log = stop(vehicle);
+    assert!(run.status.success(), "{}\nserve: {log}", String::from_utf8_lossy(&run.stderr));
+    let (complete, over_mavlink, csv) = outcomes(over.path());
+    assert_eq!(complete, 3, "every trial judged: {csv}");
+    assert!(csv.lines().skip(1).all(|r| r.ends_with(",mavlink")), "recorded as mavlink: {csv}");
+
+    let inproc = tempfile::tempdir().unwrap();
+    let exp = grasping_mavlink_experiment(inproc.path(), 0, 0, false);
+    let run = aquabot().arg("run").arg(&exp).args(["--episodes", TRIALS]).output().unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let (_, in_process, csv_in) = outcomes(inproc.path());
+    eprintln!("successes over MAVLink {over_mavlink}/3, in-process {in_process}/3");
+    assert!(over_mavlink.abs_diff(in_process) <= 1, "over MAVLink:\n{csv}\nin-process:\n{csv_in}");
+    assert!(over_mavlink >= 2, "the grasp works over the wire: {csv}");
+}
+
+/// A UDP relay between the served vehicle and the robot that can cut the link both ways.
+struct Relay {
+    cut: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    dropped: std::sync::Arc<std::sync::atomic::AtomicU64>,
+}
+
+impl Relay {
+    /// Listens on `vehicle_port` (where the vehicle sends) and forwards to the robot's `robot_port`.
+    fn start(vehicle_port: u16, robot_port: u16) -> Relay {
+        use std::net::UdpSocket;
+        use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+        use std::sync::{Arc, Mutex};
+        let from_vehicle = UdpSocket::bind(("127.0.0.1", vehicle_port)).unwrap();
+        let to_robot = UdpSocket::bind("127.0.0.1:0").unwrap();
+        to_robot.connect(("127.0.0.1", robot_port)).unwrap();
+        let vehicle_addr = Arc::new(Mutex::new(None));
+        let (cut, dropped) = (Arc::new(AtomicBool::new(false)), Arc::new(AtomicU64::new(0)));
+        {
+            let (rx, tx, addr, cut, dropped) =
+                (from_vehicle.try_clone().unwrap(), to_robot.try_clone().unwrap(), vehicle_addr.clone(), cut.clone(), dropped.clone());
+            std::thread::spawn(move || {
+                let mut buf = [0u8; 2048];
+                while let Ok((n, from)) = rx.recv_from(&mut buf) {
+                    *addr.lock().unwrap() = Some(from);
+                    if cut.load(Ordering::Relaxed) {
+                        dropped.fetch_add(1, Ordering::Relaxed);
+                    } else {
+                        let _ = tx.send(&buf[..n]);
+                    }
+                }
+            });
+        }
+        {
+            let (cut, dropped) = (cut.clone(), dropped.clone());
+            std::thread::spawn(move || {
+                let mut buf = [0u8; 2048];
+                while let Ok(n) = to_robot.recv(&mut buf) {
+                    let to = *vehicle_addr.lock().unwrap();
+                    match to {
+                        Some(to) if !cut.load(Ordering::Relaxed) => {
+                            let _ = from_vehicle.send_to(&buf[..n], to);
+                        }
+                        _ => {
+                            dropped.fetch_add(1, Ordering::Relaxed);
+                        }
+                    }
+                }
+            });
+        }
+        Relay { cut, dropped }
+    }
+}
+
+#[test]
+fn a_link_cut_mid_campaign_faults_one_trial_and_the_campaign_completes_its_budget_after_the_link_returns() {
+    let _serial = one_at_a_time();
+    use std::sync::atomic::Ordering;
+    let (relay_port, robot_port, http) = (free_port(), free_port(), free_tcp_port());
+    let dir = tempfile::tempdir().unwrap();
+    let exp = grasping_mavlink_experiment(dir.path(), robot_port, http, true);
+    let relay = Relay::start(relay_port, robot_port);
+    let vehicle = aquabot()
+        .args(["sim", "serve", "tasks/grasping_mavlink.yaml", "--mavlink", &format!("udpout:127.0.0.1:{relay_port}")])
+        .args(["--http", &format!("127.0.0.1:{http}"), "--duration", "300"])
+        .current_dir(repo())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let run = aquabot().arg("run").arg(&exp).args(["--episodes", "2"]).stderr(Stdio::piped()).spawn().unwrap();
+    // Wait until the first trial is judged and the second is under way, then cut for 3 s: longer
+    // than our 500 ms watchdog and the vehicle's 2.5 s GCS failsafe, which disarms it.
+    let deadline = Instant::now() + Duration::from_secs(180);
+    let mut run = run;
+    while outcomes(dir.path()).0 < 1 {
+        if Instant::now() > deadline || run.try_wait().unwrap().is_some() {
+            let _ = run.kill();
+            let out = run.wait_with_output().unwrap();
+            panic!("the first trial never completed: {}\nserve: {}", String::from_utf8_lossy(&out.stderr), stop(vehicle));
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    relay.cut.store(true, Ordering::Relaxed);
+    std::thread::sleep(Duration::from_secs(3));
+    relay.cut.store(false, Ordering::Relaxed);
+    let out = run.wait_with_output().unwrap();
+    let log = stop(vehicle);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}\nserve: {log}");
+    assert!(relay.dropped.load(Ordering::Relaxed) > 10, "the cut dropped packets");
+    let (complete, _, csv) = outcomes(dir.path());
+    assert_eq!(complete, 2, "the budget of judged trials: {csv}");
+    let all = aquabot()
+        .args(["sql", "--db"])
+        .arg(dir.path().join("trials.db"))
+        .args(["--csv", "SELECT number, state, failure_reason FROM trial_summary ORDER BY number"])
+        .output()
+        .unwrap();
+    let all = String::from_utf8_lossy(&all.stdout).into_owned();
+    let rows: Vec<&str> = all.lines().skip(1).collect();
+    for (i, r) in rows.iter().enumerate() {
+        assert!(r.starts_with(&format!("{i},")), "every trial once, numbered in order: {all}");
+    }
+    let lost: Vec<&&str> = rows.iter().filter(|r| r.contains("link lost")).collect();
+    assert_eq!(lost.len(), 1, "the cut trial, and only it, faulted link_lost: {all}");
+    assert!(lost[0].contains("FAIL") && !rows[0].contains("link lost"), "{all}");
+    let (_, successes, _) = outcomes(dir.path());
+    assert_eq!(successes, 2, "both judged trials grasped the rock, the one after the cut too: {all}");
+    assert!(log.contains("1 failsafes") && log.contains("2 arms"), "the vehicle's failsafe disarmed it, and the campaign re-armed it: {log}");
 }

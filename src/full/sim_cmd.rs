@@ -87,7 +87,8 @@ pub fn serve(a: ServeArgs) -> CliResult {
         duration_s: a.duration,
         ..Default::default()
     };
-    let placed = aquabot_backends::ServeScene { seed: a.seed, object_in_gripper: a.in_gripper };
+    let held = a.in_gripper.or_else(|| task.spec.scene.held_at_start.clone());
+    let placed = aquabot_backends::ServeScene { seed: a.seed, object_in_gripper: held };
     eprintln!("serving {} as MAVLink system {} on {} (Ctrl-C stops)", task.spec.name, a.system_id, a.url);
     let stream = server.as_ref().map(|s| (s, cameras.as_slice()));
     let mut hooks = aquabot_mavlink::vehicle::NoHooks;

@@ -25,6 +25,8 @@ struct Shared {
     pose: Mutex<(PoseEstimate, Option<Instant>)>,
     /// The decoding thread's error, once.
     error: Mutex<Option<String>>,
+    /// The rig gives the pool's depth: one-camera fixes may use the depth sensor.
+    depth_known: bool,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -55,8 +57,8 @@ impl CameraFeed {
         }
         let m = &rig.spec.marker;
         let detector = ArucoHullDetector::new(m.id as i32, m.side_m, Vector3::from(m.centre_body_m))?;
-        // Without the pool's depth a one-camera fix (which needs the depth sensor) is not tried.
-        let localiser = Localiser::new(cameras, Box::new(detector), 0.0)?;
+        // The surface's height above the floor, for one-camera fixes from the depth sensor.
+        let localiser = Localiser::new(cameras, Box::new(detector), rig.spec.pool_depth_m.unwrap_or(f64::NAN))?;
         let none = PoseEstimate { t_s: 0.0, position_m: [0.0; 3], rpy_rad: [0.0; 3], quality: FixQuality::None };
         let shared = Arc::new(Shared {
             imu: Mutex::new(Proprioception {
@@ -69,6 +71,7 @@ impl CameraFeed {
             }),
             pose: Mutex::new((none, None)),
             error: Mutex::new(None),
+            depth_known: rig.spec.pool_depth_m.is_some(),
         });
         let stop = Arc::new(AtomicBool::new(false));
         let thread = {
@@ -105,7 +108,11 @@ fn localise(
             Some(b) => Some(b),
             None => sources[1].wait_latest(Duration::from_millis(150))?,
         };
-        let imu = *lock(&shared.imu);
+        let mut imu = *lock(&shared.imu);
+        if !shared.depth_known {
+            // Without the surface's height a depth reading places nothing: no one-camera fix.
+            imu.depth_m = f64::NAN;
+        }
         let mut fix = localiser.fix([Some(&a.frame), b.as_ref().map(|b| &b.frame)], &imu)?;
         fix.pose.t_s = imu.t_s;
         *lock(&shared.pose) = (fix.pose, Some(Instant::now()));
@@ -117,7 +124,7 @@ impl PoseFeed for CameraFeed {
     fn latest(&mut self, imu: &Proprioception) -> PoseEstimate {
         *lock(&self.shared.imu) = *imu;
         let (mut pose, at) = *lock(&self.shared.pose);
-        if at.is_none_or(|t| t.elapsed() > STALE) {
+        if at.is_none_or(|t| t.elapsed() > STALE) || !pose.position_m.iter().all(|v| v.is_finite()) {
             pose.quality = FixQuality::None;
         }
         if pose.quality == FixQuality::None {

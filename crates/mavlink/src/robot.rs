@@ -383,6 +383,33 @@ impl Robot for MavlinkRobot {
     fn fault(&self) -> Option<Fault> {
         self.fault_now()
     }
+    fn recover(&mut self) -> Result<(), RobotError> {
+        let within = self.timeout();
+        let fresh = Duration::from_millis(self.shared.spec.link_timeout_ms);
+        let back = |t: &Telemetry| t.last_rx.is_some_and(|r| r.elapsed() < fresh);
+        let connect = |e: MavlinkError| RobotError::Connect(e.to_string());
+        self.wait_for("telemetry from the vehicle again", within, back).map_err(connect)?;
+        // What it says of itself now (its failsafe may have disarmed it while we were cut off):
+        // a HEARTBEAT that left after the link came back.
+        let seen = lock(&self.shared.telemetry).heartbeats;
+        self.wait_for("a fresh HEARTBEAT", within, |t| t.heartbeats > seen).map_err(connect)?;
+        self.rearm_watchdog();
+        // The vehicle's own failsafe may have disarmed it, or a person changed its mode.
+        let (armed, mode) = {
+            let t = lock(&self.shared.telemetry);
+            (t.armed, t.mode)
+        };
+        let s = self.shared.spec.clone();
+        if mode != Some(s.mode) {
+            let msg = ardusub::mode_command(s.target_system, s.target_component, s.mode);
+            self.command(msg, MavCmd::MAV_CMD_DO_SET_MODE, within).map_err(connect)?;
+        }
+        if !armed {
+            self.set_armed(true, within).map_err(connect)?;
+        }
+        tracing::info!("the vehicle is back: link fresh, armed, in its mode");
+        Ok(())
+    }
     fn hold(&mut self) {
         self.shared.engaged.store(false, Ordering::SeqCst);
         *lock(&self.shared.command) = None;

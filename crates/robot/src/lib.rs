@@ -45,6 +45,11 @@ pub trait Robot: Send {
     /// (neutral commands) and does not take the silence for a stalled control loop. A
     /// simulator, whose time stops with the engine, needs nothing.
     fn hold(&mut self) {}
+    /// After a fault, waits until the robot can run the next trial (a real vehicle: its link
+    /// back, armed again), or says why it cannot. A simulator's next scene clears its faults.
+    fn recover(&mut self) -> Result<(), RobotError> {
+        Ok(())
+    }
     /// The simulator's extension, where this backend is a simulator.
     fn simulation(&self) -> Option<&dyn Simulation> {
         None

@@ -167,6 +167,12 @@ pub fn task(c: &mut Checker, t: &TaskSpec) {
     for (i, s) in t.reset.steps.iter().enumerate() {
         reset_step(c, &format!("reset.steps[{i}]"), s, &names);
     }
+    if let Some(o) = &t.scene.held_at_start {
+        names.object(c, "scene.held_at_start", o);
+        if names.one_of {
+            c.error("scene.held_at_start", "cannot be used with `scene.spawn: one_of` (the object may not be placed)");
+        }
+    }
     stages(c, t, &names);
     let super::task::Reward::CompletionTime { timeout_s, failure_value } = t.reward;
     c.positive("reward.timeout_s", timeout_s);
@@ -370,6 +376,17 @@ fn policy(c: &mut Checker, p: &str, pol: &Policy, names: &TaskNames) {
             control_rate(c, &format!("{p}.control_hz"), *control_hz);
         }
         Policy::Release { duration_s } => c.positive(&format!("{p}.duration_s"), *duration_s),
+        Policy::GraspAt { position_m, tolerance_m, hover_m, max_command, control_hz, .. } => {
+            // The pool frame: x, y about the pool's centre; z up from the floor.
+            let [w, l, d] = names.pool;
+            c.within(&format!("{p}.position_m[0]"), position_m[0], -0.5 * w, 0.5 * w);
+            c.within(&format!("{p}.position_m[1]"), position_m[1], -0.5 * l, 0.5 * l);
+            c.within(&format!("{p}.position_m[2]"), position_m[2], 0.0, d);
+            c.positive(&format!("{p}.tolerance_m"), *tolerance_m);
+            c.non_negative(&format!("{p}.hover_m"), *hover_m);
+            c.within(&format!("{p}.max_command"), *max_command, 0.05, 1.0);
+            control_rate(c, &format!("{p}.control_hz"), *control_hz);
+        }
         Policy::Classifier { checkpoint, frames } => {
             if checkpoint.as_os_str().is_empty() {
                 c.error(&format!("{p}.checkpoint"), "must name a checkpoint file");
@@ -703,6 +720,9 @@ pub fn rig(c: &mut Checker<'_>, r: &super::rig::RigSpec) {
                 c.error(&format!("{p}.size"), format!("width and height must be > 0, got [{w}, {h}]"));
             }
         }
+    }
+    if let Some(d) = r.pool_depth_m {
+        c.positive("pool_depth_m", d);
     }
     mavlink(c, r);
 }

@@ -49,6 +49,11 @@ pub struct RigSpec {
     /// The vehicle's link, for `backend: mavlink`.
     #[serde(default)]
     pub mavlink: Option<MavlinkSpec>,
+    /// The water's depth at the pool (floor to surface), m. With it, a frame pair in which only
+    /// one camera sees the marker still gives a (degraded) fix, its height from the depth sensor;
+    /// without it, only fixes from both cameras. The simulator knows its pool's.
+    #[serde(default)]
+    pub pool_depth_m: Option<f64>,
 }
 
 /// How the topside reaches an ArduSub vehicle (BlueROV2 class) over MAVLink 2, as a ground

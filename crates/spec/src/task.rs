@@ -63,6 +63,10 @@ pub struct Scene {
     pub spawn: Spawn,
     #[serde(default)]
     pub zones: Vec<Zone>,
+    /// The object a person hands the robot once, before the first episode, for tasks whose
+    /// reset has no `scene_reset` (a real vehicle's): the first scene starts with it in the jaws.
+    #[serde(default)]
+    pub held_at_start: Option<String>,
 }
 
 /// The pool: a box of water `size_m` = [length x, width y, depth z], origin at the floor centre.
@@ -276,6 +280,27 @@ pub enum Policy {
         #[serde(default = "control_hz")]
         control_hz: f64,
     },
+    /// Grasps at a known place with no camera of the vehicle's own: over it at a hover height on
+    /// the pool-camera fix, down until the jaws' centre is there, close; when the jaws close on
+    /// nothing, open and try again. What a real vehicle can do where a reset releases the object
+    /// at a known place.
+    GraspAt {
+        /// Where the object is (the pool frame), m.
+        position_m: [f64; 3],
+        /// The centre between the jaws in the body frame, m (the simulated ROV's by default).
+        #[serde(default = "jaws_body")]
+        jaws_body_m: [f64; 3],
+        #[serde(default = "grasp_tol")]
+        tolerance_m: f64,
+        /// Height above the object to approach at before descending, m.
+        #[serde(default = "hover")]
+        hover_m: f64,
+        /// Fraction of full stick the steering may use (before the speed gains).
+        #[serde(default = "grasp_cmd")]
+        max_command: f64,
+        #[serde(default = "control_hz")]
+        control_hz: f64,
+    },
     /// Opens the gripper and backs away: the place stage.
     Release {
         #[serde(default = "defaults::one")]
@@ -310,6 +335,18 @@ fn obs_horizon() -> u32 {
 fn action_horizon() -> u32 {
     1
 }
+fn jaws_body() -> [f64; 3] {
+    [0.25, 0.0, -0.07]
+}
+fn grasp_tol() -> f64 {
+    0.03
+}
+fn hover() -> f64 {
+    0.2
+}
+fn grasp_cmd() -> f64 {
+    0.4
+}
 fn nav_tol() -> f64 {
     0.15
 }
@@ -327,6 +364,7 @@ impl Policy {
             Policy::Bc { .. } => "bc",
             Policy::Navigate { .. } => "navigate",
             Policy::Release { .. } => "release",
+            Policy::GraspAt { .. } => "grasp_at",
             Policy::Classifier { .. } => "classifier",
         }
     }

@@ -111,6 +111,8 @@ struct Loop<'a, C: Clock> {
     last_cmd: Command,
     /// The localisation fix's quality at the last tick; each change is an event.
     fix_quality: aquabot_robot::FixQuality,
+    /// The fix where the reset last opened the jaws (its `release` step) this episode.
+    released_at: Option<PoseEstimate>,
     /// When the episode started, and the clock's late ticks then.
     t_start: f64,
     missed_before: u64,
@@ -149,6 +151,7 @@ impl<'a, C: Clock> Loop<'a, C> {
             geofence,
             last_cmd: Command::IDLE,
             fix_quality: aquabot_robot::FixQuality::Good,
+            released_at: None,
             t_start,
             missed_before,
         }
@@ -283,7 +286,12 @@ pub async fn run<C: Clock>(
         Err((attempts, (outcome, reason))) => return Ok(lp.finish(outcome, None, Some(reason), attempts)),
     };
     let t0 = lp.clock.now_s();
-    let mut ctx = EpisodeContext { pool_m: task.scene.pool.size_m, zones: task.scene.zones.clone(), classified: None };
+    let mut ctx = EpisodeContext {
+        pool_m: task.scene.pool.size_m,
+        zones: task.scene.zones.clone(),
+        classified: None,
+        released_at: lp.released_at,
+    };
     for (i, stage) in stages.iter_mut().enumerate() {
         let run = StageRun { plan, index: i, t0 };
         if let Some((outcome, reason)) = run_stage(&mut lp, &run, stage, &mut ctx, recorder.as_deref_mut()).await {
@@ -320,7 +328,7 @@ fn build_stages<'a>(
     // A simulator with no scene yet, for a task whose reset does not place one.
     let places_scene = task.reset.steps.iter().any(|s| matches!(s, aquabot_spec::task::ResetStep::SceneReset { .. }));
     if let Some(sim) = robot.simulation_mut().filter(|s| !places_scene && !s.has_scene()) {
-        sim.reset_scene(&task.scene, plan.seed, None)?;
+        sim.reset_scene(&task.scene, plan.seed, task.scene.held_at_start.as_deref())?;
     }
     let mut cameras: Vec<CameraId> = stages.iter().flat_map(|(_, p, _)| p.needs().cameras).collect();
     if stages.iter().any(|(_, _, d)| d.needs_front()) {
@@ -529,6 +537,9 @@ async fn run_reset<C: Clock>(lp: &mut Loop<'_, C>, task: &TaskSpec, seed: u64, r
         let now = lp.clock.now_s();
         lp.rec.event(now, EventKind::ResetStep, serde_json::json!({"index": i, "kind": step.kind()}));
         step.start(lp.robot, now, rng).map_err(|e| TickEnd::Fault(e.to_string()))?;
+        if matches!(spec, aquabot_spec::task::ResetStep::Release { .. }) {
+            lp.released_at = Some(lp.robot.pose_estimate());
+        }
         loop {
             let now = lp.clock.now_s();
             let pose = lp.robot.pose_estimate();

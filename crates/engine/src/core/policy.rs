@@ -24,6 +24,8 @@ pub struct EpisodeContext {
     pub zones: Vec<Zone>,
     /// The category the classify stage decided.
     pub classified: Option<String>,
+    /// The pose fix where this episode's reset opened the jaws (its `release` step), if it did.
+    pub released_at: Option<PoseEstimate>,
 }
 
 impl EpisodeContext {

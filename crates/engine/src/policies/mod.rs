@@ -6,6 +6,7 @@
 pub mod bc;
 pub mod classifier;
 pub mod expert;
+pub mod grasp_at;
 pub mod navigate;
 pub mod release;
 
@@ -40,6 +41,9 @@ pub fn build(spec: &task::Policy, spec_dir: &Path, scene: &task::Scene) -> Resul
             Box::new(navigate::Navigate::new(target.clone(), *tolerance_m, *height_m, *control_hz))
         }
         task::Policy::Release { duration_s } => Box::new(release::Release::new(*duration_s)),
+        task::Policy::GraspAt { position_m, jaws_body_m, tolerance_m, hover_m, max_command, control_hz } => Box::new(
+            grasp_at::GraspAt::new(*position_m, *jaws_body_m, *tolerance_m, *hover_m, *max_command, *control_hz),
+        ),
         task::Policy::Bc { checkpoint: file, action_horizon, control_hz, .. } => {
             let path = checkpoint("bc", file, "train it with `aquabot train`")?;
             Box::new(bc::BcPolicy::load(&path, *action_horizon, *control_hz)?)

@@ -333,6 +333,12 @@ where
             interrupted = true;
             break;
         }
+        // A robot that faulted (a real vehicle's lost link) waits until it can go on, before the
+        // next trial is recorded; one that cannot stops the campaign, its history intact.
+        if let Some(fault) = robot.fault() {
+            tracing::warn!(%fault, "the robot faulted: waiting for it to recover before the next trial");
+            robot.recover()?;
+        }
         let (arm, params, mode, attrs) = choose(e.kind, &arms, &history, optimizer.as_mut(), &mut grid, per_setting)?;
         let task = tasks[arm.task];
         let setting = Setting::of(e, task, &arm);
