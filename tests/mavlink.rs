@@ -31,8 +31,12 @@ fn free_tcp_port() -> u16 {
 /// `aquabot sim serve` sending to a ground station on `port`, its pool cameras on `http`, for
 /// at most `secs`.
 fn serve(port: u16, http: u16, secs: u32) -> Child {
+    serve_task("tasks/grasping.yaml", port, http, secs)
+}
+
+fn serve_task(task: &str, port: u16, http: u16, secs: u32) -> Child {
     aquabot()
-        .args(["sim", "serve", "tasks/grasping.yaml", "--mavlink", &format!("udpout:127.0.0.1:{port}")])
+        .args(["sim", "serve", task, "--mavlink", &format!("udpout:127.0.0.1:{port}")])
         .args(["--duration", &secs.to_string(), "--http", &format!("127.0.0.1:{http}")])
         .current_dir(repo())
         .stderr(Stdio::piped())
@@ -208,13 +212,7 @@ fn a_campaign_runs_through_mavlink_against_the_served_simulator_as_it_does_in_pr
     let (udp, http) = (free_port(), free_tcp_port());
     let over = tempfile::tempdir().unwrap();
     let exp = grasping_mavlink_experiment(over.path(), udp, http, true);
-    let vehicle = aquabot()
-        .args(["sim", "serve", "tasks/grasping_mavlink.yaml", "--mavlink", &format!("udpout:127.0.0.1:{udp}")])
-        .args(["--http", &format!("127.0.0.1:{http}"), "--duration", "300"])
-        .current_dir(repo())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let vehicle = serve_task("tasks/grasping_mavlink.yaml", udp, http, 300);
     let run = aquabot().arg("run").arg(&exp).args(["--episodes", TRIALS]).output().unwrap();
     let log = stop(vehicle);
     assert!(run.status.success(), "{}\nserve: {log}", String::from_utf8_lossy(&run.stderr));
@@ -293,13 +291,7 @@ fn a_link_cut_mid_campaign_faults_one_trial_and_the_campaign_completes_its_budge
     let dir = tempfile::tempdir().unwrap();
     let exp = grasping_mavlink_experiment(dir.path(), robot_port, http, true);
     let relay = Relay::start(relay_port, robot_port);
-    let vehicle = aquabot()
-        .args(["sim", "serve", "tasks/grasping_mavlink.yaml", "--mavlink", &format!("udpout:127.0.0.1:{relay_port}")])
-        .args(["--http", &format!("127.0.0.1:{http}"), "--duration", "300"])
-        .current_dir(repo())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let vehicle = serve_task("tasks/grasping_mavlink.yaml", relay_port, http, 300);
     let run = aquabot().arg("run").arg(&exp).args(["--episodes", "2"]).stderr(Stdio::piped()).spawn().unwrap();
     // Wait until the first trial is judged and the second is under way, then cut for 3 s: longer
     // than our 500 ms watchdog and the vehicle's 2.5 s GCS failsafe, which disarms it.
