@@ -330,6 +330,15 @@ fn a_link_cut_mid_campaign_faults_one_trial_and_the_campaign_completes_its_budge
     let lost: Vec<&&str> = rows.iter().filter(|r| r.contains("link lost")).collect();
     assert_eq!(lost.len(), 1, "the cut trial, and only it, faulted link_lost: {all}");
     assert!(lost[0].contains("FAIL") && !rows[0].contains("link lost"), "{all}");
+    let texts = aquabot()
+        .args(["sql", "--db"])
+        .arg(dir.path().join("trials.db"))
+        .args(["--csv", "SELECT count(*) FROM aquabot_events WHERE kind = 'vehicle_text' AND detail LIKE '%Arming motors%'"])
+        .output()
+        .unwrap();
+    let texts = String::from_utf8_lossy(&texts.stdout).into_owned();
+    let arming: u32 = texts.lines().nth(1).and_then(|l| l.trim().parse().ok()).unwrap_or(0);
+    assert!(arming >= 2, "the vehicle's STATUSTEXT of each arming is in the trials' events: {texts}");
     let (_, successes, _) = outcomes(dir.path());
     assert_eq!(successes, 2, "both judged trials grasped the rock, the one after the cut too: {all}");
     assert!(log.contains("1 failsafes") && log.contains("2 arms"), "the vehicle's failsafe disarmed it, and the campaign re-armed it: {log}");

@@ -48,8 +48,8 @@ pub struct Telemetry {
     gripper_at: Option<Instant>,
     /// COMMAND_ACKs not yet taken: (command, result).
     acks: Vec<(MavCmd, MavResult)>,
-    /// STATUSTEXTs not yet taken.
-    pub texts: VecDeque<String>,
+    /// STATUSTEXTs not yet taken: (severity, text).
+    pub texts: VecDeque<(String, String)>,
 }
 
 /// The watchdog's record: when it first sent neutral and why.
@@ -189,11 +189,6 @@ impl MavlinkRobot {
         lock(&self.shared.tripped).clone()
     }
 
-    /// STATUSTEXTs received since the last call.
-    pub fn take_status_texts(&mut self) -> Vec<String> {
-        lock(&self.shared.telemetry).texts.drain(..).collect()
-    }
-
     /// Clears a tripped watchdog once the link is back (telemetry fresh again): the next
     /// trial may start. Returns whether it was cleared.
     pub fn rearm_watchdog(&mut self) -> bool {
@@ -258,8 +253,9 @@ fn receive(link: &Link, shared: &Shared) {
             MavMessage::COMMAND_ACK(a) => t.acks.push((a.command, a.result)),
             MavMessage::STATUSTEXT(s) => {
                 let text = s.text.to_str().unwrap_or("").trim_end_matches('\0').to_string();
+                let severity = format!("{:?}", s.severity).trim_start_matches("MAV_SEVERITY_").to_lowercase();
                 if t.texts.len() < 256 {
-                    t.texts.push_back(text);
+                    t.texts.push_back((severity, text));
                 }
             }
             _ => {}
@@ -382,6 +378,9 @@ impl Robot for MavlinkRobot {
     fn stream_cameras(&mut self, _cameras: &[CameraId]) {}
     fn fault(&self) -> Option<Fault> {
         self.fault_now()
+    }
+    fn take_status_texts(&mut self) -> Vec<(String, String)> {
+        lock(&self.shared.telemetry).texts.drain(..).collect()
     }
     fn recover(&mut self) -> Result<(), RobotError> {
         let within = self.timeout();

@@ -45,6 +45,11 @@ pub trait Robot: Send {
     /// (neutral commands) and does not take the silence for a stalled control loop. A
     /// simulator, whose time stops with the engine, needs nothing.
     fn hold(&mut self) {}
+    /// What the vehicle has said since the last call, as (severity, text): a real vehicle's
+    /// status messages (MAVLink STATUSTEXT). The engine records them with the trial.
+    fn take_status_texts(&mut self) -> Vec<(String, String)> {
+        Vec::new()
+    }
     /// After a fault, waits until the robot can run the next trial (a real vehicle: its link
     /// back, armed again), or says why it cannot. A simulator's next scene clears its faults.
     fn recover(&mut self) -> Result<(), RobotError> {

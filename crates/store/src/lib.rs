@@ -190,10 +190,12 @@ pub enum EventKind {
     Fault,
     /// Control ticks came late on the wall clock (`count`).
     MissedTicks,
+    /// A real vehicle said something (MAVLink STATUSTEXT: `severity`, `text`).
+    VehicleText,
 }
 
 impl EventKind {
-    pub const ALL: [EventKind; 14] = [
+    pub const ALL: [EventKind; 15] = [
         EventKind::ResetStart,
         EventKind::ResetStep,
         EventKind::ResetDone,
@@ -208,6 +210,7 @@ impl EventKind {
         EventKind::EpisodeSuccess,
         EventKind::Fault,
         EventKind::MissedTicks,
+        EventKind::VehicleText,
     ];
 
     /// The name stored in `aquabot_events.kind`.
@@ -227,6 +230,7 @@ impl EventKind {
             EventKind::EpisodeSuccess => "episode_success",
             EventKind::Fault => "fault",
             EventKind::MissedTicks => "missed_ticks",
+            EventKind::VehicleText => "vehicle_text",
         }
     }
 

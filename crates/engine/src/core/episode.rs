@@ -196,6 +196,10 @@ impl<'a, C: Clock> Loop<'a, C> {
         let sent = self.robot.send(&cmd).and_then(|_| self.robot.advance(TICK_S));
         self.clock.tick(TICK_S).await;
         self.ticks += 1;
+        for (severity, text) in self.robot.take_status_texts() {
+            let now = self.clock.now_s();
+            self.rec.event(now, EventKind::VehicleText, serde_json::json!({"severity": severity, "text": text}));
+        }
         let quality = self.robot.pose_estimate().quality;
         if quality != self.fix_quality {
             // Losing the fix (a pool camera, or both) and getting it back are part of the story.
