@@ -343,3 +343,37 @@ fn a_link_cut_mid_campaign_faults_one_trial_and_the_campaign_completes_its_budge
     assert_eq!(successes, 2, "both judged trials grasped the rock, the one after the cut too: {all}");
     assert!(log.contains("1 failsafes") && log.contains("2 arms"), "the vehicle's failsafe disarmed it, and the campaign re-armed it: {log}");
 }
+
+#[test]
+fn a_campaign_runs_with_mavproxy_routing_between_it_and_the_served_simulator() {
+    let _serial = one_at_a_time();
+    // The vehicle sends to MAVProxy (a real ground station and router); MAVProxy forwards to
+    // the campaign's link and back, and talks to the vehicle itself (heartbeats, parameters).
+    let (to_router, router_out, http) = (free_port(), free_port(), free_tcp_port());
+    let dir = tempfile::tempdir().unwrap();
+    let exp = grasping_mavlink_experiment(dir.path(), router_out, http, true);
+    let mavproxy = repo().join(".venv/bin/mavproxy.py");
+    assert!(mavproxy.is_file(), "{} is missing: run ./test.sh, which installs MAVProxy", mavproxy.display());
+    let router = std::process::Command::new(venv_python())
+        .arg(&mavproxy)
+        .args(["--master", &format!("udpin:127.0.0.1:{to_router}"), "--out", &format!("udp:127.0.0.1:{router_out}")])
+        .args(["--daemon", "--non-interactive", "--state-basedir"])
+        .arg(dir.path())
+        .current_dir(dir.path())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let vehicle = serve_task("tasks/grasping_mavlink.yaml", to_router, http, 300);
+    let run = aquabot().arg("run").arg(&exp).args(["--episodes", "2"]).output().unwrap();
+    let log = stop(vehicle);
+    let mut router = router;
+    let _ = router.kill();
+    let routed = router.wait_with_output().unwrap();
+    let routed = String::from_utf8_lossy(&routed.stdout).into_owned();
+    assert!(run.status.success(), "{}\nserve: {log}\nmavproxy: {routed}", String::from_utf8_lossy(&run.stderr));
+    let (complete, successes, csv) = outcomes(dir.path());
+    assert_eq!(complete, 2, "{csv}");
+    assert_eq!(successes, 2, "the grasp works with MAVProxy in the middle: {csv}\nmavproxy: {routed}");
+    assert!(routed.contains("ARMED"), "MAVProxy saw the campaign arm the vehicle: {routed}");
+}
