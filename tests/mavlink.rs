@@ -157,7 +157,10 @@ fn a_task_that_needs_the_simulator_is_refused_for_a_real_vehicle_at_validation()
     assert_eq!(out.status.code(), Some(2));
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("grasping.yaml:31:7: reset.steps[0]: scene_reset places objects by magic"), "{stderr}");
-    assert!(stderr.contains("grasping.yaml:22:3: policy: scripted_expert reads the simulator's ground truth"), "{stderr}");
+    assert!(
+        stderr.contains("grasping.yaml:22:3: policy: scripted_expert reads the simulator's ground truth"),
+        "{stderr}"
+    );
     // The same task on the simulator is fine.
     let ok = aquabot().arg("validate").arg(repo().join("experiments/grasping_expert_baseline.yaml")).output().unwrap();
     assert!(ok.status.success());
@@ -177,7 +180,9 @@ fn grasping_mavlink_experiment(dir: &std::path::Path, udp: u16, http: u16, mavli
             calib.display()
         )
     } else {
-        std::fs::read_to_string(repo().join("rigs/sim_calibrated.yaml")).unwrap().replace("calib/", &format!("{}/", calib.display()))
+        std::fs::read_to_string(repo().join("rigs/sim_calibrated.yaml"))
+            .unwrap()
+            .replace("calib/", &format!("{}/", calib.display()))
     };
     std::fs::write(dir.join("rig.yaml"), rig).unwrap();
     let exp = std::fs::read_to_string(repo().join("experiments/grasping_mavlink.yaml"))
@@ -248,8 +253,13 @@ impl Relay {
         let vehicle_addr = Arc::new(Mutex::new(None));
         let (cut, dropped) = (Arc::new(AtomicBool::new(false)), Arc::new(AtomicU64::new(0)));
         {
-            let (rx, tx, addr, cut, dropped) =
-                (from_vehicle.try_clone().unwrap(), to_robot.try_clone().unwrap(), vehicle_addr.clone(), cut.clone(), dropped.clone());
+            let (rx, tx, addr, cut, dropped) = (
+                from_vehicle.try_clone().unwrap(),
+                to_robot.try_clone().unwrap(),
+                vehicle_addr.clone(),
+                cut.clone(),
+                dropped.clone(),
+            );
             std::thread::spawn(move || {
                 let mut buf = [0u8; 2048];
                 while let Ok((n, from)) = rx.recv_from(&mut buf) {
@@ -301,7 +311,11 @@ fn a_link_cut_mid_campaign_faults_one_trial_and_the_campaign_completes_its_budge
         if Instant::now() > deadline || run.try_wait().unwrap().is_some() {
             let _ = run.kill();
             let out = run.wait_with_output().unwrap();
-            panic!("the first trial never completed: {}\nserve: {}", String::from_utf8_lossy(&out.stderr), stop(vehicle));
+            panic!(
+                "the first trial never completed: {}\nserve: {}",
+                String::from_utf8_lossy(&out.stderr),
+                stop(vehicle)
+            );
         }
         std::thread::sleep(Duration::from_millis(200));
     }
@@ -333,7 +347,10 @@ fn a_link_cut_mid_campaign_faults_one_trial_and_the_campaign_completes_its_budge
     let texts = aquabot()
         .args(["sql", "--db"])
         .arg(dir.path().join("trials.db"))
-        .args(["--csv", "SELECT count(*) FROM aquabot_events WHERE kind = 'vehicle_text' AND detail LIKE '%Arming motors%'"])
+        .args([
+            "--csv",
+            "SELECT count(*) FROM aquabot_events WHERE kind = 'vehicle_text' AND detail LIKE '%Arming motors%'",
+        ])
         .output()
         .unwrap();
     let texts = String::from_utf8_lossy(&texts.stdout).into_owned();
@@ -341,7 +358,10 @@ fn a_link_cut_mid_campaign_faults_one_trial_and_the_campaign_completes_its_budge
     assert!(arming >= 2, "the vehicle's STATUSTEXT of each arming is in the trials' events: {texts}");
     let (_, successes, _) = outcomes(dir.path());
     assert_eq!(successes, 2, "both judged trials grasped the rock, the one after the cut too: {all}");
-    assert!(log.contains("1 failsafes") && log.contains("2 arms"), "the vehicle's failsafe disarmed it, and the campaign re-armed it: {log}");
+    assert!(
+        log.contains("1 failsafes") && log.contains("2 arms"),
+        "the vehicle's failsafe disarmed it, and the campaign re-armed it: {log}"
+    );
 }
 
 #[test]

@@ -101,7 +101,8 @@ fn fixtures_give_the_stated_location_field_and_message() {
             Some((in_file, line, col, path, msg)) => {
                 assert_eq!(out.status.code(), Some(2), "{}: expected exit 2; stderr: {stderr}", case.file.display());
                 let first = stderr.lines().next().unwrap_or("");
-                let located = in_file.as_ref().map_or_else(|| case.file.clone(), |f| case.file.parent().unwrap().join(f));
+                let located =
+                    in_file.as_ref().map_or_else(|| case.file.clone(), |f| case.file.parent().unwrap().join(f));
                 let prefix = format!("{}:{line}:{col}: {path}: ", located.display());
                 assert!(
                     first.starts_with(&prefix),

@@ -242,7 +242,10 @@ pub fn bench_mavlink(task: &Path, seconds: f64, json: bool) -> CliResult {
         t.set_header(["measurement", "value"]);
         t.add_row([
             "command latency (send -> applied), p50 / p99 / max".to_string(),
-            format!("{:.1} / {:.1} / {:.1} ms", b.command_latency_ms_p50, b.command_latency_ms_p99, b.command_latency_ms_max),
+            format!(
+                "{:.1} / {:.1} / {:.1} ms",
+                b.command_latency_ms_p50, b.command_latency_ms_p99, b.command_latency_ms_max
+            ),
         ]);
         t.add_row(["commands timed / lost".to_string(), format!("{} / {}", b.commands, b.commands_lost)]);
         t.add_row(["ATTITUDE received".to_string(), format!("{:.1} Hz", b.telemetry_hz)]);

@@ -56,7 +56,16 @@ fn run(command: cli::Command) -> CliResult {
         },
         cli::Command::Sim {
             command: cli::SimCommand::Serve { task, mavlink, seed, in_gripper, duration, system_id, http, cameras },
-        } => sim_cmd::serve(sim_cmd::ServeArgs { task, url: mavlink, seed, in_gripper, duration, system_id, http, cameras }),
+        } => sim_cmd::serve(sim_cmd::ServeArgs {
+            task,
+            url: mavlink,
+            seed,
+            in_gripper,
+            duration,
+            system_id,
+            http,
+            cameras,
+        }),
         cli::Command::Sim { command: cli::SimCommand::Snapshot { task, seed, out, resolution } } => {
             sim_cmd::snapshot(&task, seed, &out, resolution)
         }

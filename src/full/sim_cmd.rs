@@ -49,7 +49,10 @@ pub fn serve(a: ServeArgs) -> CliResult {
     if let Some(name) = &a.in_gripper {
         if !task.spec.scene.objects.iter().any(|o| &o.name == name) {
             let names: Vec<&str> = task.spec.scene.objects.iter().map(|o| o.name.as_str()).collect();
-            return Err(CliError::bad(format!("--in-gripper: no object `{name}` in {} (objects: {names:?})", task.path.display())));
+            return Err(CliError::bad(format!(
+                "--in-gripper: no object `{name}` in {} (objects: {names:?})",
+                task.path.display()
+            )));
         }
     }
     let mut cameras = Vec::new();
@@ -92,8 +95,8 @@ pub fn serve(a: ServeArgs) -> CliResult {
     eprintln!("serving {} as MAVLink system {} on {} (Ctrl-C stops)", task.spec.name, a.system_id, a.url);
     let stream = server.as_ref().map(|s| (s, cameras.as_slice()));
     let mut hooks = aquabot_mavlink::vehicle::NoHooks;
-    let stats =
-        aquabot_backends::serve_sim(&task.spec.scene, &placed, opts, &stop, stream, &mut hooks).map_err(CliError::failed)?;
+    let stats = aquabot_backends::serve_sim(&task.spec.scene, &placed, opts, &stop, stream, &mut hooks)
+        .map_err(CliError::failed)?;
     eprintln!(
         "served {:.1} s: {} MANUAL_CONTROL applied, {} ignored, {} arms, {} disarms, {} failsafes, {} late ticks",
         stats.ticks as f64 * aquabot_types::TICK_S,

@@ -47,7 +47,8 @@ impl CameraFeed {
         let mut sources = Vec::with_capacity(2);
         for (cam, id) in cameras.iter().zip([CameraId::PoolLeft, CameraId::PoolRight]) {
             let spec = rig.spec.pool_cameras.iter().find(|c| c.name == cam.name);
-            let spec = spec.ok_or_else(|| PerceptionError::Io(format!("rig {}: no camera {}", rig.path.display(), cam.name)))?;
+            let spec =
+                spec.ok_or_else(|| PerceptionError::Io(format!("rig {}: no camera {}", rig.path.display(), cam.name)))?;
             let mut location = StreamLocation::parse(&spec.source);
             if let StreamLocation::File(p) = &location {
                 location = StreamLocation::File(rig.resolve(p));

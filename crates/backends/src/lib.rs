@@ -16,12 +16,12 @@ use std::sync::Arc;
 
 use nalgebra::{UnitQuaternion, Vector3};
 
+use aquabot_mavlink::vehicle::{ServeHooks, ServeOptions, ServeStats};
+use aquabot_mavlink::MavlinkRobot;
 use aquabot_perception::calib::{save_intrinsics, IntrinsicsCalibration};
 use aquabot_perception::localise::Localiser;
 use aquabot_perception::rig::{rig_cameras, Survey, SurveyCamera, SurveyTarget, SurveyView};
 use aquabot_perception::PerceptionError;
-use aquabot_mavlink::vehicle::{ServeHooks, ServeOptions, ServeStats};
-use aquabot_mavlink::MavlinkRobot;
 use aquabot_robot::{Robot, RobotFactory, RobotRequest, Simulation};
 use aquabot_sim::robot::{LocaliserBuilder, SimConfig, SimRobot};
 use aquabot_spec::rig::{LocalisationMode, MavlinkSpec, RigBackend, RigSpec};
@@ -186,7 +186,8 @@ pub fn serve_sim(
         cams.server = Some(server);
         cams.cameras = cameras.to_vec();
     }
-    let stats = aquabot_mavlink::vehicle::serve_with(&mut robot, opts, stop, &mut cams).map_err(BackendError::Mavlink)?;
+    let stats =
+        aquabot_mavlink::vehicle::serve_with(&mut robot, opts, stop, &mut cams).map_err(BackendError::Mavlink)?;
     match cams.error {
         Some(e) => Err(e.into()),
         None => Ok(stats),

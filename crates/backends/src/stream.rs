@@ -101,7 +101,11 @@ fn serve_client(mut conn: TcpStream, frames: &(Mutex<Frames>, Condvar), stop: &A
     let camera = path.trim_start_matches('/').trim_end_matches(".mjpg");
     if !request.starts_with("GET ") || !names.iter().any(|n| n == camera) {
         let body = format!("cameras: {}\n", names.iter().map(|n| format!("/{n}.mjpg")).collect::<Vec<_>>().join(" "));
-        let _ = write!(conn, "HTTP/1.0 404 Not Found\r\nContent-Type: text/plain\r\nContent-Length: {}\r\n\r\n{body}", body.len());
+        let _ = write!(
+            conn,
+            "HTTP/1.0 404 Not Found\r\nContent-Type: text/plain\r\nContent-Length: {}\r\n\r\n{body}",
+            body.len()
+        );
         return;
     }
     let header = format!(
@@ -122,12 +126,22 @@ fn serve_client(mut conn: TcpStream, frames: &(Mutex<Frames>, Condvar), stop: &A
                         break jpeg.clone();
                     }
                     _ if stop.load(Ordering::Relaxed) => return,
-                    _ => f = cv.wait_timeout(f, Duration::from_millis(500)).map(|(g, _)| g).unwrap_or_else(|e| e.into_inner().0),
+                    _ => {
+                        f = cv
+                            .wait_timeout(f, Duration::from_millis(500))
+                            .map(|(g, _)| g)
+                            .unwrap_or_else(|e| e.into_inner().0)
+                    }
                 }
             }
         };
         let part = format!("--{BOUNDARY}\r\nContent-Type: image/jpeg\r\nContent-Length: {}\r\n\r\n", jpeg.len());
-        if conn.write_all(part.as_bytes()).and_then(|()| conn.write_all(&jpeg)).and_then(|()| conn.write_all(b"\r\n")).is_err() {
+        if conn
+            .write_all(part.as_bytes())
+            .and_then(|()| conn.write_all(&jpeg))
+            .and_then(|()| conn.write_all(b"\r\n"))
+            .is_err()
+        {
             return;
         }
     }

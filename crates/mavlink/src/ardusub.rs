@@ -114,7 +114,8 @@ pub fn gcs_heartbeat() -> MavMessage {
 
 /// An ArduSub vehicle's HEARTBEAT: a submarine with ArduPilot's custom modes.
 pub fn vehicle_heartbeat(armed: bool, mode: FlightMode) -> MavMessage {
-    let mut base_mode = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED;
+    let mut base_mode =
+        MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED;
     if armed {
         base_mode |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
     }

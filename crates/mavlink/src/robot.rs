@@ -127,7 +127,12 @@ impl MavlinkRobot {
     }
 
     /// Waits (polling the receiver's state) until `done` holds, or fails naming `what`.
-    fn wait_for(&self, what: &'static str, within: Duration, done: impl Fn(&Telemetry) -> bool) -> Result<(), MavlinkError> {
+    fn wait_for(
+        &self,
+        what: &'static str,
+        within: Duration,
+        done: impl Fn(&Telemetry) -> bool,
+    ) -> Result<(), MavlinkError> {
         let deadline = Instant::now() + within;
         loop {
             if done(&lock(&self.shared.telemetry)) {
@@ -265,8 +270,21 @@ fn receive(link: &Link, shared: &Shared) {
 
 fn servo_raw(s: &mavlink::dialects::ardupilotmega::SERVO_OUTPUT_RAW_DATA, channel: u8) -> u16 {
     [
-        s.servo1_raw, s.servo2_raw, s.servo3_raw, s.servo4_raw, s.servo5_raw, s.servo6_raw, s.servo7_raw, s.servo8_raw,
-        s.servo9_raw, s.servo10_raw, s.servo11_raw, s.servo12_raw, s.servo13_raw, s.servo14_raw, s.servo15_raw,
+        s.servo1_raw,
+        s.servo2_raw,
+        s.servo3_raw,
+        s.servo4_raw,
+        s.servo5_raw,
+        s.servo6_raw,
+        s.servo7_raw,
+        s.servo8_raw,
+        s.servo9_raw,
+        s.servo10_raw,
+        s.servo11_raw,
+        s.servo12_raw,
+        s.servo13_raw,
+        s.servo14_raw,
+        s.servo15_raw,
         s.servo16_raw,
     ][usize::from(channel.clamp(1, 16)) - 1]
 }
@@ -309,14 +327,18 @@ fn watchdog(shared: &Shared, now: Instant) -> bool {
     let silent_for = lock(&shared.telemetry).last_rx.map(|t| now.saturating_duration_since(t));
     let link_ms = spec.link_timeout_ms;
     let fault = match silent_for {
-        Some(d) if d > Duration::from_millis(link_ms) => {
-            Some(Fault::LinkLost(format!("no telemetry from the vehicle for {} ms (link_timeout_ms {link_ms})", d.as_millis())))
-        }
+        Some(d) if d > Duration::from_millis(link_ms) => Some(Fault::LinkLost(format!(
+            "no telemetry from the vehicle for {} ms (link_timeout_ms {link_ms})",
+            d.as_millis()
+        ))),
         _ if shared.engaged.load(Ordering::SeqCst) => {
             let since = lock(&shared.command).map(|(_, at)| now.saturating_duration_since(at));
             let ctl_ms = spec.control_timeout_ms;
             since.filter(|d| *d > Duration::from_millis(ctl_ms)).map(|d| {
-                Fault::ControlStalled(format!("no command from the control loop for {} ms (control_timeout_ms {ctl_ms})", d.as_millis()))
+                Fault::ControlStalled(format!(
+                    "no command from the control loop for {} ms (control_timeout_ms {ctl_ms})",
+                    d.as_millis()
+                ))
             })
         }
         _ => None,
@@ -369,7 +391,9 @@ impl Robot for MavlinkRobot {
         match self.pose.as_mut() {
             Some(feed) => feed.latest(&imu),
             // No pool cameras: attitude from the IMU, no position.
-            None => PoseEstimate { t_s: imu.t_s, position_m: [0.0; 3], rpy_rad: imu.rpy_rad, quality: FixQuality::None },
+            None => {
+                PoseEstimate { t_s: imu.t_s, position_m: [0.0; 3], rpy_rad: imu.rpy_rad, quality: FixQuality::None }
+            }
         }
     }
     fn frame(&mut self, _camera: CameraId) -> Option<&Frame> {

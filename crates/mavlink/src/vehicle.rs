@@ -13,8 +13,8 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use mavlink::dialects::ardupilotmega::{
-    MavCmd, MavMessage, MavResult, MavSeverity, ATTITUDE_DATA, SCALED_PRESSURE2_DATA, SERVO_OUTPUT_RAW_DATA, STATUSTEXT_DATA,
-    VFR_HUD_DATA,
+    MavCmd, MavMessage, MavResult, MavSeverity, ATTITUDE_DATA, SCALED_PRESSURE2_DATA, SERVO_OUTPUT_RAW_DATA,
+    STATUSTEXT_DATA, VFR_HUD_DATA,
 };
 
 use aquabot_robot::Robot;
@@ -149,7 +149,11 @@ pub fn serve_with(
 }
 
 impl Vehicle<'_> {
-    fn run(&mut self, rx: &mpsc::Receiver<(Instant, (mavlink::MavHeader, MavMessage))>, stop: &AtomicBool) -> Result<(), MavlinkError> {
+    fn run(
+        &mut self,
+        rx: &mpsc::Receiver<(Instant, (mavlink::MavHeader, MavMessage))>,
+        stop: &AtomicBool,
+    ) -> Result<(), MavlinkError> {
         let start = Instant::now();
         let attitude_every = ((1.0 / self.opts.attitude_hz) / TICK_S).round().max(1.0) as u64;
         while !stop.load(Ordering::Relaxed) && self.opts.duration_s.is_none_or(|d| start.elapsed().as_secs_f64() < d) {
@@ -298,10 +302,22 @@ impl Vehicle<'_> {
         let pwm = ardusub::servo_pwm(p.gripper_opening, &self.opts.gripper);
         let mut servos = SERVO_OUTPUT_RAW_DATA { time_usec: ms.wrapping_mul(1000), ..Default::default() };
         for (ch, slot) in [
-            &mut servos.servo1_raw, &mut servos.servo2_raw, &mut servos.servo3_raw, &mut servos.servo4_raw,
-            &mut servos.servo5_raw, &mut servos.servo6_raw, &mut servos.servo7_raw, &mut servos.servo8_raw,
-            &mut servos.servo9_raw, &mut servos.servo10_raw, &mut servos.servo11_raw, &mut servos.servo12_raw,
-            &mut servos.servo13_raw, &mut servos.servo14_raw, &mut servos.servo15_raw, &mut servos.servo16_raw,
+            &mut servos.servo1_raw,
+            &mut servos.servo2_raw,
+            &mut servos.servo3_raw,
+            &mut servos.servo4_raw,
+            &mut servos.servo5_raw,
+            &mut servos.servo6_raw,
+            &mut servos.servo7_raw,
+            &mut servos.servo8_raw,
+            &mut servos.servo9_raw,
+            &mut servos.servo10_raw,
+            &mut servos.servo11_raw,
+            &mut servos.servo12_raw,
+            &mut servos.servo13_raw,
+            &mut servos.servo14_raw,
+            &mut servos.servo15_raw,
+            &mut servos.servo16_raw,
         ]
         .into_iter()
         .enumerate()

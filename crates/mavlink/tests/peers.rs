@@ -78,7 +78,9 @@ fn a_pymavlink_vehicle_receives_what_a_ground_station_sends_field_by_field() {
     // What the vehicle reported, in AquaBot's frame: depth from VFR_HUD, FLU angles, servo 9.
     let p = robot.proprioception();
     assert!((p.depth_m - 1.5).abs() < 1e-6, "{p:?}");
-    assert!((p.rpy_rad[0] - 0.01).abs() < 1e-6 && (p.rpy_rad[1] + 0.02).abs() < 1e-6 && (p.rpy_rad[2] + 0.5).abs() < 1e-6);
+    assert!(
+        (p.rpy_rad[0] - 0.01).abs() < 1e-6 && (p.rpy_rad[1] + 0.02).abs() < 1e-6 && (p.rpy_rad[2] + 0.5).abs() < 1e-6
+    );
     assert!((p.gripper_opening - 0.75).abs() < 1e-9, "servo 9 at 1700 us is 75 % open: {p:?}");
     robot.hold();
     std::thread::sleep(Duration::from_millis(100));
@@ -94,10 +96,17 @@ fn a_pymavlink_vehicle_receives_what_a_ground_station_sends_field_by_field() {
     for w in t.windows(2) {
         assert!((0.8..1.2).contains(&(w[1] - w[0])), "1 Hz heartbeat: {t:?}");
     }
-    assert!(manual.iter().all(|m| m["sysid"] == 255 && m["target"] == 1 && m["ext"] == 3), "from 255 to 1, s/t enabled");
+    assert!(
+        manual.iter().all(|m| m["sysid"] == 255 && m["target"] == 1 && m["ext"] == 3),
+        "from 255 to 1, s/t enabled"
+    );
     // The command, in MAVLink's frame: y, r, s flip; z about 500; the close button (10) held.
-    let want = serde_json::json!({"x": 500, "y": -250, "z": 300, "r": -300, "s": 200, "t_roll": 100, "buttons": 1 << 10});
-    let sent: Vec<&Value> = manual.iter().filter(|m| ["x", "y", "z", "r", "s", "t_roll", "buttons"].iter().all(|k| m[k] == want[k])).collect();
+    let want =
+        serde_json::json!({"x": 500, "y": -250, "z": 300, "r": -300, "s": 200, "t_roll": 100, "buttons": 1 << 10});
+    let sent: Vec<&Value> = manual
+        .iter()
+        .filter(|m| ["x", "y", "z", "r", "s", "t_roll", "buttons"].iter().all(|k| m[k] == want[k]))
+        .collect();
     let span = sent.last().unwrap()["t"].as_f64().unwrap() - sent[0]["t"].as_f64().unwrap();
     let rate = (sent.len() - 1) as f64 / span;
     assert!(sent.len() > 60 && (35.0..65.0).contains(&rate), "{} commands at {rate:.1} Hz (command_hz 50)", sent.len());
@@ -150,6 +159,8 @@ fn a_stalled_control_loop_gets_neutral_sticks_and_ends_the_trial_as_control_stal
     let next = &manual[last_moving + 1];
     assert!(is_neutral(next), "neutral straight after the last command: {next:?}");
     let gap = next["t"].as_f64().unwrap() - manual[last_moving]["t"].as_f64().unwrap();
-    eprintln!("control stall: tripped {after:.3} s into the stall; neutral {gap:.3} s after the last command on the wire");
+    eprintln!(
+        "control stall: tripped {after:.3} s into the stall; neutral {gap:.3} s after the last command on the wire"
+    );
     assert!(gap < 0.2, "{gap}");
 }

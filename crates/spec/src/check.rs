@@ -742,9 +742,15 @@ fn mavlink(c: &mut Checker<'_>, r: &super::rig::RigSpec) {
     let scheme_ok = ["udpin:", "udpout:", "udpbcast:"].iter().any(|s| m.url.starts_with(s));
     let addr = m.url.split_once(':').map_or("", |(_, a)| a);
     if !scheme_ok || addr.parse::<std::net::SocketAddr>().is_err() {
-        c.error("mavlink.url", format!("expected udpin:ADDR:PORT, udpout:ADDR:PORT or udpbcast:ADDR:PORT, got `{}`", m.url));
+        c.error(
+            "mavlink.url",
+            format!("expected udpin:ADDR:PORT, udpout:ADDR:PORT or udpbcast:ADDR:PORT, got `{}`", m.url),
+        );
     }
-    for (field, b) in [("mavlink.gripper.open_button", m.gripper.open_button), ("mavlink.gripper.close_button", m.gripper.close_button)] {
+    for (field, b) in [
+        ("mavlink.gripper.open_button", m.gripper.open_button),
+        ("mavlink.gripper.close_button", m.gripper.close_button),
+    ] {
         if b > 31 {
             c.error(field, format!("MANUAL_CONTROL has buttons 0-31, got {b}"));
         }
@@ -753,19 +759,31 @@ fn mavlink(c: &mut Checker<'_>, r: &super::rig::RigSpec) {
         c.error("mavlink.gripper.close_button", "opening and closing need two different buttons");
     }
     if !(1..=16).contains(&m.gripper.servo_channel) {
-        c.error("mavlink.gripper.servo_channel", format!("SERVO_OUTPUT_RAW reports channels 1-16, got {}", m.gripper.servo_channel));
+        c.error(
+            "mavlink.gripper.servo_channel",
+            format!("SERVO_OUTPUT_RAW reports channels 1-16, got {}", m.gripper.servo_channel),
+        );
     }
     if m.gripper.closed_pwm == m.gripper.open_pwm {
         c.error("mavlink.gripper.open_pwm", "the open and closed PWM must differ");
     }
     if m.system_id == m.target_system {
-        c.error("mavlink.system_id", format!("our system id {} is the vehicle's: a ground station needs its own", m.system_id));
+        c.error(
+            "mavlink.system_id",
+            format!("our system id {} is the vehicle's: a ground station needs its own", m.system_id),
+        );
     }
     if m.link_timeout_ms < 50 {
-        c.error("mavlink.link_timeout_ms", format!("must be >= 50 ms (telemetry comes at 10-50 Hz), got {}", m.link_timeout_ms));
+        c.error(
+            "mavlink.link_timeout_ms",
+            format!("must be >= 50 ms (telemetry comes at 10-50 Hz), got {}", m.link_timeout_ms),
+        );
     }
     if m.control_timeout_ms < 20 {
-        c.error("mavlink.control_timeout_ms", format!("must be >= 20 ms (two control ticks), got {}", m.control_timeout_ms));
+        c.error(
+            "mavlink.control_timeout_ms",
+            format!("must be >= 20 ms (two control ticks), got {}", m.control_timeout_ms),
+        );
     }
     if !(5.0..=200.0).contains(&m.command_hz) {
         c.error("mavlink.command_hz", format!("must be in [5, 200], got {}", m.command_hz));

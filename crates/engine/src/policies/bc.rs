@@ -20,8 +20,7 @@ pub struct BcPolicy {
 
 impl BcPolicy {
     pub fn load(checkpoint: &Path, action_horizon: u32, control_hz: f64) -> Result<Self, PolicyError> {
-        let mut net =
-            BcNet::load(checkpoint, BcNet::default_device()).map_err(|e| PolicyError::Load(e.to_string()))?;
+        let mut net = BcNet::load(checkpoint, BcNet::default_device()).map_err(|e| PolicyError::Load(e.to_string()))?;
         // Wide encoders run in bf16 where the CPU computes it natively (AMX, AVX-512 BF16).
         if net.vs.device() == tch::Device::Cpu && prefers_bf16(&net.config) {
             net.bf16_encoders();

@@ -30,7 +30,14 @@ pub struct GraspAt {
 }
 
 impl GraspAt {
-    pub fn new(object_m: [f64; 3], jaws_body_m: [f64; 3], tolerance_m: f64, hover_m: f64, max_command: f64, control_hz: f64) -> Self {
+    pub fn new(
+        object_m: [f64; 3],
+        jaws_body_m: [f64; 3],
+        tolerance_m: f64,
+        hover_m: f64,
+        max_command: f64,
+        control_hz: f64,
+    ) -> Self {
         GraspAt {
             object_m,
             jaws_body_m,

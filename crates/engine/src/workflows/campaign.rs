@@ -208,10 +208,7 @@ async fn arms<S: TrialStore>(exp: &LoadedExperiment, store: &S) -> Result<Vec<Ar
 
 /// The COMPLETE trials of a study, and an error naming it when it has no successful one.
 async fn source_trials<S: TrialStore>(store: &S, study: &str) -> Result<Vec<TrialRecord>, EngineError> {
-    let id = store
-        .find_study(study)
-        .await?
-        .ok_or_else(|| ExperimentError::NoSourceStudy(study.to_string()))?;
+    let id = store.find_study(study).await?.ok_or_else(|| ExperimentError::NoSourceStudy(study.to_string()))?;
     let trials: Vec<TrialRecord> =
         store.trials(id).await?.into_iter().filter(|t| t.state == TrialState::Complete).collect();
     if !trials.iter().any(|t| t.success == Some(true)) {
@@ -262,7 +259,9 @@ pub async fn learned_params<S: TrialStore>(
                 .collect();
             let data = aquabot_optim::surrogate::history_data(&space, &trials);
             if space.is_empty() || data.len() < 2 {
-                return Err(ExperimentError::TooFewSourceTrials { study: source.study.clone(), trials: data.len() }.into());
+                return Err(
+                    ExperimentError::TooFewSourceTrials { study: source.study.clone(), trials: data.len() }.into()
+                );
             }
             let settings = Settings::resolve(&Surrogate::default());
             let mut rng = aquabot_types::rng::Rng::derive(seed, 0x7472_616e_7366_6572);
