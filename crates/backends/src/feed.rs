@@ -10,10 +10,10 @@ use std::time::{Duration, Instant};
 use nalgebra::Vector3;
 
 use aquabot_perception::localise::{ArucoHullDetector, Localiser};
-use aquabot_perception::rig::rig_cameras;
-use aquabot_perception::source::{CaptureOptions, FrameSource, StreamLocation, VideoCaptureSource};
+use aquabot_perception::rig::open_pool_streams;
+use aquabot_perception::source::{FrameSource, VideoCaptureSource};
 use aquabot_perception::PerceptionError;
-use aquabot_robot::{CameraId, FixQuality, PoseEstimate, PoseFeed, Proprioception};
+use aquabot_robot::{FixQuality, PoseEstimate, PoseFeed, Proprioception};
 use aquabot_spec::rig::RigSpec;
 use aquabot_spec::Loaded;
 
@@ -43,19 +43,7 @@ pub struct CameraFeed {
 impl CameraFeed {
     /// Opens the rig's two camera streams and starts localising the rig's marker in them.
     pub fn open(rig: &Loaded<RigSpec>) -> Result<CameraFeed, PerceptionError> {
-        let cameras = rig_cameras(rig, None)?;
-        let mut sources = Vec::with_capacity(2);
-        for (cam, id) in cameras.iter().zip([CameraId::PoolLeft, CameraId::PoolRight]) {
-            let spec = rig.spec.pool_cameras.iter().find(|c| c.name == cam.name);
-            let spec =
-                spec.ok_or_else(|| PerceptionError::Io(format!("rig {}: no camera {}", rig.path.display(), cam.name)))?;
-            let mut location = StreamLocation::parse(&spec.source);
-            if let StreamLocation::File(p) = &location {
-                location = StreamLocation::File(rig.resolve(p));
-            }
-            let options = CaptureOptions { size: spec.size.map(|[w, h]| (w, h)), realtime: true, camera: id };
-            sources.push(VideoCaptureSource::open(&cam.name, &location, options)?);
-        }
+        let (cameras, sources) = open_pool_streams(rig)?;
         let m = &rig.spec.marker;
         let detector = ArucoHullDetector::new(m.id as i32, m.side_m, Vector3::from(m.centre_body_m))?;
         // The surface's height above the floor, for one-camera fixes from the depth sensor.

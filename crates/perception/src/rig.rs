@@ -302,17 +302,13 @@ pub struct CheckFix {
     pub position_m: Option<[f64; 3]>,
 }
 
-/// Opens a rig's pool-camera streams (its `source:`s), reads them for up to `seconds` (or until
-/// they end) and localises the marker in every pair of frames with the rig's calibrations. A rig
-/// whose sources are `sim` is checked through `aquabot run` instead.
-pub fn check_rig(rig: &Loaded<RigSpec>, seconds: f64) -> Result<RigCheck, PerceptionError> {
-    use super::localise::Localiser;
-    use super::source::{CaptureOptions, FrameSource, StreamLocation, VideoCaptureSource};
-    use aquabot_robot::{CameraId, FixQuality, Proprioception};
-    use std::time::{Duration, Instant};
-    if rig.spec.pool_cameras.iter().any(|c| c.is_sim()) {
-        return Err(io_err(&rig.path, "its cameras are the simulator's (`source: sim`): nothing to open"));
-    }
+/// A rig's two pool cameras (their calibrations, in the localiser's order) and their streams,
+/// opened from each camera's `source:` (a file relative to the rig).
+pub fn open_pool_streams(
+    rig: &Loaded<RigSpec>,
+) -> Result<([PoolCamera; 2], Vec<super::source::VideoCaptureSource>), PerceptionError> {
+    use super::source::{CaptureOptions, StreamLocation, VideoCaptureSource};
+    use aquabot_robot::CameraId;
     let cameras = rig_cameras(rig, None)?;
     let mut sources = Vec::with_capacity(2);
     for (cam, id) in cameras.iter().zip([CameraId::PoolLeft, CameraId::PoolRight]) {
@@ -323,8 +319,25 @@ pub fn check_rig(rig: &Loaded<RigSpec>, seconds: f64) -> Result<RigCheck, Percep
             location = StreamLocation::File(rig.resolve(p));
         }
         let options = CaptureOptions { size: spec.size.map(|[w, h]| (w, h)), realtime: true, camera: id };
-        sources.push((spec.source.clone(), VideoCaptureSource::open(&cam.name, &location, options)?));
+        sources.push(VideoCaptureSource::open(&cam.name, &location, options)?);
     }
+    Ok((cameras, sources))
+}
+
+/// Opens a rig's pool-camera streams (its `source:`s), reads them for up to `seconds` (or until
+/// they end) and localises the marker in every pair of frames with the rig's calibrations. A rig
+/// whose sources are `sim` is checked through `aquabot run` instead.
+pub fn check_rig(rig: &Loaded<RigSpec>, seconds: f64) -> Result<RigCheck, PerceptionError> {
+    use super::localise::Localiser;
+    use super::source::FrameSource;
+    use aquabot_robot::{FixQuality, Proprioception};
+    use std::time::{Duration, Instant};
+    if rig.spec.pool_cameras.iter().any(|c| c.is_sim()) {
+        return Err(io_err(&rig.path, "its cameras are the simulator's (`source: sim`): nothing to open"));
+    }
+    let (cameras, streams) = open_pool_streams(rig)?;
+    let source_of = |name: &str| rig.spec.pool_cameras.iter().find(|c| c.name == name).map(|c| c.source.clone());
+    let mut sources: Vec<_> = cameras.iter().map(|c| source_of(&c.name).unwrap_or_default()).zip(streams).collect();
     let m = &rig.spec.marker;
     let detector = ArucoHullDetector::new(m.id as i32, m.side_m, Vector3::zeros())?;
     // The pool's depth is not needed: a one-camera fix, which needs the depth sensor, is not
