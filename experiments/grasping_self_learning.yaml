@@ -1,7 +1,11 @@
 # yaml-language-server: $schema=../schema/experiment.schema.json
 # The paper's self-learning protocol on the behaviour-cloned grasping policy: 120 episodes,
-# speed gains uniform in [0.5, 3] on surge, sway, heave, yaw and pitch, epsilon-greedy over a
-# neural surrogate (3-layer MLP, hidden 512, AdamW lr 0.01 wd 0.1, Huber, 1000 iterations, batch 8).
+# speed gains uniform in [0.5, 3] on surge, sway, heave, yaw and pitch, epsilon-greedy (20 random
+# trials, then 10 %) over the default surrogate, which models the chance of success apart from the
+# time given success (`failure_aware`; `variant: paper` is the paper's 3-layer MLP, hidden 512,
+# AdamW lr 0.01 wd 0.1, Huber, 1000 iterations, batch 8). The campaign ends by recording its
+# recommended speed vector and confirming it: 20 episodes there and 20 at base speed, paired on
+# fresh seeds.
 name: grasping_self_learning
 description: Self-learning of the speed vector over the BC grasping policy (paper Fig. 5).
 kind: self_learning
@@ -17,12 +21,5 @@ parameters:
   - {name: yaw, low: 0.5, high: 3.0}
   - {name: pitch, low: 0.5, high: 3.0}
 exploration: {initial_random: 20, epsilon: 0.1, schedule: fixed}
-surrogate:
-  variant: aquabot
-  layers: 3
-  hidden: 512
-  lr: 0.01
-  weight_decay: 0.1
-  loss: huber
-  iterations: 1000
-  batch_size: 8
+surrogate: {variant: failure_aware}
+confirm: {episodes: 20}

@@ -15,4 +15,5 @@ parameters:
   - {name: yaw, low: 0.5, high: 3.0}
   - {name: pitch, low: 0.5, high: 3.0}
 exploration: {initial_random: 20, epsilon: 0.1}
-surrogate: {variant: aquabot}
+surrogate: {variant: failure_aware}
+confirm: {episodes: 20}

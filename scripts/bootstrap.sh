@@ -2,8 +2,9 @@
 # Installs what AquaBot needs on a fresh Debian machine, idempotently:
 #   1. Debian packages for the opencv, tch and gilrs builds;
 #   2. a project-local Python venv (.venv, ignored by git) with torch (for libtorch, which tch links)
-#      and optuna (used by the tests to read our trial store), pymavlink and MAVProxy (the tests'
-#      independent MAVLink peers and router);
+#      and optuna (used by the tests to read our trial store, and as the outside anchor among
+#      optimisers, with scipy and cmaes for its GP and CMA-ES samplers), pymavlink and MAVProxy
+#      (the tests' independent MAVLink peers and router);
 #   3. the release build of the `aquabot` binary.
 # Sourced by ./run.sh and ./test.sh; safe to run again at any time.
 set -euo pipefail
@@ -14,6 +15,8 @@ TORCH_VERSION="2.13.0"   # tch 0.26 expects exactly this libtorch
 OPTUNA_VERSION="5.1.0"   # the Optuna release whose RDB schema migrations/ follows
 PYMAVLINK_VERSION="2.4.50"  # an independent MAVLink implementation: the tests' ground station and vehicle
 MAVPROXY_VERSION="1.8.75"   # a real ground station and router, put between a campaign and the served sim
+SCIPY_VERSION="1.17.1"      # Optuna's GPSampler needs it (the last release for Python 3.11)
+CMAES_VERSION="0.13.1"      # Optuna's CmaEsSampler needs it
 DEB_PACKAGES=(libopencv-dev clang libclang-dev libudev-dev pkg-config libfontconfig1-dev libfreetype-dev fonts-dejavu-core libsqlite3-dev)
 
 log() { printf '[bootstrap] %s\n' "$*" >&2; }
@@ -39,6 +42,10 @@ if ! "$VENV/bin/python" -c "import pymavlink, sys; sys.exit(0 if pymavlink.__ver
    || [ "$("$VENV/bin/pip" show MAVProxy 2>/dev/null | sed -n 's/^Version: //p')" != "$MAVPROXY_VERSION" ]; then
   log "installing pymavlink==$PYMAVLINK_VERSION and MAVProxy==$MAVPROXY_VERSION into .venv"
   "$VENV/bin/pip" install -q --disable-pip-version-check "pymavlink==$PYMAVLINK_VERSION" "MAVProxy==$MAVPROXY_VERSION"
+fi
+if ! "$VENV/bin/python" -c "import scipy, cmaes, sys; sys.exit(0 if (scipy.__version__, cmaes.__version__)==('$SCIPY_VERSION', '$CMAES_VERSION') else 1)" 2>/dev/null; then
+  log "installing scipy==$SCIPY_VERSION and cmaes==$CMAES_VERSION into .venv (Optuna's GP and CMA-ES samplers)"
+  "$VENV/bin/pip" install -q --disable-pip-version-check "scipy==$SCIPY_VERSION" "cmaes==$CMAES_VERSION"
 fi
 
 # tch's build script (torch-sys) finds libtorch through this venv's torch; build.rs bakes its path

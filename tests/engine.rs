@@ -233,3 +233,68 @@ fn a_sweep_runs_each_grid_point_for_its_episodes() {
 fn sim_robots() -> Box<dyn aquabot_robot::RobotFactory> {
     aquabot_backends::for_rig(None, &aquabot_robot::RobotRequest::default()).expect("the simulator's factory")
 }
+
+#[test]
+fn a_self_learning_campaign_records_its_recommendation_and_confirms_it_on_paired_fresh_seeds() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("r.db");
+    let exp = dir.path().join("confirmed.yaml");
+    std::fs::write(
+        &exp,
+        format!(
+            "name: confirmed\nkind: self_learning\ntask: {}\nepisodes: 4\nseed: 3\n\
+             exploration: {{initial_random: 2, epsilon: 0.0}}\nconfirm: {{episodes: 2}}\n",
+            repo().join("tasks/grasping.yaml").display()
+        ),
+    )
+    .unwrap();
+    let run = || {
+        let out = aquabot().arg("run").arg(&exp).arg("--db").arg(&db).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let stdout = run();
+    assert!(stdout.contains("4/4 COMPLETE"), "confirmations are not part of the budget: {stdout}");
+    assert!(stdout.contains("recommended (from 4 trials)"), "{stdout}");
+    assert!(stdout.contains("confirmation"), "{stdout}");
+    let t = trials(&db, "confirmed");
+    let (confirm, learning): (Vec<_>, Vec<_>) = t.iter().partition(|t| t.mode.as_deref() == Some("confirm"));
+    assert_eq!(learning.len(), 4);
+    assert_eq!(confirm.len(), 4, "2 pairs");
+    let rec = rt().block_on(async {
+        let store = SqliteStore::open_existing(&db).await.unwrap();
+        let id = store.find_study("confirmed").await.unwrap().unwrap();
+        let r = store.recommendation(id).await.unwrap();
+        store.close().await;
+        r
+    });
+    let rec = rec.expect("a recommendation recorded");
+    assert_eq!(rec.trials_used, 4);
+    assert_eq!(rec.params.len(), 5);
+    let learning_seeds: BTreeSet<i64> = learning.iter().filter_map(|t| t.seed).collect();
+    for arm in ["recommended", "base"] {
+        let at: Vec<_> = confirm.iter().filter(|t| t.variant.as_deref() == Some(arm)).collect();
+        assert_eq!(at.len(), 2, "{arm}");
+        for t in &at {
+            assert_eq!(t.state, TrialState::Complete);
+            assert!(!learning_seeds.contains(&t.seed.unwrap()), "a confirmation reused a campaign seed");
+            if arm == "base" {
+                assert!(t.params.values().all(|v| *v == 1.0), "{:?}", t.params);
+            } else {
+                for (k, v) in &rec.params {
+                    assert!((t.params[k] - v).abs() < 1e-9, "{k}: ran {} for the recommended {v}", t.params[k]);
+                }
+            }
+        }
+    }
+    let seeds = |arm: &str| -> BTreeSet<i64> {
+        confirm.iter().filter(|t| t.variant.as_deref() == Some(arm)).filter_map(|t| t.seed).collect()
+    };
+    assert_eq!(seeds("recommended"), seeds("base"), "pairs share their seeds");
+    assert_eq!(seeds("base").len(), 2, "each pair has its own seed");
+
+    // A rerun finds the budget met and the confirmation complete: nothing new, the same summary.
+    let again = run();
+    assert_eq!(trials(&db, "confirmed").len(), 8, "{again}");
+    assert!(again.contains("recommended (from 4 trials)"), "{again}");
+}

@@ -2,9 +2,8 @@
 
 mod common;
 
-use std::collections::BTreeMap;
-
-use aquabot_optim::surrogate::{synthetic_value, Settings, SurrogateOptimizer};
+use aquabot_optim::surrogate::{Settings, SurrogateOptimizer};
+use aquabot_optim::synthetic::synthetic_value;
 use aquabot_optim::{random::RandomSearch, Optimizer};
 use aquabot_spec::experiment::{Exploration, Surrogate, SurrogateVariant};
 use aquabot_spec::{Axis, Parameter};
@@ -19,21 +18,7 @@ fn space() -> Vec<Parameter> {
 }
 
 fn record(number: i64, params: &[(Axis, f64)], value: f64) -> TrialRecord {
-    TrialRecord {
-        trial_id: number + 1,
-        number,
-        state: TrialState::Complete,
-        params: params.iter().map(|(a, v)| (a.name().to_string(), *v)).collect(),
-        value: Some(value),
-        mode: None,
-        success: Some(value < 60.0),
-        completion_time_s: Some(value),
-        failure_reason: None,
-        variant: None,
-        task_name: None,
-        seed: None,
-        system_attrs: BTreeMap::new(),
-    }
+    aquabot_optim::synthetic::record(number, params, value < 60.0, value, "exploit")
 }
 
 /// Runs `budget` trials of the synthetic objective; returns the distance of the best trial's
@@ -67,7 +52,7 @@ fn the_default_surrogate_gets_closer_to_the_optimum_than_random_search() {
     let mut ours = 0.0;
     let mut random = 0.0;
     for &s in &seeds {
-        ours += campaign(&mut surrogate(s, SurrogateVariant::Aquabot), 40, s);
+        ours += campaign(&mut surrogate(s, SurrogateVariant::default()), 40, s);
         random += campaign(&mut RandomSearch { space: space(), seed: s }, 40, s);
     }
     let (ours, random) = (ours / seeds.len() as f64, random / seeds.len() as f64);
@@ -178,7 +163,7 @@ fn a_self_learning_run_draws_its_learning_curve() {
         .arg(repo().join("experiments/grasping_self_learning_expert.yaml"))
         .arg("--db")
         .arg(&db)
-        .args(["--episodes", "24"])
+        .args(["--episodes", "24", "--confirm", "0"])
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -203,4 +188,75 @@ fn a_self_learning_run_draws_its_learning_curve() {
             assert!(t.system_attrs.contains_key(key), "trial {} lacks {key}", t.number);
         }
     }
+}
+
+/// The objective the issue that made `failure_aware` the default describes: a bimodal outcome
+/// (a success whose time falls with speed, or a 60 s failure whose chance rises past each axis's
+/// threshold). Over four seeds of 60 trials at the paper's protocol (20 random, epsilon 0.1), the
+/// new default's last 10 suggestions must be better in true expected value than the previous
+/// default's, and better than base speed's on average.
+#[test]
+fn the_failure_aware_default_beats_the_previous_default_where_fast_settings_fail() {
+    use aquabot_optim::synthetic::{last_expected, risky_campaign, RiskyObjective};
+    let seeds = [1u64, 2, 3, 4];
+    let run = |variant: SurrogateVariant, seed: u64| {
+        let mut opt = SurrogateOptimizer {
+            space: space(),
+            seed,
+            exploration: Exploration::default(),
+            settings: Settings::resolve(&Surrogate { variant, ..Default::default() }),
+            budget: 60,
+        };
+        last_expected(&risky_campaign(&mut opt, 60, seed), 10)
+    };
+    let mean = |v: SurrogateVariant| seeds.iter().map(|&s| run(v, s)).sum::<f64>() / seeds.len() as f64;
+    let (new, previous) = (mean(SurrogateVariant::FailureAware), mean(SurrogateVariant::Aquabot));
+    let base = RiskyObjective::expected_value(&[1.0; 5]);
+    assert_eq!(SurrogateVariant::default(), SurrogateVariant::FailureAware);
+    assert!(
+        new < previous && new < base,
+        "expected value of the last 10 suggestions: failure_aware {new:.2}, previous default {previous:.2}, base {base:.2}"
+    );
+}
+
+/// A recommendation is a fit of the history, not its luckiest trial: the same history and seed
+/// recommend the same setting, it stays near the trials, and on a history of random trials of
+/// the risky objective it is far better than base speed in true expected value.
+#[test]
+fn a_recommendation_is_reproducible_and_better_than_base_on_a_random_history() {
+    use aquabot_optim::surrogate::recommend;
+    use aquabot_optim::synthetic::{risky_campaign, RiskyObjective};
+    let mut values = Vec::new();
+    for seed in [1u64, 2, 3] {
+        let history = risky_campaign(&mut RandomSearch { space: space(), seed }, 60, seed);
+        let a = recommend(&space(), &history, 9).expect("a random history has successes");
+        let b = recommend(&space(), &history, 9).unwrap();
+        assert_eq!(a, b, "the same history and seed recommend the same");
+        assert!(a.params.iter().all(|v| (0.5..=3.0).contains(v)));
+        values.push(RiskyObjective::expected_value(&a.params));
+    }
+    let mean = values.iter().sum::<f64>() / values.len() as f64;
+    let base = RiskyObjective::expected_value(&[1.0; 5]);
+    assert!(mean < base - 2.0, "recommendations {values:?} against base {base:.2}");
+}
+
+/// Optuna's samplers answer through the bridge (the venv's Python), reproducibly.
+#[test]
+fn optunas_tpe_suggests_through_the_bridge_reproducibly() {
+    use aquabot_optim::optuna::OptunaOptimizer;
+    let mut rng = Rng::new(4);
+    let history: Vec<TrialRecord> = (0..15)
+        .map(|n| {
+            let p: Vec<(Axis, f64)> = space().iter().map(|s| (s.name, rng.range(s.low, s.high))).collect();
+            let v = synthetic_value(&p.iter().map(|x| x.1).collect::<Vec<_>>(), &OPTIMUM, 0.3, 60.0, &mut rng);
+            record(n, &p, v)
+        })
+        .collect();
+    let mut a = OptunaOptimizer::new(space(), 7, "tpe").with_python(venv_python());
+    let mut b = OptunaOptimizer::new(space(), 7, "tpe").with_python(venv_python());
+    let (sa, sb) = (a.suggest(&history, 15).unwrap(), b.suggest(&history, 15).unwrap());
+    assert_eq!(sa.params, sb.params);
+    assert!(sa.params.iter().all(|(_, v)| (0.5..=3.0).contains(v)), "{:?}", sa.params);
+    assert_eq!(sa.params.len(), 5);
+    assert_ne!(a.suggest(&history, 16).unwrap().params, sa.params, "another trial number, another draw");
 }

@@ -120,6 +120,19 @@ pub(crate) enum Command {
         /// `emulated`): `cameras` runs the pool-camera pipeline on rendered views.
         #[arg(long, value_parser = ["cameras", "emulated"])]
         localisation: Option<String>,
+        /// self_learning: overrides the experiment's optimiser (comparisons against outside
+        /// anchors; the Optuna samplers run in the project venv's Python).
+        #[arg(long, value_parser = ["surrogate", "random", "optuna_tpe", "optuna_gp", "optuna_gp_constrained", "optuna_cmaes"])]
+        optimizer: Option<String>,
+        /// self_learning: overrides the surrogate's variant.
+        #[arg(long, value_parser = ["failure_aware", "aquabot", "paper", "authors_code"])]
+        variant: Option<String>,
+        /// Overrides the study name (several methods or seeds in one store).
+        #[arg(long)]
+        study: Option<String>,
+        /// self_learning: overrides the experiment's `confirm.episodes` (0: no confirmation).
+        #[arg(long)]
+        confirm: Option<u32>,
     },
     /// Run one episode of a task outside any campaign and print its result.
     Episode {
@@ -427,7 +440,23 @@ pub(crate) enum BenchCommand {
         #[arg(long, default_value_t = 5)]
         repeats: usize,
     },
-    /// The surrogate variants and random search on the same seeds, against base speed.
+    /// Every optimiser and Optuna's samplers on the same synthetic campaigns of a bimodal
+    /// objective (fast settings fail more often): the true expected value of the last 10
+    /// suggestions and of the recommendation from each history, per seed (keys: per method).
+    Optimisers {
+        #[arg(long)]
+        json: bool,
+        #[arg(long, default_value_t = 60)]
+        trials: i64,
+        #[arg(long, default_value_t = 8)]
+        seeds: u64,
+        /// Comma-separated (default: all): failure_aware, aquabot, paper, authors_code, random,
+        /// optuna_tpe, optuna_gp, optuna_gp_constrained, optuna_cmaes.
+        #[arg(long)]
+        methods: Option<String>,
+    },
+    /// The surrogate variants, random search and Optuna's samplers on the same campaign seeds,
+    /// against base speed.
     SelfLearning {
         #[arg(long)]
         json: bool,

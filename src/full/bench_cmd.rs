@@ -11,7 +11,12 @@ use aquabot_spec::experiment::SurrogateVariant;
 use aquabot_store::SqliteStore;
 
 pub fn bench_surrogate(trials: usize, repeats: usize, json: bool) -> CliResult {
-    let variants = [SurrogateVariant::Aquabot, SurrogateVariant::Paper, SurrogateVariant::AuthorsCode];
+    let variants = [
+        SurrogateVariant::FailureAware,
+        SurrogateVariant::Aquabot,
+        SurrogateVariant::Paper,
+        SurrogateVariant::AuthorsCode,
+    ];
     let times = aquabot_bench::surrogate::measure(&variants, trials, repeats);
     if json {
         let mut obj = serde_json::json!({"step_s_median": times[0].1, "trials": trials});
@@ -23,11 +28,66 @@ pub fn bench_surrogate(trials: usize, repeats: usize, json: bool) -> CliResult {
         let mut t = comfy_table::Table::new();
         t.set_header(["variant", "median step (s)", "target"]);
         for (v, s) in &times {
-            let target = if *v == SurrogateVariant::Aquabot { "<= 0.25 s (the default)" } else { "" };
+            let target = if *v == SurrogateVariant::default() { "<= 0.25 s (the default)" } else { "" };
             t.add_row([variant_name(*v).to_string(), format!("{s:.3}"), target.to_string()]);
         }
         println!("{t}");
         println!("(fit + inverse optimisation at {trials} trials, median of {repeats}, this machine's 2 cores)");
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn bench_optimisers(trials: i64, seeds: u64, methods: Option<String>, json: bool) -> CliResult {
+    use aquabot_bench::optimisers;
+    let methods: Vec<String> = match methods {
+        Some(m) => m.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect(),
+        None => optimisers::METHODS.iter().map(|s| s.to_string()).collect(),
+    };
+    let seed_list: Vec<u64> = (1..=seeds).collect();
+    let results = optimisers::run(&methods, trials, &seed_list).map_err(CliError::bad)?;
+    let (base, optimum) = optimisers::anchors();
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let median = |v: &[f64]| {
+        let mut w = v.to_vec();
+        w.sort_by(|a, b| a.total_cmp(b));
+        let n = w.len();
+        if n == 0 {
+            f64::NAN
+        } else {
+            0.5 * (w[(n - 1) / 2] + w[n / 2])
+        }
+    };
+    if json {
+        let mut obj =
+            serde_json::json!({"trials": trials, "seeds": seeds, "base_expected": base, "optimum_expected": optimum});
+        for r in &results {
+            obj[&r.method] = serde_json::json!({
+                "last10_expected": r.last10_expected,
+                "last10_expected_mean": mean(&r.last10_expected),
+                "recommendation_expected": r.recommendation_expected,
+                "recommendation_expected_mean": mean(&r.recommendation_expected),
+                "seconds": r.seconds,
+            });
+        }
+        println!("{obj}");
+    } else {
+        let mut t = comfy_table::Table::new();
+        t.set_header(["method", "last 10: mean", "median", "recommendation: mean", "median", "seconds"]);
+        for r in &results {
+            t.add_row([
+                r.method.clone(),
+                format!("{:.2}", mean(&r.last10_expected)),
+                format!("{:.2}", median(&r.last10_expected)),
+                format!("{:.2}", mean(&r.recommendation_expected)),
+                format!("{:.2}", median(&r.recommendation_expected)),
+                format!("{:.1}", r.seconds),
+            ]);
+        }
+        println!("{t}");
+        println!(
+            "(true expected value in s, failures at 60 s, over {seeds} seeds of {trials} trials; base speed {base:.2}, \
+             optimum {optimum:.2}; lower is better)"
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

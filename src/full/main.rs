@@ -44,12 +44,7 @@ fn run(command: cli::Command) -> CliResult {
         cli::Command::Teleop { task, out, seed, input, pace } => {
             teleop_cmd::teleop(teleop_cmd::TeleopArgs { task, out, seed, input, pace })
         }
-        cli::Command::Run { experiment, db, episodes, seed, pace, localisation } => {
-            use aquabot_spec::rig::LocalisationMode as Localisation;
-            let localisation =
-                localisation.map(|l| if l == "cameras" { Localisation::Cameras } else { Localisation::Emulated });
-            run_cmd::run(run_cmd::RunArgs { experiment, db, episodes, seed, pace, localisation })
-        }
+        cmd @ cli::Command::Run { .. } => run_cmd::run(run_cmd::RunArgs::from_cli(cmd)),
         cli::Command::Episode { task, params, seed, json } => match run_cmd::parse_params(&params) {
             Ok(params) => run_cmd::episode(run_cmd::EpisodeArgs { task, params, seed, json }),
             Err(e) => Err(CliError::bad(format!("--params: {e}"))),
@@ -107,6 +102,9 @@ fn run(command: cli::Command) -> CliResult {
         }
         cli::Command::Bench { which: cli::BenchCommand::Surrogate { json, trials, repeats } } => {
             bench_cmd::bench_surrogate(trials, repeats, json)
+        }
+        cli::Command::Bench { which: cli::BenchCommand::Optimisers { json, trials, seeds, methods } } => {
+            bench_cmd::bench_optimisers(trials, seeds, methods, json)
         }
         cli::Command::Bench { which: cli::BenchCommand::SelfLearning { json, experiment, episodes, seeds, db } } => {
             bench_cmd::bench_self_learning(&experiment, episodes, seeds, db, json)

@@ -75,6 +75,46 @@ pub struct RunArgs {
     pub seed: Option<u64>,
     pub pace: Option<f64>,
     pub localisation: Option<aquabot_spec::rig::LocalisationMode>,
+    pub optimizer: Option<aquabot_spec::experiment::OptimizerKind>,
+    pub variant: Option<aquabot_spec::experiment::SurrogateVariant>,
+    pub study: Option<String>,
+    pub confirm: Option<u32>,
+}
+
+impl RunArgs {
+    /// The arguments of `aquabot run` (clap has checked the names; serde spells the enums the
+    /// same way).
+    pub fn from_cli(cmd: crate::cli::Command) -> RunArgs {
+        use aquabot_spec::rig::LocalisationMode as Localisation;
+        let crate::cli::Command::Run {
+            experiment,
+            db,
+            episodes,
+            seed,
+            pace,
+            localisation,
+            optimizer,
+            variant,
+            study,
+            confirm,
+        } = cmd
+        else {
+            unreachable!("from_cli is given `run`'s arguments")
+        };
+        RunArgs {
+            experiment,
+            db,
+            episodes,
+            seed,
+            pace,
+            localisation: localisation
+                .map(|l| if l == "cameras" { Localisation::Cameras } else { Localisation::Emulated }),
+            optimizer: optimizer.and_then(|o| serde_json::from_value(serde_json::json!(o)).ok()),
+            variant: variant.and_then(|v| serde_json::from_value(serde_json::json!(v)).ok()),
+            study,
+            confirm,
+        }
+    }
 }
 
 pub fn run(args: RunArgs) -> CliResult {
@@ -86,7 +126,16 @@ pub fn run(args: RunArgs) -> CliResult {
     };
     let rt = super::runtime()?;
     let db = args.db.unwrap_or_else(|| exp.store_path());
-    let opts = RunOptions { episodes: args.episodes, seed: args.seed, pace: args.pace, ..RunOptions::default() };
+    let opts = RunOptions {
+        episodes: args.episodes,
+        seed: args.seed,
+        pace: args.pace,
+        optimizer: args.optimizer,
+        variant: args.variant,
+        study: args.study,
+        confirm: args.confirm,
+        ..RunOptions::default()
+    };
     let request = RobotRequest { localisation: args.localisation, ..RobotRequest::default() };
     let robots = aquabot_backends::for_rig(exp.rig.as_ref(), &request).map_err(CliError::failed)?;
     let stop = Arc::new(AtomicBool::new(false));
@@ -167,6 +216,36 @@ pub fn print_summary(s: &CampaignSummary, db: &Path) {
     }
     println!("{} ({}): {}/{} COMPLETE trials, {} FAIL", s.study, s.kind.name(), s.complete, s.budget, s.failed);
     println!("{t}");
+    if let Some(r) = &s.recommendation {
+        let params: Vec<String> = r.params.iter().map(|(k, v)| format!("{k}={v:.2}")).collect();
+        println!(
+            "recommended (from {} trials): {}  predicted {} s expected, success {}, {} s when it succeeds",
+            r.trials_used,
+            params.join(","),
+            fmt_opt(r.predicted_value),
+            fmt_opt(r.predicted_success),
+            fmt_opt(r.predicted_time_s)
+        );
+    }
+    if let Some(c) = &s.confirmation {
+        let mut t = comfy_table::Table::new();
+        t.set_header(["confirmation", "success", "mean time (s)", "std (s)"]);
+        for a in [&c.recommended, &c.base] {
+            t.add_row([
+                a.arm.clone(),
+                format!("{}/{}", a.successes, a.complete),
+                fmt_opt(a.mean_time_s),
+                fmt_opt(a.std_time_s),
+            ]);
+        }
+        println!("{t}");
+        if let (Some(r), Some(b)) = (c.recommended.mean_time_s, c.base.mean_time_s) {
+            println!(
+                "the recommendation is {:.0} % faster than base speed (mean time of successes)",
+                100.0 * (1.0 - r / b)
+            );
+        }
+    }
     println!(
         "store: {} (query with `aquabot sql --db {} \"SELECT * FROM trial_summary\"`)",
         db.display(),

@@ -6,6 +6,8 @@
 //! - [`localisation`]: pool-camera localisation on the simulator's renders;
 //! - [`mavlink`]: command latency and telemetry rate of the MAVLink link over loopback;
 //! - [`surrogate`]: one step of each surrogate variant at 120 trials;
+//! - [`optimisers`]: every optimiser and Optuna's samplers on synthetic campaigns where fast
+//!   settings fail;
 //! - [`policy`]: one BC inference step (libtorch).
 //!
 //! Benchmarks time; tests assert behaviour. Nothing here is run by the test suite except to check
@@ -14,6 +16,7 @@
 pub mod engine;
 pub mod localisation;
 pub mod mavlink;
+pub mod optimisers;
 pub mod policy;
 pub mod sim;
 pub mod surrogate;

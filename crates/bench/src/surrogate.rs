@@ -1,6 +1,8 @@
 //! `aquabot bench surrogate`: one full exploit step of each surrogate variant at 120 trials.
 
-use aquabot_optim::surrogate::{fit_and_propose, synthetic_value, Settings};
+use aquabot_optim::failure_aware::{fit_and_choose, Attitude, Observation};
+use aquabot_optim::surrogate::{fit_and_propose, Settings};
+use aquabot_optim::synthetic::synthetic_value;
 use aquabot_spec::experiment::{Surrogate, SurrogateVariant};
 use aquabot_spec::{Axis, Parameter};
 use aquabot_types::rng::Rng;
@@ -18,11 +20,17 @@ pub fn step_s(variant: SurrogateVariant, trials: usize, repeats: usize) -> f64 {
         })
         .collect();
     let settings = Settings::resolve(&Surrogate { variant, ..Default::default() });
+    let observations: Vec<Observation> =
+        data.iter().map(|(p, v)| Observation { params: p.clone(), success: *v < 60.0, value: *v }).collect();
     let mut times: Vec<f64> = (0..repeats)
         .map(|k| {
             let mut r = Rng::new(k as u64);
             let t = std::time::Instant::now();
-            std::hint::black_box(fit_and_propose(&settings, &space, &data, &mut r));
+            if variant == SurrogateVariant::FailureAware {
+                std::hint::black_box(fit_and_choose(&settings, &space, &observations, Attitude::Explore, &mut r));
+            } else {
+                std::hint::black_box(fit_and_propose(&settings, &space, &data, &mut r));
+            }
             t.elapsed().as_secs_f64()
         })
         .collect();

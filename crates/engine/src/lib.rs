@@ -100,7 +100,7 @@ pub enum ExperimentError {
     NoSourceStudy(String),
     #[error("source study `{0}` has no successful trial yet")]
     NoSuccessfulSourceTrial(String),
-    #[error("source study `{study}` has too few trials ({trials}) over a common set of speed axes for a surrogate")]
+    #[error("source study `{study}` has too few successful trials ({trials}) over a common set of speed axes to recommend a setting")]
     TooFewSourceTrials { study: String, trials: usize },
     #[error("grid point {0} unknown")]
     UnknownGridPoint(String),

@@ -5,10 +5,13 @@
 //! An [`Optimizer`] sees only the trials of its study (as the store returns them), so resuming a
 //! campaign, or pointing an optimiser at any study, is just reading the store again.
 
+pub mod failure_aware;
 pub mod mlp;
+pub mod optuna;
 pub mod random;
 pub mod study;
 pub mod surrogate;
+pub mod synthetic;
 
 use std::collections::BTreeMap;
 
@@ -19,6 +22,8 @@ use aquabot_store::{TrialMode, TrialRecord};
 pub enum LearnError {
     #[error("optimiser: {0}")]
     Invalid(String),
+    #[error("optimiser: {0}")]
+    Bridge(String),
 }
 
 /// The next trial's params and how they were chosen.

@@ -8,6 +8,7 @@ use aquabot_spec::experiment::{OptimizerKind, SurrogateVariant};
 use aquabot_spec::{Axis, Loaded, LoadedExperiment, Parameter};
 use aquabot_store::{ParamValue, SpecText, TrialMode};
 
+use crate::optuna::{sampler_name, OptunaOptimizer};
 use crate::random::RandomSearch;
 use crate::surrogate::{Settings, SurrogateOptimizer};
 use crate::Optimizer;
@@ -24,6 +25,12 @@ pub fn build_optimizer(
     let space = exp.parameter_space();
     match optimizer.or(e.optimizer).unwrap_or_default() {
         OptimizerKind::Random => Box::new(RandomSearch { space, seed }),
+        kind @ (OptimizerKind::OptunaTpe
+        | OptimizerKind::OptunaGp
+        | OptimizerKind::OptunaGpConstrained
+        | OptimizerKind::OptunaCmaes) => {
+            Box::new(OptunaOptimizer::new(space, seed, sampler_name(kind).expect("an Optuna kind")))
+        }
         OptimizerKind::Surrogate => {
             let mut s = e.surrogate.clone().unwrap_or_default();
             if let Some(v) = variant {

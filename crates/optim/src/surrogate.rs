@@ -1,4 +1,4 @@
-//! The epsilon-greedy neural-surrogate optimiser of the paper (after PaperBot), in three variants.
+//! The epsilon-greedy neural-surrogate optimiser of the paper (after PaperBot), in four variants.
 //!
 //! Explore: with probability epsilon (and for the first `initial_random` trials), sample the box
 //! uniformly. Exploit: train an MLP surrogate from params to value on every COMPLETE trial of the
@@ -10,7 +10,9 @@
 //! - `authors_code`: as the authors' public code does it (200 iterations, L1, batch max(8, N/5),
 //!   100 synthetic out-of-box points labelled bad, one start at the centre, 50 SGD steps at lr
 //!   0.01, clamped at the end).
-//! - `aquabot` (ours, the default): the paper's protocol is fragile where fast settings often
+//! - `failure_aware` (the default): models the chance of success and the time given success
+//!   apart, and minimises the expected value; see [`crate::failure_aware`].
+//! - `aquabot` (the previous default): the paper's protocol is fragile where fast settings often
 //!   fail, because the surrogate extrapolates and its optimum lands on the edge of the box, where
 //!   the failures are. Ours fits an ensemble on log-values normalised to zero mean and unit
 //!   variance, starts the search at the best trials as well as at random, keeps each search
@@ -19,6 +21,7 @@
 
 use std::collections::BTreeMap;
 
+use super::failure_aware::{fit_and_choose, observations, Attitude, Choice};
 use super::mlp::{AdamW, Loss, Mlp, Workspace};
 use super::{trial_seed, Axis, LearnError, Optimizer, Parameter, Suggestion, TrialMode, TrialRecord};
 use aquabot_spec::experiment::{EpsilonSchedule, Exploration, Loss as SpecLoss, Surrogate, SurrogateVariant};
@@ -48,6 +51,8 @@ impl Settings {
             SurrogateVariant::Paper => (3, 512, 0.01, 0.1, Loss::Huber, 1000, Some(8), 32, 100, 0.02, 1),
             SurrogateVariant::AuthorsCode => (3, 512, 0.01, 0.1, Loss::L1, 200, None, 1, 50, 0.01, 1),
             SurrogateVariant::Aquabot => (3, 128, 0.01, 0.1, Loss::Huber, 400, Some(16), 24, 60, 0.05, 4),
+            // The time model's settings; `restarts` anchors, `ascent_steps` candidates per anchor.
+            SurrogateVariant::FailureAware => (3, 128, 0.01, 0.1, Loss::Huber, 400, Some(16), 8, 96, 0.0, 4),
         };
         let loss = match s.loss {
             Some(SpecLoss::Huber) => Loss::Huber,
@@ -104,7 +109,7 @@ pub fn fit_and_propose(settings: &Settings, space: &[Parameter], data: &[(Vec<f6
             .collect()
     };
     // Targets: raw values (paper, authors) or normalised log-values (ours).
-    let ours = settings.variant == SurrogateVariant::Aquabot;
+    let ours = matches!(settings.variant, SurrogateVariant::Aquabot | SurrogateVariant::FailureAware);
     let raw: Vec<f64> = data.iter().map(|(_, v)| *v).collect();
     let (mean, std) = if ours {
         let logs: Vec<f64> = raw.iter().map(|v| v.max(1e-3).ln()).collect();
@@ -205,7 +210,13 @@ fn outside_points(raw: &[f64], d: usize, rng: &mut Rng, xs: &mut Vec<Vec<f32>>, 
 
 /// Trains the ensemble's members on (xs, ys), two at a time on the machine's cores; returns them
 /// and their mean loss over the last tenth of the iterations.
-fn train_ensemble(settings: &Settings, d: usize, xs: &[Vec<f32>], ys: &[f32], rng: &mut Rng) -> (Vec<Mlp>, f64) {
+pub(crate) fn train_ensemble(
+    settings: &Settings,
+    d: usize,
+    xs: &[Vec<f32>],
+    ys: &[f32],
+    rng: &mut Rng,
+) -> (Vec<Mlp>, f64) {
     let n = xs.len();
     let batch = settings.batch_size.unwrap_or_else(|| (n / 5).max(8));
     let mut dims = vec![d];
@@ -270,7 +281,7 @@ fn start_points(
                 starts.push((0..d).map(|_| rng.range(u0, u1) as f32).collect());
             }
         }
-        SurrogateVariant::Aquabot => {
+        SurrogateVariant::Aquabot | SurrogateVariant::FailureAware => {
             let mut order: Vec<usize> = (0..raw.len()).collect();
             order.sort_by(|&a, &b| raw[a].total_cmp(&raw[b]));
             let best_k = (settings.restarts / 3).max(1);
@@ -389,6 +400,9 @@ impl Optimizer for SurrogateOptimizer {
             attrs.insert("explore_reason".into(), serde_json::json!(r));
             return Ok(Suggestion { params: random.sample(&mut rng), mode: TrialMode::Explore, attrs });
         }
+        if self.settings.variant == SurrogateVariant::FailureAware {
+            return Ok(self.failure_aware(history, rng, attrs));
+        }
         let p = fit_and_propose(&self.settings, &self.space, &data, &mut rng);
         attrs.insert("predicted_value".into(), serde_json::json!(p.predicted_value));
         attrs.insert("surrogate_train_loss".into(), serde_json::json!(p.train_loss));
@@ -399,8 +413,57 @@ impl Optimizer for SurrogateOptimizer {
     }
 }
 
+impl SurrogateOptimizer {
+    /// An exploit step of the failure-aware model (explores while it has fewer than two
+    /// successes to fit a time to).
+    fn failure_aware(
+        &self,
+        history: &[TrialRecord],
+        mut rng: Rng,
+        mut attrs: BTreeMap<String, serde_json::Value>,
+    ) -> Suggestion {
+        let obs = observations(&self.space, history);
+        if obs.iter().filter(|o| o.success).count() < 2 {
+            attrs.insert("explore_reason".into(), serde_json::json!("too_few_successes"));
+            let params = RandomSearchLike { space: &self.space }.sample(&mut rng);
+            return Suggestion { params, mode: TrialMode::Explore, attrs };
+        }
+        let c = fit_and_choose(&self.settings, &self.space, &obs, Attitude::Explore, &mut rng);
+        choice_attrs(&c, &mut attrs);
+        attrs.insert("trials_used".into(), serde_json::json!(obs.len()));
+        let params = self.space.iter().zip(c.params).map(|(s, v)| (s.name, v)).collect();
+        Suggestion { params, mode: TrialMode::Exploit, attrs }
+    }
+}
+
+/// What the failure-aware model said of a setting, as trial or study attributes.
+pub fn choice_attrs(c: &Choice, attrs: &mut BTreeMap<String, serde_json::Value>) {
+    attrs.insert("predicted_value".into(), serde_json::json!(c.expected_value));
+    attrs.insert("predicted_success".into(), serde_json::json!(c.success));
+    attrs.insert("predicted_time_s".into(), serde_json::json!(c.time_s));
+    attrs.insert("acquisition".into(), serde_json::json!(c.acquisition));
+    attrs.insert("success_logit_sd".into(), serde_json::json!(c.success_logit_sd));
+    attrs.insert("surrogate_train_loss".into(), serde_json::json!(c.time_train_loss));
+    attrs.insert("classifier_train_loss".into(), serde_json::json!(c.success_train_loss));
+}
+
+/// The setting a study's history recommends: the failure-aware model's minimum of the expected
+/// value, its spread counted against it, near the trials (see [`Attitude::Recommend`]). Seeded,
+/// so the same history gives the same recommendation. None while the history has fewer than
+/// two successes.
+pub fn recommend(space: &[Parameter], history: &[TrialRecord], seed: u64) -> Option<Choice> {
+    let obs = observations(space, history);
+    if space.is_empty() || obs.iter().filter(|o| o.success).count() < 2 {
+        return None;
+    }
+    let settings = Settings::resolve(&Surrogate { variant: SurrogateVariant::FailureAware, ..Default::default() });
+    let mut rng = Rng::derive(seed, 0x7265_636f_6d6d_656e);
+    Some(fit_and_choose(&settings, space, &obs, Attitude::Recommend, &mut rng))
+}
+
 pub fn variant_name(v: SurrogateVariant) -> &'static str {
     match v {
+        SurrogateVariant::FailureAware => "failure_aware",
         SurrogateVariant::Aquabot => "aquabot",
         SurrogateVariant::Paper => "paper",
         SurrogateVariant::AuthorsCode => "authors_code",
@@ -415,15 +478,4 @@ impl RandomSearchLike<'_> {
     fn sample(&self, rng: &mut Rng) -> Vec<(Axis, f64)> {
         self.space.iter().map(|p| (p.name, rng.range(p.low, p.high))).collect()
     }
-}
-
-/// A synthetic 5-D objective with a known optimum and failures in a region, for tests and the
-/// benchmark: completion-time-like values around 5 s at the optimum, `fail` beyond a boundary.
-pub fn synthetic_value(p: &[f64], optimum: &[f64], noise: f64, fail: f64, rng: &mut Rng) -> f64 {
-    let d2: f64 = p.iter().zip(optimum).map(|(a, b)| (a - b).powi(2)).sum();
-    // Too fast in the sum of gains: a failure, like rushing a grasp.
-    if p.iter().sum::<f64>() > 2.0 * optimum.iter().sum::<f64>() + 2.0 {
-        return fail;
-    }
-    5.0 + 4.0 * d2 + noise * rng.normal()
 }

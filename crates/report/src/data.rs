@@ -8,7 +8,7 @@ use super::{mean_std, ReportError};
 use aquabot_spec::task::Policy;
 use aquabot_spec::{ExperimentSpec, TaskSpec};
 use aquabot_store::query::{studies, trial_extras};
-use aquabot_store::{SqliteStore, TrialRecord, TrialState, TrialStore};
+use aquabot_store::{Recommendation, SqliteStore, TrialRecord, TrialState, TrialStore};
 
 /// One trial with what reports need beyond the optimiser's view of it.
 #[derive(Clone, Debug, PartialEq)]
@@ -31,6 +31,8 @@ pub struct StudyData {
     pub task: Option<TaskSpec>,
     /// Every trial, in number order, whatever its state.
     pub trials: Vec<Trial>,
+    /// A self-learning study's latest recorded recommendation.
+    pub recommendation: Option<Recommendation>,
 }
 
 /// The trials of one setting of a study: a variant, a grid point, a transfer task/arm, or all.
@@ -75,6 +77,32 @@ impl StudyData {
             .as_ref()
             .map(|t| t.name.as_str())
             .or_else(|| self.trials.iter().find_map(|t| t.record.task_name.as_deref()))
+    }
+
+    /// The trials the study learned from: all but the confirmation episodes.
+    pub fn learning_trials(&self) -> Vec<&Trial> {
+        self.trials.iter().filter(|t| t.record.mode.as_deref() != Some("confirm")).collect()
+    }
+
+    /// The confirmation episodes of the latest recommendation, in two arms (`recommended`,
+    /// `base`); None without a recommendation or without confirmation episodes of it.
+    pub fn confirmation(&self) -> Option<[Arm<'_>; 2]> {
+        let used = self.recommendation.as_ref()?.trials_used;
+        let of = |label: &str| Arm {
+            label: Some(label.to_string()),
+            trials: self
+                .trials
+                .iter()
+                .filter(|t| {
+                    t.record.mode.as_deref() == Some("confirm")
+                        && t.record.variant.as_deref() == Some(label)
+                        && t.record.system_attrs.get("aquabot:recommendation_trials").and_then(|v| v.as_i64())
+                            == Some(used)
+                })
+                .collect(),
+        };
+        let arms = [of("recommended"), of("base")];
+        (!arms[0].trials.is_empty() || !arms[1].trials.is_empty()).then_some(arms)
     }
 
     /// The trials grouped by `variant`, in the order each label first appears.
@@ -179,7 +207,15 @@ async fn read_all(store: &SqliteStore) -> Result<Vec<StudyData>, ReportError> {
             }
             None => (None, None),
         };
-        out.push(StudyData { name: info.name, kind: info.kind.unwrap_or_default(), experiment, task, trials });
+        let recommendation = store.recommendation(info.id).await?;
+        out.push(StudyData {
+            name: info.name,
+            kind: info.kind.unwrap_or_default(),
+            experiment,
+            task,
+            trials,
+            recommendation,
+        });
     }
     Ok(out)
 }

@@ -76,7 +76,13 @@ fn plot_error(out: &Path, message: &str) -> ReportError {
 }
 
 const BLUE: RGBColor = RGBColor(31, 119, 180);
-const REF_COLORS: [RGBColor; 3] = [RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(148, 103, 189)];
+const REF_COLORS: [RGBColor; 5] = [
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(23, 190, 207),
+];
 
 /// The reference lines of a self-learning study's curve: every `evaluate` study with a single
 /// setting (no variants) on the same task, over its COMPLETE trials at the task's base speed
@@ -93,18 +99,22 @@ pub fn references(report: &Report, study: &StudyData) -> Vec<Reference> {
         let (Some(base), [arm]) = (s.base_speed(), arms.as_slice()) else { continue };
         let at_base: Vec<_> =
             arm.trials.iter().copied().filter(|t| t.record.params.values().all(|v| *v == base)).collect();
-        let values: Vec<f64> = at_base
-            .iter()
-            .filter(|t| t.record.state == TrialState::Complete)
-            .filter_map(|t| t.record.value)
-            .filter(|v| v.is_finite())
-            .collect();
-        if let Some((mean, std)) = mean_std(&values) {
+        if let Some((mean, std)) = mean_std(&complete_values(&at_base)) {
             let policy = StudyData::policies(arm);
             out.push(Reference { label: format!("{} ({policy}), base speed", s.name), mean, std });
         }
     }
     out
+}
+
+/// The finite values of the COMPLETE trials among `trials` (failures at their failure value).
+fn complete_values(trials: &[&super::data::Trial]) -> Vec<f64> {
+    trials
+        .iter()
+        .filter(|t| t.record.state == TrialState::Complete)
+        .filter_map(|t| t.record.value)
+        .filter(|v| v.is_finite())
+        .collect()
 }
 
 /// The paper's Fig. 5: completion value per episode, the mean and std over a moving window of
@@ -264,10 +274,18 @@ impl Figure for Efficiency<'_> {
     }
 }
 
-/// Fig. 5 of one self-learning study, with its [`references`].
+/// Fig. 5 of one self-learning study, with its [`references`] and, when its recommendation was
+/// confirmed, the confirmation's two arms as lines of their own.
 pub fn study_learning_curve(report: &Report, study: &StudyData, window: usize, out: &Path) -> Result<(), ReportError> {
-    let trials: Vec<TrialRecord> = study.trials.iter().map(|t| t.record.clone()).collect();
-    let refs = references(report, study);
+    let trials: Vec<TrialRecord> = study.learning_trials().iter().map(|t| t.record.clone()).collect();
+    let mut refs = references(report, study);
+    for arm in study.confirmation().into_iter().flatten() {
+        let values = complete_values(&arm.trials);
+        if let Some((mean, std)) = mean_std(&values) {
+            let label = format!("confirmed, {} ({} episodes)", arm.label.as_deref().unwrap_or("-"), values.len());
+            refs.push(Reference { label, mean, std });
+        }
+    }
     let title = format!("{}: completion time per episode", study.name);
     learning_curve(&title, &trials, window, &refs, out)
 }

@@ -61,7 +61,7 @@ pub fn role(s: &StudyData) -> Role {
 /// A table: Markdown in the report file, the same cells on the terminal.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Table {
-    /// A stable key: `table1` .. `table5`, `self_learning`, `fig6`.
+    /// A stable key: `table1` .. `table5`, `self_learning`, `confirmation`, `fig6`.
     pub key: &'static str,
     pub title: String,
     /// Where the rows come from.
@@ -284,7 +284,7 @@ pub fn self_learning(studies: &[&StudyData], window: usize) -> Option<Table> {
         &["study", "task", "policy", "trials", "success", "best time (s)", "best params", &first, &last],
     );
     for s in studies.iter().filter(|s| role(s) == Role::SelfLearning) {
-        let all: Vec<_> = s.trials.iter().collect();
+        let all: Vec<_> = s.learning_trials();
         let complete: Vec<_> = all.iter().copied().filter(|t| t.record.state == TrialState::Complete).collect();
         let best = complete
             .iter()
@@ -303,6 +303,55 @@ pub fn self_learning(studies: &[&StudyData], window: usize) -> Option<Table> {
             best.map_or("-".into(), |b| fmt_params(&b.1.record.params)),
             mean_value(&complete[..w]),
             mean_value(&complete[complete.len() - w..]),
+        ]);
+    }
+    (!t.rows.is_empty()).then_some(t)
+}
+
+/// The recommendation of each self-learning study, and its confirmation against base speed:
+/// paired episodes on the same fresh seeds.
+pub fn confirmation(studies: &[&StudyData]) -> Option<Table> {
+    let mut t = Table::new(
+        "confirmation",
+        "Recommendation, confirmed",
+        "Rows: the `self_learning` studies with a recorded recommendation (the failure-aware model's \
+         minimum of the expected value over the study's trials, not its luckiest trial) and the \
+         `confirm` episodes run at it and at base speed, in pairs sharing a seed. Faster: the change \
+         in mean completion time of the successes.",
+        &[
+            "study",
+            "from trials",
+            "recommended params",
+            "predicted (s)",
+            "recommended success",
+            "recommended time (s)",
+            "base success",
+            "base time (s)",
+            "faster",
+        ],
+    );
+    for s in studies.iter().filter(|s| role(s) == Role::SelfLearning) {
+        let Some(r) = &s.recommendation else { continue };
+        let (rec, base) = match s.confirmation() {
+            Some([a, b]) => (Some(stats(&a.trials)), Some(stats(&b.trials))),
+            None => (None, None),
+        };
+        let time = |x: &Option<ArmStats>| fmt_s(x.as_ref().and_then(|s| s.time_s.map(|t| t.0)));
+        let success = |x: &Option<ArmStats>| x.as_ref().map_or("-".into(), fmt_success);
+        let faster = match (rec.as_ref().and_then(|s| s.time_s), base.as_ref().and_then(|s| s.time_s)) {
+            (Some(a), Some(b)) => format!("{:.0} %", 100.0 * (1.0 - a.0 / b.0)),
+            _ => "-".into(),
+        };
+        t.rows.push(vec![
+            s.name.clone(),
+            r.trials_used.to_string(),
+            fmt_params(&r.params),
+            fmt_s(r.predicted_value),
+            success(&rec),
+            time(&rec),
+            success(&base),
+            time(&base),
+            faster,
         ]);
     }
     (!t.rows.is_empty()).then_some(t)
@@ -335,6 +384,7 @@ pub fn all(selected: &[&StudyData], window: usize) -> Vec<Table> {
         table4(selected),
         table5(selected),
         self_learning(selected, window),
+        confirmation(selected),
         sweep(selected),
     ]
     .into_iter()

@@ -493,6 +493,10 @@ pub fn experiment_alone(c: &mut Checker, e: &ExperimentSpec) {
     only(c, "grid", e.grid.is_some(), &[Sweep]);
     only(c, "source", e.source.is_some(), &[Transfer]);
     only(c, "tasks", e.tasks.is_some(), &[Transfer]);
+    only(c, "confirm", e.confirm.is_some(), &[SelfLearning]);
+    if let Some(cf) = &e.confirm {
+        c.at_least("confirm.episodes", cf.episodes, 1);
+    }
     match e.kind {
         Sweep if e.grid.is_none() => c.error("grid", "a sweep needs a `grid: {values: [...]}`"),
         Transfer if e.source.is_none() => c.error("source", "a transfer needs `source: {study: NAME}`"),

@@ -45,7 +45,8 @@ pub struct ExperimentSpec {
     /// speed dimensions.
     #[serde(default)]
     pub parameters: Option<Vec<Parameter>>,
-    /// self_learning: `surrogate` (the default) or `random` search, for comparison.
+    /// self_learning: `surrogate` (the default), or for comparison `random` search or one of
+    /// Optuna's samplers (`optuna_tpe`, `optuna_gp`, `optuna_gp_constrained`, `optuna_cmaes`).
     #[serde(default)]
     pub optimizer: Option<OptimizerKind>,
     /// self_learning: how often to explore.
@@ -54,6 +55,10 @@ pub struct ExperimentSpec {
     /// self_learning: the surrogate and its inverse optimisation.
     #[serde(default)]
     pub surrogate: Option<Surrogate>,
+    /// self_learning: once the budget is met, confirm the recommendation: `episodes` episodes at
+    /// the recommended speed vector and as many at base speed, paired on fresh seeds.
+    #[serde(default)]
+    pub confirm: Option<Confirm>,
     /// evaluate: fixed speed gains (unset axes use the task's base).
     #[serde(default)]
     pub params: Option<BTreeMap<Axis, f64>>,
@@ -84,6 +89,12 @@ pub enum OptimizerKind {
     #[default]
     Surrogate,
     Random,
+    /// Optuna's samplers (the outside anchors, through the project venv's Python): TPE, GP, GP
+    /// with failed episodes as infeasible (Optuna's constrained GP), CMA-ES.
+    OptunaTpe,
+    OptunaGp,
+    OptunaGpConstrained,
+    OptunaCmaes,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
@@ -117,6 +128,17 @@ pub struct Parameter {
     pub name: Axis,
     pub low: f64,
     pub high: f64,
+}
+
+/// Confirmation of a self-learning campaign's recommendation (`confirm: {episodes: 20}`): after
+/// the budget, `episodes` pairs of episodes, one at the recommendation and one at base speed on
+/// the same seed, drawn from a stream no demonstration, DAgger round or campaign trial uses.
+/// They are recorded as trials of mode `confirm` (variant `recommended` or `base`), outside the
+/// budget and unseen by the optimiser.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Confirm {
+    pub episodes: u32,
 }
 
 /// Epsilon-greedy exploration: the first `initial_random` trials explore, then each trial explores
@@ -159,15 +181,19 @@ pub enum EpsilonSchedule {
 }
 
 /// The neural surrogate and its inverse optimisation. Fields left out take the chosen variant's
-/// defaults: `paper` the paper's (3 layers, hidden 512, AdamW lr 0.01 wd 0.1, Huber, 1000
+/// defaults: `failure_aware` (the default) an ensemble of 4 classifiers of success beside an
+/// ensemble of 4 time regressions (hidden 128, 400 iterations, batch 16) fitted to the successes,
+/// minimising the expected value with failures at their value, candidates around the 8 best
+/// trials (`restarts`; `ascent_steps` candidates each); `paper` the paper's (3 layers, hidden 512, AdamW lr 0.01 wd 0.1, Huber, 1000
 /// iterations, batch 8, 32 random starts); `authors_code` the authors' published code (200
-/// iterations, L1, batch max(8, N/5), one start at the centre, 50 SGD steps); `aquabot` ours (an
+/// iterations, L1, batch max(8, N/5), one start at the centre, 50 SGD steps); `aquabot` the previous default (an
 /// ensemble of 4, hidden 128, 400 iterations, batch 16, starts at the best trials and at random,
 /// a trust region around the data, and a penalty on the ensemble's spread).
 #[derive(Clone, Debug, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Surrogate {
-    /// `aquabot` (ours, the default), `paper` (as written) or `authors_code` (as published).
+    /// `failure_aware` (the default), `aquabot` (the previous default), `paper` (as written) or
+    /// `authors_code` (as published).
     #[serde(default)]
     pub variant: SurrogateVariant,
     /// Linear layers in the MLP.
@@ -201,7 +227,10 @@ pub struct Surrogate {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum SurrogateVariant {
+    /// The default: the chance of success and the time given success modelled apart.
     #[default]
+    FailureAware,
+    /// The previous default: one regression of the value, ensemble, trust region.
     Aquabot,
     Paper,
     AuthorsCode,

@@ -73,6 +73,9 @@ pub enum TrialMode {
     Eval,
     Sweep,
     Manual,
+    /// A confirmation episode after a self-learning campaign (at its recommendation or at base
+    /// speed, paired by seed): not part of the budget, not seen by the optimiser.
+    Confirm,
 }
 
 impl TrialMode {
@@ -83,6 +86,7 @@ impl TrialMode {
             TrialMode::Eval => "eval",
             TrialMode::Sweep => "sweep",
             TrialMode::Manual => "manual",
+            TrialMode::Confirm => "confirm",
         }
     }
 }
@@ -286,6 +290,17 @@ pub struct TrialRecord {
     pub system_attrs: BTreeMap<String, serde_json::Value>,
 }
 
+/// A study's recommended setting (see `migrations/0005_recommendations.sql`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Recommendation {
+    pub trials_used: i64,
+    pub method: String,
+    pub params: BTreeMap<String, f64>,
+    pub predicted_value: Option<f64>,
+    pub predicted_success: Option<f64>,
+    pub predicted_time_s: Option<f64>,
+}
+
 /// The storage interface of campaigns. Every write is atomic; trial numbers are unique per study.
 pub trait TrialStore: Send + Sync {
     /// Returns the study of that name, creating it (direction MINIMIZE) if it does not exist.
@@ -314,4 +329,14 @@ pub trait TrialStore: Send + Sync {
     fn abort_stale_trials(&self, study: StudyId) -> impl Future<Output = Result<Vec<i64>, StoreError>> + Send;
     /// All trials of the study, in number order.
     fn trials(&self, study: StudyId) -> impl Future<Output = Result<Vec<TrialRecord>, StoreError>> + Send;
+    /// Records a recommendation; one fitted to as many trials as a recorded one is left as it was
+    /// (the same history gives the same recommendation).
+    fn record_recommendation(
+        &self,
+        study: StudyId,
+        rec: &Recommendation,
+    ) -> impl Future<Output = Result<(), StoreError>> + Send;
+    /// The study's latest recommendation (fitted to the most trials).
+    fn recommendation(&self, study: StudyId)
+        -> impl Future<Output = Result<Option<Recommendation>, StoreError>> + Send;
 }

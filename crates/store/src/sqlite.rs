@@ -14,8 +14,8 @@ use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePo
 use sqlx::{Row, Sqlite, Transaction};
 
 use super::{
-    Event, NewStudy, NewTrial, ParamValue, SpecText, StoreError, StudyId, TelemetryRow, TrialOutcome, TrialRecord,
-    TrialRef, TrialState, TrialStore,
+    Event, NewStudy, NewTrial, ParamValue, Recommendation, SpecText, StoreError, StudyId, TelemetryRow, TrialOutcome,
+    TrialRecord, TrialRef, TrialState, TrialStore,
 };
 
 static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations");
@@ -438,6 +438,50 @@ impl TrialStore for SqliteStore {
         }
         tx.commit().await?;
         Ok(stale.into_iter().map(|(_, n)| n).collect())
+    }
+
+    async fn record_recommendation(&self, study: StudyId, rec: &Recommendation) -> Result<(), StoreError> {
+        let params = serde_json::to_string(&rec.params).map_err(|e| StoreError::Invalid(e.to_string()))?;
+        let mut tx = self.write_tx().await?;
+        sqlx::query(
+            "INSERT INTO aquabot_recommendations (study_id, trials_used, method, params, predicted_value, predicted_success, predicted_time_s, created_at)
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?) ON CONFLICT (study_id, trials_used) DO NOTHING",
+        )
+        .bind(study.0)
+        .bind(rec.trials_used)
+        .bind(&rec.method)
+        .bind(params)
+        .bind(rec.predicted_value)
+        .bind(rec.predicted_success)
+        .bind(rec.predicted_time_s)
+        .bind(now_text())
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(())
+    }
+
+    async fn recommendation(&self, study: StudyId) -> Result<Option<Recommendation>, StoreError> {
+        let row = sqlx::query(
+            "SELECT trials_used, method, params, predicted_value, predicted_success, predicted_time_s
+             FROM aquabot_recommendations WHERE study_id = ? ORDER BY trials_used DESC LIMIT 1",
+        )
+        .bind(study.0)
+        .fetch_optional(&self.pool)
+        .await?;
+        row.map(|r| {
+            let params: BTreeMap<String, f64> = serde_json::from_str(r.get::<&str, _>(2))
+                .map_err(|e| StoreError::Invalid(format!("a recommendation's params: {e}")))?;
+            Ok(Recommendation {
+                trials_used: r.get(0),
+                method: r.get(1),
+                params,
+                predicted_value: r.get(3),
+                predicted_success: r.get(4),
+                predicted_time_s: r.get(5),
+            })
+        })
+        .transpose()
     }
 
     async fn trials(&self, study: StudyId) -> Result<Vec<TrialRecord>, StoreError> {

@@ -17,13 +17,12 @@ use crate::episode::{run_episode, EpisodePlan, EpisodeResult, Outcome};
 use crate::{EngineError, ExperimentError};
 use aquabot_optim::random::GridSearch;
 pub use aquabot_optim::study::{build_optimizer, param_values, spec_text, trial_attrs};
-use aquabot_optim::surrogate::Settings;
 use aquabot_optim::{trial_seed, Optimizer};
 use aquabot_robot::RobotFactory;
 use aquabot_spec::experiment::GridMode;
 use aquabot_spec::experiment::{OptimizerKind, SurrogateVariant};
 use aquabot_spec::{Axis, ExperimentKind, Loaded, LoadedExperiment, Parameter, TaskSpec};
-use aquabot_store::{NewStudy, NewTrial, TrialMode, TrialOutcome, TrialRecord, TrialState, TrialStore};
+use aquabot_store::{NewStudy, NewTrial, Recommendation, TrialMode, TrialOutcome, TrialRecord, TrialState, TrialStore};
 
 /// Options of `aquabot run` that are not in the experiment file.
 #[derive(Clone, Debug)]
@@ -42,6 +41,8 @@ pub struct RunOptions {
     pub variant: Option<SurrogateVariant>,
     /// Overrides the study name (comparisons in one store).
     pub study: Option<String>,
+    /// Overrides the experiment's `confirm.episodes` (0: no confirmation).
+    pub confirm: Option<u32>,
 }
 
 impl Default for RunOptions {
@@ -55,6 +56,7 @@ impl Default for RunOptions {
             optimizer: None,
             variant: None,
             study: None,
+            confirm: None,
         }
     }
 }
@@ -115,6 +117,10 @@ pub struct CampaignSummary {
     pub aborted_on_resume: Vec<i64>,
     pub interrupted: bool,
     pub arms: Vec<ArmSummary>,
+    /// Self-learning: what the history recommends running now.
+    pub recommendation: Option<Recommendation>,
+    /// Self-learning with `confirm`: the recommendation against base speed, paired.
+    pub confirmation: Option<Confirmation>,
 }
 
 /// A setting trials are run at.
@@ -233,19 +239,30 @@ pub async fn best_params<S: TrialStore>(store: &S, study: &str) -> Result<Vec<(A
 
 /// The speed vector a transfer carries over from its source study (`source.pick`).
 ///
-/// `surrogate` fits the default surrogate to every COMPLETE trial that set the axes all of them
-/// set, over the paper's [0.5, 3] widened to what was tried, and takes its minimum (seeded by the
-/// transfer's seed, so a resumed transfer picks the same vector from the same history).
+/// `surrogate` takes the source study's recommendation: the one its campaign recorded for its
+/// current history, or (a study that recorded none, or has grown since) the same recommendation
+/// made now from every COMPLETE trial that set the axes all of them set, over the paper's
+/// [0.5, 3] widened to what was tried, seeded by the transfer's seed.
 pub async fn learned_params<S: TrialStore>(
     store: &S,
     source: &aquabot_spec::experiment::Source,
     seed: u64,
 ) -> Result<Vec<(Axis, f64)>, EngineError> {
-    use aquabot_spec::experiment::{Pick, Surrogate};
+    use aquabot_spec::experiment::Pick;
     match source.pick {
         Pick::BestTrial => best_params(store, &source.study).await,
         Pick::Surrogate => {
-            let trials = source_trials(store, &source.study).await?;
+            let trials = learning_trials(&source_trials(store, &source.study).await?);
+            let id = store
+                .find_study(&source.study)
+                .await?
+                .ok_or_else(|| ExperimentError::NoSourceStudy(source.study.clone()))?;
+            if let Some(r) = store.recommendation(id).await? {
+                if r.trials_used == complete_count(&trials) as i64 {
+                    tracing::info!(study = %source.study, trials = r.trials_used, "transfer: the source study's recorded recommendation");
+                    return Ok(axes_of(&r.params));
+                }
+            }
             // The axes every trial set, over [0.5, 3] widened to what was tried.
             let space: Vec<Parameter> = trials[0]
                 .params
@@ -257,22 +274,17 @@ pub async fn learned_params<S: TrialStore>(
                     Parameter { name, low: seen.clone().fold(0.5, f64::min), high: seen.fold(3.0, f64::max) }
                 })
                 .collect();
-            let data = aquabot_optim::surrogate::history_data(&space, &trials);
-            if space.is_empty() || data.len() < 2 {
-                return Err(
-                    ExperimentError::TooFewSourceTrials { study: source.study.clone(), trials: data.len() }.into()
-                );
-            }
-            let settings = Settings::resolve(&Surrogate::default());
-            let mut rng = aquabot_types::rng::Rng::derive(seed, 0x7472_616e_7366_6572);
-            let p = aquabot_optim::surrogate::fit_and_propose(&settings, &space, &data, &mut rng);
+            let c = aquabot_optim::surrogate::recommend(&space, &trials, seed).ok_or_else(|| {
+                let successes = trials.iter().filter(|t| t.success == Some(true)).count();
+                ExperimentError::TooFewSourceTrials { study: source.study.clone(), trials: successes }
+            })?;
             tracing::info!(
                 study = %source.study,
-                trials = data.len(),
-                predicted_s = p.predicted_value,
-                "transfer: the surrogate's minimum of the source study"
+                trials = trials.len(),
+                predicted_value = c.expected_value,
+                "transfer: the source study's recommendation for its history"
             );
-            Ok(space.iter().map(|s| s.name).zip(p.params).collect())
+            Ok(space.iter().map(|s| s.name).zip(c.params).collect())
         }
     }
 }
@@ -317,15 +329,27 @@ where
     let mut robot = robots.build()?;
     // Simulated time for the simulator; a real vehicle moves on the wall clock.
     let mut clock = RobotClock::for_backend(robots.backend(), opts.pace);
-    let history = store.trials(study).await?;
-    let complete_count = |h: &[TrialRecord]| h.iter().filter(|t| t.state == TrialState::Complete).count() as u64;
+    let history = learning_trials(&store.trials(study).await?);
     progress.begin(&study_name, budget, complete_count(&history).min(budget));
 
-    let mut consecutive_failures = 0;
+    let mut trials = Trials {
+        store,
+        study,
+        exp,
+        tasks: &tasks,
+        space: &space,
+        localisation,
+        jaw_gauges: &jaw_gauges,
+        telemetry_hz: opts.telemetry_hz,
+        stop: &stop,
+        consecutive_failures: 0,
+        max_consecutive_failures: opts.max_consecutive_failures,
+    };
     let mut interrupted = false;
     loop {
         let history = store.trials(study).await?;
-        if complete_count(&history) >= budget {
+        let learning = learning_trials(&history);
+        if complete_count(&learning) >= budget {
             break;
         }
         if stop.load(Ordering::Relaxed) {
@@ -338,65 +362,258 @@ where
             tracing::warn!(%fault, "the robot faulted: waiting for it to recover before the next trial");
             robot.recover()?;
         }
-        let (arm, params, mode, attrs) = choose(e.kind, &arms, &history, optimizer.as_mut(), &mut grid, per_setting)?;
-        let task = tasks[arm.task];
-        let setting = Setting::of(e, task, &arm);
-        let task_spec = setting.task.as_ref().unwrap_or(&task.spec);
-        let policy_override = setting.policy;
-        let system_attrs = trial_attrs(&attrs, mode);
+        let number = history.len() as i64;
+        let (arm, params, mode, attrs) =
+            choose(e.kind, &arms, &learning, number, optimizer.as_mut(), &mut grid, per_setting)?;
+        let trial = Planned { arm: &arm, params: &params, mode, attrs: &attrs, seed: trial_seed(seed, number) };
+        if trials.run(trial, robot.as_mut(), &mut clock, progress).await? == Outcome::Interrupted {
+            interrupted = true;
+            break;
+        }
+    }
 
-        // Record the trial before anything moves.
-        let number_guess = history.len() as i64;
-        let trial_seed_value = trial_seed(seed, number_guess);
-        let trial = store
+    // Self-learning ends with what to run now, and (when asked) its confirmation against base.
+    let mut recommendation = None;
+    if e.kind == ExperimentKind::SelfLearning && !interrupted {
+        let history = store.trials(study).await?;
+        recommendation = recommend(store, study, &space, &learning_trials(&history), seed).await?;
+        let pairs = opts.confirm.or(e.confirm.as_ref().map(|c| c.episodes)).unwrap_or(0);
+        if let (Some(rec), true) = (&recommendation, pairs > 0) {
+            progress.note(&format!("confirming the recommendation: {pairs} episodes at it and {pairs} at base speed"));
+            interrupted = confirm(&mut trials, rec, pairs, seed, robot.as_mut(), &mut clock, progress).await?;
+        }
+    }
+    let history = store.trials(study).await?;
+    let mut summary = summarize(study_name, e.kind, budget, &learning_trials(&history), &arms, aborted, interrupted);
+    summary.confirmation = confirmation_summary(&history, recommendation.as_ref());
+    summary.recommendation = recommendation;
+    Ok(summary)
+}
+
+/// The trials a study learns from and counts against its budget: all but confirmations.
+fn learning_trials(history: &[TrialRecord]) -> Vec<TrialRecord> {
+    history.iter().filter(|t| t.mode.as_deref() != Some(TrialMode::Confirm.as_str())).cloned().collect()
+}
+
+fn complete_count(h: &[TrialRecord]) -> u64 {
+    h.iter().filter(|t| t.state == TrialState::Complete).count() as u64
+}
+
+/// The study's recommendation for its current history: the one recorded for as many trials, or
+/// a new one, recorded. None while the history has fewer than two successes.
+async fn recommend<S: TrialStore>(
+    store: &S,
+    study: aquabot_store::StudyId,
+    space: &[Parameter],
+    learning: &[TrialRecord],
+    seed: u64,
+) -> Result<Option<Recommendation>, EngineError> {
+    let used = complete_count(learning) as i64;
+    if let Some(r) = store.recommendation(study).await? {
+        if r.trials_used == used {
+            return Ok(Some(r));
+        }
+    }
+    let Some(c) = aquabot_optim::surrogate::recommend(space, learning, seed) else { return Ok(None) };
+    let rec = Recommendation {
+        trials_used: used,
+        method: "failure_aware".into(),
+        params: space.iter().map(|p| p.name.name().to_string()).zip(c.params.iter().copied()).collect(),
+        predicted_value: Some(c.expected_value),
+        predicted_success: Some(c.success),
+        predicted_time_s: Some(c.time_s),
+    };
+    store.record_recommendation(study, &rec).await?;
+    tracing::info!(
+        trials = used,
+        predicted_value = c.expected_value,
+        predicted_success = c.success,
+        "recommendation recorded"
+    );
+    Ok(Some(rec))
+}
+
+/// Runs the confirmation pairs not yet COMPLETE: pair k is one episode at the recommendation and
+/// one at base speed, both on `confirm_seed(seed, k)`. Returns whether it was interrupted.
+async fn confirm<S: TrialStore + Clone + 'static, C: crate::core::clock::Clock>(
+    trials: &mut Trials<'_, S>,
+    rec: &Recommendation,
+    pairs: u32,
+    seed: u64,
+    robot: &mut dyn aquabot_robot::Robot,
+    clock: &mut C,
+    progress: &mut dyn Progress,
+) -> Result<bool, EngineError> {
+    let task = &trials.exp.task.spec;
+    let base: Vec<(Axis, f64)> = task.speed.dimensions.iter().map(|a| (*a, task.speed.base)).collect();
+    let arms = [
+        Arm { label: Some(CONFIRM_RECOMMENDED.into()), task: 0, variant: None, params: axes_of(&rec.params) },
+        Arm { label: Some(CONFIRM_BASE.into()), task: 0, variant: None, params: base },
+    ];
+    for k in 0..pairs {
+        let s = confirm_seed(seed, k);
+        let attrs = BTreeMap::from([
+            ("confirm_pair".to_string(), serde_json::json!(k)),
+            ("recommendation_trials".to_string(), serde_json::json!(rec.trials_used)),
+        ]);
+        for arm in &arms {
+            loop {
+                let history = trials.store.trials(trials.study).await?;
+                let done = confirmations_of(&history, rec.trials_used)
+                    .any(|t| t.state == TrialState::Complete && t.variant == arm.label && t.seed == Some(s as i64));
+                if done {
+                    break;
+                }
+                if trials.stop.load(Ordering::Relaxed) {
+                    return Ok(true);
+                }
+                if let Some(fault) = robot.fault() {
+                    tracing::warn!(%fault, "the robot faulted: waiting for it to recover before the next trial");
+                    robot.recover()?;
+                }
+                let planned = Planned { arm, params: &arm.params, mode: TrialMode::Confirm, attrs: &attrs, seed: s };
+                if trials.run(planned, robot, clock, progress).await? == Outcome::Interrupted {
+                    return Ok(true);
+                }
+            }
+        }
+    }
+    Ok(false)
+}
+
+/// The variant labels of the two arms of a confirmation.
+pub const CONFIRM_RECOMMENDED: &str = "recommended";
+pub const CONFIRM_BASE: &str = "base";
+
+/// Pair k's seed: from a stream of its own, so no demonstration, DAgger round or campaign trial
+/// (all `trial_seed(their seed, k)`) shares it.
+pub fn confirm_seed(campaign_seed: u64, pair: u32) -> u64 {
+    trial_seed(campaign_seed ^ 0xC0F1_A4ED_5EED_0001, pair as i64 + (1 << 40))
+}
+
+/// The confirmation trials of the recommendation fitted to `trials_used` trials.
+fn confirmations_of(history: &[TrialRecord], trials_used: i64) -> impl Iterator<Item = &TrialRecord> {
+    history.iter().filter(move |t| {
+        t.mode.as_deref() == Some(TrialMode::Confirm.as_str())
+            && t.system_attrs.get("aquabot:recommendation_trials").and_then(|v| v.as_i64()) == Some(trials_used)
+    })
+}
+
+/// The confirmation's two arms, paired: per arm its COMPLETE trials, successes and mean time.
+fn confirmation_summary(history: &[TrialRecord], rec: Option<&Recommendation>) -> Option<Confirmation> {
+    let confirm: Vec<&TrialRecord> =
+        confirmations_of(history, rec?.trials_used).filter(|t| t.state == TrialState::Complete).collect();
+    if confirm.is_empty() {
+        return None;
+    }
+    let arm = |label: &str| {
+        let mine: Vec<&&TrialRecord> = confirm.iter().filter(|t| t.variant.as_deref() == Some(label)).collect();
+        let times: Vec<f64> =
+            mine.iter().filter(|t| t.success == Some(true)).filter_map(|t| t.completion_time_s).collect();
+        let (mean, std) = aquabot_types::mean_std(&times).unzip();
+        ArmSummary {
+            arm: label.to_string(),
+            complete: mine.len(),
+            successes: times.len(),
+            mean_time_s: mean,
+            std_time_s: std,
+            best_time_s: times.iter().copied().reduce(f64::min),
+            best_params: mine.first().map(|t| t.params.clone()).unwrap_or_default(),
+        }
+    };
+    Some(Confirmation { recommended: arm(CONFIRM_RECOMMENDED), base: arm(CONFIRM_BASE) })
+}
+
+/// A confirmation's two arms (their `best_params` is the arm's setting).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Confirmation {
+    pub recommended: ArmSummary,
+    pub base: ArmSummary,
+}
+
+/// One trial to run: its setting, params, how they were chosen, and its seed.
+struct Planned<'a> {
+    arm: &'a Arm,
+    params: &'a [(Axis, f64)],
+    mode: TrialMode,
+    attrs: &'a BTreeMap<String, serde_json::Value>,
+    seed: u64,
+}
+
+/// What every trial of a campaign is recorded and run with.
+struct Trials<'a, S> {
+    store: &'a S,
+    study: aquabot_store::StudyId,
+    exp: &'a LoadedExperiment,
+    tasks: &'a [&'a Loaded<TaskSpec>],
+    space: &'a [Parameter],
+    localisation: &'a str,
+    jaw_gauges: &'a [Option<aquabot_perception::gripper::JawGauge>],
+    telemetry_hz: f64,
+    stop: &'a Arc<AtomicBool>,
+    consecutive_failures: u32,
+    max_consecutive_failures: u32,
+}
+
+impl<S: TrialStore + Clone + 'static> Trials<'_, S> {
+    /// Records the trial RUNNING before anything moves, runs its episode, records the outcome;
+    /// gives up after too many FAIL trials in a row.
+    async fn run<C: crate::core::clock::Clock>(
+        &mut self,
+        t: Planned<'_>,
+        robot: &mut dyn aquabot_robot::Robot,
+        clock: &mut C,
+        progress: &mut dyn Progress,
+    ) -> Result<Outcome, EngineError> {
+        let e = &self.exp.experiment.spec;
+        let task = self.tasks[t.arm.task];
+        let setting = Setting::of(e, task, t.arm);
+        let task_spec = setting.task.as_ref().unwrap_or(&task.spec);
+        let trial = self
+            .store
             .start_trial(
-                study,
+                self.study,
                 &NewTrial {
-                    params: param_values(&params, &space),
-                    mode,
-                    seed: trial_seed_value as i64,
+                    params: param_values(t.params, self.space),
+                    mode: t.mode,
+                    seed: t.seed as i64,
                     backend: robot.backend().name().into(),
                     task_name: Some(task.spec.name.clone()),
                     task_sha256: Some(task.sha256.clone()),
                     policy_kind: Some(setting.policy_kind),
                     checkpoint_sha256: setting.checkpoint_sha256,
-                    variant: arm.label.clone(),
-                    localisation: Some(localisation.to_string()),
-                    system_attrs,
+                    variant: t.arm.label.clone(),
+                    localisation: Some(self.localisation.to_string()),
+                    system_attrs: trial_attrs(t.attrs, t.mode),
                 },
             )
             .await?;
-        progress.trial_started(trial.number, &params);
+        progress.trial_started(trial.number, t.params);
         let plan = EpisodePlan {
             task: task_spec,
             task_dir: task.dir(),
-            policy_override,
-            gains: task.spec.speed.gains(&params),
-            seed: trial_seed_value,
-            telemetry_hz: opts.telemetry_hz,
+            policy_override: setting.policy,
+            gains: task.spec.speed.gains(t.params),
+            seed: t.seed,
+            telemetry_hz: self.telemetry_hz,
             record_cameras: Vec::new(),
-            jaw_gauge: jaw_gauges[arm.task].as_ref(),
+            jaw_gauge: self.jaw_gauges[t.arm.task].as_ref(),
         };
-        let (result, outcome) = run_trial(store, trial, robot.as_mut(), &mut clock, &plan, &task.spec, &stop).await?;
-        progress.trial_finished(&TrialReport::of(trial.number, mode, &arm, &params, &outcome));
-        if result.outcome == Outcome::Interrupted {
-            interrupted = true;
-            break;
-        }
-        if outcome.state == TrialState::Fail {
-            consecutive_failures += 1;
-            if consecutive_failures >= opts.max_consecutive_failures {
+        let (result, outcome) = run_trial(self.store, trial, robot, clock, &plan, &task.spec, self.stop).await?;
+        progress.trial_finished(&TrialReport::of(trial.number, t.mode, t.arm, t.params, &outcome));
+        if result.outcome != Outcome::Interrupted && outcome.state == TrialState::Fail {
+            self.consecutive_failures += 1;
+            if self.consecutive_failures >= self.max_consecutive_failures {
                 return Err(EngineError::TooManyFailures {
-                    count: consecutive_failures,
+                    count: self.consecutive_failures,
                     last: outcome.failure_reason.unwrap_or_default(),
                 });
             }
         } else {
-            consecutive_failures = 0;
+            self.consecutive_failures = 0;
         }
+        Ok(result.outcome)
     }
-    let history = store.trials(study).await?;
-    Ok(summarize(study_name, e.kind, budget, &history, &arms, aborted, interrupted))
 }
 
 /// What a trial of one setting runs: its task (only some categories' objects, for a variant
@@ -475,16 +692,17 @@ fn choose(
     kind: ExperimentKind,
     arms: &[Arm],
     history: &[TrialRecord],
+    number: i64,
     optimizer: &mut dyn Optimizer,
     grid: &mut GridSearch,
     per_setting: u64,
 ) -> Result<Choice, EngineError> {
     if kind == ExperimentKind::SelfLearning {
-        let s = optimizer.suggest(history, history.len() as i64)?;
+        let s = optimizer.suggest(history, number)?;
         return Ok((arms[0].clone(), s.params, s.mode, s.attrs));
     }
     if kind == ExperimentKind::Sweep {
-        let s = grid.suggest(history, history.len() as i64)?;
+        let s = grid.suggest(history, number)?;
         let label = s.attrs.get("grid_point").and_then(|v| v.as_str()).unwrap_or_default().to_string();
         let arm = arms
             .iter()
@@ -642,5 +860,7 @@ fn summarize(
         aborted_on_resume: aborted,
         interrupted,
         arms: arm_summaries,
+        recommendation: None,
+        confirmation: None,
     }
 }

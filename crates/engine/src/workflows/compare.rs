@@ -1,12 +1,12 @@
-//! `aquabot bench self-learning`: the surrogate variants and random search on the same campaign
-//! seeds, against the base-speed mean, with everything stored in one SQLite file.
+//! `aquabot bench self-learning`: the surrogate variants, random search and Optuna's TPE and
+//! constrained GP samplers on the same campaign seeds, against the base-speed mean, with
+//! everything stored in one SQLite file.
 
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
 use super::campaign::{run_campaign, LogProgress, RunOptions};
 use crate::{EngineError, ExperimentError};
-use aquabot_optim::surrogate::variant_name;
 use aquabot_robot::RobotFactory;
 use aquabot_spec::experiment::{ExperimentKind, OptimizerKind, SurrogateVariant};
 use aquabot_spec::LoadedExperiment;
@@ -24,11 +24,14 @@ pub struct CompareRow {
     pub best_params: std::collections::BTreeMap<String, f64>,
 }
 
-pub const METHODS: [(&str, OptimizerKind, SurrogateVariant); 4] = [
+pub const METHODS: [(&str, OptimizerKind, SurrogateVariant); 7] = [
+    ("failure_aware", OptimizerKind::Surrogate, SurrogateVariant::FailureAware),
     ("aquabot", OptimizerKind::Surrogate, SurrogateVariant::Aquabot),
     ("paper", OptimizerKind::Surrogate, SurrogateVariant::Paper),
     ("authors_code", OptimizerKind::Surrogate, SurrogateVariant::AuthorsCode),
-    ("random", OptimizerKind::Random, SurrogateVariant::Aquabot),
+    ("random", OptimizerKind::Random, SurrogateVariant::FailureAware),
+    ("optuna_tpe", OptimizerKind::OptunaTpe, SurrogateVariant::FailureAware),
+    ("optuna_gp_constrained", OptimizerKind::OptunaGpConstrained, SurrogateVariant::FailureAware),
 ];
 
 async fn mean_of_study(
@@ -91,13 +94,14 @@ pub async fn compare(
                 optimizer: Some(optimizer),
                 variant: Some(variant),
                 study: Some(study.clone()),
+                confirm: Some(0),
                 ..RunOptions::default()
             };
             run_campaign(exp, store, robots, &opts, &mut LogProgress, stop.clone()).await?;
             let exploit_only = optimizer == OptimizerKind::Surrogate;
             let (final_mean, best_params) = mean_of_study(store, &study, 10, exploit_only).await?;
             rows.push(CompareRow {
-                method: if optimizer == OptimizerKind::Random { "random".into() } else { variant_name(variant).into() },
+                method: name.into(),
                 seed,
                 base_mean_s: base_mean,
                 final_mean_s: final_mean,
