@@ -15,8 +15,10 @@ fi
 #  2. self-learning over the scripted expert (experiments/grasping_self_learning_expert.yaml);
 #  3. behaviour cloning of grasping when no trained policy is present (bc_pipeline below):
 #     collect the expert's demonstrations (runs/demos/grasping.db), train at the task's CPU
-#     settings, then one DAgger round: that policy drives 60 episodes while the expert labels
-#     them, and the policy is fine-tuned on the grown dataset (runs/checkpoints/grasping.safetensors).
+#     settings, then three DAgger rounds: that policy drives 60 episodes while the expert labels
+#     them, and the policy is fine-tuned on the grown dataset; the second and third rounds drive
+#     each episode at random speed gains in [0.5, 3], the self-learning box, so the policy learns
+#     the states it reaches when a campaign speeds it up (runs/checkpoints/grasping.safetensors).
 #     Interrupted collections are completed, not repeated; checkpoints are moved into place when
 #     complete;
 #  4. evaluate the BC policy (Table I) and the expert at base speed, and run the self-learning
@@ -31,9 +33,10 @@ fi
 # Rerunning resumes each campaign; a campaign whose budget is met only prints its summary.
 
 # bc_pipeline TASK NAME STAGE_TIMEOUT ROUNDS...: demos, training, then DAgger rounds, each
-# written EPISODES:EPOCHS[:KINDS]: the last policy drives EPISODES episodes (seeds 5000, 5100, ...;
-# each stage cut at STAGE_TIMEOUT s; only objects of KINDS, e.g. toy,rock, when given) labelled by
-# the expert, and is fine-tuned EPOCHS epochs on the grown dataset. Into
+# written EPISODES:EPOCHS[:KINDS][@LO-HI]: the last policy drives EPISODES episodes (seeds 5000,
+# 5100, ...; each stage cut at STAGE_TIMEOUT s; only objects of KINDS, e.g. toy,rock, when given;
+# with @LO-HI each episode at its own random speed gains in [LO, HI], the expert's labels at base
+# speed) labelled by the expert, and is fine-tuned EPOCHS epochs on the grown dataset. Into
 # runs/checkpoints/NAME.safetensors (skipped when that exists); every
 # round's checkpoint is kept (NAME.roundK.safetensors), so a rerun resumes at the next round.
 bc_pipeline() {
@@ -52,12 +55,18 @@ bc_pipeline() {
   for round in "$@"; do
     k=$((k + 1))
     local next=runs/checkpoints/$name.round$k.safetensors
-    local episodes epochs kind kinds=()
+    local episodes epochs kind kinds=() speed=()
+    # A round written ...@LO-HI drives each episode at random speed gains in [LO, HI].
+    if [[ "$round" == *@* ]]; then
+      speed=(--speed-gains "${round#*@}")
+      speed[1]=${speed[1]/-/:}
+      round=${round%@*}
+    fi
     IFS=: read -r episodes epochs kind <<< "$round"
     [ -n "${kind:-}" ] && kinds=(--kind "$kind")
     if [ ! -f "$next" ]; then
       "$AQUABOT" demos collect --task "$task" --episodes "$episodes" --seed $((4900 + 100 * k)) \
-        --stage-timeout "$stage_timeout" --dagger "$prev" "${kinds[@]}" --out "$demos"
+        --stage-timeout "$stage_timeout" --dagger "$prev" "${kinds[@]}" "${speed[@]}" --out "$demos"
       "$AQUABOT" train --task "$task" --dataset "$demos" --init "$prev" --epochs "$epochs" --out "$partial"
       mv "$partial" "$next"
     fi
@@ -68,7 +77,7 @@ bc_pipeline() {
 
 "$AQUABOT" validate tasks/*.yaml experiments/*.yaml rigs/*.yaml
 "$AQUABOT" run experiments/grasping_self_learning_expert.yaml
-bc_pipeline tasks/grasping.yaml grasping 25 60:4
+bc_pipeline tasks/grasping.yaml grasping 25 60:4 60:4@0.5-3 60:4@0.5-3
 "$AQUABOT" run experiments/bc_evaluation.yaml
 "$AQUABOT" run experiments/grasping_expert_baseline.yaml
 "$AQUABOT" run experiments/grasping_self_learning.yaml

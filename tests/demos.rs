@@ -172,6 +172,40 @@ fn a_policy_trained_on_demos_runs_in_episodes_and_campaigns() {
         store.close().await;
         steps
     });
+    // DAgger at random speed vectors: the episode records the range its gains were drawn from,
+    // and its labels stay the expert's base-speed actions.
+    let out = aquabot()
+        .args(["demos", "collect", "--task"])
+        .arg(&task)
+        .args(["--episodes", "1", "--seed", "78", "--stage-timeout", "6", "--speed-gains", "2:3", "--out"])
+        .arg(&db)
+        .arg("--dagger")
+        .arg(&ckpt)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let bad = aquabot()
+        .args(["demos", "collect", "--task"])
+        .arg(&task)
+        .args(["--speed-gains", "3:2", "--dagger"])
+        .arg(&ckpt)
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2), "a reversed range is bad input");
+    rt().block_on(async {
+        let store = DemoStore::open(&db, false).await.unwrap();
+        let eps = store.episodes().await.unwrap();
+        let fast: Vec<_> = eps.iter().filter(|e| e.source.contains(" gains=2:3")).collect();
+        assert_eq!(fast.len(), 1, "{:?}", eps.iter().map(|e| &e.source).collect::<Vec<_>>());
+        let steps = store.steps(fast[0].episode_id).await.unwrap();
+        assert!(steps.iter().filter_map(|s| s.label).all(|l| l[6] + l[7] == 1.0));
+        store.close().await;
+    });
+    let spec = aquabot_spec::load_task(&task).unwrap().spec;
+    let g = aquabot_engine::workflows::demos::episode_gains(&spec, 78, (2.0, 3.0));
+    assert_eq!(g.len(), spec.speed.dimensions.len());
+    assert!(g.iter().all(|(_, v)| (2.0..=3.0).contains(v)), "{g:?}");
+    assert_ne!(g, aquabot_engine::workflows::demos::episode_gains(&spec, 79, (2.0, 3.0)), "each episode its own");
     let in_stage: Vec<_> = dagger_steps.iter().filter(|s| s.label.is_some()).collect();
     assert!(in_stage.len() > 100, "{} labelled steps", in_stage.len());
     // The labels are the expert's: its gripper buttons are always one or the other while it
@@ -199,7 +233,7 @@ fn a_policy_trained_on_demos_runs_in_episodes_and_campaigns() {
     let out = train_again(&[]);
     assert!(out.status.success() && again.is_file(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8_lossy(&out.stdout).to_string();
-    assert!(text.contains("5 episodes"), "{text}");
+    assert!(text.contains("6 episodes"), "{text}");
     // A checkpoint of another network size is refused, naming it.
     std::fs::remove_file(&again).unwrap();
     let out = train_again(&["--paper-size"]);

@@ -297,4 +297,15 @@ fn a_self_learning_campaign_records_its_recommendation_and_confirms_it_on_paired
     let again = run();
     assert_eq!(trials(&db, "confirmed").len(), 8, "{again}");
     assert!(again.contains("recommended (from 4 trials)"), "{again}");
+
+    // The report tabulates the pair and keeps confirmations out of the learning curve's study row.
+    let out = aquabot().arg("report").arg("--db").arg(&db).arg("--out").arg(dir.path().join("rep")).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let md = std::fs::read_to_string(dir.path().join("rep/report.md")).unwrap();
+    let row =
+        md.lines().find(|l| l.starts_with("| confirmed | 4 |")).unwrap_or_else(|| panic!("no confirmation row: {md}"));
+    assert_eq!(row.matches("/2").count(), 2, "2 episodes per arm: {row}");
+    assert!(md.contains("Recommendation, confirmed"), "{md}");
+    let summary = md.lines().find(|l| l.starts_with("| confirmed | grasping |")).expect("the self-learning row");
+    assert!(summary.contains("| 4 |"), "4 learning trials, not 8: {summary}");
 }

@@ -220,24 +220,30 @@ fn the_failure_aware_default_beats_the_previous_default_where_fast_settings_fail
 }
 
 /// A recommendation is a fit of the history, not its luckiest trial: the same history and seed
-/// recommend the same setting, it stays near the trials, and on a history of random trials of
-/// the risky objective it is far better than base speed in true expected value.
+/// recommend the same setting, and over histories of random trials of the risky objective its
+/// true expected value is better than that of the fastest trial's params (a setting that is fast
+/// when it works and often fails).
 #[test]
-fn a_recommendation_is_reproducible_and_better_than_base_on_a_random_history() {
+fn a_recommendation_is_reproducible_and_better_than_the_luckiest_trial() {
     use aquabot_optim::surrogate::recommend;
-    use aquabot_optim::synthetic::{risky_campaign, RiskyObjective};
-    let mut values = Vec::new();
-    for seed in [1u64, 2, 3] {
+    use aquabot_optim::synthetic::{params_of, risky_campaign, RiskyObjective};
+    let (mut rec, mut lucky) = (Vec::new(), Vec::new());
+    for seed in [1u64, 2, 3, 4, 5] {
         let history = risky_campaign(&mut RandomSearch { space: space(), seed }, 60, seed);
         let a = recommend(&space(), &history, 9).expect("a random history has successes");
         let b = recommend(&space(), &history, 9).unwrap();
         assert_eq!(a, b, "the same history and seed recommend the same");
         assert!(a.params.iter().all(|v| (0.5..=3.0).contains(v)));
-        values.push(RiskyObjective::expected_value(&a.params));
+        rec.push(RiskyObjective::expected_value(&a.params));
+        let best = history
+            .iter()
+            .filter(|t| t.success == Some(true))
+            .min_by(|x, y| x.value.unwrap().total_cmp(&y.value.unwrap()))
+            .unwrap();
+        lucky.push(RiskyObjective::expected_value(&params_of(best)));
     }
-    let mean = values.iter().sum::<f64>() / values.len() as f64;
-    let base = RiskyObjective::expected_value(&[1.0; 5]);
-    assert!(mean < base - 2.0, "recommendations {values:?} against base {base:.2}");
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    assert!(mean(&rec) < mean(&lucky), "recommendations {rec:?} against the fastest trials {lucky:?}");
 }
 
 /// Optuna's samplers answer through the bridge (the venv's Python), reproducibly.

@@ -154,3 +154,48 @@ fn a_transfer_reads_its_source_from_the_store_it_names_and_leaves_that_store_alo
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("`nowhere`"), "{}", String::from_utf8_lossy(&out.stderr));
 }
+
+/// `pick: surrogate` takes the recommendation the source campaign recorded for its history; once
+/// the study has grown past it, it recommends again from the whole history.
+#[test]
+fn the_surrogate_pick_reads_the_recorded_recommendation() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("source.db");
+    write_study(&db, "recorded", &["surge", "yaw"], &campaign(30, 2));
+    let recorded = aquabot_store::Recommendation {
+        trials_used: 30,
+        method: "failure_aware".into(),
+        params: BTreeMap::from([("surge".to_string(), 1.234), ("yaw".to_string(), 2.345)]),
+        predicted_value: Some(11.0),
+        predicted_success: Some(0.9),
+        predicted_time_s: Some(10.0),
+    };
+    rt().block_on(async {
+        let store = SqliteStore::open(&db).await.unwrap();
+        let id = store.find_study("recorded").await.unwrap().unwrap();
+        store.record_recommendation(id, &recorded).await.unwrap();
+        // The same fit again is left as it was.
+        store
+            .record_recommendation(id, &aquabot_store::Recommendation { method: "other".into(), ..recorded.clone() })
+            .await
+            .unwrap();
+        assert_eq!(store.recommendation(id).await.unwrap().as_ref(), Some(&recorded));
+        store.close().await;
+    });
+    let pick = || {
+        let source = Source { study: "recorded".into(), store: None, pick: Pick::Surrogate };
+        rt().block_on(async {
+            let store = SqliteStore::open_read_only(&db).await.unwrap();
+            let mut p = learned_params(&store, &source, 5001).await.unwrap();
+            p.sort_by_key(|(a, _)| a.name());
+            p
+        })
+    };
+    assert_eq!(pick(), vec![(Axis::Surge, 1.234), (Axis::Yaw, 2.345)]);
+    // Five more trials: the recorded recommendation is stale, the pick is a fit of all 35.
+    write_study(&db, "recorded", &["surge", "yaw"], &campaign(5, 2));
+    let refit = pick();
+    assert_ne!(refit, vec![(Axis::Surge, 1.234), (Axis::Yaw, 2.345)]);
+    let values: Vec<f64> = refit.iter().map(|(_, v)| *v).collect();
+    assert!(bowl(&values) < 14.0, "{values:?}");
+}

@@ -224,6 +224,17 @@ pub(crate) enum Command {
     },
 }
 
+/// `LOW:HIGH`, two gains with 0 < LOW <= HIGH.
+fn parse_gain_range(s: &str) -> Result<(f64, f64), String> {
+    let (lo, hi) = s.split_once(':').ok_or_else(|| format!("`{s}`: expected LOW:HIGH, e.g. 0.5:3"))?;
+    let num = |v: &str| v.trim().parse::<f64>().map_err(|_| format!("`{v}` is not a number"));
+    let (lo, hi) = (num(lo)?, num(hi)?);
+    if !(lo > 0.0 && lo <= hi && hi.is_finite()) {
+        return Err(format!("`{s}`: need 0 < LOW <= HIGH"));
+    }
+    Ok((lo, hi))
+}
+
 #[derive(Subcommand, Debug)]
 pub(crate) enum DemosCommand {
     /// Record the task's scripted expert in the simulator (successful episodes are kept).
@@ -245,6 +256,10 @@ pub(crate) enum DemosCommand {
         /// With --dagger: end each stage after at most this many seconds.
         #[arg(long, requires = "dagger")]
         stage_timeout: Option<f64>,
+        /// With --dagger: drive each episode at its own speed vector, every gain drawn from
+        /// LOW:HIGH (e.g. 0.5:3, the self-learning box); the expert labels at base speed.
+        #[arg(long, requires = "dagger", value_parser = parse_gain_range)]
+        speed_gains: Option<(f64, f64)>,
         /// Scenes hold only the task's objects of these kinds (e.g. `--kind toy`), for more
         /// episodes of what a policy fails on.
         #[arg(long, value_delimiter = ',')]

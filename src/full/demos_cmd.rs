@@ -14,13 +14,17 @@ fn default_dataset(task: &Path) -> PathBuf {
     PathBuf::from("runs/demos").join(format!("{name}.db"))
 }
 
-/// `dagger`: the driving checkpoint and an optional stage timeout (see [`Demonstrator::Dagger`]).
+/// DAgger's arguments: the driving checkpoint, an optional stage timeout and an optional range
+/// of speed gains to drive at (see [`Demonstrator::Dagger`]).
+pub type DaggerArgs<'a> = (&'a Path, Option<f64>, Option<(f64, f64)>);
+
+/// Collects demonstrations, or DAgger episodes with `dagger`.
 pub fn collect(
     task: &Path,
     episodes: Option<u32>,
     seed: u64,
     out: Option<PathBuf>,
-    dagger: Option<(&Path, Option<f64>)>,
+    dagger: Option<DaggerArgs<'_>>,
     kinds: &[String],
 ) -> CliResult {
     let loaded = aquabot_spec::load_task(task).map_err(|e| CliError::BadInput(e.to_string()))?;
@@ -61,7 +65,9 @@ pub fn collect(
         let mut robot = robots.build().map_err(|e| aquabot_store::StoreError::Invalid(e.to_string()))?;
         let bar = indicatif::ProgressBar::new(episodes as u64);
         let who = match dagger {
-            Some((checkpoint, stage_timeout_s)) => Demonstrator::Dagger { checkpoint, stage_timeout_s },
+            Some((checkpoint, stage_timeout_s, speed_gains)) => {
+                Demonstrator::Dagger { checkpoint, stage_timeout_s, speed_gains }
+            }
             None => Demonstrator::Expert,
         };
         let r = aquabot_engine::workflows::demos::collect(

@@ -33,8 +33,8 @@ fn run(command: cli::Command) -> CliResult {
         cli::Command::Doctor => doctor(),
         cli::Command::Train(args) => train_cmd::train(args),
         cli::Command::Demos { command } => match command {
-            cli::DemosCommand::Collect { task, episodes, seed, out, dagger, stage_timeout, kind } => {
-                let dagger = dagger.as_deref().map(|checkpoint| (checkpoint, stage_timeout));
+            cli::DemosCommand::Collect { task, episodes, seed, out, dagger, stage_timeout, speed_gains, kind } => {
+                let dagger = dagger.as_deref().map(|checkpoint| (checkpoint, stage_timeout, speed_gains));
                 demos_cmd::collect(&task, episodes, seed, out, dagger, &kind)
             }
             cli::DemosCommand::List { dataset } => demos_cmd::list(&dataset),

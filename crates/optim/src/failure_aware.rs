@@ -66,7 +66,7 @@ impl Attitude {
     /// draws the search to settings that are fast when they work, which is the trap.
     fn weights(self) -> Weights {
         match self {
-            Attitude::Explore => Weights { success: 0.5, time: 0.0, radius: 0.7 },
+            Attitude::Explore => Weights { success: 0.5, time: -1.0, radius: 0.7 },
             Attitude::Recommend => Weights { success: -1.0, time: -1.0, radius: 0.3 },
         }
     }
@@ -98,6 +98,9 @@ pub struct Model {
     /// Mean and std of the successes' log times (the time model's targets are normalised).
     log_mean: f64,
     log_std: f64,
+    /// The variance of the successes' log times about the time model (its training residuals):
+    /// the model predicts the median time, the mean is `exp(residual_var / 2)` times longer.
+    residual_var: f64,
     pub failure_value: f64,
     pub time_train_loss: f64,
     pub success_train_loss: f64,
@@ -280,6 +283,17 @@ impl Model {
             .map(|(x, o)| (x.clone(), ((o.value.max(1e-3).ln() - log_mean) / log_std) as f32))
             .unzip();
         let (time, time_train_loss) = train_ensemble(settings, d, &txs, &tys, rng);
+        let mut ws = Workspace::default();
+        let fitted: Vec<Vec<f32>> = time.iter().map(|m| m.predict(&txs.concat(), txs.len(), &mut ws)).collect();
+        let residual_var = tys
+            .iter()
+            .enumerate()
+            .map(|(i, y)| {
+                let m = fitted.iter().map(|f| f[i]).sum::<f32>() / fitted.len() as f32;
+                ((y - m) as f64 * log_std).powi(2)
+            })
+            .sum::<f64>()
+            / tys.len().max(1) as f64;
         let labels: Vec<bool> = obs.iter().map(|o| o.success).collect();
         let success = SuccessModel::fit(xs, &labels);
         let success_train_loss = success.train_loss;
@@ -288,6 +302,7 @@ impl Model {
             success,
             log_mean,
             log_std,
+            residual_var,
             failure_value: failure_value(obs),
             time_train_loss,
             success_train_loss,
@@ -308,9 +323,11 @@ impl Model {
             .collect()
     }
 
-    /// The completion time given success, in seconds, at `kappa` spreads below the mean.
+    /// The mean completion time given success, in seconds, with the log time `kappa` ensemble
+    /// spreads below the ensemble's mean.
     pub fn time_s(&self, p: &Prediction, kappa: f32) -> f64 {
-        (self.log_mean + self.log_std * (p.log_time_mean - kappa * p.log_time_spread) as f64).exp()
+        let log_median = self.log_mean + self.log_std * (p.log_time_mean - kappa * p.log_time_spread) as f64;
+        (log_median + 0.5 * self.residual_var).exp()
     }
 
     /// The chance of success with the logit `kappa` standard deviations above its mean; at 0,

@@ -224,9 +224,13 @@ pub(crate) fn train_ensemble(
     dims.push(1);
     let opt = AdamW::new(settings.lr, settings.weight_decay);
     let seeds: Vec<u64> = (0..settings.ensemble).map(|_| rng.next_u64()).collect();
+    // The failure-aware variant bags its members (each on its own resample of the data), so their
+    // spread also says how much a fit near the trials depends on which of them it saw.
+    let bagged = settings.variant == SurrogateVariant::FailureAware;
     let train = |seed: u64| -> (Mlp, f64) {
         let mut r = Rng::new(seed);
         let mut m = Mlp::new(&dims, &mut r);
+        let sample: Vec<usize> = if bagged { (0..n).map(|_| r.below(n)).collect() } else { (0..n).collect() };
         let mut ws = Workspace::default();
         let mut bx = vec![0f32; batch * d];
         let mut by = vec![0f32; batch];
@@ -234,7 +238,7 @@ pub(crate) fn train_ensemble(
         let tail_len = (settings.iterations / 10).max(1);
         for it in 0..settings.iterations {
             for bi in 0..batch {
-                let k = r.below(n);
+                let k = sample[r.below(n)];
                 bx[bi * d..(bi + 1) * d].copy_from_slice(&xs[k]);
                 by[bi] = ys[k];
             }

@@ -186,7 +186,21 @@ pub enum Demonstrator<'a> {
     /// DAgger: this BC checkpoint drives, the expert labels; every episode is kept, failures
     /// included, as those hold the states the policy needs to learn to leave. A stage timeout
     /// shorter than the task's keeps a stuck policy from filling the dataset with one state.
-    Dagger { checkpoint: &'a Path, stage_timeout_s: Option<f64> },
+    /// With `speed_gains: (low, high)`, each episode runs at its own speed vector, every gain of
+    /// the task's speed dimensions drawn uniformly from [low, high] (seeded by the episode's
+    /// seed), while the expert's labels stay in the base-speed action space: the policy learns
+    /// to act in the states it reaches when a self-learning campaign speeds it up.
+    Dagger { checkpoint: &'a Path, stage_timeout_s: Option<f64>, speed_gains: Option<(f64, f64)> },
+}
+
+/// How an episode's `source` records the speed gains its DAgger collection drew from.
+const GAINS: &str = " gains=";
+
+/// The speed vector of a DAgger episode driven at random gains: each of the task's speed
+/// dimensions uniform in [low, high], from a stream of the episode's seed.
+pub fn episode_gains(spec: &TaskSpec, seed: u64, (low, high): (f64, f64)) -> Vec<(aquabot_spec::Axis, f64)> {
+    let mut rng = aquabot_types::rng::Rng::derive(seed, 0x0067_6169_6e73);
+    spec.speed.dimensions.iter().map(|a| (*a, rng.range(low, high))).collect()
 }
 
 /// How an episode's `source` records the object kinds its collection was restricted to.
@@ -257,7 +271,7 @@ fn dagger_driver(
     Ok(driver_spec)
 }
 
-/// Runs `episodes` episodes at base speed and saves them, each in one transaction: the
+/// Runs `episodes` episodes (at base speed, unless DAgger draws gains) and saves them, each in one transaction: the
 /// successful ones of the task's own policy (the scripted expert), or every DAgger episode.
 /// Episode k has the seed `trial_seed(seed, k)`; an episode whose seed the dataset already holds
 /// for this task is skipped, so rerunning an interrupted collection completes it without
@@ -288,7 +302,7 @@ pub async fn collect(
     let label: SharedLabel = Arc::new(Mutex::new(None));
     let dagger_factory = match demonstrator {
         Demonstrator::Expert => None,
-        Demonstrator::Dagger { checkpoint, stage_timeout_s } => {
+        Demonstrator::Dagger { checkpoint, stage_timeout_s, .. } => {
             Some((dagger_driver(&mut spec, task.dir(), checkpoint, stage_timeout_s)?, label.clone()))
         }
     };
@@ -317,11 +331,15 @@ pub async fn collect(
             progress(k, true);
             continue;
         }
+        let params = match demonstrator {
+            Demonstrator::Dagger { speed_gains: Some(range), .. } => episode_gains(&spec, episode_seed, range),
+            _ => Vec::new(),
+        };
         let plan = EpisodePlan {
             task: &spec,
             task_dir: task.dir(),
             policy_override: None,
-            gains: spec.speed.gains(&[]),
+            gains: spec.speed.gains(&params),
             seed: episode_seed,
             telemetry_hz: 1.0,
             record_cameras: DEMO_CAMERAS.to_vec(),
@@ -342,7 +360,10 @@ pub async fn collect(
         report.steps += rec.steps.len();
         let source = match demonstrator {
             Demonstrator::Expert => format!("{}{only}", spec.policy.kind()),
-            Demonstrator::Dagger { checkpoint, .. } => format!("dagger:{}{only}", checkpoint.display()),
+            Demonstrator::Dagger { checkpoint, speed_gains, .. } => {
+                let gains = speed_gains.map_or(String::new(), |(lo, hi)| format!("{GAINS}{lo}:{hi}"));
+                format!("dagger:{}{gains}{only}", checkpoint.display())
+            }
         };
         store.save(&rec.into_demo(task, episode_seed, source, &r)).await?;
         report.saved += 1;
