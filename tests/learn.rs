@@ -207,7 +207,7 @@ fn the_failure_aware_default_beats_the_previous_default_where_fast_settings_fail
             settings: Settings::resolve(&Surrogate { variant, ..Default::default() }),
             budget: 60,
         };
-        last_expected(&risky_campaign(&mut opt, 60, seed), 10)
+        last_expected(&risky_campaign(&mut opt, 60, seed).unwrap(), 10)
     };
     let mean = |v: SurrogateVariant| seeds.iter().map(|&s| run(v, s)).sum::<f64>() / seeds.len() as f64;
     let (new, previous) = (mean(SurrogateVariant::FailureAware), mean(SurrogateVariant::Aquabot));
@@ -229,7 +229,7 @@ fn a_recommendation_is_reproducible_and_better_than_the_luckiest_trial() {
     use aquabot_optim::synthetic::{params_of, risky_campaign, RiskyObjective};
     let (mut rec, mut lucky) = (Vec::new(), Vec::new());
     for seed in [1u64, 2, 3, 4, 5] {
-        let history = risky_campaign(&mut RandomSearch { space: space(), seed }, 60, seed);
+        let history = risky_campaign(&mut RandomSearch { space: space(), seed }, 60, seed).unwrap();
         let a = recommend(&space(), &history, 9).expect("a random history has successes");
         let b = recommend(&space(), &history, 9).unwrap();
         assert_eq!(a, b, "the same history and seed recommend the same");

@@ -74,7 +74,7 @@ pub fn run(methods: &[String], trials: i64, seeds: &[u64]) -> Result<Vec<MethodR
         for &s in seeds {
             let mut opt = optimizer(m, s, trials as u64)
                 .ok_or_else(|| format!("unknown method `{m}` (known: {})", METHODS.join(", ")))?;
-            let history = risky_campaign(opt.as_mut(), trials, s);
+            let history = risky_campaign(opt.as_mut(), trials, s).map_err(|e| format!("{m}, seed {s}: {e}"))?;
             last.push(last_expected(&history, 10));
             rec.push(
                 recommend(&space(), &history, s)

@@ -31,13 +31,15 @@ pub fn sampler_name(kind: OptimizerKind) -> Option<&'static str> {
     })
 }
 
-/// The Python that runs the bridge: `AQUABOT_PYTHON`, else the active venv's, else `python3`.
+/// The Python that runs the bridge: `AQUABOT_PYTHON`, else the active venv's, else the project
+/// venv in the working directory (`.venv`, which bootstrap.sh makes), else `python3`.
 fn python() -> std::path::PathBuf {
     if let Some(p) = std::env::var_os("AQUABOT_PYTHON") {
         return p.into();
     }
-    if let Some(v) = std::env::var_os("VIRTUAL_ENV") {
-        let p = std::path::Path::new(&v).join("bin/python");
+    let venvs = std::env::var_os("VIRTUAL_ENV").map(std::path::PathBuf::from).into_iter().chain(Some(".venv".into()));
+    for v in venvs {
+        let p = v.join("bin/python");
         if p.exists() {
             return p;
         }

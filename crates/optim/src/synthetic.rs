@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 
-use super::{Axis, Optimizer, TrialRecord};
+use super::{Axis, LearnError, Optimizer, TrialRecord};
 use aquabot_store::TrialState;
 use aquabot_types::rng::Rng;
 
@@ -62,17 +62,18 @@ impl RiskyObjective {
 }
 
 /// A campaign of `budget` trials of [`RiskyObjective`] (its noise seeded by `noise_seed`), the
-/// optimiser suggesting each from the history so far, as `aquabot run` does. Returns the history.
-pub fn risky_campaign(opt: &mut dyn Optimizer, budget: i64, noise_seed: u64) -> Vec<TrialRecord> {
+/// optimiser suggesting each from the history so far, as `aquabot run` does. Returns the history,
+/// or the optimiser's error.
+pub fn risky_campaign(opt: &mut dyn Optimizer, budget: i64, noise_seed: u64) -> Result<Vec<TrialRecord>, LearnError> {
     let mut noise = Rng::new(noise_seed ^ 0x005E_ED0F_F00D);
     let mut history: Vec<TrialRecord> = Vec::new();
     for n in 0..budget {
-        let s = opt.suggest(&history, n).expect("a synthetic suggestion");
+        let s = opt.suggest(&history, n)?;
         let p: Vec<f64> = s.params.iter().map(|x| x.1).collect();
         let (success, value) = RiskyObjective::sample(&p, &mut noise);
         history.push(record(n, &s.params, success, value, s.mode.as_str()));
     }
-    history
+    Ok(history)
 }
 
 /// A COMPLETE trial record as the store would return it.
