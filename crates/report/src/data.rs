@@ -8,7 +8,7 @@ use super::{mean_std, ReportError};
 use aquabot_spec::task::Policy;
 use aquabot_spec::{ExperimentSpec, TaskSpec};
 use aquabot_store::query::{studies, trial_extras};
-use aquabot_store::{Recommendation, SqliteStore, TrialRecord, TrialState, TrialStore};
+use aquabot_store::{confirm, Recommendation, SqliteStore, TrialRecord, TrialState, TrialStore};
 
 /// One trial with what reports need beyond the optimiser's view of it.
 #[derive(Clone, Debug, PartialEq)]
@@ -81,7 +81,7 @@ impl StudyData {
 
     /// The trials the study learned from: all but the confirmation episodes.
     pub fn learning_trials(&self) -> Vec<&Trial> {
-        self.trials.iter().filter(|t| t.record.mode.as_deref() != Some("confirm")).collect()
+        self.trials.iter().filter(|t| !confirm::is_confirmation(&t.record)).collect()
     }
 
     /// The confirmation episodes of the latest recommendation, in two arms (`recommended`,
@@ -93,15 +93,10 @@ impl StudyData {
             trials: self
                 .trials
                 .iter()
-                .filter(|t| {
-                    t.record.mode.as_deref() == Some("confirm")
-                        && t.record.variant.as_deref() == Some(label)
-                        && t.record.system_attrs.get("aquabot:recommendation_trials").and_then(|v| v.as_i64())
-                            == Some(used)
-                })
+                .filter(|t| confirm::confirms(&t.record, used) && t.record.variant.as_deref() == Some(label))
                 .collect(),
         };
-        let arms = [of("recommended"), of("base")];
+        let arms = [of(confirm::RECOMMENDED), of(confirm::BASE)];
         (!arms[0].trials.is_empty() || !arms[1].trials.is_empty()).then_some(arms)
     }
 

@@ -91,6 +91,32 @@ impl TrialMode {
     }
 }
 
+/// Confirmation trials (mode `confirm`), as campaigns write them and reports read them back: the
+/// variant labels of their two arms, and the system attribute naming the recommendation (by its
+/// `trials_used`) they confirm.
+pub mod confirm {
+    use super::{TrialMode, TrialRecord};
+
+    /// The arm at the recommended speed vector.
+    pub const RECOMMENDED: &str = "recommended";
+    /// The arm at base speed.
+    pub const BASE: &str = "base";
+    /// The key of the trial attribute holding the confirmed recommendation's `trials_used`
+    /// (stored as `aquabot:recommendation_trials`, like every attribute a campaign sets).
+    pub const RECOMMENDATION_KEY: &str = "recommendation_trials";
+
+    pub fn is_confirmation(t: &TrialRecord) -> bool {
+        t.mode.as_deref() == Some(TrialMode::Confirm.as_str())
+    }
+
+    /// Whether `t` confirms the recommendation fitted to `trials_used` trials.
+    pub fn confirms(t: &TrialRecord, trials_used: i64) -> bool {
+        is_confirmation(t)
+            && t.system_attrs.get(&format!("aquabot:{RECOMMENDATION_KEY}")).and_then(|v| v.as_i64())
+                == Some(trials_used)
+    }
+}
+
 /// A float parameter with its Optuna distribution bounds.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ParamValue {

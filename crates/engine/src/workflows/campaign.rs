@@ -22,7 +22,9 @@ use aquabot_robot::RobotFactory;
 use aquabot_spec::experiment::GridMode;
 use aquabot_spec::experiment::{OptimizerKind, SurrogateVariant};
 use aquabot_spec::{Axis, ExperimentKind, Loaded, LoadedExperiment, Parameter, TaskSpec};
-use aquabot_store::{NewStudy, NewTrial, Recommendation, TrialMode, TrialOutcome, TrialRecord, TrialState, TrialStore};
+use aquabot_store::{
+    confirm, NewStudy, NewTrial, Recommendation, TrialMode, TrialOutcome, TrialRecord, TrialState, TrialStore,
+};
 
 /// Options of `aquabot run` that are not in the experiment file.
 #[derive(Clone, Debug)]
@@ -104,6 +106,27 @@ pub struct ArmSummary {
     pub std_time_s: Option<f64>,
     pub best_time_s: Option<f64>,
     pub best_params: BTreeMap<String, f64>,
+}
+
+impl ArmSummary {
+    /// The counts and times of an arm's COMPLETE trials; the best is its fastest success.
+    fn of(arm: String, complete: &[&TrialRecord]) -> Self {
+        let times: Vec<f64> =
+            complete.iter().filter(|t| t.success == Some(true)).filter_map(|t| t.completion_time_s).collect();
+        let (mean, std) = aquabot_types::mean_std(&times).unzip();
+        let best = complete.iter().filter(|t| t.success == Some(true)).min_by(|a, b| {
+            a.completion_time_s.unwrap_or(f64::INFINITY).total_cmp(&b.completion_time_s.unwrap_or(f64::INFINITY))
+        });
+        ArmSummary {
+            arm,
+            complete: complete.len(),
+            successes: times.len(),
+            mean_time_s: mean,
+            std_time_s: std,
+            best_time_s: best.and_then(|t| t.completion_time_s),
+            best_params: best.map(|t| t.params.clone()).unwrap_or_default(),
+        }
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -212,24 +235,28 @@ async fn arms<S: TrialStore>(exp: &LoadedExperiment, store: &S) -> Result<Vec<Ar
     })
 }
 
-/// The COMPLETE trials of a study, and an error naming it when it has no successful one.
-async fn source_trials<S: TrialStore>(store: &S, study: &str) -> Result<Vec<TrialRecord>, EngineError> {
+/// A source study and its COMPLETE trials (confirmations left out), or an error naming it when
+/// it has no successful one.
+async fn source_trials<S: TrialStore>(
+    store: &S,
+    study: &str,
+) -> Result<(aquabot_store::StudyId, Vec<TrialRecord>), EngineError> {
     let id = store.find_study(study).await?.ok_or_else(|| ExperimentError::NoSourceStudy(study.to_string()))?;
     let trials: Vec<TrialRecord> =
-        store.trials(id).await?.into_iter().filter(|t| t.state == TrialState::Complete).collect();
+        learning_trials(&store.trials(id).await?).into_iter().filter(|t| t.state == TrialState::Complete).collect();
     if !trials.iter().any(|t| t.success == Some(true)) {
         return Err(ExperimentError::NoSuccessfulSourceTrial(study.to_string()).into());
     }
-    Ok(trials)
+    Ok((id, trials))
 }
 
 fn axes_of(params: &BTreeMap<String, f64>) -> Vec<(Axis, f64)> {
     params.iter().filter_map(|(k, v)| Axis::from_name(k).map(|a| (a, *v))).collect()
 }
 
-/// The params of a study's best successful COMPLETE trial.
+/// The params of a study's best successful COMPLETE trial (a confirmation is not a candidate).
 pub async fn best_params<S: TrialStore>(store: &S, study: &str) -> Result<Vec<(Axis, f64)>, EngineError> {
-    let trials = source_trials(store, study).await?;
+    let (_, trials) = source_trials(store, study).await?;
     let best = trials
         .iter()
         .filter(|t| t.success == Some(true))
@@ -252,11 +279,7 @@ pub async fn learned_params<S: TrialStore>(
     match source.pick {
         Pick::BestTrial => best_params(store, &source.study).await,
         Pick::Surrogate => {
-            let trials = learning_trials(&source_trials(store, &source.study).await?);
-            let id = store
-                .find_study(&source.study)
-                .await?
-                .ok_or_else(|| ExperimentError::NoSourceStudy(source.study.clone()))?;
+            let (id, trials) = source_trials(store, &source.study).await?;
             if let Some(r) = store.recommendation(id).await? {
                 if r.trials_used == complete_count(&trials) as i64 {
                     tracing::info!(study = %source.study, trials = r.trials_used, "transfer: the source study's recorded recommendation");
@@ -392,7 +415,7 @@ where
 
 /// The trials a study learns from and counts against its budget: all but confirmations.
 fn learning_trials(history: &[TrialRecord]) -> Vec<TrialRecord> {
-    history.iter().filter(|t| t.mode.as_deref() != Some(TrialMode::Confirm.as_str())).cloned().collect()
+    history.iter().filter(|t| !confirm::is_confirmation(t)).cloned().collect()
 }
 
 fn complete_count(h: &[TrialRecord]) -> u64 {
@@ -417,7 +440,7 @@ async fn recommend<S: TrialStore>(
     let Some(c) = aquabot_optim::surrogate::recommend(space, learning, seed) else { return Ok(None) };
     let rec = Recommendation {
         trials_used: used,
-        method: "failure_aware".into(),
+        method: aquabot_optim::surrogate::variant_name(SurrogateVariant::FailureAware).into(),
         params: space.iter().map(|p| p.name.name().to_string()).zip(c.params.iter().copied()).collect(),
         predicted_value: Some(c.expected_value),
         predicted_success: Some(c.success),
@@ -447,14 +470,14 @@ async fn confirm<S: TrialStore + Clone + 'static, C: crate::core::clock::Clock>(
     let task = &trials.exp.task.spec;
     let base: Vec<(Axis, f64)> = task.speed.dimensions.iter().map(|a| (*a, task.speed.base)).collect();
     let arms = [
-        Arm { label: Some(CONFIRM_RECOMMENDED.into()), task: 0, variant: None, params: axes_of(&rec.params) },
-        Arm { label: Some(CONFIRM_BASE.into()), task: 0, variant: None, params: base },
+        Arm { label: Some(confirm::RECOMMENDED.into()), task: 0, variant: None, params: axes_of(&rec.params) },
+        Arm { label: Some(confirm::BASE.into()), task: 0, variant: None, params: base },
     ];
     for k in 0..pairs {
         let s = confirm_seed(seed, k);
         let attrs = BTreeMap::from([
             ("confirm_pair".to_string(), serde_json::json!(k)),
-            ("recommendation_trials".to_string(), serde_json::json!(rec.trials_used)),
+            (confirm::RECOMMENDATION_KEY.to_string(), serde_json::json!(rec.trials_used)),
         ]);
         for arm in &arms {
             loop {
@@ -481,10 +504,6 @@ async fn confirm<S: TrialStore + Clone + 'static, C: crate::core::clock::Clock>(
     Ok(false)
 }
 
-/// The variant labels of the two arms of a confirmation.
-pub const CONFIRM_RECOMMENDED: &str = "recommended";
-pub const CONFIRM_BASE: &str = "base";
-
 /// Pair k's seed: from a stream of its own, so no demonstration, DAgger round or campaign trial
 /// (all `trial_seed(their seed, k)`) shares it.
 pub fn confirm_seed(campaign_seed: u64, pair: u32) -> u64 {
@@ -493,10 +512,7 @@ pub fn confirm_seed(campaign_seed: u64, pair: u32) -> u64 {
 
 /// The confirmation trials of the recommendation fitted to `trials_used` trials.
 fn confirmations_of(history: &[TrialRecord], trials_used: i64) -> impl Iterator<Item = &TrialRecord> {
-    history.iter().filter(move |t| {
-        t.mode.as_deref() == Some(TrialMode::Confirm.as_str())
-            && t.system_attrs.get("aquabot:recommendation_trials").and_then(|v| v.as_i64()) == Some(trials_used)
-    })
+    history.iter().filter(move |t| confirm::confirms(t, trials_used))
 }
 
 /// The confirmation's two arms, paired: per arm its COMPLETE trials, successes and mean time.
@@ -507,24 +523,13 @@ fn confirmation_summary(history: &[TrialRecord], rec: Option<&Recommendation>) -
         return None;
     }
     let arm = |label: &str| {
-        let mine: Vec<&&TrialRecord> = confirm.iter().filter(|t| t.variant.as_deref() == Some(label)).collect();
-        let times: Vec<f64> =
-            mine.iter().filter(|t| t.success == Some(true)).filter_map(|t| t.completion_time_s).collect();
-        let (mean, std) = aquabot_types::mean_std(&times).unzip();
-        ArmSummary {
-            arm: label.to_string(),
-            complete: mine.len(),
-            successes: times.len(),
-            mean_time_s: mean,
-            std_time_s: std,
-            best_time_s: times.iter().copied().reduce(f64::min),
-            best_params: mine.first().map(|t| t.params.clone()).unwrap_or_default(),
-        }
+        let mine: Vec<&TrialRecord> = confirm.iter().copied().filter(|t| t.variant.as_deref() == Some(label)).collect();
+        ArmSummary::of(label.to_string(), &mine)
     };
-    Some(Confirmation { recommended: arm(CONFIRM_RECOMMENDED), base: arm(CONFIRM_BASE) })
+    Some(Confirmation { recommended: arm(confirm::RECOMMENDED), base: arm(confirm::BASE) })
 }
 
-/// A confirmation's two arms (their `best_params` is the arm's setting).
+/// A confirmation's two arms (each arm's `best_params` is its setting, once one succeeded).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Confirmation {
     pub recommended: ArmSummary,
@@ -832,23 +837,12 @@ fn summarize(
     let arm_summaries = arms
         .iter()
         .map(|arm| {
-            let mine: Vec<&&TrialRecord> =
-                complete.iter().filter(|t| kind == ExperimentKind::SelfLearning || arm_label_matches(t, arm)).collect();
-            let times: Vec<f64> =
-                mine.iter().filter(|t| t.success == Some(true)).filter_map(|t| t.completion_time_s).collect();
-            let (mean, std) = aquabot_types::mean_std(&times).unzip();
-            let best = mine.iter().filter(|t| t.success == Some(true)).min_by(|a, b| {
-                a.completion_time_s.unwrap_or(f64::INFINITY).total_cmp(&b.completion_time_s.unwrap_or(f64::INFINITY))
-            });
-            ArmSummary {
-                arm: arm.label.clone().unwrap_or_else(|| "all".into()),
-                complete: mine.len(),
-                successes: times.len(),
-                mean_time_s: mean,
-                std_time_s: std,
-                best_time_s: best.and_then(|t| t.completion_time_s),
-                best_params: best.map(|t| t.params.clone()).unwrap_or_default(),
-            }
+            let mine: Vec<&TrialRecord> = complete
+                .iter()
+                .copied()
+                .filter(|t| kind == ExperimentKind::SelfLearning || arm_label_matches(t, arm))
+                .collect();
+            ArmSummary::of(arm.label.clone().unwrap_or_else(|| "all".into()), &mine)
         })
         .collect();
     CampaignSummary {
