@@ -195,6 +195,17 @@ fn grasping_mavlink_experiment(dir: &std::path::Path, udp: u16, http: u16, mavli
     path
 }
 
+/// How many trials of the experiment's store in `dir` have begun (judged or running).
+fn trials_begun(dir: &std::path::Path) -> usize {
+    let out = aquabot()
+        .args(["sql", "--db"])
+        .arg(dir.join("trials.db"))
+        .args(["--csv", "SELECT count(*) FROM trials"])
+        .output()
+        .unwrap();
+    String::from_utf8_lossy(&out.stdout).lines().nth(1).and_then(|l| l.trim().parse().ok()).unwrap_or(0)
+}
+
 /// (COMPLETE trials, successes, backends) of the experiment's store in `dir`.
 fn outcomes(dir: &std::path::Path) -> (usize, usize, String) {
     let out = aquabot()
@@ -276,7 +287,14 @@ impl Relay {
             let (cut, dropped) = (cut.clone(), dropped.clone());
             std::thread::spawn(move || {
                 let mut buf = [0u8; 2048];
-                while let Ok(n) = to_robot.recv(&mut buf) {
+                loop {
+                    let n = match to_robot.recv(&mut buf) {
+                        Ok(n) => n,
+                        // A datagram sent before the robot bound its port comes back as ICMP
+                        // "port unreachable", which a connected socket reports on its next read.
+                        Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => continue,
+                        Err(_) => break,
+                    };
                     let to = *vehicle_addr.lock().unwrap();
                     match to {
                         Some(to) if !cut.load(Ordering::Relaxed) => {
@@ -303,23 +321,22 @@ fn a_link_cut_mid_campaign_faults_one_trial_and_the_campaign_completes_its_budge
     let relay = Relay::start(relay_port, robot_port);
     let vehicle = serve_task("tasks/grasping_mavlink.yaml", relay_port, http, 300);
     let run = aquabot().arg("run").arg(&exp).args(["--episodes", "2"]).stderr(Stdio::piped()).spawn().unwrap();
-    // Wait until the first trial is judged and the second is under way, then cut for 3 s: longer
-    // than our 500 ms watchdog and the vehicle's 2.5 s GCS failsafe, which disarms it.
+    // Wait until the first trial is judged and the second has begun (its reset flies the rock,
+    // still held from the first grasp, to the release pose), then cut for 3 s: longer than our
+    // 500 ms watchdog and the vehicle's 2.5 s GCS failsafe, which disarms it. The cut comes
+    // before the reset's release step: a vehicle goes on with the last command it had until its
+    // failsafe, so a cut during the release would open the jaws wherever the vehicle drifts, and
+    // the rock would not be where the task's `grasp_at` looks for it.
     let deadline = Instant::now() + Duration::from_secs(180);
     let mut run = run;
-    while outcomes(dir.path()).0 < 1 {
+    while trials_begun(dir.path()) < 2 {
         if Instant::now() > deadline || run.try_wait().unwrap().is_some() {
             let _ = run.kill();
             let out = run.wait_with_output().unwrap();
-            panic!(
-                "the first trial never completed: {}\nserve: {}",
-                String::from_utf8_lossy(&out.stderr),
-                stop(vehicle)
-            );
+            panic!("the second trial never began: {}\nserve: {}", String::from_utf8_lossy(&out.stderr), stop(vehicle));
         }
-        std::thread::sleep(Duration::from_millis(200));
+        std::thread::sleep(Duration::from_millis(100));
     }
-    std::thread::sleep(Duration::from_secs(2));
     relay.cut.store(true, Ordering::Relaxed);
     std::thread::sleep(Duration::from_secs(3));
     relay.cut.store(false, Ordering::Relaxed);
