@@ -1,6 +1,6 @@
 //! `aquabot`: the commands that need neither libtorch nor OpenCV run here and start in
-//! milliseconds; every other command is handed to `aquabot-full` beside this binary (see
-//! `src/cli`).
+//! milliseconds (campaigns and episodes of the scripted expert on the plain simulator among
+//! them); every other command is handed to `aquabot-full` beside this binary (see `src/cli`).
 
 mod cli;
 
@@ -8,7 +8,15 @@ use std::os::unix::process::CommandExt;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    cli::main(exec_full)
+    cli::main(cli::Binary { rest: exec_full, robots: plain_simulator, native: false })
+}
+
+/// The simulator where a rig needs no pool-camera images; anything else is `aquabot-full`'s.
+fn plain_simulator(
+    rig: Option<&aquabot_spec::Loaded<aquabot_spec::RigSpec>>,
+    request: &aquabot_robot::RobotRequest,
+) -> Result<Option<Box<dyn aquabot_robot::RobotFactory>>, cli::CliError> {
+    Ok(aquabot_sim::factory::plain(rig, request).map(|r| Box::new(r) as Box<dyn aquabot_robot::RobotFactory>))
 }
 
 /// Replaces this process with `aquabot-full` and the same arguments: same process id (signals,

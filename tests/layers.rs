@@ -22,12 +22,13 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("bc", &["types", "spec", "store", "perception"]),
     ("mavlink", &["types", "robot", "spec"]),
     ("backends", &["types", "robot", "spec", "sim", "perception", "mavlink"]),
-    ("engine", &["types", "robot", "spec", "store", "perception", "optim", "bc"]),
+    ("engine", &["types", "robot", "spec", "store", "optim"]),
+    ("native", &["types", "robot", "spec", "perception", "bc", "engine"]),
     ("bench", &["types", "robot", "spec", "store", "perception", "optim", "bc", "engine", "backends", "mavlink"]),
 ];
 
-/// The `aquabot-*` names in a Cargo.toml's `[dependencies]` section.
-fn our_dependencies(manifest: &Path) -> BTreeSet<String> {
+/// The crate names in a Cargo.toml's `[dependencies]` section.
+fn dependencies(manifest: &Path) -> BTreeSet<String> {
     let text = std::fs::read_to_string(manifest).unwrap();
     let mut in_deps = false;
     let mut out = BTreeSet::new();
@@ -35,12 +36,17 @@ fn our_dependencies(manifest: &Path) -> BTreeSet<String> {
         if line.starts_with('[') {
             in_deps = line.trim() == "[dependencies]";
         } else if in_deps {
-            if let Some(name) = line.split(['.', ' ', '=']).next().and_then(|n| n.strip_prefix("aquabot-")) {
+            if let Some(name) = line.split(['.', ' ', '=']).next().filter(|n| !n.is_empty() && !n.starts_with('#')) {
                 out.insert(name.to_string());
             }
         }
     }
     out
+}
+
+/// The `aquabot-*` names in a Cargo.toml's `[dependencies]` section.
+fn our_dependencies(manifest: &Path) -> BTreeSet<String> {
+    dependencies(manifest).iter().filter_map(|n| n.strip_prefix("aquabot-")).map(str::to_string).collect()
 }
 
 /// A source file without its comment lines (docs may name what the code must not use).
@@ -101,9 +107,88 @@ fn only_the_simulator_and_the_robot_factory_name_the_simulated_robot() {
 }
 
 #[test]
+fn the_engine_and_the_crates_below_it_bind_neither_libtorch_nor_opencv() {
+    for krate in ["types", "store", "spec", "robot", "sim", "optim", "report", "mavlink", "engine"] {
+        let native = ["tch", "torch-sys", "opencv", "aquabot-bc", "aquabot-perception", "aquabot-native"];
+        let deps = dependencies(&repo().join("crates").join(krate).join("Cargo.toml"));
+        let found: Vec<_> = deps.iter().filter(|d| native.contains(&d.as_str())).collect();
+        assert!(found.is_empty(), "crate `{krate}` depends on {found:?}: its native side belongs in `native`");
+    }
+}
+
+/// The light binary alone in a folder, without `aquabot-full` beside it: what it runs, it runs
+/// itself; what it hands over fails to start, and says so.
+#[test]
+fn the_light_binary_runs_the_experts_episodes_and_campaigns_itself_and_hands_learned_ones_over() {
+    let dir = tempfile::tempdir().unwrap();
+    let lone = dir.path().join("aquabot");
+    std::fs::copy(env!("CARGO_BIN_EXE_aquabot"), &lone).unwrap();
+    let task = repo().join("tasks/grasping.yaml");
+    let here = std::process::Command::new(&lone).arg("episode").arg(&task).args(["--seed", "5"]).output().unwrap();
+    assert!(here.status.success(), "{}", String::from_utf8_lossy(&here.stderr));
+    let full = std::process::Command::new(env!("CARGO_BIN_EXE_aquabot-full"))
+        .arg("episode")
+        .arg(&task)
+        .args(["--seed", "5"])
+        .output()
+        .unwrap();
+    assert_eq!(here.stdout, full.stdout, "the same episode in either binary");
+    // A campaign of the expert, recorded as aquabot-full records it.
+    let exp = repo().join("experiments/grasping_expert_baseline.yaml");
+    let db = dir.path().join("t.db");
+    let out = std::process::Command::new(&lone)
+        .arg("run")
+        .arg(&exp)
+        .args(["--episodes", "2", "--db"])
+        .arg(&db)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let trials = common::rt().block_on(async {
+        aquabot_store::query::run_read_only(&db, "SELECT count(*) FROM trial_summary WHERE state = 'COMPLETE'")
+            .await
+            .unwrap()
+            .rows
+    });
+    assert_eq!(trials[0][0].as_deref(), Some("2"));
+    // A learned policy, and the jaws read from the front camera, are aquabot-full's to run.
+    let bc_exp = dir.path().join("bc.yaml");
+    std::fs::write(
+        &bc_exp,
+        format!(
+            "name: lone_bc\nkind: evaluate\ntask: {}\nepisodes: 1\nstore: b.db\n\
+             policy: {{kind: bc, checkpoint: none.safetensors}}\n",
+            task.display()
+        ),
+    )
+    .unwrap();
+    let out = std::process::Command::new(&lone).arg("run").arg(&bc_exp).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("cannot start") && err.contains("aquabot-full"),
+        "handed over (and, alone here, not found): {err}"
+    );
+    assert!(!dir.path().join("b.db").exists(), "nothing ran here");
+    let camera = std::fs::read_to_string(&task)
+        .unwrap()
+        .replace("moving_above: 0.05}", "moving_above: 0.05, opening: front_camera}");
+    assert!(camera.contains("opening: front_camera"));
+    let camera_task = dir.path().join("camera.yaml");
+    std::fs::write(&camera_task, camera).unwrap();
+    let out = std::process::Command::new(&lone).arg("episode").arg(&camera_task).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("cannot start") && err.contains("aquabot-full"),
+        "handed over (and, alone here, not found): {err}"
+    );
+}
+
+#[test]
 fn the_light_binary_names_no_crate_that_links_libtorch_or_opencv() {
     let heavy = [
-        "aquabot_engine",
+        "aquabot_native",
         "aquabot_bc",
         "aquabot_perception",
         "aquabot_backends",

@@ -4,12 +4,14 @@
 //! Logic lives in the library crates; this module only wires it to the terminal.
 //!
 //! Two binaries share it. `aquabot` runs the commands that need neither libtorch nor OpenCV
-//! (validate, schema, sql, report, ask, tell) itself, so they start in milliseconds, and hands
+//! itself, so they start in milliseconds: validate, schema, sql, report, ask, tell, and `run` and
+//! `episode` where the specs need neither (the scripted expert on the plain simulator). It hands
 //! every other command to `aquabot-full` beside it (`src/full`), which links both, by `exec`:
 //! same process, same arguments, same exit code.
 
 mod ask_cmd;
 mod report_cmd;
+mod run_cmd;
 mod sql;
 
 use std::path::PathBuf;
@@ -547,18 +549,41 @@ fn init_logging(json: bool) {
     let _ = if json { builder.json().try_init() } else { builder.try_init() };
 }
 
-/// The commands that `aquabot` leaves to `aquabot-full` (or, there, runs).
-pub(crate) type Full = fn(Command) -> CliResult;
+/// The robots of a rig (`None`: the embedded simulator) with a request on top, or `None` where
+/// this binary cannot build them.
+pub(crate) type Robots = fn(
+    Option<&aquabot_spec::Loaded<aquabot_spec::RigSpec>>,
+    &aquabot_robot::RobotRequest,
+) -> Result<Option<Box<dyn aquabot_robot::RobotFactory>>, CliError>;
 
-/// Entry point of both binaries: the light commands here, the rest through `full`; the one
-/// place where an error becomes its message and exit code.
-pub(crate) fn main(full: Full) -> ExitCode {
-    let cli = Cli::parse();
-    init_logging(cli.log_json);
-    run(cli.command, full).unwrap_or_else(CliError::report)
+/// What a binary brings to the command line it shares.
+pub(crate) struct Binary {
+    /// Runs what this module does not, or cannot here: the light binary `exec`s `aquabot-full`.
+    pub rest: fn(Command) -> CliResult,
+    pub robots: Robots,
+    /// Whether the engine's native side (libtorch, OpenCV) is installed in this process.
+    pub native: bool,
 }
 
-fn run(command: Command, full: Full) -> CliResult {
+/// Entry point of both binaries: the shared commands here, the rest through `bin.rest`; the one
+/// place where an error becomes its message and exit code.
+pub(crate) fn main(bin: Binary) -> ExitCode {
+    let cli = Cli::parse();
+    init_logging(cli.log_json);
+    run(cli.command, &bin).unwrap_or_else(CliError::report)
+}
+
+/// Prints a line above a progress bar, or plainly when the bar is hidden (no terminal: CI logs,
+/// pipes), where indicatif would drop it.
+pub(crate) fn bar_line(bar: &indicatif::ProgressBar, line: String) {
+    if bar.is_hidden() {
+        println!("{line}");
+    } else {
+        bar.println(line);
+    }
+}
+
+fn run(command: Command, bin: &Binary) -> CliResult {
     match command {
         Command::Validate { files } => validate(&files),
         Command::Schema { out, check } => schema(&out, check),
@@ -568,7 +593,9 @@ fn run(command: Command, full: Full) -> CliResult {
         Command::Tell { db, study, trial, value, failed } => {
             ask_cmd::tell(ask_cmd::TellArgs { db, study, trial, value, failed })
         }
-        other => full(other),
+        cmd @ Command::Run { .. } => run_cmd::run(cmd, bin),
+        cmd @ Command::Episode { .. } => run_cmd::episode(cmd, bin),
+        other => (bin.rest)(other),
     }
 }
 

@@ -10,21 +10,29 @@ mod bench_cmd;
 mod classifier_cmd;
 mod demos_cmd;
 mod perception_cmd;
-mod run_cmd;
 mod sim_cmd;
 mod teleop_cmd;
 mod train_cmd;
 
 use std::process::ExitCode;
 
-use cli::{CliError, CliResult};
+use cli::{bar_line, CliError, CliResult};
 
 fn runtime() -> Result<tokio::runtime::Runtime, CliError> {
     cli::runtime_or_fail()
 }
 
 fn main() -> ExitCode {
-    cli::main(run)
+    aquabot_native::install();
+    cli::main(cli::Binary { rest: run, robots, native: true })
+}
+
+/// The robots of any rig: the backend it names.
+fn robots(
+    rig: Option<&aquabot_spec::Loaded<aquabot_spec::RigSpec>>,
+    request: &aquabot_robot::RobotRequest,
+) -> Result<Option<Box<dyn aquabot_robot::RobotFactory>>, CliError> {
+    aquabot_backends::for_rig(rig, request).map(Some).map_err(CliError::failed)
 }
 
 /// Every command the light binary does not run itself.
@@ -44,11 +52,6 @@ fn run(command: cli::Command) -> CliResult {
         cli::Command::Teleop { task, out, seed, input, pace } => {
             teleop_cmd::teleop(teleop_cmd::TeleopArgs { task, out, seed, input, pace })
         }
-        cmd @ cli::Command::Run { .. } => run_cmd::run(run_cmd::RunArgs::from_cli(cmd)),
-        cli::Command::Episode { task, params, seed, json } => match run_cmd::parse_params(&params) {
-            Ok(params) => run_cmd::episode(run_cmd::EpisodeArgs { task, params, seed, json }),
-            Err(e) => Err(CliError::bad(format!("--params: {e}"))),
-        },
         cli::Command::Sim {
             command: cli::SimCommand::Serve { task, mavlink, seed, in_gripper, duration, system_id, http, cameras },
         } => sim_cmd::serve(sim_cmd::ServeArgs {
@@ -154,14 +157,4 @@ fn sqlite_version() -> String {
             Err(e) => format!("error: {e}"),
         }
     })
-}
-
-/// Prints a line above a progress bar, or plainly when the bar is hidden (no terminal: CI logs,
-/// pipes), where indicatif would drop it.
-fn bar_line(bar: &indicatif::ProgressBar, line: String) {
-    if bar.is_hidden() {
-        println!("{line}");
-    } else {
-        bar.println(line);
-    }
 }

@@ -23,6 +23,7 @@ use aquabot_perception::localise::Localiser;
 use aquabot_perception::rig::{rig_cameras, Survey, SurveyCamera, SurveyTarget, SurveyView};
 use aquabot_perception::PerceptionError;
 use aquabot_robot::{Robot, RobotFactory, RobotRequest, Simulation};
+pub use aquabot_sim::factory::SimRobots;
 use aquabot_sim::robot::{LocaliserBuilder, SimConfig, SimRobot};
 use aquabot_spec::rig::{LocalisationMode, MavlinkSpec, RigBackend, RigSpec};
 use aquabot_spec::task::Scene;
@@ -88,7 +89,7 @@ pub fn for_rig(rig: Option<&Loaded<RigSpec>>, request: &RobotRequest) -> Result<
     if let Some(l) = request.localisation {
         sim.localisation = l;
     }
-    Ok(Box::new(SimRobots::new(sim)))
+    Ok(Box::new(sim_robots(sim)))
 }
 
 /// The simulator's localisation pipeline: perception's localiser with the hull marker.
@@ -98,35 +99,10 @@ pub fn camera_localiser() -> LocaliserBuilder {
     }))
 }
 
-/// Simulated robots of one configuration.
-pub struct SimRobots {
-    config: SimConfig,
-}
-
-impl SimRobots {
-    /// `config` with perception's localiser added where it has none.
-    pub fn new(mut config: SimConfig) -> Self {
-        config.localiser.get_or_insert_with(camera_localiser);
-        SimRobots { config }
-    }
-}
-
-impl RobotFactory for SimRobots {
-    fn backend(&self) -> aquabot_types::Backend {
-        aquabot_types::Backend::Sim
-    }
-    fn localisation(&self) -> LocalisationMode {
-        self.config.localisation
-    }
-    fn onboard_resolution(&self) -> usize {
-        self.config.onboard_resolution
-    }
-    fn build(&self) -> Result<Box<dyn Robot>, RobotError> {
-        Ok(Box::new(SimRobot::new(self.config.clone())))
-    }
-    fn jaw_calibration_frames(&self, scene: &Scene) -> Result<Option<Vec<(Frame, f64)>>, RobotError> {
-        SimRobot::jaw_calibration_frames(scene, self.config.onboard_resolution).map(Some)
-    }
+/// Simulated robots of `config`, with perception's localiser where it has none.
+pub fn sim_robots(mut config: SimConfig) -> SimRobots {
+    config.localiser.get_or_insert_with(camera_localiser);
+    SimRobots::new(config)
 }
 
 /// Vehicles over MAVLink: each `build` connects, sets the rig's mode and arms, and opens the

@@ -691,6 +691,8 @@ fn the_jaw_gauge_reads_the_opening_from_the_front_camera() {
 
 #[test]
 fn a_grasp_is_detected_from_the_front_camera_alone_one_latency_later() {
+    // The engine reads the jaws through its native side (perception's gauge), as aquabot-full.
+    aquabot_native::install();
     use aquabot_engine::clock::SimClock;
     use aquabot_engine::episode::{run_episode, EpisodePlan};
     let stall = "success: {kind: gripper_stall, hold_s: 1.0, closed_below: 0.05, moving_above: 0.05}";
@@ -858,5 +860,5 @@ fn rig_check_localises_the_marker_in_a_rigs_video_streams_with_its_calibration_f
 
 /// The factory's simulated robots at 96 pixels square.
 fn sim96() -> aquabot_backends::SimRobots {
-    aquabot_backends::SimRobots::new(SimConfig { onboard_resolution: 96, ..SimConfig::default() })
+    aquabot_backends::sim_robots(SimConfig { onboard_resolution: 96, ..SimConfig::default() })
 }

@@ -18,6 +18,7 @@
 
 pub mod core;
 pub mod episode;
+pub mod native;
 pub mod policies;
 pub mod teleop;
 pub mod workflows;
@@ -52,7 +53,10 @@ pub enum EngineError {
     Unsupported { backend: Backend, what: &'static str },
     /// The front camera's jaw reading cannot be set up.
     #[error("jaw gauge: {0}")]
-    JawGauge(#[from] aquabot_perception::PerceptionError),
+    JawGauge(native::NativeError),
+    /// Something the engine does through libtorch or OpenCV (see [`native`]).
+    #[error(transparent)]
+    Native(#[from] native::NativeError),
     /// A task reads the jaws from the front camera, and neither the rig nor the robot gives a gauge.
     #[error("{place}: task `{task}` reads the jaws from the front camera: give the rig a `jaw_gauge:` (aquabot calibrate jaws)")]
     NoJawGauge { place: String, task: String },

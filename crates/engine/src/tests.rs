@@ -257,3 +257,19 @@ fn back_off_runs_its_velocity_for_its_duration() {
 fn sim_robot() -> Box<dyn aquabot_robot::Robot> {
     aquabot_backends::for_rig(None, &aquabot_robot::RobotRequest::default()).unwrap().build().unwrap()
 }
+
+/// This test binary installs no native side: a learned kind whose checkpoint exists is refused
+/// as needing libtorch before anything moves, and the jaw gauge's maker is not there.
+#[test]
+fn learned_kinds_and_the_jaw_gauge_need_the_native_side() {
+    use crate::core::policy::PolicyError;
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let task = aquabot_spec::load_task(&dir.join("../../tasks/grasping.yaml")).unwrap();
+    for kind in ["bc", "classifier"] {
+        let spec: task::Policy =
+            serde_json::from_str(&format!(r#"{{"{kind}": {{"checkpoint": "Cargo.toml"}}}}"#)).unwrap();
+        let err = crate::policies::build(&spec, dir, &task.spec.scene).err().map(|e| e.to_string());
+        assert_eq!(err, Some(PolicyError::NotLoaded(spec.kind()).to_string()));
+    }
+    assert!(matches!(crate::native::get("a test"), Err(crate::native::NativeError::NotLoaded("a test"))));
+}

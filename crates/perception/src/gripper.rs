@@ -89,6 +89,12 @@ fn line_fit(xy: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
     Some((a, b, rms))
 }
 
+impl aquabot_types::JawReader for JawGauge {
+    fn opening(&self, frame: &Frame) -> Option<f64> {
+        JawGauge::opening(self, frame)
+    }
+}
+
 impl JawGauge {
     /// The median gap over the gauge's rows (fraction of the width), if any row shows both jaws.
     pub fn gap(&self, frame: &Frame) -> Option<f64> {

@@ -5,6 +5,7 @@
 //! camera latency and sensor noise, is [`robot::SimRobot`]; pool-camera localisation is handed to
 //! it ([`aquabot_types::PoolLocaliser`]), so the simulator never links OpenCV.
 
+pub mod factory;
 pub mod params;
 pub mod render;
 pub mod robot;

@@ -111,6 +111,17 @@ pub struct LoadedExperiment {
 }
 
 impl LoadedExperiment {
+    /// What of the experiment needs libtorch or OpenCV to run, if anything: its tasks' needs
+    /// ([`TaskSpec::native_need`]), or a learned policy kind of its own or of a variant. (What
+    /// its rig needs is the robot factory's to say.)
+    pub fn native_need(&self) -> Option<String> {
+        let e = &self.experiment.spec;
+        let own = e.policy.iter().chain(e.variants.iter().flatten().filter_map(|v| v.policy.as_ref()));
+        if let Some(p) = own.into_iter().find(|p| p.is_learned()) {
+            return Some(format!("experiment `{}`: policy kind `{}` (libtorch)", e.name, p.kind()));
+        }
+        std::iter::once(&self.task).chain(&self.transfer_tasks).find_map(|t| t.spec.native_need())
+    }
     /// The store path the experiment names, resolved against its folder.
     pub fn store_path(&self) -> PathBuf {
         self.experiment.resolve(&self.experiment.spec.store)

@@ -357,7 +357,26 @@ fn frames() -> u32 {
     5
 }
 
+impl TaskSpec {
+    /// What of this task needs libtorch or OpenCV to run, if anything: a learned policy kind (its
+    /// own or a stage's), or a gripper_stall that reads the jaws from the front camera.
+    pub fn native_need(&self) -> Option<String> {
+        let mut policies = std::iter::once(&self.policy).chain(self.stages.iter().filter_map(|s| s.policy.as_ref()));
+        if let Some(p) = policies.find(|p| p.is_learned()) {
+            return Some(format!("task `{}`: policy kind `{}` (libtorch)", self.name, p.kind()));
+        }
+        self.stages
+            .iter()
+            .find(|s| s.success.reads_front_camera())
+            .map(|s| format!("task `{}`: stage `{}` reads the jaws from the front camera (OpenCV)", self.name, s.name))
+    }
+}
+
 impl Policy {
+    /// Whether the kind is a trained network (`bc`, `classifier`), which runs on libtorch.
+    pub fn is_learned(&self) -> bool {
+        matches!(self, Policy::Bc { .. } | Policy::Classifier { .. })
+    }
     pub fn kind(&self) -> &'static str {
         match self {
             Policy::ScriptedExpert { .. } => "scripted_expert",
@@ -564,6 +583,17 @@ impl Detector {
             Detector::All { .. } => "all",
             Detector::Any { .. } => "any",
             Detector::Sequence { .. } => "sequence",
+        }
+    }
+    /// Whether the tree reads the jaw opening from the front camera (a gripper_stall with
+    /// `opening: front_camera`), which needs a jaw gauge.
+    pub fn reads_front_camera(&self) -> bool {
+        match self {
+            Detector::GripperStall { opening, .. } => *opening == OpeningSource::FrontCamera,
+            Detector::All { of } | Detector::Any { of } | Detector::Sequence { of } => {
+                of.iter().any(Detector::reads_front_camera)
+            }
+            _ => false,
         }
     }
 }

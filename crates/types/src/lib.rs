@@ -69,6 +69,13 @@ pub trait PoolLocaliser: Send {
     fn fix(&mut self, frames: [Option<&Frame>; 2], imu: &Proprioception) -> Result<PoseEstimate, String>;
 }
 
+/// Reads the jaws' opening (0 closed .. 1 fully open) from a front-camera frame; `None` where the
+/// jaws are not found in it. Perception's jaw gauge implements it with OpenCV; the engine's
+/// detectors are handed one and never link OpenCV.
+pub trait JawReader: Send + Sync {
+    fn opening(&self, frame: &Frame) -> Option<f64>;
+}
+
 /// What a pool-camera localiser is built from: the cameras' calibration, the hull marker's centre
 /// in the body frame, and the pool's depth.
 #[derive(Clone, Debug)]

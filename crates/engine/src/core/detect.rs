@@ -4,9 +4,11 @@
 use super::policy::EpisodeContext;
 use std::collections::VecDeque;
 
-use aquabot_perception::gripper::JawGauge;
+use std::sync::Arc;
+
 use aquabot_robot::{action, Command, Frame, GroundTruth, PoseEstimate, Proprioception};
 use aquabot_spec::task;
+use aquabot_types::JawReader;
 
 /// What detectors look at, every low-level tick.
 pub struct DetectorInput<'a> {
@@ -29,7 +31,7 @@ pub struct DetectorEnv<'a> {
     /// The backend can report object positions (the simulator).
     pub has_truth: bool,
     /// Reads the jaw opening from the front camera (gripper_stall with `opening: front_camera`).
-    pub jaw_gauge: Option<&'a JawGauge>,
+    pub jaw_gauge: Option<&'a Arc<dyn JawReader>>,
 }
 
 pub trait Detector: Send {
@@ -124,7 +126,7 @@ impl Hold {
 }
 
 /// The paper's grasp detector: close commanded AND not fully closed AND not moving, for hold_s.
-/// The opening comes from proprioception, or from the front camera through a [`JawGauge`].
+/// The opening comes from proprioception, or from the front camera through a [`JawReader`].
 pub struct GripperStall {
     hold: Hold,
     closed_below: f64,
@@ -134,7 +136,7 @@ pub struct GripperStall {
 
 /// The opening read from front frames: one reading per new frame, kept for [`STILL_WINDOW_S`].
 struct CameraOpening {
-    gauge: JawGauge,
+    gauge: Arc<dyn JawReader>,
     /// (capture time, opening), oldest first.
     readings: VecDeque<(f64, f64)>,
     last_s: f64,

@@ -32,7 +32,7 @@ pub struct EpisodePlan<'a> {
     pub record_cameras: Vec<CameraId>,
     /// Reads the jaw opening from the front camera, for gripper_stall with `opening:
     /// front_camera` (see [`crate::workflows::gauge::jaw_gauge`]).
-    pub jaw_gauge: Option<&'a aquabot_perception::gripper::JawGauge>,
+    pub jaw_gauge: Option<&'a std::sync::Arc<dyn aquabot_types::JawReader>>,
 }
 
 /// Receives what the policy saw and did during the stages: enough to train on and to replay.

@@ -98,4 +98,7 @@ pub enum PolicyError {
     /// A checkpoint that exists but does not load (its own message names it).
     #[error("{0}")]
     Load(String),
+    /// A learned kind in a process that did not load libtorch (see `crate::native`).
+    #[error("policy kind `{0}` needs libtorch, which this binary does not load (aquabot-full does)")]
+    NotLoaded(&'static str),
 }

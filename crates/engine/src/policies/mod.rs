@@ -1,10 +1,10 @@
 //! The policy kinds, and the registry that turns a spec's `policy:` into one.
 //!
 //! A new kind is one file here implementing [`crate::core::policy::Policy`], one variant of
-//! `aquabot_spec::task::Policy`, and one line in [`build`].
+//! `aquabot_spec::task::Policy`, and one line in [`build`]. The learned kinds (`bc`,
+//! `classifier`) run on libtorch and live in `crates/native`, reached through
+//! [`crate::native`].
 
-pub mod bc;
-pub mod classifier;
 pub mod expert;
 pub mod grasp_at;
 pub mod navigate;
@@ -15,6 +15,10 @@ use std::path::Path;
 use aquabot_spec::task;
 
 use crate::core::policy::{Policy, PolicyError, PolicySource};
+
+fn native(kind: &'static str) -> Result<&'static dyn crate::native::Native, PolicyError> {
+    crate::native::get(kind).map_err(|_| PolicyError::NotLoaded(kind))
+}
 
 /// Builds the policy a spec names. `spec_dir` resolves relative paths (checkpoints).
 pub fn build(spec: &task::Policy, spec_dir: &Path, scene: &task::Scene) -> Result<Box<dyn Policy>, PolicyError> {
@@ -44,13 +48,13 @@ pub fn build(spec: &task::Policy, spec_dir: &Path, scene: &task::Scene) -> Resul
         task::Policy::GraspAt { position_m, jaws_body_m, tolerance_m, hover_m, max_command, control_hz } => Box::new(
             grasp_at::GraspAt::new(*position_m, *jaws_body_m, *tolerance_m, *hover_m, *max_command, *control_hz),
         ),
-        task::Policy::Bc { checkpoint: file, action_horizon, control_hz, .. } => {
+        task::Policy::Bc { checkpoint: file, .. } => {
             let path = checkpoint("bc", file, "train it with `aquabot train`")?;
-            Box::new(bc::BcPolicy::load(&path, *action_horizon, *control_hz)?)
+            native("bc")?.learned_policy(spec, &path, scene)?
         }
-        task::Policy::Classifier { checkpoint: file, frames } => {
+        task::Policy::Classifier { checkpoint: file, .. } => {
             let path = checkpoint("classifier", file, "`aquabot classifier collect` then `aquabot classifier train`")?;
-            Box::new(classifier::ClassifierPolicy::load(&path, *frames, scene)?)
+            native("classifier")?.learned_policy(spec, &path, scene)?
         }
     })
 }

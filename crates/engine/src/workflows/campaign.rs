@@ -553,7 +553,7 @@ struct Trials<'a, S> {
     tasks: &'a [&'a Loaded<TaskSpec>],
     space: &'a [Parameter],
     localisation: &'a str,
-    jaw_gauges: &'a [Option<aquabot_perception::gripper::JawGauge>],
+    jaw_gauges: &'a [Option<std::sync::Arc<dyn aquabot_types::JawReader>>],
     telemetry_hz: f64,
     stop: &'a Arc<AtomicBool>,
     consecutive_failures: u32,

@@ -2,14 +2,8 @@
 
 use crate::EngineError;
 
-/// Whether a detector tree reads the jaw opening from the front camera.
-fn reads_front_camera(d: &aquabot_spec::task::Detector) -> bool {
-    use aquabot_spec::task::{Detector, OpeningSource};
-    match d {
-        Detector::GripperStall { opening, .. } => *opening == OpeningSource::FrontCamera,
-        Detector::All { of } | Detector::Any { of } | Detector::Sequence { of } => of.iter().any(reads_front_camera),
-        _ => false,
-    }
+fn native() -> Result<&'static dyn crate::native::Native, EngineError> {
+    crate::native::get("the front-camera jaw gauge").map_err(EngineError::JawGauge)
 }
 
 /// The jaw gauge a task needs (a gripper_stall with `opening: front_camera`), if it needs one:
@@ -19,15 +13,14 @@ pub fn jaw_gauge(
     task: &aquabot_spec::TaskSpec,
     rig: Option<&aquabot_spec::Loaded<aquabot_spec::RigSpec>>,
     robots: &dyn aquabot_robot::RobotFactory,
-) -> Result<Option<aquabot_perception::gripper::JawGauge>, EngineError> {
-    use aquabot_perception::gripper::JawGauge;
-    if !task.stages.iter().any(|s| reads_front_camera(&s.success)) {
+) -> Result<Option<std::sync::Arc<dyn aquabot_types::JawReader>>, EngineError> {
+    if !task.stages.iter().any(|s| s.success.reads_front_camera()) {
         return Ok(None);
     }
     match (rig, rig.and_then(|r| r.spec.jaw_gauge.as_ref().map(|f| r.resolve(f)))) {
-        (_, Some(path)) => Ok(Some(JawGauge::load(&path)?)),
+        (_, Some(path)) => Ok(Some(native()?.load_jaw_gauge(&path).map_err(EngineError::JawGauge)?)),
         (rig, None) => match robots.jaw_calibration_frames(&task.scene)? {
-            Some(frames) => Ok(Some(JawGauge::from_frames(&frames)?)),
+            Some(frames) => Ok(Some(native()?.fit_jaw_gauge(&frames).map_err(EngineError::JawGauge)?)),
             None => Err(EngineError::NoJawGauge {
                 place: rig.map_or_else(|| "the robot".to_string(), |r| r.path.display().to_string()),
                 task: task.name.clone(),

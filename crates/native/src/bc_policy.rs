@@ -5,8 +5,8 @@
 
 use std::path::Path;
 
-use crate::core::policy::{ActionChunk, Needs, Observation, Policy, PolicyError};
 use aquabot_bc::bc::{image_input, prefers_bf16, BcNet, FeatureCache};
+use aquabot_engine::core::policy::{ActionChunk, Needs, Observation, Policy, PolicyError};
 use aquabot_robot::{action, CameraId};
 
 pub struct BcPolicy {

@@ -7,7 +7,7 @@ use aquabot_bc::classifier::Classifier;
 use aquabot_robot::{action, CameraId};
 use aquabot_spec::task::Scene;
 
-use crate::core::policy::{ActionChunk, Needs, Observation, Policy, PolicyError};
+use aquabot_engine::core::policy::{ActionChunk, Needs, Observation, Policy, PolicyError};
 
 /// Holds station with the jaws closed and averages the classifier's probabilities over `frames`
 /// new front frames; then decides.

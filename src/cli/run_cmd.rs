@@ -1,9 +1,11 @@
-//! `aquabot run` (campaigns) and `aquabot episode` (one episode, outside any campaign).
+//! `aquabot run` (campaigns) and `aquabot episode` (one episode, outside any campaign). Both
+//! binaries run them: the light one where the specs need neither libtorch nor OpenCV (the
+//! scripted expert on the plain simulator), handing the rest to `aquabot-full`.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use crate::cli::{CliError, CliResult};
+use crate::cli::{Binary, CliError, CliResult, Command};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
@@ -50,7 +52,7 @@ impl Progress for Bar {
             _ => format!("failed ({})", r.failure_reason.as_deref().unwrap_or("?")),
         };
         let rate = if self.done > 0 { 100.0 * self.successes as f64 / self.done as f64 } else { 0.0 };
-        super::bar_line(
+        crate::cli::bar_line(
             &self.bar,
             format!(
                 "trial {:>4} {:<8} {}  last {}  best {}  success {:.0}%",
@@ -84,47 +86,64 @@ pub struct RunArgs {
 impl RunArgs {
     /// The arguments of `aquabot run` (clap has checked the names; serde spells the enums the
     /// same way).
-    pub fn from_cli(cmd: crate::cli::Command) -> RunArgs {
+    pub fn from_cli(cmd: &Command) -> Option<RunArgs> {
         use aquabot_spec::rig::LocalisationMode as Localisation;
-        let crate::cli::Command::Run {
-            experiment,
-            db,
-            episodes,
-            seed,
-            pace,
-            localisation,
-            optimizer,
-            variant,
-            study,
-            confirm,
-        } = cmd
+        let Command::Run { experiment, db, episodes, seed, pace, localisation, optimizer, variant, study, confirm } =
+            cmd
         else {
-            unreachable!("from_cli is given `run`'s arguments")
+            return None;
         };
-        RunArgs {
-            experiment,
-            db,
-            episodes,
-            seed,
-            pace,
-            localisation: localisation
-                .map(|l| if l == "cameras" { Localisation::Cameras } else { Localisation::Emulated }),
-            optimizer: optimizer.and_then(|o| serde_json::from_value(serde_json::json!(o)).ok()),
-            variant: variant.and_then(|v| serde_json::from_value(serde_json::json!(v)).ok()),
-            study,
-            confirm,
-        }
+        Some(RunArgs {
+            experiment: experiment.clone(),
+            db: db.clone(),
+            episodes: *episodes,
+            seed: *seed,
+            pace: *pace,
+            localisation: localisation.as_ref().map(|l| {
+                if l == "cameras" {
+                    Localisation::Cameras
+                } else {
+                    Localisation::Emulated
+                }
+            }),
+            optimizer: optimizer.as_ref().and_then(|o| serde_json::from_value(serde_json::json!(o)).ok()),
+            variant: variant.as_ref().and_then(|v| serde_json::from_value(serde_json::json!(v)).ok()),
+            study: study.clone(),
+            confirm: *confirm,
+        })
     }
 }
 
-pub fn run(args: RunArgs) -> CliResult {
+/// The robots of `rig` with `request` on top, where this binary can run `specs_need` (what the
+/// specs need of libtorch or OpenCV, if anything); `None`: the command goes to `aquabot-full`.
+fn robots_here(
+    bin: &Binary,
+    specs_need: Option<String>,
+    rig: Option<&aquabot_spec::Loaded<aquabot_spec::RigSpec>>,
+    request: &RobotRequest,
+) -> Result<Option<Box<dyn aquabot_robot::RobotFactory>>, CliError> {
+    if let (false, Some(need)) = (bin.native, &specs_need) {
+        tracing::debug!("{need}: handed to aquabot-full");
+        return Ok(None);
+    }
+    (bin.robots)(rig, request)
+}
+
+pub fn run(cmd: Command, bin: &Binary) -> CliResult {
+    let Some(args) = RunArgs::from_cli(&cmd) else {
+        return (bin.rest)(cmd);
+    };
     let exp = match aquabot_spec::load_experiment(&args.experiment) {
         Ok(e) => e,
         Err(e) => {
             return Err(CliError::BadInput(e.to_string()));
         }
     };
-    let rt = super::runtime()?;
+    let request = RobotRequest { localisation: args.localisation, ..RobotRequest::default() };
+    let Some(robots) = robots_here(bin, exp.native_need(), exp.rig.as_ref(), &request)? else {
+        return (bin.rest)(cmd);
+    };
+    let rt = crate::cli::runtime_or_fail()?;
     let db = args.db.unwrap_or_else(|| exp.store_path());
     let opts = RunOptions {
         episodes: args.episodes,
@@ -136,8 +155,6 @@ pub fn run(args: RunArgs) -> CliResult {
         confirm: args.confirm,
         ..RunOptions::default()
     };
-    let request = RobotRequest { localisation: args.localisation, ..RobotRequest::default() };
-    let robots = aquabot_backends::for_rig(exp.rig.as_ref(), &request).map_err(CliError::failed)?;
     let stop = Arc::new(AtomicBool::new(false));
     rt.block_on(async {
         let store = SqliteStore::open(&db).await.map_err(CliError::failed)?;
@@ -277,7 +294,12 @@ pub fn parse_params(s: &str) -> Result<Vec<(Axis, f64)>, String> {
         .collect()
 }
 
-pub fn episode(args: EpisodeArgs) -> CliResult {
+pub fn episode(cmd: Command, bin: &Binary) -> CliResult {
+    let Command::Episode { task, params, seed, json } = &cmd else {
+        return (bin.rest)(cmd);
+    };
+    let params = parse_params(params).map_err(|e| CliError::bad(format!("--params: {e}")))?;
+    let args = EpisodeArgs { task: task.clone(), params, seed: *seed, json: *json };
     let task = aquabot_spec::load_task(&args.task).map_err(|e| CliError::BadInput(e.to_string()))?;
     for (a, _) in &args.params {
         if !task.spec.speed.dimensions.contains(a) {
@@ -287,13 +309,14 @@ pub fn episode(args: EpisodeArgs) -> CliResult {
             )));
         }
     }
-    let rt = super::runtime()?;
+    let Some(robots) = robots_here(bin, task.spec.native_need(), None, &RobotRequest::default())? else {
+        return (bin.rest)(cmd);
+    };
+    let rt = crate::cli::runtime_or_fail()?;
     let gains = task.spec.speed.gains(&args.params);
-    let built =
-        aquabot_backends::for_rig(None, &RobotRequest::default()).map_err(|e| e.to_string()).and_then(|robots| {
-            let gauge = aquabot_engine::jaw_gauge(&task.spec, None, robots.as_ref()).map_err(|e| e.to_string())?;
-            Ok((robots.build().map_err(|e| e.to_string())?, gauge))
-        });
+    let built = aquabot_engine::jaw_gauge(&task.spec, None, robots.as_ref())
+        .map_err(|e| e.to_string())
+        .and_then(|gauge| Ok((robots.build().map_err(|e| e.to_string())?, gauge)));
     let (mut robot, jaw_gauge) = match built {
         Ok(b) => b,
         Err(e) => {
