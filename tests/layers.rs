@@ -23,7 +23,8 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("mavlink", &["types", "robot", "spec"]),
     ("backends", &["types", "robot", "spec", "sim", "perception", "mavlink"]),
     ("engine", &["types", "robot", "spec", "store", "optim"]),
-    ("native", &["types", "robot", "spec", "perception", "bc", "engine"]),
+    ("learned", &["types", "robot", "spec", "bc", "engine"]),
+    ("vision", &["types", "perception", "engine"]),
     ("bench", &["types", "robot", "spec", "store", "perception", "optim", "bc", "engine", "backends", "mavlink"]),
 ];
 
@@ -109,20 +110,26 @@ fn only_the_simulator_and_the_robot_factory_name_the_simulated_robot() {
 #[test]
 fn the_engine_and_the_crates_below_it_bind_neither_libtorch_nor_opencv() {
     for krate in ["types", "store", "spec", "robot", "sim", "optim", "report", "mavlink", "engine"] {
-        let native = ["tch", "torch-sys", "opencv", "aquabot-bc", "aquabot-perception", "aquabot-native"];
+        let native =
+            ["tch", "torch-sys", "opencv", "aquabot-bc", "aquabot-perception", "aquabot-learned", "aquabot-vision"];
         let deps = dependencies(&repo().join("crates").join(krate).join("Cargo.toml"));
         let found: Vec<_> = deps.iter().filter(|d| native.contains(&d.as_str())).collect();
-        assert!(found.is_empty(), "crate `{krate}` depends on {found:?}: its native side belongs in `native`");
+        assert!(
+            found.is_empty(),
+            "crate `{krate}` depends on {found:?}: its native side belongs in `learned` or `vision`"
+        );
     }
 }
 
-/// The light binary alone in a folder, without `aquabot-full` beside it: what it runs, it runs
-/// itself; what it hands over fails to start, and says so.
+/// The light binary and `aquabot-vision` alone in a folder, without `aquabot-full` beside them:
+/// what the light one runs, it runs itself; what needs OpenCV runs in `aquabot-vision`; what
+/// needs libtorch is handed to `aquabot-full`, fails to start, and says so.
 #[test]
-fn the_light_binary_runs_the_experts_episodes_and_campaigns_itself_and_hands_learned_ones_over() {
+fn the_light_binary_runs_the_experts_episodes_and_campaigns_itself_and_hands_the_rest_over() {
     let dir = tempfile::tempdir().unwrap();
     let lone = dir.path().join("aquabot");
     std::fs::copy(env!("CARGO_BIN_EXE_aquabot"), &lone).unwrap();
+    std::fs::copy(env!("CARGO_BIN_EXE_aquabot-vision"), dir.path().join("aquabot-vision")).unwrap();
     let task = repo().join("tasks/grasping.yaml");
     let here = std::process::Command::new(&lone).arg("episode").arg(&task).args(["--seed", "5"]).output().unwrap();
     assert!(here.status.success(), "{}", String::from_utf8_lossy(&here.stderr));
@@ -151,7 +158,7 @@ fn the_light_binary_runs_the_experts_episodes_and_campaigns_itself_and_hands_lea
             .rows
     });
     assert_eq!(trials[0][0].as_deref(), Some("2"));
-    // A learned policy, and the jaws read from the front camera, are aquabot-full's to run.
+    // A learned policy is aquabot-full's to run.
     let bc_exp = dir.path().join("bc.yaml");
     std::fs::write(
         &bc_exp,
@@ -176,19 +183,26 @@ fn the_light_binary_runs_the_experts_episodes_and_campaigns_itself_and_hands_lea
     assert!(camera.contains("opening: front_camera"));
     let camera_task = dir.path().join("camera.yaml");
     std::fs::write(&camera_task, camera).unwrap();
-    let out = std::process::Command::new(&lone).arg("episode").arg(&camera_task).output().unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "{err}");
-    assert!(
-        err.contains("cannot start") && err.contains("aquabot-full"),
-        "handed over (and, alone here, not found): {err}"
-    );
+    // The jaws read from the front camera: OpenCV's gauge, in aquabot-vision. Only the jaw
+    // reading differs from the plain episode: it succeeds, a front-camera latency later.
+    let out =
+        std::process::Command::new(&lone).arg("episode").arg(&camera_task).args(["--seed", "5"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let time = |o: &[u8]| -> f64 {
+        let text = String::from_utf8_lossy(o).into_owned();
+        let line =
+            text.lines().find(|l| l.starts_with("completion time")).unwrap_or_else(|| panic!("{text}")).to_string();
+        line.split_whitespace().nth(2).unwrap().parse().unwrap()
+    };
+    let (plain, camera) = (time(&here.stdout), time(&out.stdout));
+    assert!(camera > plain + 0.3 && camera < plain + 3.0, "proprioception {plain} s, front camera {camera} s");
 }
 
 #[test]
 fn the_light_binary_names_no_crate_that_links_libtorch_or_opencv() {
     let heavy = [
-        "aquabot_native",
+        "aquabot_learned",
+        "aquabot_vision",
         "aquabot_bc",
         "aquabot_perception",
         "aquabot_backends",
@@ -237,7 +251,7 @@ fn engine_and_factory_errors_are_types_not_strings() {
 }
 
 #[test]
-fn the_light_binary_loads_neither_libtorch_nor_opencv_and_the_full_one_both() {
+fn the_light_binary_loads_neither_libtorch_nor_opencv_the_vision_one_opencv_and_the_full_one_both() {
     let libs = |exe: &str| {
         let out = std::process::Command::new("ldd").arg(exe).output().expect("ldd");
         assert!(out.status.success(), "ldd {exe}: {}", String::from_utf8_lossy(&out.stderr));
@@ -245,13 +259,16 @@ fn the_light_binary_loads_neither_libtorch_nor_opencv_and_the_full_one_both() {
     };
     let light = libs(env!("CARGO_BIN_EXE_aquabot"));
     assert!(!light.contains("libtorch") && !light.contains("libopencv"), "aquabot links:\n{light}");
+    let vision = libs(env!("CARGO_BIN_EXE_aquabot-vision"));
+    assert!(!vision.contains("libtorch") && vision.contains("libopencv_core"), "aquabot-vision links:\n{vision}");
     let full = libs(env!("CARGO_BIN_EXE_aquabot-full"));
     assert!(full.contains("libtorch") && full.contains("libopencv_core"), "aquabot-full links:\n{full}");
 }
 
 #[test]
-fn a_command_the_light_binary_leaves_runs_in_the_full_one_in_the_same_process() {
-    // `sim snapshot` needs OpenCV (PNG): handed over by exec, with the arguments and exit code.
+fn a_command_the_light_binary_leaves_runs_in_the_vision_one_in_the_same_process() {
+    // `sim snapshot` needs OpenCV (PNG): handed to aquabot-vision by exec, with the arguments
+    // and exit code.
     let dir = tempfile::tempdir().unwrap();
     let out = common::aquabot()
         .args(["sim", "snapshot"])

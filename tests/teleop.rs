@@ -45,7 +45,7 @@ const CLOSE: [f64; 8] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
 #[test]
 fn a_scripted_operator_saves_discards_and_re_records_and_the_dataset_holds_exactly_the_saves() {
     // Frames are stored as JPEG through the engine's native side, as in aquabot-full.
-    aquabot_native::install();
+    aquabot_vision::install();
     let dir = tempfile::tempdir().unwrap();
     let task = aquabot_spec::load_task(&quick_grasping_task(dir.path())).unwrap();
     let db = dir.path().join("teleop.db");

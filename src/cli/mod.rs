@@ -3,11 +3,13 @@
 //! Exit codes: 0 success, 1 a failed run or check, 2 bad input (a spec error, a refused query).
 //! Logic lives in the library crates; this module only wires it to the terminal.
 //!
-//! Two binaries share it. `aquabot` runs the commands that need neither libtorch nor OpenCV
-//! itself, so they start in milliseconds: validate, schema, sql, report, ask, tell, and `run` and
-//! `episode` where the specs need neither (the scripted expert on the plain simulator). It hands
-//! every other command to `aquabot-full` beside it (`src/full`), which links both, by `exec`:
-//! same process, same arguments, same exit code.
+//! Three binaries share it ([`Tier`]). `aquabot` runs the commands that need neither libtorch
+//! nor OpenCV itself, so they start in milliseconds: validate, schema, sql, report, ask, tell,
+//! and `run` and `episode` where the specs need neither (the scripted expert on the plain
+//! simulator). It hands the commands that need OpenCV alone (the simulator's tools, calibration,
+//! teleoperation, demonstrations, campaigns on cameras or a vehicle) to `aquabot-vision`
+//! (`src/vision`), and those that need libtorch to `aquabot-full` (`src/full`), by `exec`: same
+//! process, same arguments, same exit code.
 
 mod ask_cmd;
 mod report_cmd;
@@ -556,16 +558,93 @@ pub(crate) type Robots = fn(
     &aquabot_robot::RobotRequest,
 ) -> Result<Option<Box<dyn aquabot_robot::RobotFactory>>, CliError>;
 
-/// What a binary brings to the command line it shares.
-pub(crate) struct Binary {
-    /// Runs what this module does not, or cannot here: the light binary `exec`s `aquabot-full`.
-    pub rest: fn(Command) -> CliResult,
-    pub robots: Robots,
-    /// Whether the engine's native side (libtorch, OpenCV) is installed in this process.
-    pub native: bool,
+/// What a binary has loaded: the three binaries, each loading more than the one before.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub(crate) enum Tier {
+    /// `aquabot`: neither libtorch nor OpenCV.
+    Light,
+    /// `aquabot-vision`: OpenCV (and the engine's image side).
+    Vision,
+    /// `aquabot-full`: libtorch and OpenCV.
+    Full,
 }
 
-/// Entry point of both binaries: the shared commands here, the rest through `bin.rest`; the one
+impl Tier {
+    /// The tier that runs what `spec` needs (none: the light one).
+    pub(crate) fn for_need(need: Option<&aquabot_spec::task::NativeNeed>) -> Tier {
+        use aquabot_spec::task::NativeLib;
+        match need.map(|n| n.lib) {
+            None => Tier::Light,
+            Some(NativeLib::OpenCv) => Tier::Vision,
+            Some(NativeLib::Libtorch) => Tier::Full,
+        }
+    }
+
+    /// The tier a command left to the binaries needs (`run` and `episode`: their specs decide).
+    fn of(command: &Command) -> Tier {
+        match command {
+            Command::Demos { command: DemosCommand::Collect { dagger: Some(_), .. } } => Tier::Full,
+            Command::Demos { .. }
+            | Command::Teleop { .. }
+            | Command::Sim { .. }
+            | Command::Calibrate { .. }
+            | Command::Rig { .. } => Tier::Vision,
+            _ => Tier::Full,
+        }
+    }
+
+    fn binary(self) -> &'static str {
+        match self {
+            Tier::Light => "aquabot",
+            Tier::Vision => "aquabot-vision",
+            Tier::Full => "aquabot-full",
+        }
+    }
+}
+
+/// Replaces this process with the binary of `tier` beside it and the same arguments: same
+/// process id (signals, exit code and terminal are the caller's), its libraries loaded only now.
+pub(crate) fn exec(tier: Tier) -> CliResult {
+    use std::os::unix::process::CommandExt;
+    let mut args = std::env::args_os();
+    let name = args.next().unwrap_or_else(|| "aquabot".into());
+    let exe = match std::env::current_exe() {
+        Ok(exe) => exe.with_file_name(tier.binary()),
+        Err(e) => {
+            return Err(CliError::failed(format!(
+                "cannot find this executable to start {} beside it: {e}",
+                tier.binary()
+            )))
+        }
+    };
+    let err = std::process::Command::new(&exe).arg0(name).args(args).exec();
+    Err(CliError::failed(format!(
+        "cannot start {}: {err} (it runs the commands that need {}; `cargo build --release` builds it)",
+        exe.display(),
+        if tier == Tier::Full { "libtorch" } else { "OpenCV" }
+    )))
+}
+
+/// What a binary brings to the command line it shares.
+pub(crate) struct Binary {
+    pub tier: Tier,
+    /// Runs a command left to the binaries whose tier this binary has (one that needs more goes
+    /// to the binary that has it, by [`exec`]).
+    pub rest: fn(Command) -> CliResult,
+    pub robots: Robots,
+}
+
+impl Binary {
+    /// Runs `command` here if this binary has the tier it needs, else where it does.
+    fn run(&self, command: Command, needs: Tier) -> CliResult {
+        if needs > self.tier {
+            return exec(needs);
+        }
+        (self.rest)(command)
+    }
+}
+
+/// Entry point of the binaries: the shared commands here, the rest through `bin.rest`; the one
 /// place where an error becomes its message and exit code.
 pub(crate) fn main(bin: Binary) -> ExitCode {
     let cli = Cli::parse();
@@ -595,7 +674,10 @@ fn run(command: Command, bin: &Binary) -> CliResult {
         }
         cmd @ Command::Run { .. } => run_cmd::run(cmd, bin),
         cmd @ Command::Episode { .. } => run_cmd::episode(cmd, bin),
-        other => (bin.rest)(other),
+        other => {
+            let needs = Tier::of(&other);
+            bin.run(other, needs)
+        }
     }
 }
 

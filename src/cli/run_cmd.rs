@@ -1,11 +1,12 @@
 //! `aquabot run` (campaigns) and `aquabot episode` (one episode, outside any campaign). Both
 //! binaries run them: the light one where the specs need neither libtorch nor OpenCV (the
-//! scripted expert on the plain simulator), handing the rest to `aquabot-full`.
+//! scripted expert on the plain simulator), handing the rest to the binary that loads what they
+//! need.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use crate::cli::{Binary, CliError, CliResult, Command};
+use crate::cli::{Binary, CliError, CliResult, Command, Tier};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
@@ -114,19 +115,20 @@ impl RunArgs {
     }
 }
 
-/// The robots of `rig` with `request` on top, where this binary can run `specs_need` (what the
-/// specs need of libtorch or OpenCV, if anything); `None`: the command goes to `aquabot-full`.
+/// The robots of `rig` with `request` on top, where this binary can run what the specs need
+/// (`specs_need`); else the tier that can.
 fn robots_here(
     bin: &Binary,
-    specs_need: Option<String>,
+    specs_need: Option<aquabot_spec::task::NativeNeed>,
     rig: Option<&aquabot_spec::Loaded<aquabot_spec::RigSpec>>,
     request: &RobotRequest,
-) -> Result<Option<Box<dyn aquabot_robot::RobotFactory>>, CliError> {
-    if let (false, Some(need)) = (bin.native, &specs_need) {
-        tracing::debug!("{need}: handed to aquabot-full");
-        return Ok(None);
+) -> Result<Result<Box<dyn aquabot_robot::RobotFactory>, Tier>, CliError> {
+    let needs = Tier::for_need(specs_need.as_ref());
+    if needs > bin.tier {
+        tracing::debug!("{}: handed to {needs:?}", specs_need.map(|n| n.why).unwrap_or_default());
+        return Ok(Err(needs));
     }
-    (bin.robots)(rig, request)
+    Ok((bin.robots)(rig, request)?.ok_or(Tier::Vision))
 }
 
 pub fn run(cmd: Command, bin: &Binary) -> CliResult {
@@ -140,8 +142,9 @@ pub fn run(cmd: Command, bin: &Binary) -> CliResult {
         }
     };
     let request = RobotRequest { localisation: args.localisation, ..RobotRequest::default() };
-    let Some(robots) = robots_here(bin, exp.native_need(), exp.rig.as_ref(), &request)? else {
-        return (bin.rest)(cmd);
+    let robots = match robots_here(bin, exp.native_need(), exp.rig.as_ref(), &request)? {
+        Ok(robots) => robots,
+        Err(needs) => return crate::cli::exec(needs),
     };
     let rt = crate::cli::runtime_or_fail()?;
     let db = args.db.unwrap_or_else(|| exp.store_path());
@@ -309,8 +312,9 @@ pub fn episode(cmd: Command, bin: &Binary) -> CliResult {
             )));
         }
     }
-    let Some(robots) = robots_here(bin, task.spec.native_need(), None, &RobotRequest::default())? else {
-        return (bin.rest)(cmd);
+    let robots = match robots_here(bin, task.spec.native_need(), None, &RobotRequest::default())? {
+        Ok(robots) => robots,
+        Err(needs) => return crate::cli::exec(needs),
     };
     let rt = crate::cli::runtime_or_fail()?;
     let gains = task.spec.speed.gains(&args.params);

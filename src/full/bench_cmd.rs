@@ -149,7 +149,7 @@ pub fn bench_self_learning(experiment: &Path, episodes: u32, seeds: u64, db: Opt
         .map_err(CliError::failed)?;
     let tmp = tempdir_path();
     let db = db.unwrap_or_else(|| tmp.join("compare.db"));
-    let rt = super::runtime()?;
+    let rt = crate::cli::runtime_or_fail()?;
     let seeds: Vec<u64> = (1..=seeds).collect();
     let result = rt.block_on(async {
         let store = SqliteStore::open(&db).await?;
@@ -263,7 +263,7 @@ pub fn bench_sim(task: &Path, seconds: f64, json: bool) -> CliResult {
 
 pub fn bench_engine(task: &Path, episodes: u32, json: bool) -> CliResult {
     let task = aquabot_spec::load_task(task).map_err(|e| CliError::BadInput(e.to_string()))?;
-    let rt = super::runtime()?;
+    let rt = crate::cli::runtime_or_fail()?;
     match rt.block_on(aquabot_bench::engine::measure(&task, episodes)) {
         Ok(b) => {
             if json {

@@ -8,7 +8,7 @@ use crate::cli::{CliError, CliResult};
 pub fn collect(task: &Path, episodes: usize, frames: usize, seed: u64, out: &Path) -> CliResult {
     let task = aquabot_spec::load_task(task).map_err(|e| CliError::BadInput(e.to_string()))?;
     let robots = super::default_robots(&aquabot_robot::RobotRequest::default())?;
-    let rt = super::runtime()?;
+    let rt = crate::cli::runtime_or_fail()?;
     match rt.block_on(aquabot_engine::workflows::classify::collect_held_frames(
         &task,
         episodes,

@@ -59,7 +59,7 @@ pub fn collect(
     let out = out.unwrap_or_else(|| default_dataset(task));
     let episodes = episodes.unwrap_or(loaded.spec.training.demos);
     let robots = super::default_robots(&aquabot_robot::RobotRequest::default())?;
-    let rt = super::runtime()?;
+    let rt = crate::cli::runtime_or_fail()?;
     let result = rt.block_on(async {
         let store = DemoStore::open(&out, true).await?;
         let mut robot = robots.build().map_err(|e| aquabot_store::StoreError::Invalid(e.to_string()))?;
@@ -106,7 +106,7 @@ pub fn collect(
 }
 
 pub fn list(dataset: &Path) -> CliResult {
-    let rt = super::runtime()?;
+    let rt = crate::cli::runtime_or_fail()?;
     rt.block_on(async {
         let store = open_dataset(dataset).await?;
         let eps = match store.episodes().await {
@@ -137,7 +137,7 @@ pub fn list(dataset: &Path) -> CliResult {
 
 /// Prints an episode's steps summary and writes its first and last frames per camera as PNG.
 pub fn show(dataset: &Path, episode: i64, out: Option<PathBuf>) -> CliResult {
-    let rt = super::runtime()?;
+    let rt = crate::cli::runtime_or_fail()?;
     rt.block_on(async {
         let store = open_dataset(dataset).await?;
         let steps = store.steps(episode).await.map_err(CliError::failed)?;
@@ -192,7 +192,7 @@ pub fn replay(dataset: &Path, episode: i64, task: &Path) -> CliResult {
         }
     };
     let robots = super::default_robots(&aquabot_robot::RobotRequest::default())?;
-    let rt = super::runtime()?;
+    let rt = crate::cli::runtime_or_fail()?;
     rt.block_on(async {
         let store = open_dataset(dataset).await?;
         let eps = store.episodes().await.map_err(CliError::failed)?;

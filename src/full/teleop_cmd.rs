@@ -29,7 +29,7 @@ pub fn teleop(args: TeleopArgs) -> CliResult {
     if !(args.pace.is_finite() && args.pace > 0.0) {
         return Err(CliError::bad(format!("--pace must be a positive number, got {}", args.pace)));
     }
-    let rt = super::runtime()?;
+    let rt = crate::cli::runtime_or_fail()?;
     // Opened last: the keyboard puts the terminal in raw mode until the source is dropped.
     let source = open_source(args.input.as_deref()).map_err(CliError::bad)?;
     let robots = super::default_robots(&aquabot_robot::RobotRequest::default())?;

@@ -28,7 +28,7 @@ pub fn train(args: TrainArgs) -> CliResult {
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| CliError::failed(format!("{}: {e}", dir.display())))?;
     }
-    let rt = super::runtime()?;
+    let rt = crate::cli::runtime_or_fail()?;
     let loading = std::time::Instant::now();
     // The stages the cloned policy drives: those without a policy of their own.
     let driven: Vec<usize> =

@@ -692,7 +692,7 @@ fn the_jaw_gauge_reads_the_opening_from_the_front_camera() {
 #[test]
 fn a_grasp_is_detected_from_the_front_camera_alone_one_latency_later() {
     // The engine reads the jaws through its native side (perception's gauge), as aquabot-full.
-    aquabot_native::install();
+    aquabot_vision::install();
     use aquabot_engine::clock::SimClock;
     use aquabot_engine::episode::{run_episode, EpisodePlan};
     let stall = "success: {kind: gripper_stall, hold_s: 1.0, closed_below: 0.05, moving_above: 0.05}";

@@ -1,12 +1,12 @@
-//! What the engine does through libtorch or OpenCV, handed in by the binary that links them:
-//! the learned policy kinds (`bc`, `classifier`), the front-camera jaw gauge, and image
-//! encoding. The engine itself links neither, so a campaign of the scripted expert, or an
-//! `aquabot episode` of it, starts without loading them.
+//! What the engine does through native libraries, handed in by the binary that links them:
+//! the learned policy kinds (`bc`, `classifier`) on libtorch ([`Learned`]), and the
+//! front-camera jaw gauge and image encoding on OpenCV ([`Vision`]). The engine itself links
+//! neither, so a campaign of the scripted expert, or an `aquabot episode` of it, starts without
+//! loading them.
 //!
-//! `aquabot-full` installs `aquabot-native`'s implementation once at start
-//! ([`install`]); a binary that installs none (the light `aquabot`) gets
-//! [`NativeError::NotLoaded`] where a task needs one, and hands such tasks to `aquabot-full`
-//! before it gets that far.
+//! `aquabot-full` installs both (`aquabot_learned::install`, `aquabot_vision::install`),
+//! `aquabot-vision` only the second; where a task needs what a process did not install, it gets
+//! [`NativeError::NotLoaded`], and the light `aquabot` hands such tasks over before that.
 
 use std::path::Path;
 use std::sync::{Arc, OnceLock};
@@ -16,15 +16,19 @@ use aquabot_types::{Frame, JawReader};
 
 use crate::core::policy::{Policy, PolicyError};
 
-/// The native side of the engine (see the module's docs).
-pub trait Native: Send + Sync {
+/// The learned policy kinds (libtorch).
+pub trait Learned: Send + Sync {
     /// A learned policy kind from its spec, its checkpoint resolved and checked to exist.
-    fn learned_policy(
+    fn policy(
         &self,
         spec: &task::Policy,
         checkpoint: &Path,
         scene: &task::Scene,
     ) -> Result<Box<dyn Policy>, PolicyError>;
+}
+
+/// Reading and writing images (OpenCV).
+pub trait Vision: Send + Sync {
     /// A jaw gauge saved by `aquabot calibrate jaws`.
     fn load_jaw_gauge(&self, path: &Path) -> Result<Arc<dyn JawReader>, NativeError>;
     /// A jaw gauge fitted to front frames at known openings.
@@ -36,22 +40,33 @@ pub trait Native: Send + Sync {
 
 #[derive(Debug, thiserror::Error)]
 pub enum NativeError {
-    /// No native side was installed in this process.
-    #[error("{0} needs libtorch or OpenCV, which this binary does not load (aquabot-full does)")]
-    NotLoaded(&'static str),
+    /// This process did not install the side that does it.
+    #[error("{0} needs {1}, which this binary does not load")]
+    NotLoaded(&'static str, &'static str),
     /// The native library's own error.
     #[error(transparent)]
     Failed(Box<dyn std::error::Error + Send + Sync>),
 }
 
-static NATIVE: OnceLock<&'static dyn Native> = OnceLock::new();
+static LEARNED: OnceLock<&'static dyn Learned> = OnceLock::new();
+static VISION: OnceLock<&'static dyn Vision> = OnceLock::new();
 
-/// Installs the native side for this process; the first installation stays.
-pub fn install(native: &'static dyn Native) {
-    let _ = NATIVE.set(native);
+/// Installs the learned kinds for this process; the first installation stays.
+pub fn install_learned(learned: &'static dyn Learned) {
+    let _ = LEARNED.set(learned);
 }
 
-/// The installed native side, or why `what` cannot be done without it.
-pub fn get(what: &'static str) -> Result<&'static dyn Native, NativeError> {
-    NATIVE.get().copied().ok_or(NativeError::NotLoaded(what))
+/// Installs the image side for this process; the first installation stays.
+pub fn install_vision(vision: &'static dyn Vision) {
+    let _ = VISION.set(vision);
+}
+
+/// The installed learned kinds, or why `what` cannot be done without them.
+pub fn learned(what: &'static str) -> Result<&'static dyn Learned, NativeError> {
+    LEARNED.get().copied().ok_or(NativeError::NotLoaded(what, "libtorch"))
+}
+
+/// The installed image side, or why `what` cannot be done without it.
+pub fn vision(what: &'static str) -> Result<&'static dyn Vision, NativeError> {
+    VISION.get().copied().ok_or(NativeError::NotLoaded(what, "OpenCV"))
 }

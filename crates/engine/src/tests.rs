@@ -271,5 +271,6 @@ fn learned_kinds_and_the_jaw_gauge_need_the_native_side() {
         let err = crate::policies::build(&spec, dir, &task.spec.scene).err().map(|e| e.to_string());
         assert_eq!(err, Some(PolicyError::NotLoaded(spec.kind()).to_string()));
     }
-    assert!(matches!(crate::native::get("a test"), Err(crate::native::NativeError::NotLoaded("a test"))));
+    assert!(matches!(crate::native::learned("a test"), Err(crate::native::NativeError::NotLoaded("a test", _))));
+    assert!(matches!(crate::native::vision("a test"), Err(crate::native::NativeError::NotLoaded("a test", _))));
 }

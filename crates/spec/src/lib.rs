@@ -111,16 +111,20 @@ pub struct LoadedExperiment {
 }
 
 impl LoadedExperiment {
-    /// What of the experiment needs libtorch or OpenCV to run, if anything: its tasks' needs
-    /// ([`TaskSpec::native_need`]), or a learned policy kind of its own or of a variant. (What
-    /// its rig needs is the robot factory's to say.)
-    pub fn native_need(&self) -> Option<String> {
+    /// What of the experiment needs a native library to run, if anything (the greatest need):
+    /// a learned policy kind of its own or of a variant, or its tasks' needs
+    /// ([`TaskSpec::native_need`]). (What its rig needs is the robot factory's to say.)
+    pub fn native_need(&self) -> Option<task::NativeNeed> {
         let e = &self.experiment.spec;
-        let own = e.policy.iter().chain(e.variants.iter().flatten().filter_map(|v| v.policy.as_ref()));
-        if let Some(p) = own.into_iter().find(|p| p.is_learned()) {
-            return Some(format!("experiment `{}`: policy kind `{}` (libtorch)", e.name, p.kind()));
+        let mut own = e.policy.iter().chain(e.variants.iter().flatten().filter_map(|v| v.policy.as_ref()));
+        if let Some(p) = own.find(|p| p.is_learned()) {
+            let why = format!("experiment `{}`: policy kind `{}`", e.name, p.kind());
+            return Some(task::NativeNeed { lib: task::NativeLib::Libtorch, why });
         }
-        std::iter::once(&self.task).chain(&self.transfer_tasks).find_map(|t| t.spec.native_need())
+        std::iter::once(&self.task)
+            .chain(&self.transfer_tasks)
+            .filter_map(|t| t.spec.native_need())
+            .max_by_key(|n| n.lib)
     }
     /// The store path the experiment names, resolved against its folder.
     pub fn store_path(&self) -> PathBuf {

@@ -357,18 +357,36 @@ fn frames() -> u32 {
     5
 }
 
+/// A native library a spec needs to run, beyond the engine and the simulator (which link none).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum NativeLib {
+    /// Images: the front-camera jaw gauge, pool-camera localisation, recorded frames.
+    OpenCv,
+    /// The learned policy kinds.
+    Libtorch,
+}
+
+/// The library a spec needs, and what of it needs it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct NativeNeed {
+    pub lib: NativeLib,
+    pub why: String,
+}
+
 impl TaskSpec {
-    /// What of this task needs libtorch or OpenCV to run, if anything: a learned policy kind (its
-    /// own or a stage's), or a gripper_stall that reads the jaws from the front camera.
-    pub fn native_need(&self) -> Option<String> {
+    /// What of this task needs a native library to run, if anything: a learned policy kind (its
+    /// own or a stage's: libtorch), else a gripper_stall that reads the jaws from the front
+    /// camera (OpenCV).
+    pub fn native_need(&self) -> Option<NativeNeed> {
         let mut policies = std::iter::once(&self.policy).chain(self.stages.iter().filter_map(|s| s.policy.as_ref()));
         if let Some(p) = policies.find(|p| p.is_learned()) {
-            return Some(format!("task `{}`: policy kind `{}` (libtorch)", self.name, p.kind()));
+            let why = format!("task `{}`: policy kind `{}`", self.name, p.kind());
+            return Some(NativeNeed { lib: NativeLib::Libtorch, why });
         }
-        self.stages
-            .iter()
-            .find(|s| s.success.reads_front_camera())
-            .map(|s| format!("task `{}`: stage `{}` reads the jaws from the front camera (OpenCV)", self.name, s.name))
+        self.stages.iter().find(|s| s.success.reads_front_camera()).map(|s| NativeNeed {
+            lib: NativeLib::OpenCv,
+            why: format!("task `{}`: stage `{}` reads the jaws from the front camera", self.name, s.name),
+        })
     }
 }
 

@@ -2,7 +2,7 @@
 //!
 //! A new kind is one file here implementing [`crate::core::policy::Policy`], one variant of
 //! `aquabot_spec::task::Policy`, and one line in [`build`]. The learned kinds (`bc`,
-//! `classifier`) run on libtorch and live in `crates/native`, reached through
+//! `classifier`) run on libtorch and live in `crates/learned`, reached through
 //! [`crate::native`].
 
 pub mod expert;
@@ -16,8 +16,8 @@ use aquabot_spec::task;
 
 use crate::core::policy::{Policy, PolicyError, PolicySource};
 
-fn native(kind: &'static str) -> Result<&'static dyn crate::native::Native, PolicyError> {
-    crate::native::get(kind).map_err(|_| PolicyError::NotLoaded(kind))
+fn learned(kind: &'static str) -> Result<&'static dyn crate::native::Learned, PolicyError> {
+    crate::native::learned(kind).map_err(|_| PolicyError::NotLoaded(kind))
 }
 
 /// Builds the policy a spec names. `spec_dir` resolves relative paths (checkpoints).
@@ -50,11 +50,11 @@ pub fn build(spec: &task::Policy, spec_dir: &Path, scene: &task::Scene) -> Resul
         ),
         task::Policy::Bc { checkpoint: file, .. } => {
             let path = checkpoint("bc", file, "train it with `aquabot train`")?;
-            native("bc")?.learned_policy(spec, &path, scene)?
+            learned("bc")?.policy(spec, &path, scene)?
         }
         task::Policy::Classifier { checkpoint: file, .. } => {
             let path = checkpoint("classifier", file, "`aquabot classifier collect` then `aquabot classifier train`")?;
-            native("classifier")?.learned_policy(spec, &path, scene)?
+            learned("classifier")?.policy(spec, &path, scene)?
         }
     })
 }

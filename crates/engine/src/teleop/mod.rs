@@ -235,7 +235,7 @@ pub async fn teleop_session<C: Clock>(
     // The task's base speed on its tuned axes, as `demos collect` records the expert.
     let gains = task.spec.speed.gains(&[]);
     // Frames are stored as JPEG: without the native side, fail before the first take.
-    crate::native::get("recording demonstrations")?;
+    crate::native::vision("recording demonstrations")?;
     let mut report = TeleopReport::default();
     let mut episode = 0i64;
     let mut attempt = 1u32;

@@ -1,5 +1,5 @@
 //! The training data of trash sorting's classify stage: labelled front-camera frames of held
-//! objects (the policy that uses the trained model is `aquabot_native::classifier_policy`).
+//! objects (the policy that uses the trained model is `aquabot_learned::classifier_policy`).
 
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
@@ -98,7 +98,7 @@ pub async fn collect_held_frames(
                 .render_now(CameraId::Front)
                 .ok_or(EngineError::Unsupported { backend, what: "it renders no front camera" })?;
             let path = dir.join(format!("{}_{ep_seed}_{k:02}.png", obj.name));
-            crate::native::get("writing training frames")?.write_png(&path, &frame)?;
+            crate::native::vision("writing training frames")?.write_png(&path, &frame)?;
             images += 1;
             *per_class.entry(obj.category.clone()).or_insert(0) += 1;
         }

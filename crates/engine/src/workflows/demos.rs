@@ -82,7 +82,7 @@ impl EpisodeRecorder for DemoRecorder {
             }
             self.last_captured.retain(|(c, _)| *c != f.camera);
             self.last_captured.push((f.camera, f.captured_s));
-            match crate::native::get("recording frames").and_then(|n| n.encode_jpeg(f, 90)) {
+            match crate::native::vision("recording frames").and_then(|n| n.encode_jpeg(f, 90)) {
                 Ok(jpeg) => self.frames.push(DemoFrame {
                     camera: f.camera.name().to_string(),
                     t_s,
@@ -289,7 +289,7 @@ pub async fn collect(
     mut progress: impl FnMut(u32, bool),
 ) -> Result<CollectReport, EngineError> {
     // Frames are stored as JPEG: without the native side, fail before the first episode.
-    crate::native::get("recording demonstrations")?;
+    crate::native::vision("recording demonstrations")?;
     let mut report = CollectReport::default();
     let mut clock = SimClock::new();
     let stop = AtomicBool::new(false);

@@ -2,8 +2,8 @@
 
 use crate::EngineError;
 
-fn native() -> Result<&'static dyn crate::native::Native, EngineError> {
-    crate::native::get("the front-camera jaw gauge").map_err(EngineError::JawGauge)
+fn native() -> Result<&'static dyn crate::native::Vision, EngineError> {
+    crate::native::vision("the front-camera jaw gauge").map_err(EngineError::JawGauge)
 }
 
 /// The jaw gauge a task needs (a gripper_stall with `opening: front_camera`), if it needs one:

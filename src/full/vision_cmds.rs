@@ -1,0 +1,68 @@
+//! The commands `aquabot-vision` runs (OpenCV, no libtorch), shared with `aquabot-full`: the
+//! simulator's tools, perception's calibrations and rig check, teleoperation, demonstrations
+//! (DAgger aside, which drives a learned policy), and the robots a rig names.
+
+use crate::cli::{self, CliError, CliResult, Command};
+use crate::{demos_cmd, perception_cmd, sim_cmd, teleop_cmd};
+
+/// Runs `command` if it is one of these, else gives it back.
+pub fn run(command: Command) -> Result<CliResult, Box<Command>> {
+    Ok(match command {
+        Command::Demos { command } => match command {
+            cli::DemosCommand::Collect { task, episodes, seed, out, dagger, stage_timeout, speed_gains, kind } => {
+                let dagger = dagger.as_deref().map(|checkpoint| (checkpoint, stage_timeout, speed_gains));
+                demos_cmd::collect(&task, episodes, seed, out, dagger, &kind)
+            }
+            cli::DemosCommand::List { dataset } => demos_cmd::list(&dataset),
+            cli::DemosCommand::Show { dataset, episode, out } => demos_cmd::show(&dataset, episode, out),
+            cli::DemosCommand::Replay { dataset, episode, task } => demos_cmd::replay(&dataset, episode, &task),
+        },
+        Command::Teleop { task, out, seed, input, pace } => {
+            teleop_cmd::teleop(teleop_cmd::TeleopArgs { task, out, seed, input, pace })
+        }
+        Command::Sim {
+            command: cli::SimCommand::Serve { task, mavlink, seed, in_gripper, duration, system_id, http, cameras },
+        } => sim_cmd::serve(sim_cmd::ServeArgs {
+            task,
+            url: mavlink,
+            seed,
+            in_gripper,
+            duration,
+            system_id,
+            http,
+            cameras,
+        }),
+        Command::Sim { command: cli::SimCommand::Snapshot { task, seed, out, resolution } } => {
+            sim_cmd::snapshot(&task, seed, &out, resolution)
+        }
+        Command::Calibrate { which: cli::CalibrateCommand::Intrinsics { pattern, square_m, out, images } } => {
+            perception_cmd::calibrate_intrinsics(&pattern, square_m, &out, &images)
+        }
+        Command::Rig { which: cli::RigCommand::Check { rig, seconds, json } } => {
+            perception_cmd::rig_check(&rig, seconds, json)
+        }
+        Command::Calibrate { which: cli::CalibrateCommand::Jaws { out, max_value, max_chroma, samples } } => {
+            perception_cmd::calibrate_jaws(&out, max_value, max_chroma, &samples)
+        }
+        Command::Calibrate { which: cli::CalibrateCommand::Rig { views, out_dir } } => {
+            perception_cmd::calibrate_rig(&views, &out_dir)
+        }
+        Command::Sim { command: cli::SimCommand::Survey { task, out, views, seed } } => {
+            perception_cmd::sim_survey(&task, &out, views, seed)
+        }
+        other => return Err(Box::new(other)),
+    })
+}
+
+/// The robots of any rig: the backend it names.
+pub fn robots(
+    rig: Option<&aquabot_spec::Loaded<aquabot_spec::RigSpec>>,
+    request: &aquabot_robot::RobotRequest,
+) -> Result<Option<Box<dyn aquabot_robot::RobotFactory>>, CliError> {
+    aquabot_backends::for_rig(rig, request).map(Some).map_err(CliError::failed)
+}
+
+/// The robots of the default rig (the embedded simulator), with `request` on top.
+pub fn default_robots(request: &aquabot_robot::RobotRequest) -> Result<Box<dyn aquabot_robot::RobotFactory>, CliError> {
+    aquabot_backends::for_rig(None, request).map_err(CliError::failed)
+}
