@@ -262,7 +262,31 @@ fn the_light_binary_loads_neither_libtorch_nor_opencv_the_vision_one_opencv_and_
     let vision = libs(env!("CARGO_BIN_EXE_aquabot-vision"));
     assert!(!vision.contains("libtorch") && vision.contains("libopencv_core"), "aquabot-vision links:\n{vision}");
     let full = libs(env!("CARGO_BIN_EXE_aquabot-full"));
-    assert!(full.contains("libtorch") && full.contains("libopencv_core"), "aquabot-full links:\n{full}");
+    assert!(full.contains("libtorch_cpu") && full.contains("libopencv_core"), "aquabot-full links:\n{full}");
+    // libtorch's CUDA part is loaded at start where a GPU is asked for and present, never linked.
+    assert!(!full.contains("libtorch_cuda"), "aquabot-full links:\n{full}");
+}
+
+#[test]
+fn cuda_is_loaded_only_where_asked_for_and_present() {
+    let doctor = |device: &str| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_aquabot-full"))
+            .arg("doctor")
+            .env("AQUABOT_DEVICE", device)
+            .output()
+            .unwrap()
+    };
+    let bad = doctor("gpu");
+    assert_eq!(bad.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("AQUABOT_DEVICE=gpu: expected cpu, cuda or auto"));
+    let cpu = doctor("cpu");
+    assert!(cpu.status.success(), "{}", String::from_utf8_lossy(&cpu.stderr));
+    assert!(String::from_utf8_lossy(&cpu.stdout).contains("CUDA not available"), "asked for the CPU");
+    if !Path::new("/dev/nvidiactl").exists() {
+        let cuda = doctor("cuda");
+        assert_eq!(cuda.status.code(), Some(1), "asked for a GPU this machine does not have");
+        assert!(String::from_utf8_lossy(&cuda.stderr).contains("shows no NVIDIA device"));
+    }
 }
 
 #[test]

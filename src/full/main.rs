@@ -20,6 +20,9 @@ use cli::{bar_line, CliError, CliResult};
 use vision_cmds::default_robots;
 
 fn main() -> ExitCode {
+    if let Err(e) = load_cuda() {
+        return CliError::failed(e).report();
+    }
     aquabot_vision::install();
     aquabot_learned::install();
     cli::main(cli::Binary { tier: cli::Tier::Full, rest: run, robots: vision_cmds::robots })
@@ -69,6 +72,16 @@ fn run(command: cli::Command) -> CliResult {
     }
 }
 
+/// libtorch's CUDA part, where a GPU is asked for (`AQUABOT_DEVICE`) and present; whether it
+/// was loaded.
+fn load_cuda() -> Result<bool, aquabot_learned::cuda::CudaError> {
+    use aquabot_learned::cuda;
+    match option_env!("AQUABOT_TORCH_LIB") {
+        Some(lib) => cuda::load(cuda::DeviceChoice::from_env()?, std::path::Path::new(lib)),
+        None => Ok(false),
+    }
+}
+
 fn doctor() -> CliResult {
     let torch_threads = tch::get_num_threads();
     let cuda = tch::Cuda::is_available();
@@ -77,6 +90,11 @@ fn doctor() -> CliResult {
     println!(
         "libtorch: ok (intra-op threads {torch_threads}, CUDA {}, test sum {sum})",
         if cuda { "available" } else { "not available" }
+    );
+    println!(
+        "cuda:     NVIDIA device {}, AQUABOT_DEVICE={} (cpu | cuda | auto: its CUDA part is loaded where a device is)",
+        if aquabot_learned::cuda::device_present() { "present" } else { "absent" },
+        std::env::var("AQUABOT_DEVICE").unwrap_or_else(|_| "auto".into())
     );
     match aquabot_perception::opencv_version() {
         Ok(v) => println!("opencv:   {v}"),

@@ -7,6 +7,7 @@
 
 pub mod bc_policy;
 pub mod classifier_policy;
+pub mod cuda;
 
 use std::path::Path;
 
