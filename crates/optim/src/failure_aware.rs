@@ -21,8 +21,8 @@
 //! against it) close to the trials, so it is the setting the whole history supports, not the
 //! luckiest trial.
 
+use super::ensemble::{train_ensemble, Settings};
 use super::mlp::{Mlp, Workspace};
-use super::surrogate::{train_ensemble, Settings};
 use super::{Parameter, TrialRecord};
 use aquabot_store::TrialState;
 use aquabot_types::rng::Rng;

@@ -5,6 +5,7 @@
 //! An [`Optimizer`] sees only the trials of its study (as the store returns them), so resuming a
 //! campaign, or pointing an optimiser at any study, is just reading the store again.
 
+pub mod ensemble;
 pub mod failure_aware;
 pub mod mlp;
 pub mod optuna;
