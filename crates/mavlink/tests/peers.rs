@@ -16,6 +16,15 @@ fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
+/// The tests here run one at a time: each picks a free port by binding and releasing it, and
+/// two tests at once could be handed the same port before their robots bind it (a clean-clone run saw
+/// "Address already in use").
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 /// A UDP port free on loopback now.
 fn free_port() -> u16 {
     std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
@@ -71,6 +80,7 @@ fn is_neutral(m: &Value) -> bool {
 
 #[test]
 fn a_pymavlink_vehicle_receives_what_a_ground_station_sends_field_by_field() {
+    let _serial = one_at_a_time();
     let port = free_port();
     let child = vehicle(port, 6.0, &[]);
     let mut robot = MavlinkRobot::connect(&spec(port, serde_json::json!({}))).expect("connect, set mode, arm");
@@ -121,6 +131,7 @@ fn a_pymavlink_vehicle_receives_what_a_ground_station_sends_field_by_field() {
 
 #[test]
 fn a_cut_link_gets_neutral_sticks_within_200_ms_of_the_timeout_and_ends_the_trial_as_link_lost() {
+    let _serial = one_at_a_time();
     let port = free_port();
     let child = vehicle(port, 4.0, &["--silent-after", "2.0"]);
     let mut robot = MavlinkRobot::connect(&spec(port, serde_json::json!({"link_timeout_ms": 500}))).unwrap();
@@ -140,6 +151,7 @@ fn a_cut_link_gets_neutral_sticks_within_200_ms_of_the_timeout_and_ends_the_tria
 
 #[test]
 fn a_stalled_control_loop_gets_neutral_sticks_and_ends_the_trial_as_control_stalled() {
+    let _serial = one_at_a_time();
     let port = free_port();
     let child = vehicle(port, 4.0, &[]);
     let mut robot = MavlinkRobot::connect(&spec(port, serde_json::json!({"control_timeout_ms": 250}))).unwrap();
