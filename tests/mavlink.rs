@@ -195,26 +195,21 @@ fn grasping_mavlink_experiment(dir: &std::path::Path, udp: u16, http: u16, mavli
     path
 }
 
+/// `query` on the experiment's store in `dir`, as CSV (`aquabot sql`, read-only).
+fn store_csv(dir: &std::path::Path, query: &str) -> String {
+    let out = aquabot().args(["sql", "--db"]).arg(dir.join("trials.db")).args(["--csv", query]).output().unwrap();
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
 /// How many trials of the experiment's store in `dir` have begun (judged or running).
 fn trials_begun(dir: &std::path::Path) -> usize {
-    let out = aquabot()
-        .args(["sql", "--db"])
-        .arg(dir.join("trials.db"))
-        .args(["--csv", "SELECT count(*) FROM trials"])
-        .output()
-        .unwrap();
-    String::from_utf8_lossy(&out.stdout).lines().nth(1).and_then(|l| l.trim().parse().ok()).unwrap_or(0)
+    let csv = store_csv(dir, "SELECT count(*) FROM trials");
+    csv.lines().nth(1).and_then(|l| l.trim().parse().ok()).unwrap_or(0)
 }
 
 /// (COMPLETE trials, successes, backends) of the experiment's store in `dir`.
 fn outcomes(dir: &std::path::Path) -> (usize, usize, String) {
-    let out = aquabot()
-        .args(["sql", "--db"])
-        .arg(dir.join("trials.db"))
-        .args(["--csv", "SELECT state, success, backend FROM trial_summary ORDER BY number"])
-        .output()
-        .unwrap();
-    let csv = String::from_utf8_lossy(&out.stdout).into_owned();
+    let csv = store_csv(dir, "SELECT state, success, backend FROM trial_summary ORDER BY number");
     let rows: Vec<&str> = csv.lines().skip(1).collect();
     let complete = rows.iter().filter(|r| r.starts_with("COMPLETE")).count();
     let successes = rows.iter().filter(|r| r.split(',').nth(1) == Some("1")).count();

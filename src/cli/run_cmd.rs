@@ -53,7 +53,7 @@ impl Progress for Bar {
             _ => format!("failed ({})", r.failure_reason.as_deref().unwrap_or("?")),
         };
         let rate = if self.done > 0 { 100.0 * self.successes as f64 / self.done as f64 } else { 0.0 };
-        crate::cli::bar_line(
+        super::bar_line(
             &self.bar,
             format!(
                 "trial {:>4} {:<8} {}  last {}  best {}  success {:.0}%",
@@ -144,9 +144,9 @@ pub fn run(cmd: Command, bin: &Binary) -> CliResult {
     let request = RobotRequest { localisation: args.localisation, ..RobotRequest::default() };
     let robots = match robots_here(bin, exp.native_need(), exp.rig.as_ref(), &request)? {
         Ok(robots) => robots,
-        Err(needs) => return crate::cli::exec(needs),
+        Err(needs) => return super::exec(needs),
     };
-    let rt = crate::cli::runtime_or_fail()?;
+    let rt = super::runtime_or_fail()?;
     let db = args.db.unwrap_or_else(|| exp.store_path());
     let opts = RunOptions {
         episodes: args.episodes,
@@ -314,9 +314,9 @@ pub fn episode(cmd: Command, bin: &Binary) -> CliResult {
     }
     let robots = match robots_here(bin, task.spec.native_need(), None, &RobotRequest::default())? {
         Ok(robots) => robots,
-        Err(needs) => return crate::cli::exec(needs),
+        Err(needs) => return super::exec(needs),
     };
-    let rt = crate::cli::runtime_or_fail()?;
+    let rt = super::runtime_or_fail()?;
     let gains = task.spec.speed.gains(&args.params);
     let built = aquabot_engine::jaw_gauge(&task.spec, None, robots.as_ref())
         .map_err(|e| e.to_string())
