@@ -1,7 +1,8 @@
 # yaml-language-server: $schema=../schema/task.schema.json
 # Rock grasping as a real vehicle can run it: nothing is placed by the simulator. A person hands
-# the robot the rock once (`held_at_start`); each reset flies to a fixed pose on the pool-camera
-# fix, opens the jaws there (the rock falls to the floor below them), backs off; the `grasp_at`
+# the robot the rock once (`held_at_start`); each reset makes sure the jaws hold it (grasping it
+# again where it lies if a trial left it there), flies to a fixed pose on the pool-camera fix,
+# opens the jaws there (the rock falls to the floor below them), backs off; the `grasp_at`
 # policy then grasps where the rock fell, from the fix alone. Success is the gripper stalling on
 # the rock, read from the gripper servo's output. Runs on `rigs/sim_mavlink.yaml` against
 # `aquabot sim serve`, or in-process on `rigs/sim_cameras.yaml` to compare.
@@ -34,6 +35,9 @@ policy:
 reset:
   retries: 2
   steps:
+    # Nobody puts the rock back after a trial that did not grasp it: grasp it again first (at
+    # base speed, where the rock lies), and if that fails too, ask the person at the terminal.
+    - {kind: regrasp, attempts: 2, timeout_s: 60, then: ask}
     - {kind: navigate_to, position_m: [0.0, 0.0, 0.25], yaw_deg: 0, yaw_tolerance_deg: 5, tolerance_m: 0.08, timeout_s: 40}
     - {kind: release, duration_s: 1.0}
     - {kind: back_off, velocity: {surge: -0.5, heave: 0.5}, duration_s: 2.0}

@@ -185,6 +185,7 @@ fn safety_limits_end_the_episode_as_a_fault_with_the_reason() {
             telemetry_hz: 10.0,
             record_cameras: Vec::new(),
             jaw_gauge: None,
+            operator: None,
         };
         let mut robot = sim_robots().build().unwrap();
         let mut clock = SimClock::new();

@@ -241,68 +241,125 @@ fn a_campaign_runs_through_mavlink_against_the_served_simulator_as_it_does_in_pr
     assert!(over_mavlink >= 2, "the grasp works over the wire: {csv}");
 }
 
-/// A UDP relay between the served vehicle and the robot that can cut the link both ways.
+/// A UDP relay between the served vehicle and the robot that can cut the link both ways, and
+/// lose and delay datagrams on it.
 struct Relay {
     cut: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    /// Datagrams dropped by the cut.
     dropped: std::sync::Arc<std::sync::atomic::AtomicU64>,
+    /// One datagram in this many is lost, each way (0: none).
+    lose_one_in: std::sync::Arc<std::sync::atomic::AtomicU64>,
+    /// Datagrams lost that way.
+    lost: std::sync::Arc<std::sync::atomic::AtomicU64>,
+    /// Each datagram is held this long before it goes on, each way.
+    delay_ms: std::sync::Arc<std::sync::atomic::AtomicU64>,
 }
 
 impl Relay {
     /// Listens on `vehicle_port` (where the vehicle sends) and forwards to the robot's `robot_port`.
     fn start(vehicle_port: u16, robot_port: u16) -> Relay {
-        use std::net::UdpSocket;
+        use std::net::{SocketAddr, UdpSocket};
         use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-        use std::sync::{Arc, Mutex};
+        use std::sync::{mpsc, Arc, Mutex};
         let from_vehicle = UdpSocket::bind(("127.0.0.1", vehicle_port)).unwrap();
         let to_robot = UdpSocket::bind("127.0.0.1:0").unwrap();
         to_robot.connect(("127.0.0.1", robot_port)).unwrap();
-        let vehicle_addr = Arc::new(Mutex::new(None));
-        let (cut, dropped) = (Arc::new(AtomicBool::new(false)), Arc::new(AtomicU64::new(0)));
-        {
-            let (rx, tx, addr, cut, dropped) = (
-                from_vehicle.try_clone().unwrap(),
-                to_robot.try_clone().unwrap(),
-                vehicle_addr.clone(),
-                cut.clone(),
-                dropped.clone(),
+        let vehicle_addr: Arc<Mutex<Option<SocketAddr>>> = Arc::new(Mutex::new(None));
+        let relay = Relay {
+            cut: Arc::new(AtomicBool::new(false)),
+            dropped: Arc::new(AtomicU64::new(0)),
+            lose_one_in: Arc::new(AtomicU64::new(0)),
+            lost: Arc::new(AtomicU64::new(0)),
+            delay_ms: Arc::new(AtomicU64::new(0)),
+        };
+        // What goes on, and when: a thread per direction sends each datagram at its time.
+        type Line = mpsc::Sender<(Instant, Vec<u8>)>;
+        type Send = Box<dyn Fn(&[u8]) + std::marker::Send>;
+        let deliver = |send: Send| -> Line {
+            let (tx, rx) = mpsc::channel::<(Instant, Vec<u8>)>();
+            std::thread::spawn(move || {
+                for (at, bytes) in rx {
+                    if let Some(wait) = at.checked_duration_since(Instant::now()) {
+                        std::thread::sleep(wait);
+                    }
+                    send(&bytes);
+                }
+            });
+            tx
+        };
+        let to_robot_line = {
+            let out = to_robot.try_clone().unwrap();
+            deliver(Box::new(move |b| {
+                let _ = out.send(b);
+            }))
+        };
+        let to_vehicle_line = {
+            let (out, addr) = (from_vehicle.try_clone().unwrap(), vehicle_addr.clone());
+            deliver(Box::new(move |b| {
+                if let Some(to) = *addr.lock().unwrap() {
+                    let _ = out.send_to(b, to);
+                }
+            }))
+        };
+        // Whether the `n`th datagram of a direction goes on, and when.
+        let admit = {
+            let (cut, dropped, one_in, lost, delay) = (
+                relay.cut.clone(),
+                relay.dropped.clone(),
+                relay.lose_one_in.clone(),
+                relay.lost.clone(),
+                relay.delay_ms.clone(),
             );
-            std::thread::spawn(move || {
-                let mut buf = [0u8; 2048];
-                while let Ok((n, from)) = rx.recv_from(&mut buf) {
-                    *addr.lock().unwrap() = Some(from);
-                    if cut.load(Ordering::Relaxed) {
-                        dropped.fetch_add(1, Ordering::Relaxed);
-                    } else {
-                        let _ = tx.send(&buf[..n]);
-                    }
+            move |n: u64| -> Option<Instant> {
+                if cut.load(Ordering::Relaxed) {
+                    dropped.fetch_add(1, Ordering::Relaxed);
+                    return None;
                 }
-            });
-        }
+                let k = one_in.load(Ordering::Relaxed);
+                // A fixed scramble of the count, so losses come in no regular pattern.
+                if k > 0 && n.wrapping_mul(0x9E37_79B9_7F4A_7C15).rotate_left(17).is_multiple_of(k) {
+                    lost.fetch_add(1, Ordering::Relaxed);
+                    return None;
+                }
+                Some(Instant::now() + Duration::from_millis(delay.load(Ordering::Relaxed)))
+            }
+        };
         {
-            let (cut, dropped) = (cut.clone(), dropped.clone());
+            let (rx, addr, admit) = (from_vehicle.try_clone().unwrap(), vehicle_addr.clone(), admit.clone());
             std::thread::spawn(move || {
                 let mut buf = [0u8; 2048];
-                loop {
-                    let n = match to_robot.recv(&mut buf) {
-                        Ok(n) => n,
-                        // A datagram sent before the robot bound its port comes back as ICMP
-                        // "port unreachable", which a connected socket reports on its next read.
-                        Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => continue,
-                        Err(_) => break,
-                    };
-                    let to = *vehicle_addr.lock().unwrap();
-                    match to {
-                        Some(to) if !cut.load(Ordering::Relaxed) => {
-                            let _ = from_vehicle.send_to(&buf[..n], to);
-                        }
-                        _ => {
-                            dropped.fetch_add(1, Ordering::Relaxed);
-                        }
+                let mut n = 0u64;
+                while let Ok((len, from)) = rx.recv_from(&mut buf) {
+                    *addr.lock().unwrap() = Some(from);
+                    n += 1;
+                    if let Some(at) = admit(n) {
+                        let _ = to_robot_line.send((at, buf[..len].to_vec()));
                     }
                 }
             });
         }
-        Relay { cut, dropped }
+        std::thread::spawn(move || {
+            let mut buf = [0u8; 2048];
+            let mut n = 0u64;
+            loop {
+                let len = match to_robot.recv(&mut buf) {
+                    Ok(len) => len,
+                    // A datagram sent before the robot bound its port comes back as ICMP
+                    // "port unreachable", which a connected socket reports on its next read.
+                    Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => continue,
+                    Err(_) => break,
+                };
+                n += 1;
+                // Until the vehicle has sent once, there is nowhere to send to.
+                if vehicle_addr.lock().unwrap().is_none() {
+                    continue;
+                }
+                if let Some(at) = admit(n) {
+                    let _ = to_vehicle_line.send((at, buf[..len].to_vec()));
+                }
+            }
+        });
+        relay
     }
 }
 
@@ -408,4 +465,248 @@ fn a_campaign_runs_with_mavproxy_routing_between_it_and_the_served_simulator() {
     assert_eq!(complete, 2, "{csv}");
     assert_eq!(successes, 2, "the grasp works with MAVProxy in the middle: {csv}\nmavproxy: {routed}");
     assert!(routed.contains("ARMED"), "MAVProxy saw the campaign arm the vehicle: {routed}");
+}
+
+/// Collects a child's output stream line by line on a thread, so a test can wait for a line.
+fn collect(stream: impl std::io::Read + Send + 'static) -> std::sync::Arc<std::sync::Mutex<String>> {
+    use std::io::BufRead;
+    let text = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
+    let into = text.clone();
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(stream).lines().map_while(Result::ok) {
+            let mut t = into.lock().unwrap();
+            t.push_str(&line);
+            t.push('\n');
+        }
+    });
+    text
+}
+
+/// Waits until `text` holds `needle`, or panics after `secs` with what it holds.
+fn wait_for_line(text: &std::sync::Mutex<String>, needle: &str, secs: u64, what: &str) {
+    let deadline = Instant::now() + Duration::from_secs(secs);
+    while !text.lock().unwrap().contains(needle) {
+        assert!(Instant::now() < deadline, "{what}: no `{needle}` within {secs} s:\n{}", text.lock().unwrap());
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+#[test]
+fn a_reset_that_cannot_regrasp_over_mavlink_asks_a_person_and_goes_on_once_they_hand_the_rock_over() {
+    let _serial = one_at_a_time();
+    use std::io::Write;
+    let (udp, http) = (free_port(), free_tcp_port());
+    let dir = tempfile::tempdir().unwrap();
+    let exp = grasping_mavlink_experiment(dir.path(), udp, http, true);
+    // A second is too short to reach the rock, so the first trial leaves it on the floor; the
+    // regrasp, which does not know where the last reset released it, looks 0.5 m to the side.
+    let task = std::fs::read_to_string(repo().join("tasks/grasping_mavlink.yaml"))
+        .unwrap()
+        .replace("position_m: [0.24, 0.0, 0.05]", "position_m: [0.24, 0.5, 0.05]")
+        .replace("    timeout_s: 60\nreward", "    timeout_s: 1\nreward")
+        .replace(
+            "{kind: regrasp, attempts: 2, timeout_s: 60, then: ask}",
+            "{kind: regrasp, attempts: 1, timeout_s: 8, then: ask}",
+        );
+    std::fs::write(dir.path().join("task.yaml"), task).unwrap();
+    let text = std::fs::read_to_string(&exp).unwrap();
+    let text = text.replace(&format!("{}/tasks/grasping_mavlink.yaml", repo().display()), "task.yaml");
+    std::fs::write(&exp, text).unwrap();
+
+    let mut vehicle = aquabot()
+        .args(["sim", "serve", "tasks/grasping_mavlink.yaml", "--mavlink", &format!("udpout:127.0.0.1:{udp}")])
+        .args(["--duration", "300", "--http", &format!("127.0.0.1:{http}")])
+        .current_dir(repo())
+        .stdin(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let served = collect(vehicle.stderr.take().unwrap());
+    let mut run = aquabot()
+        .arg("run")
+        .arg(&exp)
+        .args(["--episodes", "2"])
+        .stdin(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let said = collect(run.stderr.take().unwrap());
+    // The second trial's reset finds the jaws empty, misses once, and asks.
+    wait_for_line(&said, "Press Enter when done", 240, "the campaign");
+    assert!(said.lock().unwrap().contains("the jaws hold nothing after 1 grasp attempt"), "{}", said.lock().unwrap());
+    // The person at the pool hands the rock over, then answers the campaign.
+    writeln!(vehicle.stdin.as_mut().unwrap(), "hand").unwrap();
+    wait_for_line(&served, "handed `rock` to the robot", 30, "sim serve");
+    writeln!(run.stdin.as_mut().unwrap(),).unwrap();
+    let status = run.wait().unwrap();
+    let _ = std::process::Command::new("kill").args(["-INT", &vehicle.id().to_string()]).status();
+    let _ = vehicle.wait();
+    assert!(status.success(), "{}\nserve: {}", said.lock().unwrap(), served.lock().unwrap());
+    let (complete, _, csv) = outcomes(dir.path());
+    assert_eq!(complete, 2, "both trials judged: {csv}");
+    let story = store_csv(
+        dir.path(),
+        "SELECT t.number, e.kind, json_extract(e.detail, '$.held'), json_extract(e.detail, '$.answer') \
+         FROM aquabot_events e JOIN trial_summary t ON t.trial_id = e.trial_id \
+         WHERE e.kind IN ('regrasp', 'operator_asked', 'operator_answered') ORDER BY t.number, e.t_s",
+    );
+    let rows: Vec<&str> = story.lines().skip(1).collect();
+    assert_eq!(
+        rows,
+        [
+            "0,regrasp,1,",
+            "1,regrasp,0,",
+            "1,regrasp,0,",
+            "1,operator_asked,,",
+            "1,operator_answered,,done",
+            "1,regrasp,1,",
+        ],
+        "held at the start; after the first trial empty, missed, asked, answered, held: {story}"
+    );
+}
+
+/// A robot whose control loop stalls once: its `send` sleeps `stall` the first time it is
+/// called `after_sends` commands into the `after_holds`-th episode boundary, as a policy step
+/// that took that long would hold up the loop.
+struct Stalling {
+    inner: Box<dyn aquabot_robot::Robot>,
+    holds: u32,
+    sends_since_hold: u64,
+    after_holds: u32,
+    after_sends: u64,
+    stall: Duration,
+    stalled_at: std::sync::Arc<std::sync::Mutex<Option<Instant>>>,
+}
+
+impl aquabot_robot::Robot for Stalling {
+    fn backend(&self) -> Backend {
+        self.inner.backend()
+    }
+    fn time_s(&self) -> f64 {
+        self.inner.time_s()
+    }
+    fn send(&mut self, cmd: &Command) -> Result<(), aquabot_robot::RobotError> {
+        self.sends_since_hold += 1;
+        let mut stalled = self.stalled_at.lock().unwrap();
+        if stalled.is_none() && self.holds == self.after_holds && self.sends_since_hold == self.after_sends {
+            *stalled = Some(Instant::now());
+            std::thread::sleep(self.stall);
+        }
+        drop(stalled);
+        self.inner.send(cmd)
+    }
+    fn advance(&mut self, dt_s: f64) -> Result<(), aquabot_robot::RobotError> {
+        self.inner.advance(dt_s)
+    }
+    fn proprioception(&mut self) -> aquabot_types::Proprioception {
+        self.inner.proprioception()
+    }
+    fn pose_estimate(&mut self) -> aquabot_types::PoseEstimate {
+        self.inner.pose_estimate()
+    }
+    fn frame(&mut self, camera: aquabot_types::CameraId) -> Option<&aquabot_types::Frame> {
+        self.inner.frame(camera)
+    }
+    fn stream_cameras(&mut self, cameras: &[aquabot_types::CameraId]) {
+        self.inner.stream_cameras(cameras)
+    }
+    fn fault(&self) -> Option<aquabot_types::Fault> {
+        self.inner.fault()
+    }
+    fn hold(&mut self) {
+        self.holds += 1;
+        self.sends_since_hold = 0;
+        self.inner.hold()
+    }
+    fn take_status_texts(&mut self) -> Vec<(String, String)> {
+        self.inner.take_status_texts()
+    }
+    fn recover(&mut self) -> Result<(), aquabot_robot::RobotError> {
+        self.inner.recover()
+    }
+}
+
+/// The rig's robots, each stalling once as [`Stalling`] says.
+struct StallingRobots {
+    inner: Box<dyn aquabot_robot::RobotFactory>,
+    stalled_at: std::sync::Arc<std::sync::Mutex<Option<Instant>>>,
+}
+
+impl aquabot_robot::RobotFactory for StallingRobots {
+    fn backend(&self) -> Backend {
+        self.inner.backend()
+    }
+    fn localisation(&self) -> aquabot_spec::rig::LocalisationMode {
+        self.inner.localisation()
+    }
+    fn onboard_resolution(&self) -> usize {
+        self.inner.onboard_resolution()
+    }
+    fn build(&self) -> Result<Box<dyn aquabot_robot::Robot>, aquabot_robot::RobotError> {
+        Ok(Box::new(Stalling {
+            inner: self.inner.build()?,
+            holds: 0,
+            sends_since_hold: 0,
+            // The second trial's reset, 3 s (300 ticks) in: on its way to the release pose.
+            after_holds: 1,
+            after_sends: 300,
+            stall: Duration::from_secs(2),
+            stalled_at: self.stalled_at.clone(),
+        }))
+    }
+    fn jaw_calibration_frames(
+        &self,
+        scene: &aquabot_spec::task::Scene,
+    ) -> Result<Option<Vec<(aquabot_types::Frame, f64)>>, aquabot_robot::RobotError> {
+        self.inner.jaw_calibration_frames(scene)
+    }
+}
+
+#[test]
+fn over_a_lossy_slow_link_a_stalled_control_loop_faults_one_trial_and_the_campaign_completes_its_budget() {
+    let _serial = one_at_a_time();
+    use std::sync::atomic::Ordering;
+    aquabot_vision::install();
+    let (relay_port, robot_port, http) = (free_port(), free_port(), free_tcp_port());
+    let dir = tempfile::tempdir().unwrap();
+    let exp_path = grasping_mavlink_experiment(dir.path(), robot_port, http, true);
+    // One datagram in ten lost and 40 ms added, each way: a poor tether or Wi-Fi topside link.
+    let relay = Relay::start(relay_port, robot_port);
+    relay.lose_one_in.store(10, Ordering::Relaxed);
+    relay.delay_ms.store(40, Ordering::Relaxed);
+    let vehicle = serve_task("tasks/grasping_mavlink.yaml", relay_port, http, 300);
+
+    let exp = aquabot_spec::load_experiment(&exp_path).unwrap();
+    let robots = aquabot_backends::for_rig(exp.rig.as_ref(), &RobotRequest::default()).unwrap();
+    let stalled_at = std::sync::Arc::new(std::sync::Mutex::new(None));
+    let robots = StallingRobots { inner: robots, stalled_at: stalled_at.clone() };
+    let halt = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let opts = aquabot_engine::workflows::campaign::RunOptions { episodes: Some(2), ..Default::default() };
+    let summary = common::rt().block_on(async {
+        let store = aquabot_store::SqliteStore::open(&dir.path().join("trials.db")).await.unwrap();
+        let mut progress = aquabot_engine::workflows::campaign::LogProgress;
+        let summary =
+            aquabot_engine::workflows::campaign::run_campaign(&exp, &store, &robots, &opts, &mut progress, halt).await;
+        store.close().await;
+        summary
+    });
+    drop(robots);
+    let log = stop(vehicle);
+    let summary = summary.unwrap_or_else(|e| panic!("{e}\nserve: {log}"));
+    assert!(!summary.interrupted);
+    assert!(stalled_at.lock().unwrap().is_some(), "the loop stalled");
+    let lost = relay.lost.load(Ordering::Relaxed);
+    assert!(lost > 50, "the link lost datagrams: {lost}");
+    let rows =
+        store_csv(dir.path(), "SELECT number, state, success, failure_reason FROM trial_summary ORDER BY number");
+    let rows: Vec<&str> = rows.lines().skip(1).collect();
+    assert_eq!(rows.len(), 3, "two judged trials and the stalled one: {rows:?}");
+    assert!(rows[0].starts_with("0,COMPLETE,1,"), "{rows:?}");
+    assert!(
+        rows[1].starts_with("1,FAIL,0,") && rows[1].contains("control stalled: no command from the control loop"),
+        "the stalled trial, caught by the watchdog: {rows:?}"
+    );
+    assert!(rows[2].starts_with("2,COMPLETE,1,"), "{rows:?}");
+    assert!(!rows.iter().any(|r| r.contains("link lost")), "the lossy link never read as lost: {rows:?}");
+    eprintln!("lost {lost} datagrams of the link; {rows:?}");
 }

@@ -12,9 +12,12 @@
 //! process, same arguments, same exit code.
 
 mod ask_cmd;
+mod operator;
 mod report_cmd;
 mod run_cmd;
 mod sql;
+
+pub(crate) use operator::terminal_operator;
 
 use std::path::PathBuf;
 use std::process::ExitCode;

@@ -14,7 +14,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use aquabot_engine::clock::SimClock;
 use aquabot_engine::episode::{run_episode, EpisodePlan};
-use aquabot_engine::workflows::campaign::{run_campaign, CampaignSummary, Progress, RunOptions, TrialReport};
+use aquabot_engine::workflows::campaign::{
+    run_campaign, CampaignSummary, OperatorHandle, Progress, RunOptions, TrialReport,
+};
 use aquabot_robot::RobotRequest;
 use aquabot_spec::Axis;
 use aquabot_store::{SqliteStore, TelemetryRow};
@@ -176,6 +178,8 @@ pub fn run(cmd: Command, bin: &Binary) -> CliResult {
                 .unwrap_or_else(|_| ProgressStyle::default_bar())
                 .progress_chars("=> "),
         );
+        let person = super::operator::Terminal { bar: Some(bar.clone()) };
+        let opts = RunOptions { operator: Some(OperatorHandle(Arc::new(person))), ..opts };
         let mut progress = Bar { bar, best: None, done: 0, successes: 0 };
         let result = run_campaign(&exp, &store, robots.as_ref(), &opts, &mut progress, stop.clone()).await;
         progress.bar.finish_and_clear();
@@ -336,6 +340,7 @@ pub fn episode(cmd: Command, bin: &Binary) -> CliResult {
         telemetry_hz: 10.0,
         record_cameras: Vec::new(),
         jaw_gauge: jaw_gauge.as_ref(),
+        operator: Some(crate::cli::terminal_operator()),
     };
     let stop = AtomicBool::new(false);
     let mut clock = SimClock::new();

@@ -93,8 +93,9 @@ pub fn serve(a: ServeArgs) -> CliResult {
     let held = a.in_gripper.or_else(|| task.spec.scene.held_at_start.clone());
     let placed = aquabot_backends::ServeScene { seed: a.seed, object_in_gripper: held };
     eprintln!("serving {} as MAVLink system {} on {} (Ctrl-C stops)", task.spec.name, a.system_id, a.url);
+    eprintln!("a line `hand [OBJECT]` here puts the object between the robot's jaws, as a pool-side helper would");
     let stream = server.as_ref().map(|s| (s, cameras.as_slice()));
-    let mut hooks = aquabot_mavlink::vehicle::NoHooks;
+    let mut hooks = Helper::on_stdin();
     let stats = aquabot_backends::serve_sim(&task.spec.scene, &placed, opts, &stop, stream, &mut hooks)
         .map_err(CliError::failed)?;
     eprintln!(
@@ -108,4 +109,41 @@ pub fn serve(a: ServeArgs) -> CliResult {
         stats.late_ticks
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// A person at the served pool: each line `hand [OBJECT]` on standard input puts the object
+/// (default: the scene's first) between the robot's jaws, and they close on it.
+struct Helper {
+    lines: std::sync::mpsc::Receiver<String>,
+}
+
+impl Helper {
+    fn on_stdin() -> Helper {
+        let (tx, lines) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            for line in std::io::stdin().lines() {
+                let Ok(line) = line else { break };
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        Helper { lines }
+    }
+}
+
+impl aquabot_mavlink::vehicle::ServeHooks for Helper {
+    fn ticked(&mut self, robot: &mut dyn aquabot_robot::Robot) {
+        while let Ok(line) = self.lines.try_recv() {
+            let mut words = line.split_whitespace();
+            match (words.next(), robot.simulation_mut()) {
+                (Some("hand"), Some(sim)) => match sim.hand_object(words.next()) {
+                    Ok(name) => eprintln!("handed `{name}` to the robot"),
+                    Err(e) => eprintln!("hand: {e}"),
+                },
+                (Some(other), _) => eprintln!("`{other}`? (`hand [OBJECT]` puts an object between the jaws)"),
+                (None, _) => {}
+            }
+        }
+    }
 }

@@ -375,6 +375,7 @@ fn a_grasping_episode_runs_on_camera_localisation_and_losing_both_cameras_stops_
         telemetry_hz: 10.0,
         record_cameras: vec![],
         jaw_gauge: None,
+        operator: None,
     };
     let mut telemetry = Vec::new();
     let r = rt().block_on(run_episode(&mut robot, &mut clock, &plan, &mut telemetry, &stop)).unwrap();
@@ -715,6 +716,7 @@ fn a_grasp_is_detected_from_the_front_camera_alone_one_latency_later() {
             telemetry_hz: 10.0,
             record_cameras: vec![],
             jaw_gauge: gauge,
+            operator: None,
         };
         let mut robot = sim_robot(SimConfig::default());
         let stop = std::sync::atomic::AtomicBool::new(false);

@@ -40,6 +40,7 @@ pub async fn measure(task: &Loaded<TaskSpec>, episodes: u32) -> Result<EngineBen
             telemetry_hz: 10.0,
             record_cameras: vec![CameraId::Top, CameraId::Front],
             jaw_gauge: None,
+            operator: None,
         };
         let mut telemetry: Vec<TelemetryRow> = Vec::new();
         let r = run_episode(robot.as_mut(), &mut clock, &plan, &mut telemetry, &stop).await?;

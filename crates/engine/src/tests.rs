@@ -180,7 +180,7 @@ fn navigate_to_reaches_its_tolerance_and_fails_at_its_timeout() {
             .unwrap()
             .spec
             .scene;
-    let mut step = reset::build(&spec, &scene, 1);
+    let mut step = reset::build(&spec, &scene, 1).expect("a plain reset step");
     let mut robot = sim_robot();
     aquabot_robot::reset_scene(robot.as_mut(), &scene, 1, None).unwrap();
     let mut rng = aquabot_types::rng::Rng::new(1);
@@ -206,7 +206,7 @@ fn navigate_to_reaches_its_tolerance_and_fails_at_its_timeout() {
     let d = ((p[0] - 0.5).powi(2) + p[1].powi(2) + (p[2] - 0.5).powi(2)).sqrt();
     assert!(d < 0.1 + 0.03, "ended {d:.3} m from the goal");
     // An unreachable goal (the robot is never stepped) fails at the timeout with a reason.
-    let mut step = reset::build(&spec, &scene, 1);
+    let mut step = reset::build(&spec, &scene, 1).expect("a plain reset step");
     step.start(robot.as_mut(), 0.0, &mut rng).unwrap();
     let far = pose([-1.5, -1.5, 0.2]);
     let mut failed = None;
@@ -232,7 +232,7 @@ fn back_off_runs_its_velocity_for_its_duration() {
             .unwrap()
             .spec
             .scene;
-    let mut step = reset::build(&spec, &scene, 1);
+    let mut step = reset::build(&spec, &scene, 1).expect("a plain reset step");
     let mut robot = sim_robot();
     let mut rng = aquabot_types::rng::Rng::new(1);
     step.start(robot.as_mut(), 10.0, &mut rng).unwrap();

@@ -84,6 +84,9 @@ pub trait Simulation {
     /// Places robot and objects per the scene, drawn from `seed`; with `object_in_gripper`, that
     /// object starts held.
     fn reset_scene(&mut self, scene: &Scene, seed: u64, object_in_gripper: Option<&str>) -> Result<(), RobotError>;
+    /// A person hands the robot an object (the one named, else the scene's first) between its
+    /// jaws, which close on it: what a pool-side helper does for a real vehicle. Returns its name.
+    fn hand_object(&mut self, name: Option<&str>) -> Result<String, RobotError>;
     /// Renders `camera` as it sees now, outside its frame rate and latency (training images).
     fn render_now(&mut self, camera: CameraId) -> Option<Frame>;
     /// What a localiser of this robot's pool cameras is built from (their exact calibration,

@@ -549,6 +549,11 @@ impl Simulation for SimRobot {
         }
     }
 
+    fn hand_object(&mut self, name: Option<&str>) -> Result<String, RobotError> {
+        let world = self.world.as_mut().ok_or_else(|| RobotError::Scene("no scene is placed".into()))?;
+        world.hand(name).map_err(RobotError::Scene)
+    }
+
     fn reset_scene(
         &mut self,
         scene: &aquabot_spec::task::Scene,

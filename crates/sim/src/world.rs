@@ -338,6 +338,27 @@ impl World {
         self.vehicle.set_payload(Some((m, r)));
     }
 
+    /// A person hands the robot an object: the one named, else the first not held. It goes
+    /// between the jaws and they close on it. Returns its name.
+    pub fn hand(&mut self, name: Option<&str>) -> Result<String, String> {
+        if let Some(h) = self.held() {
+            return Err(format!("the jaws already hold `{}`", self.objects[h].name));
+        }
+        let names = || self.objects.iter().map(|o| o.name.as_str()).collect::<Vec<_>>().join(", ");
+        let i = match name {
+            Some(n) => self
+                .objects
+                .iter()
+                .position(|o| o.name == n)
+                .ok_or_else(|| format!("no object named `{n}` in the scene (objects: {})", names()))?,
+            None if self.objects.is_empty() => return Err("the scene has no object to hand".into()),
+            None => 0,
+        };
+        self.grip(i);
+        self.gripper.rate = 0.0;
+        Ok(self.objects[i].name.clone())
+    }
+
     pub fn held(&self) -> Option<usize> {
         self.objects.iter().position(|o| o.held_offset.is_some())
     }

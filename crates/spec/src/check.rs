@@ -165,7 +165,7 @@ pub fn task(c: &mut Checker, t: &TaskSpec) {
     policy(c, "policy", &t.policy, &names);
 
     for (i, s) in t.reset.steps.iter().enumerate() {
-        reset_step(c, &format!("reset.steps[{i}]"), s, &names);
+        reset_step(c, &format!("reset.steps[{i}]"), s, &names, t);
     }
     if let Some(o) = &t.scene.held_at_start {
         names.object(c, "scene.held_at_start", o);
@@ -396,7 +396,7 @@ fn policy(c: &mut Checker, p: &str, pol: &Policy, names: &TaskNames) {
     }
 }
 
-fn reset_step(c: &mut Checker, p: &str, s: &ResetStep, names: &TaskNames) {
+fn reset_step(c: &mut Checker, p: &str, s: &ResetStep, names: &TaskNames, t: &TaskSpec) {
     match s {
         ResetStep::SceneReset { object_in_gripper } => {
             if let Some(o) = object_in_gripper {
@@ -433,6 +433,38 @@ fn reset_step(c: &mut Checker, p: &str, s: &ResetStep, names: &TaskNames) {
                 c.within(&format!("{p}.velocity.{axis}"), *v, -1.0, 1.0);
             }
             c.positive(&format!("{p}.duration_s"), *duration_s);
+        }
+        ResetStep::Regrasp { stage, timeout_s, check_s, .. } => {
+            c.positive(&format!("{p}.timeout_s"), *timeout_s);
+            let found = match stage {
+                Some(name) => t.stages.iter().find(|s| &s.name == name).or_else(|| {
+                    let known: Vec<&str> = t.stages.iter().map(|s| s.name.as_str()).collect();
+                    c.error(&format!("{p}.stage"), format!("no stage named `{name}` (stages: {})", known.join(", ")));
+                    None
+                }),
+                None => t.stages.first(),
+            };
+            let Some(found) = found else { return };
+            match &found.success {
+                Detector::GripperStall { hold_s, .. } => {
+                    if *check_s <= *hold_s {
+                        c.error(
+                            &format!("{p}.check_s"),
+                            format!(
+                                "must be longer than the stage's gripper_stall hold_s ({hold_s} s), or it never fires, got {check_s}"
+                            ),
+                        );
+                    }
+                }
+                other => c.error(
+                    stage.as_ref().map_or(p.to_string(), |_| format!("{p}.stage")).as_str(),
+                    format!(
+                        "regrasp judges the jaws by the stage's gripper_stall detector; stage `{}` succeeds on `{}`",
+                        found.name,
+                        other.kind()
+                    ),
+                ),
+            }
         }
     }
 }

@@ -482,9 +482,46 @@ pub enum ResetStep {
     Wait {
         duration_s: f64,
     },
+    /// Makes sure the jaws hold the object before the rest of the reset, as a pool with nobody
+    /// in it needs: a trial that ended without the object leaves it on the floor. Closes the
+    /// jaws and watches the stage's `gripper_stall` detector for `check_s`; if it does not fire,
+    /// runs that stage (its policy and detector, at base speed) up to `attempts` times, each
+    /// within `timeout_s`; if the jaws still hold nothing, `then: ask` pauses the campaign
+    /// until a person hands the object to the robot and says so (recorded as the trial's
+    /// `operator_asked` and `operator_answered` events), `then: fail` fails the reset attempt.
+    Regrasp {
+        /// The stage whose policy grasps and whose `gripper_stall` says the jaws hold it
+        /// (default: the first).
+        #[serde(default)]
+        stage: Option<String>,
+        #[serde(default = "regrasp_attempts")]
+        attempts: u32,
+        timeout_s: f64,
+        #[serde(default = "regrasp_check")]
+        check_s: f64,
+        #[serde(default)]
+        then: WhenEmpty,
+    },
 }
 fn yaw_tol() -> f64 {
     15.0
+}
+fn regrasp_attempts() -> u32 {
+    2
+}
+fn regrasp_check() -> f64 {
+    2.0
+}
+
+/// What a `regrasp` reset step does when its attempts left the jaws empty.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum WhenEmpty {
+    /// Pause and ask a person to hand the object to the robot (on the terminal of `aquabot run`).
+    #[default]
+    Ask,
+    /// Fail this reset attempt (the task's `reset.retries` apply).
+    Fail,
 }
 
 impl ResetStep {
@@ -495,6 +532,7 @@ impl ResetStep {
             ResetStep::Release { .. } => "release",
             ResetStep::BackOff { .. } => "back_off",
             ResetStep::Wait { .. } => "wait",
+            ResetStep::Regrasp { .. } => "regrasp",
         }
     }
 }

@@ -222,10 +222,17 @@ pub enum EventKind {
     MissedTicks,
     /// A real vehicle said something (MAVLink STATUSTEXT: `severity`, `text`).
     VehicleText,
+    /// A `regrasp` reset step judged the jaws (`attempt`: 0 for the first look, `held`, and
+    /// `reason` when an attempt failed).
+    Regrasp,
+    /// The engine asked a person for help and paused (`question`).
+    OperatorAsked,
+    /// The person answered (`answer`: `done`, `declined` or `nobody`, `waited_s`).
+    OperatorAnswered,
 }
 
 impl EventKind {
-    pub const ALL: [EventKind; 15] = [
+    pub const ALL: [EventKind; 18] = [
         EventKind::ResetStart,
         EventKind::ResetStep,
         EventKind::ResetDone,
@@ -241,6 +248,9 @@ impl EventKind {
         EventKind::Fault,
         EventKind::MissedTicks,
         EventKind::VehicleText,
+        EventKind::Regrasp,
+        EventKind::OperatorAsked,
+        EventKind::OperatorAnswered,
     ];
 
     /// The name stored in `aquabot_events.kind`.
@@ -261,6 +271,9 @@ impl EventKind {
             EventKind::Fault => "fault",
             EventKind::MissedTicks => "missed_ticks",
             EventKind::VehicleText => "vehicle_text",
+            EventKind::Regrasp => "regrasp",
+            EventKind::OperatorAsked => "operator_asked",
+            EventKind::OperatorAnswered => "operator_answered",
         }
     }
 

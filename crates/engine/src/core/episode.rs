@@ -7,12 +7,13 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use super::clock::Clock;
 use super::detect::{self, DetectorInput};
+use super::operator::{Answer, Operator};
 use super::policy::{EpisodeContext, Observation, PolicySource};
 use super::reset::{self, StepStatus};
 use super::telemetry::TelemetryOut;
 use crate::EngineError;
 use aquabot_robot::{action, CameraId, Command, Frame, PoseEstimate, Proprioception, Robot, RobotError};
-use aquabot_spec::task::{Policy as PolicySpec, Reward, TaskSpec};
+use aquabot_spec::task::{Policy as PolicySpec, ResetStep, Reward, TaskSpec, WhenEmpty};
 use aquabot_store::{Event, EventKind, TelemetryRow};
 use aquabot_types::rng::Rng;
 use aquabot_types::TICK_S;
@@ -33,6 +34,9 @@ pub struct EpisodePlan<'a> {
     /// Reads the jaw opening from the front camera, for gripper_stall with `opening:
     /// front_camera` (see [`crate::workflows::gauge::jaw_gauge`]).
     pub jaw_gauge: Option<&'a std::sync::Arc<dyn aquabot_types::JawReader>>,
+    /// Whom a `regrasp` reset step asks for help when the jaws stay empty (none: nobody, and
+    /// the reset attempt fails).
+    pub operator: Option<std::sync::Arc<dyn Operator>>,
 }
 
 /// Receives what the policy saw and did during the stages: enough to train on and to replay.
@@ -238,6 +242,32 @@ impl<'a, C: Clock> Loop<'a, C> {
         Ok(())
     }
 
+    /// Updates a success detector with what the robot reports now.
+    fn judge(
+        &mut self,
+        det: &mut dyn detect::Detector,
+        t_s: f64,
+        (proprio, pose): (&Proprioception, &PoseEstimate),
+        said: Said<'_>,
+        ctx: &EpisodeContext,
+    ) -> bool {
+        let truth = if det.needs_truth() { self.robot.privileged() } else { None };
+        let command = self.last_cmd;
+        let front = if det.needs_front() { self.robot.frame(CameraId::Front) } else { None };
+        let input = DetectorInput {
+            t_s,
+            proprio,
+            pose,
+            command: &command,
+            truth: truth.as_ref(),
+            policy_done: said.policy_done,
+            decision: said.decision,
+            context: ctx,
+            front,
+        };
+        det.update(&input)
+    }
+
     fn log_telemetry(&mut self, cmd: &Command) {
         let t_s = self.clock.now_s() - self.rec.t0;
         let proprio = self.robot.proprioception();
@@ -266,6 +296,13 @@ impl<'a, C: Clock> Loop<'a, C> {
     }
 }
 
+/// What the policy said of itself this tick, for its stage's detector.
+#[derive(Clone, Copy, Default)]
+struct Said<'a> {
+    policy_done: bool,
+    decision: Option<&'a str>,
+}
+
 /// A stage as it runs: its spec, policy and success detector.
 type Stage<'a> = (&'a aquabot_spec::task::Stage, Box<dyn super::policy::Policy>, Box<dyn detect::Detector>);
 
@@ -285,7 +322,7 @@ pub async fn run<C: Clock>(
     let task = plan.task;
     let mut stages = build_stages(robot, plan, policies)?;
     let mut lp = Loop::new(robot, clock, telemetry, stop, task, plan.telemetry_hz);
-    let attempts = match reset_with_retries(&mut lp, task, plan.seed).await {
+    let attempts = match reset_with_retries(&mut lp, plan, policies).await {
         Ok(attempts) => attempts,
         Err((attempts, (outcome, reason))) => return Ok(lp.finish(outcome, None, Some(reason), attempts)),
     };
@@ -296,8 +333,9 @@ pub async fn run<C: Clock>(
         classified: None,
         released_at: lp.released_at,
     };
+    let Reward::CompletionTime { timeout_s: episode_timeout_s, .. } = task.reward;
     for (i, stage) in stages.iter_mut().enumerate() {
-        let run = StageRun { plan, index: i, t0 };
+        let run = StageRun { plan, index: i, t0, gains: plan.gains, episode_timeout_s };
         if let Some((outcome, reason)) = run_stage(&mut lp, &run, stage, &mut ctx, recorder.as_deref_mut()).await {
             return Ok(lp.finish(outcome, None, Some(reason), attempts));
         }
@@ -306,6 +344,11 @@ pub async fn run<C: Clock>(
     let now = lp.clock.now_s();
     lp.rec.event(now, EventKind::EpisodeSuccess, serde_json::json!({"completion_time_s": completion}));
     Ok(lp.finish(Outcome::Success, Some(completion), None, attempts))
+}
+
+/// The policy spec a stage runs: its own, else the experiment's override, else the task's.
+fn stage_policy<'a>(plan: &EpisodePlan<'a>, stage: &'a aquabot_spec::task::Stage) -> &'a PolicySpec {
+    stage.policy.as_ref().or(plan.policy_override).unwrap_or(&plan.task.policy)
 }
 
 /// Builds every stage's policy and detector (a bad component is a setup error, not a failed
@@ -320,7 +363,7 @@ fn build_stages<'a>(
     let has_truth = robot.simulation().is_some();
     let mut stages = Vec::with_capacity(task.stages.len());
     for (i, stage) in task.stages.iter().enumerate() {
-        let spec = stage.policy.as_ref().or(plan.policy_override).unwrap_or(&task.policy);
+        let spec = stage_policy(plan, stage);
         let pol = policies
             .policy(i, spec, plan.task_dir, &task.scene)
             .map_err(|e| EngineError::Stage { stage: stage.name.clone(), source: e.into() })?;
@@ -349,9 +392,10 @@ fn build_stages<'a>(
 /// made and how the episode ends.
 async fn reset_with_retries<C: Clock>(
     lp: &mut Loop<'_, C>,
-    task: &TaskSpec,
-    seed: u64,
+    plan: &EpisodePlan<'_>,
+    policies: &dyn PolicySource,
 ) -> Result<u32, (u32, EarlyEnd)> {
+    let (task, seed) = (plan.task, plan.seed);
     let mut rng = Rng::derive(seed, 0x7E5E7);
     let attempts_allowed = task.reset.retries + 1;
     let mut attempts = 0;
@@ -359,7 +403,7 @@ async fn reset_with_retries<C: Clock>(
         attempts += 1;
         let now = lp.clock.now_s();
         lp.rec.event(now, EventKind::ResetStart, serde_json::json!({"attempt": attempts}));
-        match run_reset(lp, task, seed.wrapping_add(attempts as u64 - 1), &mut rng).await {
+        match run_reset(lp, plan, policies, seed.wrapping_add(attempts as u64 - 1), &mut rng).await {
             Ok(()) => {
                 let now = lp.clock.now_s();
                 lp.rec.event(now, EventKind::ResetDone, serde_json::json!({"attempt": attempts}));
@@ -385,12 +429,24 @@ async fn reset_with_retries<C: Clock>(
     }
 }
 
-/// Where a stage sits in its episode.
+/// Where a stage sits in its episode, and how it is driven.
 struct StageRun<'p, 'a> {
     plan: &'p EpisodePlan<'a>,
     index: usize,
     /// When the first stage started (the episode's completion clock).
     t0: f64,
+    /// The speed gains its policy's actions are scaled by (a reset's regrasp: base speed).
+    gains: [f64; 6],
+    /// It fails when `t0` is this far behind.
+    episode_timeout_s: f64,
+}
+
+/// How driving a stage ended.
+enum Driven {
+    Succeeded,
+    StageTimeout,
+    EpisodeTimeout,
+    Ended(EarlyEnd),
 }
 
 /// Frames reused across control steps: the policy's cameras and the recorder's.
@@ -400,19 +456,50 @@ struct FrameBuffers {
     recorded: Vec<Frame>,
 }
 
-/// One stage, closed loop: the policy at its control rate, its chunk executed one action per
-/// control period, the detector and the timeouts every tick. `None` when the stage succeeded.
+/// One stage of the episode: [`drive`] with the stage's events around it. `None` when the
+/// stage succeeded.
 async fn run_stage<'r, C: Clock>(
+    lp: &mut Loop<'_, C>,
+    run: &StageRun<'_, '_>,
+    stage: &mut Stage<'_>,
+    ctx: &mut EpisodeContext,
+    recorder: Option<&mut (dyn EpisodeRecorder + 'r)>,
+) -> Option<EarlyEnd> {
+    let (spec, pol, _) = stage;
+    let stage_t0 = lp.clock.now_s();
+    lp.rec.event(stage_t0, EventKind::StageStart, serde_json::json!({"stage": spec.name, "policy": pol.kind()}));
+    let (name, timeout_s) = (spec.name.clone(), spec.timeout_s);
+    match drive(lp, run, stage, ctx, recorder).await {
+        Driven::Succeeded => {
+            let now = lp.clock.now_s();
+            lp.rec.event(now, EventKind::StageSuccess, serde_json::json!({"stage": name, "t_stage_s": now - stage_t0}));
+            None
+        }
+        Driven::StageTimeout => {
+            let now = lp.clock.now_s();
+            lp.rec.event(now, EventKind::StageTimeout, serde_json::json!({"stage": name}));
+            Some((Outcome::Failure, format!("timeout: stage `{name}` did not succeed within {timeout_s} s")))
+        }
+        Driven::EpisodeTimeout => {
+            let now = lp.clock.now_s();
+            lp.rec.event(now, EventKind::EpisodeTimeout, serde_json::json!({"stage": name}));
+            Some((Outcome::Failure, format!("timeout: the episode exceeded the reward's {} s", run.episode_timeout_s)))
+        }
+        Driven::Ended(end) => Some(end),
+    }
+}
+
+/// A stage, closed loop: the policy at its control rate, its chunk executed one action per
+/// control period at the run's gains, the detector and the timeouts every tick.
+async fn drive<'r, C: Clock>(
     lp: &mut Loop<'_, C>,
     run: &StageRun<'_, '_>,
     (stage, pol, det): &mut Stage<'_>,
     ctx: &mut EpisodeContext,
     mut recorder: Option<&mut (dyn EpisodeRecorder + 'r)>,
-) -> Option<EarlyEnd> {
+) -> Driven {
     let (plan, i, t0) = (run.plan, run.index, run.t0);
-    let Reward::CompletionTime { timeout_s: episode_timeout, .. } = plan.task.reward;
     let stage_t0 = lp.clock.now_s();
-    lp.rec.event(stage_t0, EventKind::StageStart, serde_json::json!({"stage": stage.name, "policy": pol.kind()}));
     pol.start(plan.seed ^ (i as u64 + 1).wrapping_mul(0xA5A5));
     det.reset();
     let needs = pol.needs();
@@ -420,7 +507,7 @@ async fn run_stage<'r, C: Clock>(
     let mut frames = FrameBuffers::default();
     let mut chunk: Vec<[f64; action::DIM]> = Vec::new();
     let mut next = 0usize;
-    let mut cmd = Command { action: [0.0; action::DIM], speed_gains: plan.gains, thrust_cap: 1.0 };
+    let mut cmd = Command { action: [0.0; action::DIM], speed_gains: run.gains, thrust_cap: 1.0 };
     let mut k = 0u64;
     loop {
         if k.is_multiple_of(ticks_per_step) {
@@ -459,7 +546,7 @@ async fn run_stage<'r, C: Clock>(
         }
         k += 1;
         if let Err(e) = lp.tick(cmd, true).await {
-            return Some(match e {
+            return Driven::Ended(match e {
                 TickEnd::Interrupted => (Outcome::Interrupted, "interrupted".into()),
                 TickEnd::Fault(reason) => {
                     let now = lp.clock.now_s();
@@ -474,37 +561,16 @@ async fn run_stage<'r, C: Clock>(
         if let Some(r) = recorder.as_deref_mut() {
             r.tick(i, now - t0, &lp.last_cmd, &proprio, &pose);
         }
-        let truth = if det.needs_truth() { lp.robot.privileged() } else { None };
-        let front = if det.needs_front() { lp.robot.frame(CameraId::Front) } else { None };
         let decision = pol.decision();
-        let input = DetectorInput {
-            t_s: now - t0,
-            proprio: &proprio,
-            pose: &pose,
-            command: &lp.last_cmd,
-            truth: truth.as_ref(),
-            policy_done: pol.done(),
-            decision: decision.as_deref(),
-            context: ctx,
-            front,
-        };
-        if det.update(&input) {
-            lp.rec.event(
-                now,
-                EventKind::StageSuccess,
-                serde_json::json!({"stage": stage.name, "t_stage_s": now - stage_t0}),
-            );
-            return None;
+        let said = Said { policy_done: pol.done(), decision: decision.as_deref() };
+        if lp.judge(det.as_mut(), now - t0, (&proprio, &pose), said, ctx) {
+            return Driven::Succeeded;
         }
         if now - stage_t0 > stage.timeout_s {
-            let reason = format!("timeout: stage `{}` did not succeed within {} s", stage.name, stage.timeout_s);
-            lp.rec.event(now, EventKind::StageTimeout, serde_json::json!({"stage": stage.name}));
-            return Some((Outcome::Failure, reason));
+            return Driven::StageTimeout;
         }
-        if now - t0 > episode_timeout {
-            let reason = format!("timeout: the episode exceeded the reward's {episode_timeout} s");
-            lp.rec.event(now, EventKind::EpisodeTimeout, serde_json::json!({"stage": stage.name}));
-            return Some((Outcome::Failure, reason));
+        if now - t0 > run.episode_timeout_s {
+            return Driven::EpisodeTimeout;
         }
     }
 }
@@ -535,13 +601,32 @@ fn refresh_frames(robot: &mut dyn Robot, cameras: &[CameraId], frames: &mut Vec<
     frames.sort_by_key(|f| cameras.iter().position(|c| *c == f.camera));
 }
 
-async fn run_reset<C: Clock>(lp: &mut Loop<'_, C>, task: &TaskSpec, seed: u64, rng: &mut Rng) -> Result<(), TickEnd> {
+async fn run_reset<C: Clock>(
+    lp: &mut Loop<'_, C>,
+    plan: &EpisodePlan<'_>,
+    policies: &dyn PolicySource,
+    seed: u64,
+    rng: &mut Rng,
+) -> Result<(), TickEnd> {
+    let task = plan.task;
     for (i, spec) in task.reset.steps.iter().enumerate() {
-        let mut step = reset::build(spec, &task.scene, seed);
         let now = lp.clock.now_s();
-        lp.rec.event(now, EventKind::ResetStep, serde_json::json!({"index": i, "kind": step.kind()}));
+        lp.rec.event(now, EventKind::ResetStep, serde_json::json!({"index": i, "kind": spec.kind()}));
+        let Some(mut step) = reset::build(spec, &task.scene, seed) else {
+            if let ResetStep::Regrasp { stage, attempts, timeout_s, check_s, then } = spec {
+                let how = Regrasp {
+                    stage: stage.as_deref(),
+                    attempts: *attempts,
+                    timeout_s: *timeout_s,
+                    check_s: *check_s,
+                    then: *then,
+                };
+                regrasp(lp, plan, policies, &how).await?;
+            }
+            continue;
+        };
         step.start(lp.robot, now, rng).map_err(|e| TickEnd::Fault(e.to_string()))?;
-        if matches!(spec, aquabot_spec::task::ResetStep::Release { .. }) {
+        if matches!(spec, ResetStep::Release { .. }) {
             lp.released_at = Some(lp.robot.pose_estimate());
         }
         loop {
@@ -559,4 +644,160 @@ async fn run_reset<C: Clock>(lp: &mut Loop<'_, C>, task: &TaskSpec, seed: u64, r
         }
     }
     Ok(())
+}
+
+/// A `regrasp` reset step's settings (see [`ResetStep::Regrasp`]).
+struct Regrasp<'s> {
+    stage: Option<&'s str>,
+    attempts: u32,
+    timeout_s: f64,
+    check_s: f64,
+    then: WhenEmpty,
+}
+
+/// Makes sure the jaws hold the object: looks, grasps again with the stage's policy at base
+/// speed, then asks a person. Every look and attempt is a `regrasp` event.
+async fn regrasp<C: Clock>(
+    lp: &mut Loop<'_, C>,
+    plan: &EpisodePlan<'_>,
+    policies: &dyn PolicySource,
+    how: &Regrasp<'_>,
+) -> Result<(), TickEnd> {
+    let task = plan.task;
+    let index = how.stage.and_then(|n| task.stages.iter().position(|s| s.name == n)).unwrap_or(0);
+    let Some(stage) = task.stages.get(index) else {
+        return Err(TickEnd::Fault("regrasp: the task has no stage to grasp with".into()));
+    };
+    let env = detect::DetectorEnv { has_truth: lp.robot.simulation().is_some(), jaw_gauge: plan.jaw_gauge };
+    let setup = |e: String| TickEnd::Fault(format!("regrasp with stage `{}`: {e}", stage.name));
+    let mut det = detect::build(&stage.success, &env).map_err(|e| setup(e.to_string()))?;
+    // Where the last episode released the object is not this episode's to know: the policy
+    // aims where its spec says.
+    let mut ctx = EpisodeContext {
+        pool_m: task.scene.pool.size_m,
+        zones: task.scene.zones.clone(),
+        classified: None,
+        released_at: None,
+    };
+    let looked = |lp: &mut Loop<'_, C>, attempt: u32, held: bool, reason: Option<&str>| {
+        let now = lp.clock.now_s();
+        let detail = serde_json::json!({"attempt": attempt, "held": held, "reason": reason});
+        lp.rec.event(now, EventKind::Regrasp, detail);
+        held
+    };
+    let held = jaws_hold(lp, det.as_mut(), how.check_s, &ctx).await?;
+    if looked(lp, 0, held, None) {
+        return Ok(());
+    }
+    for attempt in 1..=how.attempts {
+        let pol = policies
+            .policy(index, stage_policy(plan, stage), plan.task_dir, &task.scene)
+            .map_err(|e| setup(e.to_string()))?;
+        let t0 = lp.clock.now_s();
+        let run = StageRun { plan, index, t0, gains: [1.0; 6], episode_timeout_s: how.timeout_s };
+        let within = aquabot_spec::task::Stage { timeout_s: how.timeout_s, ..stage.clone() };
+        let mut running: Stage<'_> = (&within, pol, det);
+        let driven = drive(lp, &run, &mut running, &mut ctx, None).await;
+        det = running.2;
+        match driven {
+            Driven::Succeeded => {
+                looked(lp, attempt, true, None);
+                return Ok(());
+            }
+            Driven::StageTimeout | Driven::EpisodeTimeout => {
+                let reason = format!("no grasp within {} s", how.timeout_s);
+                looked(lp, attempt, false, Some(&reason));
+            }
+            Driven::Ended((Outcome::Interrupted, _)) => return Err(TickEnd::Interrupted),
+            Driven::Ended((_, reason)) => return Err(TickEnd::Fault(format!("regrasp: {reason}"))),
+        }
+    }
+    let tried = match how.attempts {
+        0 => String::new(),
+        n => format!(" after {n} grasp attempt{}", if n == 1 { "" } else { "s" }),
+    };
+    if how.then == WhenEmpty::Fail {
+        return Err(TickEnd::Fault(format!("regrasp: the jaws hold nothing{tried}")));
+    }
+    let question = format!(
+        "task {}: the jaws hold nothing{tried}. Hand the object to the robot (between its jaws), then answer",
+        task.name
+    );
+    match ask(lp, plan.operator.as_ref(), &question).await? {
+        Answer::Done => {}
+        Answer::Declined => {
+            return Err(TickEnd::Fault(format!("regrasp: the jaws hold nothing{tried}, and the person declined")))
+        }
+        Answer::Nobody(why) => {
+            return Err(TickEnd::Fault(format!(
+                "regrasp: the jaws hold nothing{tried}, and nobody could be asked ({why})"
+            )))
+        }
+    }
+    let held = jaws_hold(lp, det.as_mut(), how.check_s, &ctx).await?;
+    if looked(lp, how.attempts + 1, held, (!held).then_some("still empty after the person answered")) {
+        Ok(())
+    } else {
+        Err(TickEnd::Fault(format!("regrasp: the jaws hold nothing after the person answered{tried}")))
+    }
+}
+
+/// Closes the jaws and holds still for up to `check_s`: whether the detector says they hold
+/// something.
+async fn jaws_hold<C: Clock>(
+    lp: &mut Loop<'_, C>,
+    det: &mut dyn detect::Detector,
+    check_s: f64,
+    ctx: &EpisodeContext,
+) -> Result<bool, TickEnd> {
+    det.reset();
+    let mut close = [0.0; action::DIM];
+    close[action::CLOSE] = 1.0;
+    let cmd = Command { action: close, speed_gains: [1.0; 6], thrust_cap: 1.0 };
+    let t0 = lp.clock.now_s();
+    while lp.clock.now_s() - t0 < check_s {
+        lp.tick(cmd, false).await?;
+        let now = lp.clock.now_s();
+        let (proprio, pose) = (lp.robot.proprioception(), lp.robot.pose_estimate());
+        if lp.judge(det, now - t0, (&proprio, &pose), Said::default(), ctx) {
+            return Ok(true);
+        }
+    }
+    Ok(false)
+}
+
+/// Asks the operator, holding the robot still meanwhile; Ctrl-C stops the wait.
+async fn ask<C: Clock>(
+    lp: &mut Loop<'_, C>,
+    operator: Option<&std::sync::Arc<dyn Operator>>,
+    question: &str,
+) -> Result<Answer, TickEnd> {
+    let asked = lp.clock.now_s();
+    lp.rec.event(asked, EventKind::OperatorAsked, serde_json::json!({"question": question}));
+    let started = std::time::Instant::now();
+    let answer = match operator {
+        None => Answer::Nobody("no operator was given to this run".into()),
+        Some(op) => {
+            lp.robot.hold();
+            let (op, q) = (op.clone(), question.to_string());
+            let mut waiting = tokio::task::spawn_blocking(move || op.ask(&q));
+            loop {
+                tokio::select! {
+                    answer = &mut waiting => {
+                        break answer.unwrap_or_else(|e| Answer::Nobody(format!("the question's thread failed: {e}")));
+                    }
+                    () = tokio::time::sleep(std::time::Duration::from_millis(100)) => {
+                        if lp.stop.load(Ordering::Relaxed) {
+                            return Err(TickEnd::Interrupted);
+                        }
+                    }
+                }
+            }
+        }
+    };
+    let now = lp.clock.now_s();
+    let waited_s = started.elapsed().as_secs_f64();
+    let detail = serde_json::json!({"answer": answer.name(), "waited_s": waited_s, "why": match &answer { Answer::Nobody(w) => Some(w.as_str()), _ => None }});
+    lp.rec.event(now, EventKind::OperatorAnswered, detail);
+    Ok(answer)
 }

@@ -25,9 +25,10 @@ pub trait ResetAction: Send {
     fn step(&mut self, t_s: f64, pose: &PoseEstimate, proprio: &Proprioception) -> StepStatus;
 }
 
-/// Builds a reset step from its spec.
-pub fn build(spec: &task::ResetStep, scene: &Scene, seed: u64) -> Box<dyn ResetAction> {
-    match spec {
+/// Builds a reset step from its spec; `None` for `regrasp`, which runs a stage's policy and
+/// detector and so is the episode loop's own (`episode.rs`, `regrasp`).
+pub fn build(spec: &task::ResetStep, scene: &Scene, seed: u64) -> Option<Box<dyn ResetAction>> {
+    Some(match spec {
         task::ResetStep::SceneReset { object_in_gripper } => {
             Box::new(SceneReset { scene: scene.clone(), seed, object_in_gripper: object_in_gripper.clone() })
         }
@@ -59,7 +60,8 @@ pub fn build(spec: &task::ResetStep, scene: &Scene, seed: u64) -> Box<dyn ResetA
         task::ResetStep::Wait { duration_s } => {
             Box::new(Timed { kind: "wait", action: [0.0; action::DIM], duration_s: *duration_s, started_s: 0.0 })
         }
-    }
+        task::ResetStep::Regrasp { .. } => return None,
+    })
 }
 
 /// Places robot and objects per the scene (simulators; a real backend reports it unsupported).

@@ -251,6 +251,7 @@ pub async fn teleop_session<C: Clock>(
             telemetry_hz: 1.0,
             record_cameras: DEMO_CAMERAS.to_vec(),
             jaw_gauge: None,
+            operator: None,
         };
         let mut rec = DemoRecorder::default();
         let mut telemetry: Vec<TelemetryRow> = Vec::new();

@@ -12,6 +12,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use crate::core::clock::RobotClock;
+use crate::core::operator::Operator;
 use crate::core::telemetry::spawn_writer;
 use crate::episode::{run_episode, EpisodePlan, EpisodeResult, Outcome};
 use crate::{EngineError, ExperimentError};
@@ -45,6 +46,18 @@ pub struct RunOptions {
     pub study: Option<String>,
     /// Overrides the experiment's `confirm.episodes` (0: no confirmation).
     pub confirm: Option<u32>,
+    /// Whom a reset asks for help (`regrasp` with `then: ask`); none: nobody.
+    pub operator: Option<OperatorHandle>,
+}
+
+/// The person a campaign may ask, as options carry it.
+#[derive(Clone)]
+pub struct OperatorHandle(pub Arc<dyn Operator>);
+
+impl std::fmt::Debug for OperatorHandle {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("OperatorHandle")
+    }
 }
 
 impl Default for RunOptions {
@@ -59,6 +72,7 @@ impl Default for RunOptions {
             variant: None,
             study: None,
             confirm: None,
+            operator: None,
         }
     }
 }
@@ -364,6 +378,7 @@ where
         localisation,
         jaw_gauges: &jaw_gauges,
         telemetry_hz: opts.telemetry_hz,
+        operator: opts.operator.clone().map(|o| o.0),
         stop: &stop,
         consecutive_failures: 0,
         max_consecutive_failures: opts.max_consecutive_failures,
@@ -555,6 +570,7 @@ struct Trials<'a, S> {
     localisation: &'a str,
     jaw_gauges: &'a [Option<std::sync::Arc<dyn aquabot_types::JawReader>>],
     telemetry_hz: f64,
+    operator: Option<Arc<dyn Operator>>,
     stop: &'a Arc<AtomicBool>,
     consecutive_failures: u32,
     max_consecutive_failures: u32,
@@ -603,6 +619,7 @@ impl<S: TrialStore + Clone + 'static> Trials<'_, S> {
             telemetry_hz: self.telemetry_hz,
             record_cameras: Vec::new(),
             jaw_gauge: self.jaw_gauges[t.arm.task].as_ref(),
+            operator: self.operator.clone(),
         };
         let (result, outcome) = run_trial(self.store, trial, robot, clock, &plan, &task.spec, self.stop).await?;
         progress.trial_finished(&TrialReport::of(trial.number, t.mode, t.arm, t.params, &outcome));

@@ -70,6 +70,7 @@ pub async fn collect_held_frames(
             telemetry_hz: 1.0,
             record_cameras: Vec::new(),
             jaw_gauge: jaw_gauge.as_ref(),
+            operator: None,
         };
         let result = run_episode(robot.as_mut(), &mut SimClock::new(), &plan, &mut Vec::new(), &stop).await?;
         let truth = robot.privileged().ok_or_else(no_sim)?;

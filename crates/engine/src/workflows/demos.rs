@@ -346,6 +346,7 @@ pub async fn collect(
             telemetry_hz: 1.0,
             record_cameras: DEMO_CAMERAS.to_vec(),
             jaw_gauge: None,
+            operator: None,
         };
         let mut rec = DemoRecorder { label: factory.is_some().then(|| label.clone()), ..Default::default() };
         let mut telemetry: Vec<TelemetryRow> = Vec::new();
@@ -423,6 +424,7 @@ pub async fn replay(
         telemetry_hz: 1.0,
         record_cameras: Vec::new(),
         jaw_gauge: None,
+        operator: None,
     };
     let recorded = steps.to_vec();
     let factory = move |stage: usize| -> Box<dyn Policy> { Box::new(Replay { steps: recorded.clone(), stage }) };
