@@ -93,13 +93,21 @@ fn the_engines_robot_factory_drives_the_served_simulator_through_a_mavlink_rig()
             "name: served\nbackend: mavlink\nlocalisation: cameras\nmavlink: {{url: \"udpin:127.0.0.1:{port}\"}}\n\
              marker: {{id: 0, side_m: 0.3, centre_body_m: [0.0, 0.0, 0.072]}}\n\
              pool_cameras:\n  - {{name: pool_left, source: \"http://127.0.0.1:{http}/pool_left.mjpg\", calibration: {0}/pool_left.yaml}}\n  \
-             - {{name: pool_right, source: \"http://127.0.0.1:{http}/pool_right.mjpg\", calibration: {0}/pool_right.yaml}}\n",
+             - {{name: pool_right, source: \"http://127.0.0.1:{http}/pool_right.mjpg\", calibration: {0}/pool_right.yaml}}\n\
+             onboard_cameras:\n  - {{camera: front, source: \"http://127.0.0.1:{http}/front.mjpg\", latency_ms: 700}}\n",
             calib.display()
         ),
     )
     .unwrap();
     let rig = aquabot_spec::load_rig(&rig_path).unwrap();
-    let vehicle = serve(port, http, 30);
+    let vehicle = aquabot()
+        .args(["sim", "serve", "tasks/grasping.yaml", "--mavlink", &format!("udpout:127.0.0.1:{port}")])
+        .args(["--duration", "30", "--http", &format!("127.0.0.1:{http}")])
+        .args(["--cameras", "pool_left,pool_right,front"])
+        .current_dir(repo())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
     let robots = aquabot_backends::for_rig(Some(&rig), &RobotRequest::default()).unwrap();
     assert_eq!(robots.backend(), Backend::Mavlink);
     let mut robot = robots.build().expect("connects, sets MANUAL, arms");
@@ -119,8 +127,10 @@ fn the_engines_robot_factory_drives_the_served_simulator_through_a_mavlink_rig()
     assert_eq!(fix.quality, aquabot_types::FixQuality::Good, "a fix from the served cameras");
     let [x, y, z] = fix.position_m;
     assert!(x.abs() < 0.4 && y.abs() < 0.4 && (0.3..0.7).contains(&z), "fix in the start region: {:?}", fix.position_m);
-    // Dive with the jaws opening, then close them: depth and the servo follow over the wire.
+    // Dive with the jaws opening, then close them: depth and the servo follow over the wire,
+    // and the front camera, streamed beside the link, sees the jaws move.
     let start = robot.proprioception();
+    let mut captures = std::collections::BTreeSet::new();
     let mut run = |heave: f64, grip: usize, secs: u64| {
         let mut cmd = Command::IDLE;
         cmd.action[action::HEAVE] = heave;
@@ -129,13 +139,29 @@ fn the_engines_robot_factory_drives_the_served_simulator_through_a_mavlink_rig()
         while Instant::now() < end {
             robot.send(&cmd).unwrap();
             robot.advance(0.01).unwrap();
+            if let Some(f) = robot.frame(aquabot_types::CameraId::Front) {
+                captures.insert((f.captured_s * 1e3) as i64);
+            }
             std::thread::sleep(Duration::from_millis(10));
         }
-        robot.proprioception()
+        (robot.proprioception(), robot.frame(aquabot_types::CameraId::Front).cloned())
     };
-    let opened = run(-0.6, action::OPEN, 2);
-    let closed = run(0.0, action::CLOSE, 2);
+    let (opened, open_view) = run(-0.6, action::OPEN, 2);
+    // The front camera's 700 ms latency: wait that long again so its frames show the jaws shut.
+    let (closed, closed_view) = run(0.0, action::CLOSE, 3);
     robot.hold();
+    let (open_view, closed_view) = (open_view.expect("front frames"), closed_view.expect("front frames"));
+    assert_eq!(open_view.camera, aquabot_types::CameraId::Front);
+    assert_eq!((open_view.width, open_view.height), (closed_view.width, closed_view.height));
+    assert_eq!(open_view.rgb.len(), open_view.width * open_view.height * 3);
+    assert!((open_view.available_s - open_view.captured_s - 0.7).abs() < 1e-9, "the rig's latency");
+    assert!(captures.len() >= 20, "new frames kept coming (10 Hz for 5 s): {}", captures.len());
+    let changed = open_view.rgb.iter().zip(&closed_view.rgb).filter(|(a, b)| a.abs_diff(**b) > 40).count();
+    assert!(
+        changed * 100 > open_view.rgb.len(),
+        "the jaws moved in view: {changed} of {} bytes changed",
+        open_view.rgb.len()
+    );
     drop(robot);
     let log = stop(vehicle);
     assert!(opened.depth_m > start.depth_m + 0.1, "dived: {:.3} -> {:.3} m\n{log}", start.depth_m, opened.depth_m);

@@ -131,3 +131,34 @@ impl Drop for CameraFeed {
         }
     }
 }
+
+/// One of the vehicle's own cameras, from the rig's `onboard_cameras`: an OpenCV stream decoded
+/// on its own thread.
+pub struct OnboardFeed {
+    source: VideoCaptureSource,
+}
+
+impl OnboardFeed {
+    /// Opens the camera's source (any `VideoCapture` source: a device, a URL, a GStreamer
+    /// pipeline, a file played in real time).
+    pub fn open(
+        spec: &aquabot_spec::rig::OnboardCameraSpec,
+        id: aquabot_robot::CameraId,
+    ) -> Result<Self, PerceptionError> {
+        use aquabot_perception::source::{CaptureOptions, StreamLocation};
+        let options = CaptureOptions { size: spec.size.map(|[w, h]| (w, h)), realtime: true, camera: id };
+        let source = VideoCaptureSource::open(id.name(), &StreamLocation::parse(&spec.source), options)?;
+        Ok(OnboardFeed { source })
+    }
+}
+
+impl aquabot_robot::FrameFeed for OnboardFeed {
+    fn take_newest(&mut self) -> Result<Option<aquabot_robot::Frame>, String> {
+        match self.source.latest() {
+            Ok(Some(f)) => Ok(Some(f.frame)),
+            Ok(None) if self.source.stats().ended => Err(format!("camera `{}`: the stream ended", self.source.name())),
+            Ok(None) => Ok(None),
+            Err(e) => Err(e.to_string()),
+        }
+    }
+}

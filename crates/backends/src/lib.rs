@@ -128,7 +128,18 @@ impl RobotFactory for MavlinkRobots {
         let robot = MavlinkRobot::connect(&self.link).map_err(|e| RobotError::Connect(e.to_string()))?;
         let feed = feed::CameraFeed::open(&self.rig)
             .map_err(|e| RobotError::Connect(format!("pool cameras of {}: {e}", self.rig.path.display())))?;
-        Ok(Box::new(robot.with_pose_feed(Box::new(feed))))
+        let mut robot = robot.with_pose_feed(Box::new(feed));
+        for cam in &self.rig.spec.onboard_cameras {
+            let id = match cam.camera {
+                aquabot_spec::task::CameraName::Front => CameraId::Front,
+                aquabot_spec::task::CameraName::Top => CameraId::Top,
+            };
+            let onboard = feed::OnboardFeed::open(cam, id).map_err(|e| {
+                RobotError::Connect(format!("onboard camera `{}` of {}: {e}", id.name(), self.rig.path.display()))
+            })?;
+            robot = robot.with_camera(id, Box::new(onboard), cam.latency_ms / 1e3);
+        }
+        Ok(Box::new(robot))
     }
     fn jaw_calibration_frames(&self, _scene: &Scene) -> Result<Option<Vec<(Frame, f64)>>, RobotError> {
         Ok(None)

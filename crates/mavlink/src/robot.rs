@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 
 use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage, MavResult};
 
-use aquabot_robot::{PoseFeed, Robot};
+use aquabot_robot::{FrameFeed, PoseFeed, Robot};
 use aquabot_spec::rig::{DepthSource, FlightMode, MavlinkSpec};
 use aquabot_types::{Backend, CameraId, Command, Fault, FixQuality, Frame, PoseEstimate, Proprioception, RobotError};
 
@@ -74,11 +74,26 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
+/// An onboard frame older than this (since it arrived) is no frame: its stream stopped.
+const STALE_FRAME_S: f64 = 1.0;
+
+/// One of the vehicle's own cameras: its feed, how old a frame is when it arrives, the newest.
+struct Onboard {
+    id: CameraId,
+    feed: Box<dyn FrameFeed>,
+    latency_s: f64,
+    newest: Option<Frame>,
+    /// The feed's error, logged once.
+    failed: bool,
+}
+
 /// A vehicle over MAVLink.
 pub struct MavlinkRobot {
     link: Link,
     /// The pool cameras' fix, where the rig gives a feed.
     pose: Option<Box<dyn PoseFeed>>,
+    /// The vehicle's own cameras the rig streams, and the newest frame of each.
+    cameras: Vec<Onboard>,
     shared: Arc<Shared>,
     threads: Vec<JoinHandle<()>>,
     started: Instant,
@@ -107,7 +122,8 @@ impl MavlinkRobot {
                 move || drive(&link, &shared)
             })?,
         ];
-        let mut robot = MavlinkRobot { link, pose: None, shared, threads, started: Instant::now() };
+        let mut robot =
+            MavlinkRobot { link, pose: None, cameras: Vec::new(), shared, threads, started: Instant::now() };
         let within = robot.timeout();
         robot.wait_for("HEARTBEAT from the vehicle", within, |t| t.heartbeats > 0)?;
         let mode = ardusub::mode_command(spec.target_system, spec.target_component, spec.mode);
@@ -181,6 +197,13 @@ impl MavlinkRobot {
     /// Takes its pose fix from `feed` (the rig's pool cameras).
     pub fn with_pose_feed(mut self, feed: Box<dyn PoseFeed>) -> Self {
         self.pose = Some(feed);
+        self
+    }
+
+    /// Takes camera `id`'s frames from `feed`, each captured `latency_s` before it arrived.
+    pub fn with_camera(mut self, id: CameraId, feed: Box<dyn FrameFeed>, latency_s: f64) -> Self {
+        self.cameras.retain(|c| c.id != id);
+        self.cameras.push(Onboard { id, feed, latency_s, newest: None, failed: false });
         self
     }
 
@@ -396,8 +419,26 @@ impl Robot for MavlinkRobot {
             }
         }
     }
-    fn frame(&mut self, _camera: CameraId) -> Option<&Frame> {
-        None
+    fn frame(&mut self, camera: CameraId) -> Option<&Frame> {
+        let now = self.started.elapsed().as_secs_f64();
+        let cam = self.cameras.iter_mut().find(|c| c.id == camera)?;
+        match cam.feed.take_newest() {
+            Ok(Some(mut f)) => {
+                // On this robot's clock: it arrived now, and was exposed its latency before.
+                f.camera = camera;
+                f.available_s = now;
+                f.captured_s = now - cam.latency_s;
+                cam.newest = Some(f);
+            }
+            Ok(None) => {}
+            Err(e) if !cam.failed => {
+                tracing::warn!(camera = camera.name(), error = %e, "onboard camera stopped");
+                cam.failed = true;
+            }
+            Err(_) => {}
+        }
+        // A stream that stopped gives no frame: a policy must not act on an old one forever.
+        cam.newest.as_ref().filter(|f| now - f.available_s < STALE_FRAME_S)
     }
     fn stream_cameras(&mut self, _cameras: &[CameraId]) {}
     fn fault(&self) -> Option<Fault> {

@@ -75,6 +75,14 @@ pub trait PoseFeed: Send {
     fn latest(&mut self, imu: &Proprioception) -> PoseEstimate;
 }
 
+/// A camera of the vehicle's own that does not come over its telemetry link (a real vehicle's
+/// video stream), decoded on its own thread so the control loop only takes the newest.
+pub trait FrameFeed: Send {
+    /// The newest frame that arrived since the last call, if any (its times are the caller's to
+    /// set: the feed knows only when it arrived). An `Err` says the stream stopped, and why.
+    fn take_newest(&mut self) -> Result<Option<Frame>, String>;
+}
+
 /// What only a simulator can do.
 pub trait Simulation {
     /// Whether a scene has been placed (before that there is nothing to be true about).

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use super::common::{Axis, Region, Vec3};
 use super::experiment::{EpsilonSchedule, ExperimentKind, ExperimentSpec};
-use super::task::{Detector, Policy, ResetStep, Skill, Spawn, TaskSpec, ZoneKind, BIN_FOR_CLASS};
+use super::task::{CameraName, Detector, Policy, ResetStep, Skill, Spawn, TaskSpec, ZoneKind, BIN_FOR_CLASS};
 use super::yaml::{self, Node};
 use super::{SpecError, SpecErrors};
 
@@ -757,6 +757,22 @@ pub fn rig(c: &mut Checker<'_>, r: &super::rig::RigSpec) {
             }
         }
     }
+    c.unique(|i| format!("onboard_cameras[{i}].camera"), r.onboard_cameras.iter().map(|o| o.camera.name()));
+    for (i, cam) in r.onboard_cameras.iter().enumerate() {
+        let p = format!("onboard_cameras[{i}]");
+        if r.backend == RigBackend::Sim {
+            c.error(&p, "the simulator renders its own onboard cameras: onboard_cameras are a real vehicle's");
+        }
+        if cam.source.trim().is_empty() {
+            c.error(&format!("{p}.source"), "must be a device number, a URL, a GStreamer pipeline or a video file");
+        }
+        c.non_negative(&format!("{p}.latency_ms"), cam.latency_ms);
+        if let Some([w, h]) = cam.size {
+            if w == 0 || h == 0 {
+                c.error(&format!("{p}.size"), format!("width and height must be > 0, got [{w}, {h}]"));
+            }
+        }
+    }
     if let Some(d) = r.pool_depth_m {
         c.positive("pool_depth_m", d);
     }
@@ -827,30 +843,86 @@ fn mavlink(c: &mut Checker<'_>, r: &super::rig::RigSpec) {
     c.positive("mavlink.connect_timeout_s", m.connect_timeout_s);
 }
 
-/// What a task asks of its robot that a real vehicle (`backend`, from `rig`) cannot give: a
-/// scene placed by the simulator, ground truth for the scripted expert or a detector. Each is
-/// an error at its field in the task, before anything moves.
-pub fn task_on_real_vehicle(c: &mut Checker, t: &TaskSpec, backend: &str, rig: &Path) {
-    let on = format!("a real vehicle (the rig `{}`, backend `{backend}`)", rig.display());
-    for (i, s) in t.reset.steps.iter().enumerate() {
-        if let ResetStep::SceneReset { .. } = s {
-            c.error(
-                &format!("reset.steps[{i}]"),
-                format!("scene_reset places objects by magic, which {on} cannot do: reset with navigate_to, release and back_off"),
-            );
+/// A real vehicle a spec is sent to: what it cannot give (a scene placed by the simulator,
+/// ground truth for the scripted expert or a detector, a camera the rig does not stream) is an
+/// error at its field, before anything moves.
+pub struct RealVehicle<'r> {
+    /// "a real vehicle (the rig `...`, backend `...`)".
+    on: String,
+    rig: &'r Path,
+    onboard: &'r [CameraName],
+}
+
+impl<'r> RealVehicle<'r> {
+    pub fn new(backend: &str, rig: &'r Path, onboard: &'r [CameraName]) -> Self {
+        RealVehicle { on: format!("a real vehicle (the rig `{}`, backend `{backend}`)", rig.display()), rig, onboard }
+    }
+
+    /// The task's reset, policies and detectors; its own `policy` unless an experiment replaces
+    /// it everywhere (`policy_replaced`).
+    pub fn task(&self, c: &mut Checker, t: &TaskSpec, policy_replaced: bool) {
+        for (i, s) in t.reset.steps.iter().enumerate() {
+            if let ResetStep::SceneReset { .. } = s {
+                c.error(
+                    &format!("reset.steps[{i}]"),
+                    format!(
+                        "scene_reset places objects by magic, which {} cannot do: reset with navigate_to, release and back_off",
+                        self.on
+                    ),
+                );
+            }
+        }
+        if !policy_replaced {
+            self.policy(c, "policy", &t.policy);
+        }
+        for (i, stage) in t.stages.iter().enumerate() {
+            if let Some(pol) = &stage.policy {
+                self.policy(c, &format!("stages[{i}].policy"), pol);
+            }
+            truth_detectors(c, &format!("stages[{i}].success"), &stage.success, &self.on);
+            if stage.success.reads_front_camera() {
+                self.camera(c, &format!("stages[{i}].success"), CameraName::Front, "the success detector");
+            }
         }
     }
-    let expert = |c: &mut Checker, p: &str, pol: &Policy| {
-        if let Policy::ScriptedExpert { .. } = pol {
-            c.error(p, format!("scripted_expert reads the simulator's ground truth, which {on} does not report: use a learned policy (bc)"));
+
+    /// A policy at `p` (a task's, or an experiment's override).
+    pub fn policy(&self, c: &mut Checker, p: &str, pol: &Policy) {
+        match pol {
+            Policy::ScriptedExpert { .. } => c.error(
+                p,
+                format!(
+                    "scripted_expert reads the simulator's ground truth, which {} does not report: use a learned policy (bc)",
+                    self.on
+                ),
+            ),
+            Policy::Bc { cameras, .. } => {
+                for (i, cam) in cameras.iter().enumerate() {
+                    self.camera(c, &format!("{p}.cameras[{i}]"), *cam, "the bc policy");
+                }
+            }
+            Policy::Classifier { .. } => self.camera(c, p, CameraName::Front, "the classifier"),
+            _ => {}
         }
-    };
-    expert(c, "policy", &t.policy);
-    for (i, stage) in t.stages.iter().enumerate() {
-        if let Some(pol) = &stage.policy {
-            expert(c, &format!("stages[{i}].policy"), pol);
+    }
+
+    fn camera(&self, c: &mut Checker, p: &str, cam: CameraName, who: &str) {
+        if self.onboard.contains(&cam) {
+            return;
         }
-        truth_detectors(c, &format!("stages[{i}].success"), &stage.success, &on);
+        let streams = if self.onboard.is_empty() {
+            "none".to_string()
+        } else {
+            self.onboard.iter().map(|c| c.name()).collect::<Vec<_>>().join(", ")
+        };
+        c.error(
+            p,
+            format!(
+                "{who} reads the `{}` camera, which the rig `{}` does not stream (its onboard_cameras: {streams})",
+                cam.name(),
+                self.rig.display()
+            ),
+        );
     }
 }
 

@@ -238,10 +238,28 @@ pub fn load_experiment(path: &Path) -> Result<LoadedExperiment, SpecErrors> {
         None => None,
     };
     if let Some(r) = rig.as_ref().filter(|r| r.spec.backend != rig::RigBackend::Sim) {
+        let onboard: Vec<task::CameraName> = r.spec.onboard_cameras.iter().map(|o| o.camera).collect();
+        let vehicle = check::RealVehicle::new(r.spec.backend.name(), &r.path, &onboard);
+        // The experiment's own policies first: they replace the task's.
+        let mut c = check::Checker::new(&experiment.path, &root);
+        let e = &experiment.spec;
+        if let Some(pol) = &e.policy {
+            vehicle.policy(&mut c, "policy", pol);
+        }
+        for (i, v) in e.variants.iter().flatten().enumerate() {
+            if let Some(pol) = &v.policy {
+                vehicle.policy(&mut c, &format!("variants[{i}].policy"), pol);
+            }
+        }
+        c.finish()?;
+        let replaced = match &e.variants {
+            Some(vs) if !vs.is_empty() => vs.iter().all(|v| v.policy.is_some() || e.policy.is_some()),
+            _ => e.policy.is_some(),
+        };
         for t in std::iter::once(&task).chain(&transfer_tasks) {
             let (_, task_root): (TaskSpec, _) = parse_typed(&t.path, &t.text)?;
             let mut c = check::Checker::new(&t.path, &task_root);
-            check::task_on_real_vehicle(&mut c, &t.spec, r.spec.backend.name(), &r.path);
+            vehicle.task(&mut c, &t.spec, replaced);
             c.finish()?;
         }
     }

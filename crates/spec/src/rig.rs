@@ -11,6 +11,8 @@
 //! pool_cameras:
 //!   - {name: pool_left, source: "rtsp://192.168.2.10/stream1", calibration: calib/pool_left.yaml}
 //!   - {name: pool_right, source: "0", size: [640, 480], calibration: calib/pool_right.yaml}
+//! onboard_cameras:           # a real vehicle's own (the simulator renders its own)
+//!   - {camera: front, source: "udpsrc port=5600 ! ... ! appsink", latency_ms: 700}
 //! ```
 //!
 //! A camera's `source` is `sim` (the simulator renders it), a device number (`"0"`), a URL
@@ -49,6 +51,10 @@ pub struct RigSpec {
     /// The vehicle's link, for `backend: mavlink`.
     #[serde(default)]
     pub mavlink: Option<MavlinkSpec>,
+    /// The vehicle's own cameras, for a real backend (the simulator renders its own): what
+    /// camera-reading policies and detectors see on it.
+    #[serde(default)]
+    pub onboard_cameras: Vec<OnboardCameraSpec>,
     /// The water's depth at the pool (floor to surface), m. With it, a frame pair in which only
     /// one camera sees the marker still gives a (degraded) fix, its height from the depth sensor;
     /// without it, only fixes from both cameras. The simulator knows its pool's.
@@ -304,6 +310,25 @@ impl PoolCameraSpec {
     pub fn is_sim(&self) -> bool {
         self.source == "sim"
     }
+}
+
+/// One of the vehicle's own cameras on a real rig, e.g. BlueOS's front camera as a GStreamer
+/// pipeline, or `aquabot sim serve --cameras front`'s MJPEG URL.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct OnboardCameraSpec {
+    /// Which of the vehicle's cameras this is (policies and detectors name them so).
+    pub camera: crate::task::CameraName,
+    /// A device number (`"0"`), a URL (`http://`, `rtsp://`), a GStreamer pipeline or a file:
+    /// whatever OpenCV's `VideoCapture` opens.
+    pub source: String,
+    /// How old a frame is when it arrives, ms: its capture time is its arrival less this (the
+    /// paper's vehicle: front about 700, top about 100; measure your own).
+    pub latency_ms: f64,
+    /// Frames are resized to this [width, height] as they arrive (default: as they come;
+    /// policies resize to their own input anyway).
+    #[serde(default)]
+    pub size: Option<[usize; 2]>,
 }
 
 /// The names of the simulator's pool cameras, in the localiser's order.

@@ -425,6 +425,15 @@ pub enum CameraName {
     Front,
 }
 
+impl CameraName {
+    pub fn name(self) -> &'static str {
+        match self {
+            CameraName::Top => "top",
+            CameraName::Front => "front",
+        }
+    }
+}
+
 /// The reset routine run before each episode, retried on failure.
 #[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
