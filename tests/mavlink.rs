@@ -35,9 +35,15 @@ fn serve(port: u16, http: u16, secs: u32) -> Child {
 }
 
 fn serve_task(task: &str, port: u16, http: u16, secs: u32) -> Child {
+    serve_cameras(task, port, http, secs, "pool_left,pool_right")
+}
+
+/// [`serve_task`] with the cameras named (comma-separated) served.
+fn serve_cameras(task: &str, port: u16, http: u16, secs: u32, cameras: &str) -> Child {
     aquabot()
         .args(["sim", "serve", task, "--mavlink", &format!("udpout:127.0.0.1:{port}")])
         .args(["--duration", &secs.to_string(), "--http", &format!("127.0.0.1:{http}")])
+        .args(["--cameras", cameras])
         .current_dir(repo())
         .stderr(Stdio::piped())
         .spawn()
@@ -100,14 +106,7 @@ fn the_engines_robot_factory_drives_the_served_simulator_through_a_mavlink_rig()
     )
     .unwrap();
     let rig = aquabot_spec::load_rig(&rig_path).unwrap();
-    let vehicle = aquabot()
-        .args(["sim", "serve", "tasks/grasping.yaml", "--mavlink", &format!("udpout:127.0.0.1:{port}")])
-        .args(["--duration", "30", "--http", &format!("127.0.0.1:{http}")])
-        .args(["--cameras", "pool_left,pool_right,front"])
-        .current_dir(repo())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let vehicle = serve_cameras("tasks/grasping.yaml", port, http, 30, "pool_left,pool_right,front");
     let robots = aquabot_backends::for_rig(Some(&rig), &RobotRequest::default()).unwrap();
     assert_eq!(robots.backend(), Backend::Mavlink);
     let mut robot = robots.build().expect("connects, sets MANUAL, arms");
@@ -735,4 +734,102 @@ fn over_a_lossy_slow_link_a_stalled_control_loop_faults_one_trial_and_the_campai
     assert!(rows[2].starts_with("2,COMPLETE,1,"), "{rows:?}");
     assert!(!rows.iter().any(|r| r.contains("link lost")), "the lossy link never read as lost: {rows:?}");
     eprintln!("lost {lost} datagrams of the link; {rows:?}");
+}
+
+#[test]
+fn what_only_the_simulator_can_do_is_refused_on_a_vehicle_rig_with_the_place_that_asks_for_it() {
+    let rig = repo().join("rigs/sim_mavlink.yaml");
+    let refused = |args: &[&str]| {
+        let out = aquabot().args(args).arg("--rig").arg(&rig).current_dir(repo()).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("d.db");
+    let out = out.to_str().unwrap();
+    let demos = refused(&["demos", "collect", "--task", "tasks/grasping.yaml", "--out", out]);
+    assert!(
+        demos.contains("grasping.yaml:22:3: policy: scripted_expert reads the simulator's ground truth"),
+        "{demos}"
+    );
+    let frames = refused(&["classifier", "collect", "--task", "tasks/trash_sorting.yaml", "--out", out]);
+    assert!(
+        frames.contains("sim_mavlink.yaml:") && frames.contains(": backend: classifier collect labels"),
+        "{frames}"
+    );
+    let teleop = refused(&["teleop", "--task", "tasks/grasping_mavlink.yaml", "--out", out, "--input", "keyboard"]);
+    assert!(
+        teleop.contains("onboard_cameras: demonstrations record the top and front cameras")
+            && teleop.contains("add the vehicle's `top` camera"),
+        "{teleop}"
+    );
+    assert!(!std::path::Path::new(out).exists(), "nothing was written");
+}
+
+#[test]
+fn a_person_teleoperates_the_vehicle_over_mavlink_and_the_take_is_saved_with_its_onboard_frames() {
+    let _serial = one_at_a_time();
+    let (udp, http) = (free_port(), free_tcp_port());
+    let dir = tempfile::tempdir().unwrap();
+    let exp = grasping_mavlink_experiment(dir.path(), udp, http, true);
+    drop(exp);
+    let rig = std::fs::read_to_string(dir.path().join("rig.yaml")).unwrap()
+        + &format!(
+            "onboard_cameras:\n  - {{camera: top, source: \"http://127.0.0.1:{http}/top.mjpg\", latency_ms: 100}}\n  \
+             - {{camera: front, source: \"http://127.0.0.1:{http}/front.mjpg\", latency_ms: 700}}\n"
+        );
+    std::fs::write(dir.path().join("rig.yaml"), rig).unwrap();
+    // The reset without its regrasp: the take below leaves the rock on the floor, and the session
+    // ends before another reset.
+    let task = std::fs::read_to_string(repo().join("tasks/grasping_mavlink.yaml"))
+        .unwrap()
+        .replace("    - {kind: regrasp, attempts: 2, timeout_s: 60, then: ask}\n", "");
+    std::fs::write(dir.path().join("task.yaml"), task).unwrap();
+    // The person closes the jaws and saves after 3 s; the script then runs out, which quits.
+    let script = dir.path().join("takes.json");
+    std::fs::write(
+        &script,
+        r#"{"takes": [{"actions": [{"t_s": 0, "action": [0.3, 0, 0, 0, 0, 0, 0, 1]}], "end": {"t_s": 3.0, "control": "save"}}]}"#,
+    )
+    .unwrap();
+    let mut vehicle = serve_cameras("tasks/grasping_mavlink.yaml", udp, http, 120, "pool_left,pool_right,top,front");
+    let served = collect(vehicle.stderr.take().unwrap());
+    let out = dir.path().join("teleop.db");
+    let run = aquabot()
+        .arg("teleop")
+        .arg("--task")
+        .arg(dir.path().join("task.yaml"))
+        .arg("--rig")
+        .arg(dir.path().join("rig.yaml"))
+        .arg("--out")
+        .arg(&out)
+        .arg("--input")
+        .arg(format!("script:{}", script.display()))
+        .output()
+        .unwrap();
+    let _ = std::process::Command::new("kill").args(["-INT", &vehicle.id().to_string()]).status();
+    let _ = vehicle.wait();
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success() && stdout.contains("1 saved"),
+        "{stdout}\n{}\nserve: {}",
+        String::from_utf8_lossy(&run.stderr),
+        served.lock().unwrap()
+    );
+    let listed = aquabot().args(["demos", "list", "--dataset"]).arg(&out).output().unwrap();
+    let listed = String::from_utf8_lossy(&listed.stdout).into_owned();
+    let row = listed.lines().find(|l| l.contains("teleop:scripted")).unwrap_or_else(|| panic!("{listed}"));
+    let cells: Vec<&str> = row.split('|').map(str::trim).filter(|c| !c.is_empty()).collect();
+    let (frames, steps): (usize, usize) = (cells[5].parse().unwrap(), cells[6].parse().unwrap());
+    // 3 s of the person's commands (recorded at 30 Hz) and frames of each camera (10 Hz).
+    assert!(steps >= 60 && frames >= 10, "the take's steps and frames: {listed}");
+    let per_camera = aquabot()
+        .args(["sql", "--db"])
+        .arg(&out)
+        .args(["--csv", "SELECT camera, count(*) > 4, min(width) FROM demo_frames GROUP BY camera ORDER BY camera"])
+        .output()
+        .unwrap();
+    let per_camera = String::from_utf8_lossy(&per_camera.stdout).into_owned();
+    assert_eq!(per_camera.lines().skip(1).collect::<Vec<_>>(), ["front,1,96", "top,1,96"], "{per_camera}");
+    assert!(served.lock().unwrap().contains("1 arms"), "{}", served.lock().unwrap());
 }

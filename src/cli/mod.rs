@@ -199,6 +199,10 @@ pub(crate) enum Command {
         /// Run the simulator at most this many times faster than real time.
         #[arg(long, default_value_t = 1.0)]
         pace: f64,
+        /// Drive the robot this rig names (default: the embedded simulator); a real vehicle's
+        /// rig must stream its top and front cameras.
+        #[arg(long)]
+        rig: Option<PathBuf>,
     },
     /// Train a behaviour-cloning policy on a demonstration dataset.
     Train(TrainArgs),
@@ -271,6 +275,10 @@ pub(crate) enum DemosCommand {
         /// episodes of what a policy fails on.
         #[arg(long, value_delimiter = ',')]
         kind: Vec<String>,
+        /// The robot this rig names (default: the embedded simulator). The scripted expert
+        /// reads ground truth: a real vehicle's rig is refused (record with `aquabot teleop`).
+        #[arg(long)]
+        rig: Option<PathBuf>,
     },
     /// List a dataset's episodes.
     List {
@@ -314,6 +322,10 @@ pub(crate) enum ClassifierCommand {
         seed: u64,
         #[arg(long)]
         out: PathBuf,
+        /// The robot this rig names (default: the embedded simulator). Labels come from the
+        /// simulator's knowledge of the held object: a real vehicle's rig is refused.
+        #[arg(long)]
+        rig: Option<PathBuf>,
     },
     /// Train the classifier on an image folder; the best held-out epoch is kept.
     Train {

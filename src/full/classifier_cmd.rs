@@ -5,9 +5,13 @@ use std::process::ExitCode;
 
 use crate::cli::{CliError, CliResult};
 
-pub fn collect(task: &Path, episodes: usize, frames: usize, seed: u64, out: &Path) -> CliResult {
+pub fn collect(task: &Path, episodes: usize, frames: usize, seed: u64, out: &Path, rig: Option<&Path>) -> CliResult {
     let task = aquabot_spec::load_task(task).map_err(|e| CliError::BadInput(e.to_string()))?;
-    let robots = super::default_robots(&aquabot_robot::RobotRequest::default())?;
+    if let Some(path) = rig {
+        let rig = aquabot_spec::load_rig(path).map_err(|e| CliError::BadInput(e.to_string()))?;
+        aquabot_spec::labelled_frames_on_rig(&rig).map_err(|e| CliError::BadInput(e.to_string()))?;
+    }
+    let robots = super::rig_robots(rig, &task, aquabot_spec::OnRig::Demonstrations)?;
     let rt = crate::cli::runtime_or_fail()?;
     match rt.block_on(aquabot_engine::workflows::classify::collect_held_frames(
         &task,

@@ -26,6 +26,7 @@ pub fn collect(
     out: Option<PathBuf>,
     dagger: Option<DaggerArgs<'_>>,
     kinds: &[String],
+    rig: Option<&Path>,
 ) -> CliResult {
     let loaded = aquabot_spec::load_task(task).map_err(|e| CliError::BadInput(e.to_string()))?;
     // --kind: each must name a kind of the task's objects.
@@ -58,7 +59,7 @@ pub fn collect(
     }
     let out = out.unwrap_or_else(|| default_dataset(task));
     let episodes = episodes.unwrap_or(loaded.spec.training.demos);
-    let robots = super::default_robots(&aquabot_robot::RobotRequest::default())?;
+    let robots = super::rig_robots(rig, &loaded, aquabot_spec::OnRig::Demonstrations)?;
     let rt = crate::cli::runtime_or_fail()?;
     let result = rt.block_on(async {
         let store = DemoStore::open(&out, true).await?;

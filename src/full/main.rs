@@ -17,7 +17,7 @@ mod vision_cmds;
 use std::process::ExitCode;
 
 use cli::{bar_line, CliError, CliResult};
-use vision_cmds::default_robots;
+use vision_cmds::{default_robots, rig_robots};
 
 fn main() -> ExitCode {
     if let Err(e) = load_cuda() {
@@ -38,9 +38,9 @@ fn run(command: cli::Command) -> CliResult {
     match command {
         cli::Command::Doctor => doctor(),
         cli::Command::Train(args) => train_cmd::train(args),
-        cli::Command::Classifier { which: cli::ClassifierCommand::Collect { task, episodes, frames, seed, out } } => {
-            classifier_cmd::collect(&task, episodes, frames, seed, &out)
-        }
+        cli::Command::Classifier {
+            which: cli::ClassifierCommand::Collect { task, episodes, frames, seed, out, rig },
+        } => classifier_cmd::collect(&task, episodes, frames, seed, &out, rig.as_deref()),
         cli::Command::Classifier { which: cli::ClassifierCommand::Train { data, epochs, seed, out } } => {
             classifier_cmd::train(&data, epochs, seed, &out)
         }

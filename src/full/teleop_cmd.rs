@@ -8,7 +8,7 @@ use crate::cli::{CliError, CliResult};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-use aquabot_engine::clock::SimClock;
+use aquabot_engine::clock::RobotClock;
 use aquabot_engine::episode::Outcome;
 use aquabot_engine::teleop::{
     teleop_session, DriveStatus, GamepadSource, InputSource, KeyboardSource, Operator, ScriptedSource, TeleopEvent,
@@ -22,6 +22,8 @@ pub struct TeleopArgs {
     /// `gamepad`, `keyboard` or `script:FILE`; `None` picks a pad if there is one, else the keyboard.
     pub input: Option<String>,
     pub pace: f64,
+    /// The rig whose robot is driven (default: the embedded simulator).
+    pub rig: Option<PathBuf>,
 }
 
 pub fn teleop(args: TeleopArgs) -> CliResult {
@@ -29,10 +31,11 @@ pub fn teleop(args: TeleopArgs) -> CliResult {
     if !(args.pace.is_finite() && args.pace > 0.0) {
         return Err(CliError::bad(format!("--pace must be a positive number, got {}", args.pace)));
     }
+    let robots = super::rig_robots(args.rig.as_deref(), &loaded, aquabot_spec::OnRig::Teleop)?;
+    let backend = robots.backend();
     let rt = crate::cli::runtime_or_fail()?;
     // Opened last: the keyboard puts the terminal in raw mode until the source is dropped.
     let source = open_source(args.input.as_deref()).map_err(CliError::bad)?;
-    let robots = super::default_robots(&aquabot_robot::RobotRequest::default())?;
     let line = StatusLine::new();
     line.event(&format!("{}: {}", loaded.spec.name, source.describe()));
     let stop = Arc::new(AtomicBool::new(false));
@@ -54,7 +57,9 @@ pub fn teleop(args: TeleopArgs) -> CliResult {
             Box::new(move |e: &TeleopEvent<'_>| line.show(e))
         };
         let operator = Operator { source, monitor, seed: args.seed, stop };
-        let r = teleop_session(&loaded, robot.as_mut(), || SimClock::paced(pace), &store, operator).await;
+        // The simulator paced to real time; a vehicle on the wall clock.
+        let clock = || RobotClock::for_backend(backend, Some(pace));
+        let r = teleop_session(&loaded, robot.as_mut(), clock, &store, operator).await;
         line.clear();
         store.close().await;
         anyhow::Ok(r?)

@@ -9,16 +9,16 @@ use crate::{demos_cmd, perception_cmd, sim_cmd, teleop_cmd};
 pub fn run(command: Command) -> Result<CliResult, Box<Command>> {
     Ok(match command {
         Command::Demos { command } => match command {
-            cli::DemosCommand::Collect { task, episodes, seed, out, dagger, stage_timeout, speed_gains, kind } => {
+            cli::DemosCommand::Collect { task, episodes, seed, out, dagger, stage_timeout, speed_gains, kind, rig } => {
                 let dagger = dagger.as_deref().map(|checkpoint| (checkpoint, stage_timeout, speed_gains));
-                demos_cmd::collect(&task, episodes, seed, out, dagger, &kind)
+                demos_cmd::collect(&task, episodes, seed, out, dagger, &kind, rig.as_deref())
             }
             cli::DemosCommand::List { dataset } => demos_cmd::list(&dataset),
             cli::DemosCommand::Show { dataset, episode, out } => demos_cmd::show(&dataset, episode, out),
             cli::DemosCommand::Replay { dataset, episode, task } => demos_cmd::replay(&dataset, episode, &task),
         },
-        Command::Teleop { task, out, seed, input, pace } => {
-            teleop_cmd::teleop(teleop_cmd::TeleopArgs { task, out, seed, input, pace })
+        Command::Teleop { task, out, seed, input, pace, rig } => {
+            teleop_cmd::teleop(teleop_cmd::TeleopArgs { task, out, seed, input, pace, rig })
         }
         Command::Sim {
             command: cli::SimCommand::Serve { task, mavlink, seed, in_gripper, duration, system_id, http, cameras },
@@ -65,4 +65,17 @@ pub fn robots(
 /// The robots of the default rig (the embedded simulator), with `request` on top.
 pub fn default_robots(request: &aquabot_robot::RobotRequest) -> Result<Box<dyn aquabot_robot::RobotFactory>, CliError> {
     aquabot_backends::for_rig(None, request).map_err(CliError::failed)
+}
+
+/// The robots of the rig at `rig` (default: the embedded simulator) for running `task` outside a
+/// campaign, once the task is checked against what a real vehicle gives (located errors).
+pub fn rig_robots(
+    rig: Option<&std::path::Path>,
+    task: &aquabot_spec::Loaded<aquabot_spec::TaskSpec>,
+    what: aquabot_spec::OnRig,
+) -> Result<Box<dyn aquabot_robot::RobotFactory>, CliError> {
+    let Some(path) = rig else { return default_robots(&aquabot_robot::RobotRequest::default()) };
+    let rig = aquabot_spec::load_rig(path).map_err(|e| CliError::BadInput(e.to_string()))?;
+    aquabot_spec::task_on_rig(task, &rig, what).map_err(|e| CliError::BadInput(e.to_string()))?;
+    aquabot_backends::for_rig(Some(&rig), &aquabot_robot::RobotRequest::default()).map_err(CliError::failed)
 }

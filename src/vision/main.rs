@@ -20,7 +20,7 @@ mod vision_cmds;
 use std::process::ExitCode;
 
 use cli::{CliError, CliResult, Tier};
-use vision_cmds::default_robots;
+use vision_cmds::{default_robots, rig_robots};
 
 fn main() -> ExitCode {
     aquabot_vision::install();

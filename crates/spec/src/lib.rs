@@ -215,6 +215,74 @@ pub fn load_task(path: &Path) -> Result<Loaded<TaskSpec>, SpecErrors> {
     task_from_text(path, text)
 }
 
+/// What a workflow that runs `task` on `rig` outside a campaign asks of a real vehicle.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OnRig {
+    /// A person drives (`aquabot teleop`): the task's policy is not run, and the recorded
+    /// cameras (top and front) must be streamed.
+    Teleop,
+    /// The task's demonstrator drives (`aquabot demos collect`, DAgger's labels).
+    Demonstrations,
+}
+
+/// Checks that `task` can run on `rig` as `what` asks, before anything moves: nothing to check
+/// on the simulator; on a real vehicle, what [`check::RealVehicle`] refuses, each error at its
+/// field in the task (or the rig).
+pub fn task_on_rig(task: &Loaded<TaskSpec>, rig: &Loaded<RigSpec>, what: OnRig) -> Result<(), SpecErrors> {
+    if rig.spec.backend == rig::RigBackend::Sim {
+        return Ok(());
+    }
+    let onboard: Vec<task::CameraName> = rig.spec.onboard_cameras.iter().map(|o| o.camera).collect();
+    let vehicle = check::RealVehicle::new(rig.spec.backend.name(), &rig.path, &onboard);
+    let (_, task_root): (TaskSpec, _) = parse_typed(&task.path, &task.text)?;
+    let mut c = check::Checker::new(&task.path, &task_root);
+    vehicle.task(&mut c, &task.spec, true);
+    if what == OnRig::Demonstrations {
+        match &task.spec.training.demonstrator {
+            Some(d) => vehicle.policy(&mut c, "training.demonstrator", d),
+            None => vehicle.policy(&mut c, "policy", &task.spec.policy),
+        }
+    }
+    c.finish()?;
+    if what == OnRig::Teleop {
+        let (_, rig_root): (RigSpec, _) = parse_typed(&rig.path, &rig.text)?;
+        let mut c = check::Checker::new(&rig.path, &rig_root);
+        for cam in [task::CameraName::Top, task::CameraName::Front] {
+            if !onboard.contains(&cam) {
+                c.error(
+                    "onboard_cameras",
+                    format!(
+                        "demonstrations record the top and front cameras (behaviour cloning learns from them); add the vehicle's `{}` camera",
+                        cam.name()
+                    ),
+                );
+            }
+        }
+        c.finish()?;
+    }
+    Ok(())
+}
+
+/// Labelled training frames (`aquabot classifier collect`) are the simulator's: their labels are
+/// its knowledge of the object it put in the jaws. A real vehicle's rig is an error at its
+/// `backend`.
+pub fn labelled_frames_on_rig(rig: &Loaded<RigSpec>) -> Result<(), SpecErrors> {
+    if rig.spec.backend == rig::RigBackend::Sim {
+        return Ok(());
+    }
+    let (_, root): (RigSpec, _) = parse_typed(&rig.path, &rig.text)?;
+    let mut c = check::Checker::new(&rig.path, &root);
+    c.error(
+        "backend",
+        format!(
+            "classifier collect labels each frame with the object the simulator put in the jaws, which a real vehicle (`{}`) cannot know: \
+             save labelled images of your own as OUT/<category>/*.png and run `aquabot classifier train`",
+            rig.spec.backend.name()
+        ),
+    );
+    c.finish()
+}
+
 /// Checks a task given as text (e.g. as stored with a study); `path` names it in errors.
 pub fn task_from_text(path: &Path, text: String) -> Result<Loaded<TaskSpec>, SpecErrors> {
     let (spec, root): (TaskSpec, _) = parse_typed(path, &text)?;
