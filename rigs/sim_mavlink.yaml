@@ -12,7 +12,8 @@ pool_depth_m: 1.5
 mavlink:
   url: "udpin:127.0.0.1:14550"
   mode: manual
-  gripper: {open_button: 9, close_button: 10, servo_channel: 9}
+  # sim serve reports its jaws' position on the gripper's servo channel (ArduSub reports the command).
+  gripper: {open_button: 9, close_button: 10, servo_channel: 9, position_feedback: true}
   depth: scaled_pressure2
 pool_cameras:
   - {name: pool_left, source: "http://127.0.0.1:8090/pool_left.mjpg", calibration: calib/pool_left.yaml}

@@ -199,7 +199,7 @@ fn grasping_mavlink_experiment(dir: &std::path::Path, udp: u16, http: u16, mavli
         format!(
             "name: served\nbackend: mavlink\nlocalisation: cameras\npool_depth_m: 1.5\n\
              marker: {{id: 0, side_m: 0.3, centre_body_m: [0.0, 0.0, 0.072]}}\n\
-             mavlink: {{url: \"udpin:127.0.0.1:{udp}\", depth: scaled_pressure2}}\npool_cameras:\n\
+             mavlink: {{url: \"udpin:127.0.0.1:{udp}\", depth: scaled_pressure2, gripper: {{position_feedback: true}}}}\npool_cameras:\n\
              \x20 - {{name: pool_left, source: \"http://127.0.0.1:{http}/pool_left.mjpg\", calibration: {0}/pool_left.yaml}}\n\
              \x20 - {{name: pool_right, source: \"http://127.0.0.1:{http}/pool_right.mjpg\", calibration: {0}/pool_right.yaml}}\n",
             calib.display()

@@ -136,6 +136,7 @@ impl Drop for CameraFeed {
 /// on its own thread.
 pub struct OnboardFeed {
     source: VideoCaptureSource,
+    camera: aquabot_robot::CameraId,
 }
 
 impl OnboardFeed {
@@ -148,17 +149,18 @@ impl OnboardFeed {
         use aquabot_perception::source::{CaptureOptions, StreamLocation};
         let options = CaptureOptions { size: spec.size.map(|[w, h]| (w, h)), realtime: true, camera: id };
         let source = VideoCaptureSource::open(id.name(), &StreamLocation::parse(&spec.source), options)?;
-        Ok(OnboardFeed { source })
+        Ok(OnboardFeed { source, camera: id })
     }
 }
 
 impl aquabot_robot::FrameFeed for OnboardFeed {
-    fn take_newest(&mut self) -> Result<Option<aquabot_robot::Frame>, String> {
+    fn take_newest(&mut self) -> Result<Option<aquabot_robot::Frame>, aquabot_robot::RobotError> {
+        let failed = |message: String| aquabot_robot::RobotError::Camera { camera: self.camera.name(), message };
         match self.source.latest() {
             Ok(Some(f)) => Ok(Some(f.frame)),
-            Ok(None) if self.source.stats().ended => Err(format!("camera `{}`: the stream ended", self.source.name())),
+            Ok(None) if self.source.stats().ended => Err(failed("the stream ended".into())),
             Ok(None) => Ok(None),
-            Err(e) => Err(e.to_string()),
+            Err(e) => Err(failed(e.to_string())),
         }
     }
 }

@@ -79,8 +79,9 @@ pub trait PoseFeed: Send {
 /// video stream), decoded on its own thread so the control loop only takes the newest.
 pub trait FrameFeed: Send {
     /// The newest frame that arrived since the last call, if any (its times are the caller's to
-    /// set: the feed knows only when it arrived). An `Err` says the stream stopped, and why.
-    fn take_newest(&mut self) -> Result<Option<Frame>, String>;
+    /// set: the feed knows only when it arrived). An `Err` ([`RobotError::Camera`]) says the
+    /// stream stopped, and why.
+    fn take_newest(&mut self) -> Result<Option<Frame>, RobotError>;
 }
 
 /// What only a simulator can do.

@@ -6,7 +6,9 @@ use std::path::{Path, PathBuf};
 
 use super::common::{Axis, Region, Vec3};
 use super::experiment::{EpsilonSchedule, ExperimentKind, ExperimentSpec};
-use super::task::{CameraName, Detector, Policy, ResetStep, Skill, Spawn, TaskSpec, ZoneKind, BIN_FOR_CLASS};
+use super::task::{
+    CameraName, Detector, OpeningSource, Policy, ResetStep, Skill, Spawn, TaskSpec, ZoneKind, BIN_FOR_CLASS,
+};
 use super::yaml::{self, Node};
 use super::{SpecError, SpecErrors};
 
@@ -850,12 +852,24 @@ pub struct RealVehicle<'r> {
     /// "a real vehicle (the rig `...`, backend `...`)".
     on: String,
     rig: &'r Path,
-    onboard: &'r [CameraName],
+    /// The cameras of its own the rig streams.
+    onboard: Vec<CameraName>,
+    /// Its gripper channel reports the jaws' position (`mavlink.gripper.position_feedback`).
+    jaw_feedback: bool,
+    /// The rig gives a front-camera jaw gauge (`jaw_gauge`).
+    jaw_gauge: bool,
 }
 
 impl<'r> RealVehicle<'r> {
-    pub fn new(backend: &str, rig: &'r Path, onboard: &'r [CameraName]) -> Self {
-        RealVehicle { on: format!("a real vehicle (the rig `{}`, backend `{backend}`)", rig.display()), rig, onboard }
+    /// The vehicle of `rig` (a rig whose backend is not the simulator), read from `path`.
+    pub fn new(rig: &super::rig::RigSpec, path: &'r Path) -> Self {
+        RealVehicle {
+            on: format!("a real vehicle (the rig `{}`, backend `{}`)", path.display(), rig.backend.name()),
+            rig: path,
+            onboard: rig.onboard_cameras.iter().map(|o| o.camera).collect(),
+            jaw_feedback: rig.mavlink.as_ref().is_some_and(|m| m.gripper.position_feedback),
+            jaw_gauge: rig.jaw_gauge.is_some(),
+        }
     }
 
     /// The task's reset, policies and detectors; its own `policy` unless an experiment replaces
@@ -880,9 +894,7 @@ impl<'r> RealVehicle<'r> {
                 self.policy(c, &format!("stages[{i}].policy"), pol);
             }
             truth_detectors(c, &format!("stages[{i}].success"), &stage.success, &self.on);
-            if stage.success.reads_front_camera() {
-                self.camera(c, &format!("stages[{i}].success"), CameraName::Front, "the success detector");
-            }
+            self.jaws(c, &format!("stages[{i}].success"), &stage.success);
         }
     }
 
@@ -902,6 +914,41 @@ impl<'r> RealVehicle<'r> {
                 }
             }
             Policy::Classifier { .. } => self.camera(c, p, CameraName::Front, "the classifier"),
+            _ => {}
+        }
+    }
+
+    /// A `gripper_stall` (anywhere in `d`) must have something that reads the jaws: the
+    /// gripper's position feedback, or the front camera and the rig's jaw gauge.
+    fn jaws(&self, c: &mut Checker, p: &str, d: &Detector) {
+        match d {
+            Detector::GripperStall { opening: OpeningSource::Proprioception, .. } if !self.jaw_feedback => c.error(
+                p,
+                format!(
+                    "gripper_stall reads the jaw opening from the gripper's servo output, which on {} is the commanded \
+                     PWM, not the jaws' position: use `opening: front_camera` (with the rig's `jaw_gauge`), or set the \
+                     rig's `mavlink.gripper.position_feedback: true` if that channel follows the jaws",
+                    self.on
+                ),
+            ),
+            Detector::GripperStall { opening: OpeningSource::FrontCamera, .. } => {
+                self.camera(c, p, CameraName::Front, "the success detector");
+                if !self.jaw_gauge {
+                    c.error(
+                        p,
+                        format!(
+                            "gripper_stall reads the jaws from the front camera through the rig's `jaw_gauge`, which the rig `{}` \
+                             does not give (`aquabot calibrate jaws` writes one)",
+                            self.rig.display()
+                        ),
+                    );
+                }
+            }
+            Detector::All { of } | Detector::Any { of } | Detector::Sequence { of } => {
+                for (i, inner) in of.iter().enumerate() {
+                    self.jaws(c, &format!("{p}.of[{i}]"), inner);
+                }
+            }
             _ => {}
         }
     }

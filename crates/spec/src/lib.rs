@@ -233,7 +233,7 @@ pub fn task_on_rig(task: &Loaded<TaskSpec>, rig: &Loaded<RigSpec>, what: OnRig) 
         return Ok(());
     }
     let onboard: Vec<task::CameraName> = rig.spec.onboard_cameras.iter().map(|o| o.camera).collect();
-    let vehicle = check::RealVehicle::new(rig.spec.backend.name(), &rig.path, &onboard);
+    let vehicle = check::RealVehicle::new(&rig.spec, &rig.path);
     let (_, task_root): (TaskSpec, _) = parse_typed(&task.path, &task.text)?;
     let mut c = check::Checker::new(&task.path, &task_root);
     vehicle.task(&mut c, &task.spec, true);
@@ -306,8 +306,7 @@ pub fn load_experiment(path: &Path) -> Result<LoadedExperiment, SpecErrors> {
         None => None,
     };
     if let Some(r) = rig.as_ref().filter(|r| r.spec.backend != rig::RigBackend::Sim) {
-        let onboard: Vec<task::CameraName> = r.spec.onboard_cameras.iter().map(|o| o.camera).collect();
-        let vehicle = check::RealVehicle::new(r.spec.backend.name(), &r.path, &onboard);
+        let vehicle = check::RealVehicle::new(&r.spec, &r.path);
         // The experiment's own policies first: they replace the task's.
         let mut c = check::Checker::new(&experiment.path, &root);
         let e = &experiment.spec;

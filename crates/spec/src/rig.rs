@@ -176,9 +176,17 @@ pub struct MavlinkGripper {
     /// Button (0-31) held while the policy closes the jaws.
     #[serde(default = "close_button")]
     pub close_button: u8,
-    /// SERVO_OUTPUT_RAW channel (1-16) of the gripper's servo: its PWM is the jaw opening.
+    /// SERVO_OUTPUT_RAW channel (1-16) of the gripper's servo: its PWM is read as the jaw
+    /// opening.
     #[serde(default = "servo_channel")]
     pub servo_channel: u8,
+    /// Whether that PWM follows the jaws' actual position. On ArduSub it is the commanded
+    /// output, not a sensor: the jaws stopped on an object read as still closing, so a
+    /// `gripper_stall` reading it cannot see a grasp. True only for a gripper with position
+    /// feedback on that channel (or `aquabot sim serve`, which reports its jaws there);
+    /// otherwise judge the jaws from the front camera (`opening: front_camera`).
+    #[serde(default)]
+    pub position_feedback: bool,
     /// PWM (us) of the servo with the jaws closed and fully open.
     #[serde(default = "closed_pwm")]
     pub closed_pwm: u16,
@@ -210,6 +218,7 @@ impl Default for MavlinkGripper {
             servo_channel: servo_channel(),
             closed_pwm: closed_pwm(),
             open_pwm: open_pwm(),
+            position_feedback: false,
         }
     }
 }

@@ -219,4 +219,7 @@ pub enum RobotError {
     /// A real vehicle could not be reached or set up (its link, arming, mode).
     #[error("cannot reach the vehicle: {0}")]
     Connect(String),
+    /// One of the vehicle's own camera streams failed or ended.
+    #[error("camera `{camera}`: {message}")]
+    Camera { camera: &'static str, message: String },
 }
