@@ -833,3 +833,43 @@ fn a_person_teleoperates_the_vehicle_over_mavlink_and_the_take_is_saved_with_its
     assert_eq!(per_camera.lines().skip(1).collect::<Vec<_>>(), ["front,1,96", "top,1,96"], "{per_camera}");
     assert!(served.lock().unwrap().contains("1 arms"), "{}", served.lock().unwrap());
 }
+
+#[test]
+fn a_campaign_runs_over_signed_tcp_against_the_served_simulator() {
+    let _serial = one_at_a_time();
+    let (tcp, http) = (free_tcp_port(), free_tcp_port());
+    let dir = tempfile::tempdir().unwrap();
+    let exp = grasping_mavlink_experiment(dir.path(), tcp, http, true);
+    // The served vehicle listens on TCP as ArduSub SITL does on 5760; both ends share a passphrase.
+    std::fs::write(dir.path().join("link.key"), "pool day passphrase\n").unwrap();
+    let rig = std::fs::read_to_string(dir.path().join("rig.yaml")).unwrap().replace(
+        &format!("url: \"udpin:127.0.0.1:{tcp}\""),
+        &format!("url: \"tcpout:127.0.0.1:{tcp}\", signing_key_file: link.key"),
+    );
+    assert!(rig.contains("tcpout:"), "{rig}");
+    std::fs::write(dir.path().join("rig.yaml"), rig).unwrap();
+    let vehicle = aquabot()
+        .args(["sim", "serve", "tasks/grasping_mavlink.yaml", "--mavlink", &format!("tcpin:127.0.0.1:{tcp}")])
+        .args(["--duration", "120", "--http", &format!("127.0.0.1:{http}")])
+        .arg("--signing-key-file")
+        .arg(dir.path().join("link.key"))
+        .current_dir(repo())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // `sim serve` may not be listening yet when the campaign first connects: it is retried.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let run = loop {
+        let run = aquabot().arg("run").arg(&exp).args(["--episodes", "1"]).output().unwrap();
+        let refused = String::from_utf8_lossy(&run.stderr).contains("Connection refused");
+        if run.status.success() || !refused || Instant::now() > deadline {
+            break run;
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    let log = stop(vehicle);
+    assert!(run.status.success(), "{}\nserve: {log}", String::from_utf8_lossy(&run.stderr));
+    let (complete, successes, csv) = outcomes(dir.path());
+    assert_eq!((complete, successes), (1, 1), "a judged, successful trial over signed TCP: {csv}");
+    assert!(log.contains("1 arms") && log.contains("0 ignored"), "{log}");
+}

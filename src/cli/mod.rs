@@ -436,6 +436,10 @@ pub(crate) enum SimCommand {
         /// The cameras served (pool_left, pool_right, top, front); empty: none.
         #[arg(long, default_value = "pool_left,pool_right", value_delimiter = ',')]
         cameras: Vec<String>,
+        /// Sign what it sends and take only signed messages, with the key this file holds (a
+        /// passphrase or 64 hex digits, as a rig's `mavlink.signing_key_file`).
+        #[arg(long)]
+        signing_key_file: Option<PathBuf>,
     },
     /// Write the camera images of a task's start state as PNG (same seed, same bytes).
     Snapshot {

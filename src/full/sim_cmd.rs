@@ -38,6 +38,7 @@ pub struct ServeArgs {
     pub system_id: u8,
     pub http: String,
     pub cameras: Vec<String>,
+    pub signing_key_file: Option<std::path::PathBuf>,
 }
 
 /// `aquabot sim serve`: the simulator as an ArduSub vehicle, its cameras as MJPEG, until Ctrl-C
@@ -84,10 +85,18 @@ pub fn serve(a: ServeArgs) -> CliResult {
             }
         });
     }
+    let signing = match &a.signing_key_file {
+        Some(f) => Some(
+            aquabot_mavlink::link::SigningKey::from_file(f)
+                .map_err(|e| CliError::bad(format!("--signing-key-file: {e}")))?,
+        ),
+        None => None,
+    };
     let opts = aquabot_mavlink::vehicle::ServeOptions {
         url: a.url.clone(),
         system_id: a.system_id,
         duration_s: a.duration,
+        signing,
         ..Default::default()
     };
     let held = a.in_gripper.or_else(|| task.spec.scene.held_at_start.clone());
@@ -99,14 +108,15 @@ pub fn serve(a: ServeArgs) -> CliResult {
     let stats = aquabot_backends::serve_sim(&task.spec.scene, &placed, opts, &stop, stream, &mut hooks)
         .map_err(CliError::failed)?;
     eprintln!(
-        "served {:.1} s: {} MANUAL_CONTROL applied, {} ignored, {} arms, {} disarms, {} failsafes, {} late ticks",
+        "served {:.1} s: {} MANUAL_CONTROL applied, {} ignored, {} arms, {} disarms, {} failsafes, {} late ticks, {} unsent",
         stats.ticks as f64 * aquabot_types::TICK_S,
         stats.manual_controls,
         stats.ignored_manual_controls,
         stats.arms,
         stats.disarms,
         stats.failsafes,
-        stats.late_ticks
+        stats.late_ticks,
+        stats.send_failures
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -3,7 +3,7 @@ robot sends, field by field. It sends to the robot's listening port as a BlueROV
 topside (HEARTBEAT as a submarine, ATTITUDE, VFR_HUD, SERVO_OUTPUT_RAW), answers arming and mode
 commands with ACKs, and records every HEARTBEAT and MANUAL_CONTROL from the ground station.
 With `--silent-after S` it stops sending telemetry after S seconds (a cut link) but keeps
-listening. Prints one JSON object when it has run `seconds`."""
+listening; with `--signing-key HEX` it signs what it sends and takes only signed messages. Prints one JSON object when it has run `seconds`."""
 import argparse
 import json
 import os
@@ -16,9 +16,12 @@ ap = argparse.ArgumentParser()
 ap.add_argument("connect")
 ap.add_argument("seconds", type=float)
 ap.add_argument("--silent-after", type=float, default=None)
+ap.add_argument("--signing-key", default=None, help="MAVLink 2 signing: the 32-byte key as hex; unsigned messages are refused")
 args = ap.parse_args()
 
 v = mavutil.mavlink_connection(args.connect, source_system=1, source_component=1, dialect="ardupilotmega")
+if args.signing_key:
+    v.setup_signing(bytes.fromhex(args.signing_key), sign_outgoing=True, allow_unsigned_callback=None)
 armed, mode = False, 0
 gcs_heartbeats, manual = [], []
 acks = []
@@ -57,4 +60,9 @@ while time.time() - t0 < args.seconds:
             v.mav.command_ack_send(m.command, mavutil.mavlink.MAV_RESULT_ACCEPTED)
             base = mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
             v.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_SUBMARINE, mavutil.mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, base, mode, 4)
-print(json.dumps({"gcs_heartbeats": gcs_heartbeats, "manual": manual, "commands": acks, "armed_at_end": armed}))
+signing = None
+if args.signing_key:
+    g = v.mav.signing
+    signing = {"good": g.goodsig_count, "bad": g.badsig_count, "unsigned": g.unsigned_count, "rejected": g.reject_count}
+print(json.dumps({"gcs_heartbeats": gcs_heartbeats, "manual": manual, "commands": acks, "armed_at_end": armed,
+                  "signing": signing}))

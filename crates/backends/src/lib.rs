@@ -125,7 +125,14 @@ impl RobotFactory for MavlinkRobots {
         default_onboard_resolution()
     }
     fn build(&self) -> Result<Box<dyn Robot>, RobotError> {
-        let robot = MavlinkRobot::connect(&self.link).map_err(|e| RobotError::Connect(e.to_string()))?;
+        let key = match &self.link.signing_key_file {
+            Some(f) => Some(
+                aquabot_mavlink::link::SigningKey::from_file(&self.rig.resolve(f))
+                    .map_err(|e| RobotError::Connect(e.to_string()))?,
+            ),
+            None => None,
+        };
+        let robot = MavlinkRobot::connect(&self.link, key.as_ref()).map_err(|e| RobotError::Connect(e.to_string()))?;
         let feed = feed::CameraFeed::open(&self.rig)
             .map_err(|e| RobotError::Connect(format!("pool cameras of {}: {e}", self.rig.path.display())))?;
         let mut robot = robot.with_pose_feed(Box::new(feed));

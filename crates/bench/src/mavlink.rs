@@ -79,7 +79,7 @@ pub fn measure(scene: &aquabot_spec::task::Scene, seconds: f64) -> Result<Mavlin
     let _stop_vehicle = StopOnDrop(stop.clone());
     let spec: MavlinkSpec = serde_json::from_value(serde_json::json!({"url": format!("udpin:127.0.0.1:{port}")}))
         .map_err(|e| BenchError::Setup(e.to_string()))?;
-    let robot = MavlinkRobot::connect(&spec).map_err(|e| BenchError::Setup(e.to_string()));
+    let robot = MavlinkRobot::connect(&spec, None).map_err(|e| BenchError::Setup(e.to_string()));
     let mut robot = match robot {
         Ok(r) => r,
         Err(e) => {

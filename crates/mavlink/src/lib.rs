@@ -25,4 +25,6 @@ pub enum MavlinkError {
     Refused { command: String, result: String },
     #[error("served robot: {0}")]
     Vehicle(String),
+    #[error("signing key `{path}`: {message}")]
+    Key { path: String, message: String },
 }

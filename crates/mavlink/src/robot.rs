@@ -26,7 +26,7 @@ use aquabot_spec::rig::{DepthSource, FlightMode, MavlinkSpec};
 use aquabot_types::{Backend, CameraId, Command, Fault, FixQuality, Frame, PoseEstimate, Proprioception, RobotError};
 
 use crate::ardusub;
-use crate::link::Link;
+use crate::link::{Link, SigningKey};
 use crate::MavlinkError;
 
 /// What the vehicle last told us.
@@ -100,10 +100,11 @@ pub struct MavlinkRobot {
 }
 
 impl MavlinkRobot {
-    /// Opens the link, waits for the vehicle's HEARTBEAT, sets the rig's mode and arms, each
-    /// confirmed by the vehicle's ACK and HEARTBEAT within `connect_timeout_s`.
-    pub fn connect(spec: &MavlinkSpec) -> Result<MavlinkRobot, MavlinkError> {
-        let link = Link::open(&spec.url, spec.system_id, spec.component_id, Duration::from_millis(20))?;
+    /// Opens the link (signed with `signing`, where the rig gives a key), waits for the
+    /// vehicle's HEARTBEAT, sets the rig's mode and arms, each confirmed by the vehicle's ACK and
+    /// HEARTBEAT within `connect_timeout_s`.
+    pub fn connect(spec: &MavlinkSpec, signing: Option<&SigningKey>) -> Result<MavlinkRobot, MavlinkError> {
+        let link = Link::open(&spec.url, spec.system_id, spec.component_id, Duration::from_millis(20), signing)?;
         let shared = Arc::new(Shared {
             spec: spec.clone(),
             telemetry: Mutex::new(Telemetry::default()),

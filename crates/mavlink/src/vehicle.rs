@@ -42,6 +42,8 @@ pub struct ServeOptions {
     pub gcs_timeout_s: f64,
     /// Stop after this many seconds (`None`: until `stop`).
     pub duration_s: Option<f64>,
+    /// Sign what it sends and take only messages signed with this key (ArduSub's signing).
+    pub signing: Option<crate::link::SigningKey>,
 }
 
 impl Default for ServeOptions {
@@ -54,6 +56,7 @@ impl Default for ServeOptions {
             attitude_hz: 50.0,
             gcs_timeout_s: 2.5,
             duration_s: None,
+            signing: None,
         }
     }
 }
@@ -69,6 +72,8 @@ pub struct ServeStats {
     pub disarms: u64,
     /// Ticks that came more than one tick late (the host could not keep real time).
     pub late_ticks: u64,
+    /// Messages that could not be sent (the ground station gone: a closed TCP link).
+    pub send_failures: u64,
 }
 
 /// What a caller may watch or add to each tick of a served robot (a bench's clock, camera
@@ -112,7 +117,7 @@ pub fn serve_with(
     stop: &AtomicBool,
     hooks: &mut dyn ServeHooks,
 ) -> Result<ServeStats, MavlinkError> {
-    let link = Link::open(&opts.url, opts.system_id, 1, Duration::from_millis(20))?;
+    let link = Link::open(&opts.url, opts.system_id, 1, Duration::from_millis(20), opts.signing.as_ref())?;
     let (tx, rx) = mpsc::channel();
     let rx_stop = std::sync::Arc::new(AtomicBool::new(false));
     let receiver = {
@@ -171,7 +176,7 @@ impl Vehicle<'_> {
             self.stats.ticks += 1;
             let t = self.stats.ticks;
             if t % 100 == 1 {
-                self.link.send(&ardusub::vehicle_heartbeat(self.armed, self.mode))?;
+                self.say(&ardusub::vehicle_heartbeat(self.armed, self.mode))?;
             }
             if t.is_multiple_of(attitude_every) {
                 self.send_attitude(start)?;
@@ -229,7 +234,7 @@ impl Vehicle<'_> {
                 if from_gcs {
                     self.last_gcs = Some(at);
                 }
-                self.link.send(&ardusub::ack(c.command, result, sender, header.component_id))?;
+                self.say(&ardusub::ack(c.command, result, sender, header.component_id))?;
             }
             // SET_MODE is deprecated in favour of MAV_CMD_DO_SET_MODE, but ground stations still send it.
             #[allow(deprecated)]
@@ -239,6 +244,18 @@ impl Vehicle<'_> {
                 }
             }
             _ => {}
+        }
+        Ok(())
+    }
+
+    /// Sends `msg` to the ground station. A failure is the ground station gone (a TCP peer that
+    /// closed): counted, and the vehicle goes on as a vehicle does, its failsafe watching.
+    fn say(&mut self, msg: &MavMessage) -> Result<(), MavlinkError> {
+        if let Err(e) = self.link.send(msg) {
+            if self.stats.send_failures == 0 {
+                tracing::warn!(error = %e, "cannot send to the ground station");
+            }
+            self.stats.send_failures += 1;
         }
         Ok(())
     }
@@ -253,7 +270,7 @@ impl Vehicle<'_> {
             }
             self.armed = arm;
             self.status(MavSeverity::MAV_SEVERITY_INFO, if arm { "Arming motors" } else { "Disarming motors" })?;
-            self.link.send(&ardusub::vehicle_heartbeat(self.armed, self.mode))?;
+            self.say(&ardusub::vehicle_heartbeat(self.armed, self.mode))?;
         }
         Ok(())
     }
@@ -269,15 +286,15 @@ impl Vehicle<'_> {
         Ok(())
     }
 
-    fn status(&self, severity: MavSeverity, text: &str) -> Result<(), MavlinkError> {
-        self.link.send(&MavMessage::STATUSTEXT(STATUSTEXT_DATA { severity, text: text.into(), ..Default::default() }))
+    fn status(&mut self, severity: MavSeverity, text: &str) -> Result<(), MavlinkError> {
+        self.say(&MavMessage::STATUSTEXT(STATUSTEXT_DATA { severity, text: text.into(), ..Default::default() }))
     }
 
     fn send_attitude(&mut self, start: Instant) -> Result<(), MavlinkError> {
         let p = self.robot.proprioception();
         let [r, pi, y] = p.rpy_rad;
         let [rr, pr, yr] = p.rates_radps;
-        self.link.send(&MavMessage::ATTITUDE(ATTITUDE_DATA {
+        self.say(&MavMessage::ATTITUDE(ATTITUDE_DATA {
             time_boot_ms: start.elapsed().as_millis() as u32,
             roll: r as f32,
             pitch: -pi as f32,
@@ -292,8 +309,8 @@ impl Vehicle<'_> {
         let p = self.robot.proprioception();
         let ms = start.elapsed().as_millis() as u32;
         let heading = (-p.rpy_rad[2]).to_degrees().rem_euclid(360.0) as i16;
-        self.link.send(&MavMessage::VFR_HUD(VFR_HUD_DATA { alt: -p.depth_m as f32, heading, ..Default::default() }))?;
-        self.link.send(&MavMessage::SCALED_PRESSURE2(SCALED_PRESSURE2_DATA {
+        self.say(&MavMessage::VFR_HUD(VFR_HUD_DATA { alt: -p.depth_m as f32, heading, ..Default::default() }))?;
+        self.say(&MavMessage::SCALED_PRESSURE2(SCALED_PRESSURE2_DATA {
             time_boot_ms: ms,
             press_abs: ardusub::pressure_hpa(p.depth_m),
             temperature: 2000,
@@ -324,6 +341,6 @@ impl Vehicle<'_> {
         {
             *slot = if ch + 1 == usize::from(self.opts.gripper.servo_channel) { pwm } else { 1500 };
         }
-        self.link.send(&MavMessage::SERVO_OUTPUT_RAW(servos))
+        self.say(&MavMessage::SERVO_OUTPUT_RAW(servos))
     }
 }

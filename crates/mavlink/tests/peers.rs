@@ -31,11 +31,16 @@ fn free_port() -> u16 {
 }
 
 fn vehicle(port: u16, seconds: f64, extra: &[&str]) -> Child {
+    vehicle_at(&format!("udpout:127.0.0.1:{port}"), seconds, extra)
+}
+
+/// The pymavlink vehicle on its connection string `url`.
+fn vehicle_at(url: &str, seconds: f64, extra: &[&str]) -> Child {
     let python = repo().join(".venv/bin/python");
     assert!(python.exists(), "{} is missing: run ./test.sh, which makes the venv", python.display());
     Process::new(python)
         .arg(repo().join("tests/peers/vehicle.py"))
-        .arg(format!("udpout:127.0.0.1:{port}"))
+        .arg(url)
         .arg(seconds.to_string())
         .args(extra)
         .stdout(Stdio::piped())
@@ -83,7 +88,7 @@ fn a_pymavlink_vehicle_receives_what_a_ground_station_sends_field_by_field() {
     let _serial = one_at_a_time();
     let port = free_port();
     let child = vehicle(port, 6.0, &[]);
-    let mut robot = MavlinkRobot::connect(&spec(port, serde_json::json!({}))).expect("connect, set mode, arm");
+    let mut robot = MavlinkRobot::connect(&spec(port, serde_json::json!({})), None).expect("connect, set mode, arm");
     assert!(drive(&mut robot, &command(), 3.5).is_none());
     // What the vehicle reported, in AquaBot's frame: depth from VFR_HUD, FLU angles, servo 9.
     let p = robot.proprioception();
@@ -134,7 +139,7 @@ fn a_cut_link_gets_neutral_sticks_within_200_ms_of_the_timeout_and_ends_the_tria
     let _serial = one_at_a_time();
     let port = free_port();
     let child = vehicle(port, 4.0, &["--silent-after", "2.0"]);
-    let mut robot = MavlinkRobot::connect(&spec(port, serde_json::json!({"link_timeout_ms": 500}))).unwrap();
+    let mut robot = MavlinkRobot::connect(&spec(port, serde_json::json!({"link_timeout_ms": 500})), None).unwrap();
     let err = drive(&mut robot, &command(), 3.5).expect("the watchdog ends the trial");
     assert!(matches!(err, RobotError::Faulted(Fault::LinkLost(_))), "{err}");
     drop(robot);
@@ -154,7 +159,7 @@ fn a_stalled_control_loop_gets_neutral_sticks_and_ends_the_trial_as_control_stal
     let _serial = one_at_a_time();
     let port = free_port();
     let child = vehicle(port, 4.0, &[]);
-    let mut robot = MavlinkRobot::connect(&spec(port, serde_json::json!({"control_timeout_ms": 250}))).unwrap();
+    let mut robot = MavlinkRobot::connect(&spec(port, serde_json::json!({"control_timeout_ms": 250})), None).unwrap();
     assert!(drive(&mut robot, &command(), 1.0).is_none());
     let stalled_at = Instant::now();
     std::thread::sleep(Duration::from_millis(1000)); // a policy step that takes 1 s
@@ -175,4 +180,66 @@ fn a_stalled_control_loop_gets_neutral_sticks_and_ends_the_trial_as_control_stal
         "control stall: tripped {after:.3} s into the stall; neutral {gap:.3} s after the last command on the wire"
     );
     assert!(gap < 0.2, "{gap}");
+}
+
+#[test]
+fn over_tcp_with_message_signing_a_pymavlink_vehicle_takes_our_signed_messages_and_a_wrong_key_gets_nowhere() {
+    let _serial = one_at_a_time();
+    use aquabot_mavlink::link::SigningKey;
+    // A passphrase, hashed as MAVProxy's `signing setup` does; pymavlink is given the key itself.
+    let key = SigningKey::from_secret("pool day passphrase");
+    let hex: String = key.0.iter().map(|b| format!("{b:02x}")).collect();
+    assert_eq!(SigningKey::from_secret(&hex), key, "64 hex digits are the key itself");
+    let port = {
+        let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        l.local_addr().unwrap().port()
+    };
+    // The vehicle listens on TCP (as ArduSub SITL on 5760, or a router's TCP server); we connect.
+    let child = vehicle_at(&format!("tcpin:127.0.0.1:{port}"), 5.0, &["--signing-key", &hex]);
+    let url = serde_json::json!({"url": format!("tcpout:127.0.0.1:{port}")});
+    let connect = || {
+        let deadline = Instant::now() + Duration::from_secs(10);
+        loop {
+            // The vehicle's script may not be listening yet.
+            match MavlinkRobot::connect(&spec(port, url.clone()), Some(&key)) {
+                Ok(r) => break r,
+                Err(e) if Instant::now() < deadline && e.to_string().contains("refused") => {
+                    std::thread::sleep(Duration::from_millis(100));
+                }
+                Err(e) => panic!("connect over signed TCP: {e}"),
+            }
+        }
+    };
+    let mut robot = connect();
+    assert!(drive(&mut robot, &command(), 2.0).is_none());
+    let p = robot.proprioception();
+    assert!((p.depth_m - 1.5).abs() < 1e-6, "its signed telemetry was taken: {p:?}");
+    robot.hold();
+    drop(robot);
+    let r = report(child);
+    let signing = &r["signing"];
+    assert!(signing["good"].as_u64().unwrap() > 50, "our messages carried good signatures: {signing}");
+    assert_eq!(signing["bad"], 0, "{signing}");
+    assert_eq!(signing["unsigned"], 0, "{signing}");
+    assert!(r["manual"].as_array().unwrap().len() > 50 && r["armed_at_end"] == false, "armed, driven, disarmed");
+
+    // The same vehicle, and a ground station with another key: neither takes the other's.
+    let child = vehicle_at(&format!("tcpin:127.0.0.1:{port}"), 4.0, &["--signing-key", &hex]);
+    let wrong = SigningKey::from_secret("another passphrase");
+    let mut s = spec(port, url.clone());
+    s.connect_timeout_s = 2.0;
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let err = loop {
+        match MavlinkRobot::connect(&s, Some(&wrong)) {
+            Err(e) if Instant::now() < deadline && e.to_string().contains("refused") => {
+                std::thread::sleep(Duration::from_millis(100));
+            }
+            Err(e) => break e.to_string(),
+            Ok(_) => panic!("connected with the wrong key"),
+        }
+    };
+    assert!(err.contains("no HEARTBEAT from the vehicle"), "{err}");
+    let r = report(child);
+    assert!(r["signing"]["bad"].as_u64().unwrap() > 0, "the vehicle saw bad signatures: {}", r["signing"]);
+    assert!(r["manual"].as_array().unwrap().is_empty() && r["commands"].as_array().unwrap().is_empty(), "{r}");
 }

@@ -793,12 +793,15 @@ fn mavlink(c: &mut Checker<'_>, r: &super::rig::RigSpec) {
     if r.backend != RigBackend::Mavlink {
         c.error("mavlink", "a `mavlink:` link is for `backend: mavlink`");
     }
-    let scheme_ok = ["udpin:", "udpout:", "udpbcast:"].iter().any(|s| m.url.starts_with(s));
+    let scheme_ok = ["udpin:", "udpout:", "udpbcast:", "tcpout:", "tcpin:"].iter().any(|s| m.url.starts_with(s));
     let addr = m.url.split_once(':').map_or("", |(_, a)| a);
     if !scheme_ok || addr.parse::<std::net::SocketAddr>().is_err() {
         c.error(
             "mavlink.url",
-            format!("expected udpin:ADDR:PORT, udpout:ADDR:PORT or udpbcast:ADDR:PORT, got `{}`", m.url),
+            format!(
+                "expected udpin:ADDR:PORT, udpout:ADDR:PORT, udpbcast:ADDR:PORT, tcpout:ADDR:PORT or tcpin:ADDR:PORT, got `{}`",
+                m.url
+            ),
         );
     }
     for (field, b) in [

@@ -357,17 +357,20 @@ pub fn load_rig(path: &Path) -> Result<Loaded<RigSpec>, SpecErrors> {
             }
         }
     }
-    if let Some(f) = &rig.spec.jaw_gauge {
-        let full = rig.resolve(f);
-        if !full.is_file() {
-            c.error(
-                "jaw_gauge",
-                format!(
-                    "jaw gauge file `{}` does not exist (paths are relative to this file's folder)",
-                    full.display()
-                ),
-            );
-        }
+    let files = [
+        (
+            "mavlink.signing_key_file",
+            "signing key",
+            rig.spec.mavlink.as_ref().and_then(|m| m.signing_key_file.as_ref()),
+        ),
+        ("jaw_gauge", "jaw gauge", rig.spec.jaw_gauge.as_ref()),
+    ];
+    for (field, what, file) in files {
+        let Some(full) = file.map(|f| rig.resolve(f)).filter(|full| !full.is_file()) else { continue };
+        c.error(
+            field,
+            format!("{what} file `{}` does not exist (paths are relative to this file's folder)", full.display()),
+        );
     }
     c.finish()?;
     Ok(rig)

@@ -68,7 +68,9 @@ pub struct RigSpec {
 #[serde(deny_unknown_fields)]
 pub struct MavlinkSpec {
     /// `udpin:ADDR:PORT` (listen, as QGroundControl does on 14550: the vehicle sends to it),
-    /// `udpout:ADDR:PORT` (send to a vehicle that listens) or `udpbcast:ADDR:PORT`.
+    /// `udpout:ADDR:PORT` (send to a vehicle that listens), `udpbcast:ADDR:PORT`,
+    /// `tcpout:ADDR:PORT` (connect to a TCP server: ArduSub SITL's 5760, a router's) or
+    /// `tcpin:ADDR:PORT` (wait for the vehicle to connect).
     #[serde(default = "default_url")]
     pub url: String,
     /// Our system id: ArduSub takes MANUAL_CONTROL only from its SYSID_MYGCS (default 255).
@@ -82,6 +84,12 @@ pub struct MavlinkSpec {
     pub target_system: u8,
     #[serde(default = "one")]
     pub target_component: u8,
+    /// MAVLink 2 signing (ArduSub's `signing setup`): a file, relative to the rig, holding the
+    /// link's passphrase (its SHA-256 is the key, as MAVProxy and QGroundControl derive it) or the
+    /// 32-byte key as 64 hex digits. With it every message sent is signed and only messages
+    /// signed with the same key are taken.
+    #[serde(default)]
+    pub signing_key_file: Option<PathBuf>,
     /// The flight mode the vehicle is put in before each trial.
     #[serde(default)]
     pub mode: FlightMode,
