@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use aquabot_robot::RobotRequest;
 use aquabot_types::{action, Backend, Command};
 
-use common::{aquabot, repo, venv_python};
+use common::{aquabot, grasping_mavlink_task, repo, venv_python};
 
 /// The tests here run one at a time: each picks free ports by binding and releasing them, and
 /// two tests at once could be handed the same port before their processes bind it.
@@ -299,8 +299,8 @@ impl Relay {
         };
         // What goes on, and when: a thread per direction sends each datagram at its time.
         type Line = mpsc::Sender<(Instant, Vec<u8>)>;
-        type Send = Box<dyn Fn(&[u8]) + std::marker::Send>;
-        let deliver = |send: Send| -> Line {
+        type Deliver = Box<dyn Fn(&[u8]) + Send>;
+        let deliver = |send: Deliver| -> Line {
             let (tx, rx) = mpsc::channel::<(Instant, Vec<u8>)>();
             std::thread::spawn(move || {
                 for (at, bytes) in rx {
@@ -525,15 +525,17 @@ fn a_reset_that_cannot_regrasp_over_mavlink_asks_a_person_and_goes_on_once_they_
     let exp = grasping_mavlink_experiment(dir.path(), udp, http, true);
     // A second is too short to reach the rock, so the first trial leaves it on the floor; the
     // regrasp, which does not know where the last reset released it, looks 0.5 m to the side.
-    let task = std::fs::read_to_string(repo().join("tasks/grasping_mavlink.yaml"))
-        .unwrap()
-        .replace("position_m: [0.24, 0.0, 0.05]", "position_m: [0.24, 0.5, 0.05]")
-        .replace("    timeout_s: 60\nreward", "    timeout_s: 1\nreward")
-        .replace(
-            "{kind: regrasp, attempts: 2, timeout_s: 60, then: ask}",
-            "{kind: regrasp, attempts: 1, timeout_s: 8, then: ask}",
-        );
-    std::fs::write(dir.path().join("task.yaml"), task).unwrap();
+    grasping_mavlink_task(
+        dir.path(),
+        &[
+            ("position_m: [0.24, 0.0, 0.05]", "position_m: [0.24, 0.5, 0.05]"),
+            ("    timeout_s: 60\nreward", "    timeout_s: 1\nreward"),
+            (
+                "{kind: regrasp, attempts: 2, timeout_s: 60, then: ask}",
+                "{kind: regrasp, attempts: 1, timeout_s: 8, then: ask}",
+            ),
+        ],
+    );
     let text = std::fs::read_to_string(&exp).unwrap();
     let text = text.replace(&format!("{}/tasks/grasping_mavlink.yaml", repo().display()), "task.yaml");
     std::fs::write(&exp, text).unwrap();
@@ -771,8 +773,8 @@ fn a_person_teleoperates_the_vehicle_over_mavlink_and_the_take_is_saved_with_its
     let _serial = one_at_a_time();
     let (udp, http) = (free_port(), free_tcp_port());
     let dir = tempfile::tempdir().unwrap();
-    let exp = grasping_mavlink_experiment(dir.path(), udp, http, true);
-    drop(exp);
+    // Only its rig.yaml is used here.
+    grasping_mavlink_experiment(dir.path(), udp, http, true);
     let rig = std::fs::read_to_string(dir.path().join("rig.yaml")).unwrap()
         + &format!(
             "onboard_cameras:\n  - {{camera: top, source: \"http://127.0.0.1:{http}/top.mjpg\", latency_ms: 100}}\n  \
@@ -781,10 +783,7 @@ fn a_person_teleoperates_the_vehicle_over_mavlink_and_the_take_is_saved_with_its
     std::fs::write(dir.path().join("rig.yaml"), rig).unwrap();
     // The reset without its regrasp: the take below leaves the rock on the floor, and the session
     // ends before another reset.
-    let task = std::fs::read_to_string(repo().join("tasks/grasping_mavlink.yaml"))
-        .unwrap()
-        .replace("    - {kind: regrasp, attempts: 2, timeout_s: 60, then: ask}\n", "");
-    std::fs::write(dir.path().join("task.yaml"), task).unwrap();
+    grasping_mavlink_task(dir.path(), &[("    - {kind: regrasp, attempts: 2, timeout_s: 60, then: ask}\n", "")]);
     // The person closes the jaws and saves after 3 s; the script then runs out, which quits.
     let script = dir.path().join("takes.json");
     std::fs::write(

@@ -7,17 +7,7 @@ mod common;
 
 use std::process::Stdio;
 
-use common::{aquabot, repo};
-
-/// tasks/grasping_mavlink.yaml with `edit` applied to its text, in `dir`.
-fn grasping_task(dir: &std::path::Path, edit: impl Fn(String) -> String) -> std::path::PathBuf {
-    let text = std::fs::read_to_string(repo().join("tasks/grasping_mavlink.yaml")).unwrap();
-    let edited = edit(text.clone());
-    assert_ne!(edited, text, "the edit changed the task");
-    let path = dir.join("task.yaml");
-    std::fs::write(&path, edited).unwrap();
-    path
-}
+use common::{aquabot, grasping_mavlink_task};
 
 fn sql(db: &std::path::Path, query: &str) -> Vec<String> {
     let out = aquabot().args(["sql", "--db"]).arg(db).args(["--csv", query]).output().unwrap();
@@ -29,7 +19,7 @@ fn sql(db: &std::path::Path, query: &str) -> Vec<String> {
 fn a_trial_that_leaves_the_rock_on_the_floor_is_followed_by_a_reset_that_grasps_it_again() {
     let dir = tempfile::tempdir().unwrap();
     // Three seconds are too short to grasp: every trial ends with the rock on the floor.
-    let task = grasping_task(dir.path(), |t| t.replace("    timeout_s: 60\nreward", "    timeout_s: 3\nreward"));
+    let task = grasping_mavlink_task(dir.path(), &[("    timeout_s: 60\nreward", "    timeout_s: 3\nreward")]);
     let exp = dir.path().join("exp.yaml");
     std::fs::write(
         &exp,
@@ -72,18 +62,21 @@ fn a_trial_that_leaves_the_rock_on_the_floor_is_followed_by_a_reset_that_grasps_
 fn a_reset_that_cannot_get_the_rock_back_asks_and_with_nobody_to_answer_fails_saying_why() {
     let dir = tempfile::tempdir().unwrap();
     // Nobody handed the robot the rock, and it lies far from where the grasp looks for it.
-    let task = grasping_task(dir.path(), |t| {
-        t.replace("  held_at_start: rock\n", "")
-            .replace(
+    let task = grasping_mavlink_task(
+        dir.path(),
+        &[
+            ("  held_at_start: rock\n", ""),
+            (
                 "start: {min: [0.3, -0.2, 0.0], max: [0.6, 0.2, 0.0]}",
                 "start: {min: [1.2, 1.2, 0.0], max: [1.3, 1.3, 0.0]}",
-            )
-            .replace("retries: 2", "retries: 0")
-            .replace(
+            ),
+            ("retries: 2", "retries: 0"),
+            (
                 "{kind: regrasp, attempts: 2, timeout_s: 60, then: ask}",
                 "{kind: regrasp, attempts: 1, timeout_s: 8, then: ask}",
-            )
-    });
+            ),
+        ],
+    );
     let out = aquabot().arg("episode").arg(&task).arg("--json").stdin(Stdio::null()).output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{e}: {stderr}"));

@@ -413,34 +413,7 @@ pub(crate) enum SimCommand {
     /// real time, as a BlueROV2 is to its topside: HEARTBEAT (a submarine, ArduPilot's modes),
     /// ATTITUDE, VFR_HUD, SCALED_PRESSURE2, SERVO_OUTPUT_RAW; MANUAL_CONTROL from system 255;
     /// arm, disarm and mode commands with ACKs; disarmed after 2.5 s without the ground station.
-    Serve {
-        task: PathBuf,
-        /// Where the ground station is: `udpout:HOST:PORT` sends to it (a vehicle sends to the
-        /// topside's 14550), `udpin:ADDR:PORT` listens.
-        #[arg(long, default_value = "udpout:127.0.0.1:14550")]
-        mavlink: String,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Start with this object in the jaws (as a person hands it to the robot once).
-        #[arg(long)]
-        in_gripper: Option<String>,
-        /// Stop after this many seconds (default: until Ctrl-C).
-        #[arg(long)]
-        duration: Option<f64>,
-        /// The vehicle's system id (SYSID_THISMAV).
-        #[arg(long, default_value_t = 1)]
-        system_id: u8,
-        /// Where the cameras are served as MJPEG over HTTP (`http://ADDR/<camera>.mjpg`).
-        #[arg(long, default_value = "127.0.0.1:8090")]
-        http: String,
-        /// The cameras served (pool_left, pool_right, top, front); empty: none.
-        #[arg(long, default_value = "pool_left,pool_right", value_delimiter = ',')]
-        cameras: Vec<String>,
-        /// Sign what it sends and take only signed messages, with the key this file holds (a
-        /// passphrase or 64 hex digits, as a rig's `mavlink.signing_key_file`).
-        #[arg(long)]
-        signing_key_file: Option<PathBuf>,
-    },
+    Serve(ServeArgs),
     /// Write the camera images of a task's start state as PNG (same seed, same bytes).
     Snapshot {
         task: PathBuf,
@@ -741,6 +714,37 @@ fn schema(out: &std::path::Path, check: bool) -> CliResult {
         println!("wrote {}", path.display());
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `aquabot sim serve`: the task, the link, the scene's seed and held object, the cameras.
+#[derive(clap::Args, Debug)]
+pub struct ServeArgs {
+    pub task: PathBuf,
+    /// Where the ground station is: `udpout:HOST:PORT` sends to it (a vehicle sends to the
+    /// topside's 14550), `udpin:ADDR:PORT` listens, `tcpin:ADDR:PORT` waits for it on TCP.
+    #[arg(long, default_value = "udpout:127.0.0.1:14550")]
+    pub mavlink: String,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Start with this object in the jaws (as a person hands it to the robot once).
+    #[arg(long)]
+    pub in_gripper: Option<String>,
+    /// Stop after this many seconds (default: until Ctrl-C).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// The vehicle's system id (SYSID_THISMAV).
+    #[arg(long, default_value_t = 1)]
+    pub system_id: u8,
+    /// Where the cameras are served as MJPEG over HTTP (`http://ADDR/<camera>.mjpg`).
+    #[arg(long, default_value = "127.0.0.1:8090")]
+    pub http: String,
+    /// The cameras served (pool_left, pool_right, top, front); empty: none.
+    #[arg(long, default_value = "pool_left,pool_right", value_delimiter = ',')]
+    pub cameras: Vec<String>,
+    /// Sign what it sends and take only signed messages, with the key this file holds (a
+    /// passphrase or 64 hex digits, as a rig's `mavlink.signing_key_file`).
+    #[arg(long)]
+    pub signing_key_file: Option<PathBuf>,
 }
 
 /// `aquabot train`: the task's `training` settings, each overridable.

@@ -28,22 +28,9 @@ pub fn snapshot(task: &Path, seed: u64, out: &Path, resolution: usize) -> CliRes
     Ok(ExitCode::SUCCESS)
 }
 
-/// What `aquabot sim serve` was given.
-pub struct ServeArgs {
-    pub task: std::path::PathBuf,
-    pub url: String,
-    pub seed: u64,
-    pub in_gripper: Option<String>,
-    pub duration: Option<f64>,
-    pub system_id: u8,
-    pub http: String,
-    pub cameras: Vec<String>,
-    pub signing_key_file: Option<std::path::PathBuf>,
-}
-
 /// `aquabot sim serve`: the simulator as an ArduSub vehicle, its cameras as MJPEG, until Ctrl-C
 /// or the duration.
-pub fn serve(a: ServeArgs) -> CliResult {
+pub fn serve(a: crate::cli::ServeArgs) -> CliResult {
     use std::sync::atomic::{AtomicBool, Ordering};
     use std::sync::Arc;
     let task = aquabot_spec::load_task(&a.task).map_err(|e| CliError::BadInput(e.to_string()))?;
@@ -93,7 +80,7 @@ pub fn serve(a: ServeArgs) -> CliResult {
         None => None,
     };
     let opts = aquabot_mavlink::vehicle::ServeOptions {
-        url: a.url.clone(),
+        url: a.mavlink.clone(),
         system_id: a.system_id,
         duration_s: a.duration,
         signing,
@@ -101,7 +88,7 @@ pub fn serve(a: ServeArgs) -> CliResult {
     };
     let held = a.in_gripper.or_else(|| task.spec.scene.held_at_start.clone());
     let placed = aquabot_backends::ServeScene { seed: a.seed, object_in_gripper: held };
-    eprintln!("serving {} as MAVLink system {} on {} (Ctrl-C stops)", task.spec.name, a.system_id, a.url);
+    eprintln!("serving {} as MAVLink system {} on {} (Ctrl-C stops)", task.spec.name, a.system_id, a.mavlink);
     eprintln!("a line `hand [OBJECT]` here puts the object between the robot's jaws, as a pool-side helper would");
     let stream = server.as_ref().map(|s| (s, cameras.as_slice()));
     let mut hooks = Helper::on_stdin();

@@ -20,30 +20,7 @@ pub fn run(command: Command) -> Result<CliResult, Box<Command>> {
         Command::Teleop { task, out, seed, input, pace, rig } => {
             teleop_cmd::teleop(teleop_cmd::TeleopArgs { task, out, seed, input, pace, rig })
         }
-        Command::Sim {
-            command:
-                cli::SimCommand::Serve {
-                    task,
-                    mavlink,
-                    seed,
-                    in_gripper,
-                    duration,
-                    system_id,
-                    http,
-                    cameras,
-                    signing_key_file,
-                },
-        } => sim_cmd::serve(sim_cmd::ServeArgs {
-            task,
-            url: mavlink,
-            seed,
-            in_gripper,
-            duration,
-            system_id,
-            http,
-            cameras,
-            signing_key_file,
-        }),
+        Command::Sim { command: cli::SimCommand::Serve(args) } => sim_cmd::serve(args),
         Command::Sim { command: cli::SimCommand::Snapshot { task, seed, out, resolution } } => {
             sim_cmd::snapshot(&task, seed, &out, resolution)
         }

@@ -67,3 +67,17 @@ pub fn expert_trial(params: &[(&str, f64)]) -> aquabot_store::NewTrial {
         system_attrs: std::collections::BTreeMap::new(),
     }
 }
+
+/// tasks/grasping_mavlink.yaml (the task a real vehicle runs) with each `(from, to)` replaced,
+/// written to `dir/task.yaml`. Each `from` must be in the text: an edit that no longer matches
+/// the shipped task fails here instead of leaving the test on the unedited task.
+pub fn grasping_mavlink_task(dir: &Path, edits: &[(&str, &str)]) -> PathBuf {
+    let mut text = std::fs::read_to_string(repo().join("tasks/grasping_mavlink.yaml")).unwrap();
+    for (from, to) in edits {
+        assert!(text.contains(from), "tasks/grasping_mavlink.yaml has no `{from}` to edit");
+        text = text.replacen(from, to, 1);
+    }
+    let path = dir.join("task.yaml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
