@@ -765,7 +765,40 @@ fn what_only_the_simulator_can_do_is_refused_on_a_vehicle_rig_with_the_place_tha
             && teleop.contains("add the vehicle's `top` camera"),
         "{teleop}"
     );
+    let episode = refused(&["episode", "tasks/grasping.yaml"]);
+    assert!(
+        episode.contains("grasping.yaml:") && episode.contains(": reset.steps[0]: scene_reset places objects by magic"),
+        "{episode}"
+    );
     assert!(!std::path::Path::new(out).exists(), "nothing was written");
+}
+
+#[test]
+fn one_episode_runs_on_the_served_simulator_through_a_rig_and_the_vehicle_is_disarmed_after_it() {
+    let _serial = one_at_a_time();
+    let (udp, http) = (free_port(), free_tcp_port());
+    let dir = tempfile::tempdir().unwrap();
+    grasping_mavlink_experiment(dir.path(), udp, http, true);
+    let vehicle = serve_task("tasks/grasping_mavlink.yaml", udp, http, 90);
+    let out = aquabot()
+        .args(["episode", "tasks/grasping_mavlink.yaml", "--seed", "3", "--json", "--rig"])
+        .arg(dir.path().join("rig.yaml"))
+        .current_dir(repo())
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    let log = stop(vehicle);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let r: serde_json::Value = serde_json::from_str(stdout.trim())
+        .unwrap_or_else(|e| panic!("{e}: {stdout}\n{}", String::from_utf8_lossy(&out.stderr)));
+    assert_eq!(r["task"], "grasping_mavlink");
+    // Judged on the vehicle: its reset ran what a pool has (regrasp, navigate_to, release, back_off).
+    let kinds: Vec<&str> = r["events"].as_array().unwrap().iter().filter_map(|e| e["kind"].as_str()).collect();
+    assert!(kinds.contains(&"regrasp") && kinds.contains(&"reset_done"), "{kinds:?}");
+    assert!(kinds.contains(&"vehicle_text"), "the vehicle's STATUSTEXT reaches the episode's events: {kinds:?}");
+    assert!(r["success"].is_boolean() && r["outcome"] != "faulted", "{r}");
+    // The robot disarms when the episode ends: sim serve logged the disarm before it was stopped.
+    assert!(log.contains("1 arms, 1 disarms, 0 failsafes"), "{log}");
 }
 
 #[test]

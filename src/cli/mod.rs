@@ -149,6 +149,10 @@ pub(crate) enum Command {
         params: String,
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// The rig whose robot runs it (default: the simulator in-process), e.g.
+        /// rigs/sim_mavlink.yaml for a vehicle over MAVLink.
+        #[arg(long)]
+        rig: Option<PathBuf>,
         #[arg(long)]
         json: bool,
     },

@@ -12,7 +12,7 @@ use std::sync::Arc;
 
 use indicatif::{ProgressBar, ProgressStyle};
 
-use aquabot_engine::clock::SimClock;
+use aquabot_engine::clock::RobotClock;
 use aquabot_engine::episode::{run_episode, EpisodePlan};
 use aquabot_engine::workflows::campaign::{
     run_campaign, CampaignSummary, OperatorHandle, Progress, RunOptions, TrialReport,
@@ -281,6 +281,7 @@ pub struct EpisodeArgs {
     pub task: PathBuf,
     pub params: Vec<(Axis, f64)>,
     pub seed: u64,
+    pub rig: Option<PathBuf>,
     pub json: bool,
 }
 
@@ -302,12 +303,21 @@ pub fn parse_params(s: &str) -> Result<Vec<(Axis, f64)>, String> {
 }
 
 pub fn episode(cmd: Command, bin: &Binary) -> CliResult {
-    let Command::Episode { task, params, seed, json } = &cmd else {
+    let Command::Episode { task, params, seed, rig, json } = &cmd else {
         return (bin.rest)(cmd);
     };
     let params = parse_params(params).map_err(|e| CliError::bad(format!("--params: {e}")))?;
-    let args = EpisodeArgs { task: task.clone(), params, seed: *seed, json: *json };
+    let args = EpisodeArgs { task: task.clone(), params, seed: *seed, rig: rig.clone(), json: *json };
     let task = aquabot_spec::load_task(&args.task).map_err(|e| CliError::BadInput(e.to_string()))?;
+    let rig = match &args.rig {
+        Some(path) => {
+            let rig = aquabot_spec::load_rig(path).map_err(|e| CliError::BadInput(e.to_string()))?;
+            aquabot_spec::task_on_rig(&task, &rig, aquabot_spec::OnRig::Episode)
+                .map_err(|e| CliError::BadInput(e.to_string()))?;
+            Some(rig)
+        }
+        None => None,
+    };
     for (a, _) in &args.params {
         if !task.spec.speed.dimensions.contains(a) {
             return Err(CliError::BadInput(format!(
@@ -316,13 +326,13 @@ pub fn episode(cmd: Command, bin: &Binary) -> CliResult {
             )));
         }
     }
-    let robots = match robots_here(bin, task.spec.native_need(), None, &RobotRequest::default())? {
+    let robots = match robots_here(bin, task.spec.native_need(), rig.as_ref(), &RobotRequest::default())? {
         Ok(robots) => robots,
         Err(needs) => return super::exec(needs),
     };
     let rt = super::runtime_or_fail()?;
     let gains = task.spec.speed.gains(&args.params);
-    let built = aquabot_engine::jaw_gauge(&task.spec, None, robots.as_ref())
+    let built = aquabot_engine::jaw_gauge(&task.spec, rig.as_ref(), robots.as_ref())
         .map_err(|e| e.to_string())
         .and_then(|gauge| Ok((robots.build().map_err(|e| e.to_string())?, gauge)));
     let (mut robot, jaw_gauge) = match built {
@@ -342,10 +352,26 @@ pub fn episode(cmd: Command, bin: &Binary) -> CliResult {
         jaw_gauge: jaw_gauge.as_ref(),
         operator: Some(crate::cli::terminal_operator()),
     };
-    let stop = AtomicBool::new(false);
-    let mut clock = SimClock::new();
+    // The simulator in-process runs as fast as it can; a vehicle runs on the wall clock.
+    let mut clock = RobotClock::for_backend(robots.backend(), None);
     let mut telemetry: Vec<TelemetryRow> = Vec::new();
-    let result = rt.block_on(run_episode(robot.as_mut(), &mut clock, &plan, &mut telemetry, &stop));
+    let result = rt.block_on(async {
+        let stop = Arc::new(AtomicBool::new(false));
+        let on_ctrl_c = {
+            let stop = stop.clone();
+            tokio::spawn(async move {
+                if tokio::signal::ctrl_c().await.is_ok() {
+                    eprintln!("\ninterrupted: aborting the episode");
+                    stop.store(true, Ordering::Relaxed);
+                }
+            })
+        };
+        let result = run_episode(robot.as_mut(), &mut clock, &plan, &mut telemetry, &stop).await;
+        on_ctrl_c.abort();
+        result
+    });
+    // A vehicle disarms when its robot is dropped, before the result is printed.
+    drop(robot);
     match result {
         Ok(r) => {
             let value = r.value(&task.spec.reward);

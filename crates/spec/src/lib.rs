@@ -223,6 +223,8 @@ pub enum OnRig {
     Teleop,
     /// The task's demonstrator drives (`aquabot demos collect`, DAgger's labels).
     Demonstrations,
+    /// The task's own policy runs one episode (`aquabot episode --rig`).
+    Episode,
 }
 
 /// Checks that `task` can run on `rig` as `what` asks, before anything moves: nothing to check
@@ -236,7 +238,7 @@ pub fn task_on_rig(task: &Loaded<TaskSpec>, rig: &Loaded<RigSpec>, what: OnRig) 
     let vehicle = check::RealVehicle::new(&rig.spec, &rig.path);
     let (_, task_root): (TaskSpec, _) = parse_typed(&task.path, &task.text)?;
     let mut c = check::Checker::new(&task.path, &task_root);
-    vehicle.task(&mut c, &task.spec, true);
+    vehicle.task(&mut c, &task.spec, what != OnRig::Episode);
     if what == OnRig::Demonstrations {
         match &task.spec.training.demonstrator {
             Some(d) => vehicle.policy(&mut c, "training.demonstrator", d),
