@@ -108,6 +108,24 @@ fn only_the_simulator_and_the_robot_factory_name_the_simulated_robot() {
 }
 
 #[test]
+fn the_engine_relies_on_what_a_robot_declares_never_on_its_backends_name() {
+    let mut offenders = Vec::new();
+    for f in rust_files(&repo().join("crates/engine/src")) {
+        // The engine's own unit tests build their robots from the factory, as the CLI does.
+        if f.ends_with("src/tests.rs") {
+            continue;
+        }
+        let text = std::fs::read_to_string(&f).unwrap();
+        for name in ["Backend::Sim", "Backend::Mavlink", "aquabot_sim", "aquabot_mavlink", "aquabot_backends"] {
+            if text.contains(name) {
+                offenders.push(format!("{}: {name}", f.display()));
+            }
+        }
+    }
+    assert!(offenders.is_empty(), "the engine names a backend: {offenders:?}");
+}
+
+#[test]
 fn the_engine_and_the_crates_below_it_bind_neither_libtorch_nor_opencv() {
     for krate in ["types", "store", "spec", "robot", "sim", "optim", "report", "mavlink", "engine"] {
         let native =

@@ -663,6 +663,9 @@ impl aquabot_robot::RobotFactory for StallingRobots {
     fn backend(&self) -> Backend {
         self.inner.backend()
     }
+    fn time_base(&self) -> aquabot_types::TimeBase {
+        self.inner.time_base()
+    }
     fn localisation(&self) -> aquabot_spec::rig::LocalisationMode {
         self.inner.localisation()
     }

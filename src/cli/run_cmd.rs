@@ -353,7 +353,7 @@ pub fn episode(cmd: Command, bin: &Binary) -> CliResult {
         operator: Some(crate::cli::terminal_operator()),
     };
     // The simulator in-process runs as fast as it can; a vehicle runs on the wall clock.
-    let mut clock = RobotClock::for_backend(robots.backend(), None);
+    let mut clock = RobotClock::for_robots(robots.time_base(), None);
     let mut telemetry: Vec<TelemetryRow> = Vec::new();
     let result = rt.block_on(async {
         let stop = Arc::new(AtomicBool::new(false));

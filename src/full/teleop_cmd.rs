@@ -32,7 +32,7 @@ pub fn teleop(args: TeleopArgs) -> CliResult {
         return Err(CliError::bad(format!("--pace must be a positive number, got {}", args.pace)));
     }
     let robots = super::rig_robots(args.rig.as_deref(), &loaded, aquabot_spec::OnRig::Teleop)?;
-    let backend = robots.backend();
+    let time_base = robots.time_base();
     let rt = crate::cli::runtime_or_fail()?;
     // Opened last: the keyboard puts the terminal in raw mode until the source is dropped.
     let source = open_source(args.input.as_deref()).map_err(CliError::bad)?;
@@ -58,7 +58,7 @@ pub fn teleop(args: TeleopArgs) -> CliResult {
         };
         let operator = Operator { source, monitor, seed: args.seed, stop };
         // The simulator paced to real time; a vehicle on the wall clock.
-        let clock = || RobotClock::for_backend(backend, Some(pace));
+        let clock = || RobotClock::for_robots(time_base, Some(pace));
         let r = teleop_session(&loaded, robot.as_mut(), clock, &store, operator).await;
         line.clear();
         store.close().await;

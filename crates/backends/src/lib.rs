@@ -117,6 +117,9 @@ impl RobotFactory for MavlinkRobots {
     fn backend(&self) -> aquabot_types::Backend {
         aquabot_types::Backend::Mavlink
     }
+    fn time_base(&self) -> aquabot_types::TimeBase {
+        aquabot_types::TimeBase::RealTime
+    }
     fn localisation(&self) -> LocalisationMode {
         self.localisation
     }

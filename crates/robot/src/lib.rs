@@ -131,6 +131,8 @@ pub struct RobotRequest {
 pub trait RobotFactory: Send + Sync {
     /// The backend's name, as each robot it builds reports it.
     fn backend(&self) -> Backend;
+    /// How time passes for the robots it builds (the engine's clock follows it).
+    fn time_base(&self) -> aquabot_types::TimeBase;
     /// How the robots it builds localise (recorded with each trial).
     fn localisation(&self) -> LocalisationMode;
     /// Square resolution of the onboard cameras the robots it builds render.

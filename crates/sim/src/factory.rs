@@ -26,6 +26,9 @@ impl RobotFactory for SimRobots {
     fn backend(&self) -> aquabot_types::Backend {
         aquabot_types::Backend::Sim
     }
+    fn time_base(&self) -> aquabot_types::TimeBase {
+        aquabot_types::TimeBase::Stepped
+    }
     fn localisation(&self) -> LocalisationMode {
         self.config.localisation
     }

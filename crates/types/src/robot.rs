@@ -207,6 +207,16 @@ impl std::fmt::Display for Backend {
     }
 }
 
+/// How a robot's time passes, which decides the engine's clock.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum TimeBase {
+    /// Time moves only when the engine advances the robot (a simulator in-process): the engine
+    /// may run it faster than real time, or pace it.
+    Stepped,
+    /// The robot moves in real time whatever the engine does (a vehicle): the wall clock.
+    RealTime,
+}
+
 /// Errors of robot operations other than faults.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum RobotError {

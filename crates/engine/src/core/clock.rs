@@ -101,8 +101,8 @@ impl Clock for WallClock {
     }
 }
 
-/// The clock a robot needs: simulated time for a simulator (optionally paced), the wall clock
-/// for a robot that moves in real time (a vehicle over MAVLink).
+/// The clock a robot needs, from how its time passes: simulated time for a stepped robot
+/// (optionally paced), the wall clock for one that moves in real time (a vehicle over MAVLink).
 #[derive(Debug)]
 pub enum RobotClock {
     Sim(SimClock),
@@ -110,12 +110,12 @@ pub enum RobotClock {
 }
 
 impl RobotClock {
-    /// For robots of `backend`, with `pace` (simulated-time factor) where simulated.
-    pub fn for_backend(backend: aquabot_types::Backend, pace: Option<f64>) -> Self {
-        match (backend, pace) {
-            (aquabot_types::Backend::Sim, Some(f)) => RobotClock::Sim(SimClock::paced(f)),
-            (aquabot_types::Backend::Sim, None) => RobotClock::Sim(SimClock::new()),
-            _ => RobotClock::Wall(WallClock::new()),
+    /// For robots whose time passes as `time`, with `pace` (simulated-time factor) where stepped.
+    pub fn for_robots(time: aquabot_types::TimeBase, pace: Option<f64>) -> Self {
+        match (time, pace) {
+            (aquabot_types::TimeBase::Stepped, Some(f)) => RobotClock::Sim(SimClock::paced(f)),
+            (aquabot_types::TimeBase::Stepped, None) => RobotClock::Sim(SimClock::new()),
+            (aquabot_types::TimeBase::RealTime, _) => RobotClock::Wall(WallClock::new()),
         }
     }
 }

@@ -365,7 +365,7 @@ where
         .collect::<Result<Vec<_>, _>>()?;
     let mut robot = robots.build()?;
     // Simulated time for the simulator; a real vehicle moves on the wall clock.
-    let mut clock = RobotClock::for_backend(robots.backend(), opts.pace);
+    let mut clock = RobotClock::for_robots(robots.time_base(), opts.pace);
     let history = learning_trials(&store.trials(study).await?);
     progress.begin(&study_name, budget, complete_count(&history).min(budget));
 
