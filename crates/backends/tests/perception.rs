@@ -283,7 +283,8 @@ fn losing_one_pool_camera_degrades_the_fix_and_losing_both_removes_it() {
     assert!(gone_at - t_lost <= 0.21 + 1e-6, "fix lasted {} s after losing both cameras", gone_at - t_lost);
     // Flying on it is refused: the pose controller gives no thrust.
     let pose = robot.pose_estimate();
-    assert_eq!(aquabot_engine::core::control::pose_pd(&pose, [1.0, 1.0, 0.5], Some(0.5), 0.1, 0.6), [0.0; 6]);
+    let mut pid = aquabot_engine::core::control::PosePid::new(Default::default());
+    assert_eq!(pid.command(robot.time_s(), &pose, 0.0, [1.0, 1.0, 0.5], Some(0.5), 0.1, 0.6), [0.0; 6]);
     robot.set_pool_camera_lost(0, false);
     robot.set_pool_camera_lost(1, false);
     robot.advance(0.3).unwrap();

@@ -4,6 +4,7 @@
 //! Time is measured twice: wall time, and the thread's own CPU time (Linux's schedstat), which is
 //! what a fix costs on one core even on a machine whose other work delays it.
 
+use aquabot_engine::core::control::PosePid;
 use std::time::Instant;
 
 use aquabot_perception::localise::Localiser;
@@ -45,8 +46,8 @@ pub struct LocalisationBench {
 const WAYPOINTS_M: [[f64; 3]; 6] =
     [[0.5, 0.0, 0.3], [0.5, 0.5, 0.45], [-0.2, 0.6, 0.6], [-0.6, 0.0, 0.45], [-0.3, -0.6, 0.3], [0.4, -0.5, 0.5]];
 
-/// Flies the trajectory on ground truth with the engine's pose steering (the `navigate` policy's).
-fn steer(truth: &aquabot_robot::GroundTruth, goal: &[f64; 3], t_s: f64) -> Command {
+/// Flies the trajectory on ground truth with the engine's pose controller (the `navigate` policy's).
+fn steer(pid: &mut PosePid, truth: &aquabot_robot::GroundTruth, goal: &[f64; 3], t_s: f64) -> Command {
     let pose = aquabot_robot::PoseEstimate {
         t_s: truth.t_s,
         position_m: truth.position_m,
@@ -54,7 +55,8 @@ fn steer(truth: &aquabot_robot::GroundTruth, goal: &[f64; 3], t_s: f64) -> Comma
         quality: FixQuality::Good,
     };
     let mut cmd = Command::IDLE;
-    cmd.action[..6].copy_from_slice(&aquabot_engine::core::control::pose_pd(&pose, *goal, Some(0.2 * t_s), 0.1, 0.6));
+    let yaw_rate = truth.velocity_body[5];
+    cmd.action[..6].copy_from_slice(&pid.command(t_s, &pose, yaw_rate, *goal, Some(0.2 * t_s), 0.1, 0.6));
     cmd
 }
 
@@ -76,14 +78,16 @@ pub fn measure(scene: &Scene, fixes: usize, seed: u64) -> Result<LocalisationBen
     let mut cpu_ns = Some(0u64);
     let (mut width, mut height) = (0, 0);
     let mut waypoint = 0;
+    let mut pid = PosePid::new(Default::default());
     for k in 0..fixes {
         let truth = robot.privileged().ok_or_else(|| BenchError::Setup("no ground truth".into()))?;
         let goal = WAYPOINTS_M[waypoint % WAYPOINTS_M.len()];
         let d: f64 = (0..3).map(|i| (goal[i] - truth.position_m[i]).powi(2)).sum::<f64>().sqrt();
         if d < 0.1 {
             waypoint += 1;
+            pid.reset();
         }
-        robot.send(&steer(&truth, &goal, k as f64 * 0.1))?;
+        robot.send(&steer(&mut pid, &truth, &goal, k as f64 * 0.1))?;
         robot.advance(0.1)?;
         let sim = robot.simulation_mut().ok_or_else(no_sim)?;
         let (Some(left), Some(right)) = (sim.render_now(CameraId::PoolLeft), sim.render_now(CameraId::PoolRight))

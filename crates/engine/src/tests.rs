@@ -174,6 +174,7 @@ fn navigate_to_reaches_its_tolerance_and_fails_at_its_timeout() {
         tolerance_m: 0.1,
         yaw_tolerance_deg: 15.0,
         timeout_s: 5.0,
+        pid: None,
     };
     let scene =
         aquabot_spec::load_task(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tasks/grasping.yaml"))

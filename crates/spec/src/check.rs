@@ -371,11 +371,14 @@ fn policy(c: &mut Checker, p: &str, pol: &Policy, names: &TaskNames) {
             c.at_least(&format!("{p}.action_horizon"), *action_horizon, 1);
             control_rate(c, &format!("{p}.control_hz"), *control_hz);
         }
-        Policy::Navigate { target, tolerance_m, height_m, control_hz } => {
+        Policy::Navigate { target, tolerance_m, height_m, control_hz, pid } => {
             names.zone(c, &format!("{p}.target"), target);
             c.positive(&format!("{p}.tolerance_m"), *tolerance_m);
             c.within(&format!("{p}.height_m"), *height_m, 0.0, names.pool[2]);
             control_rate(c, &format!("{p}.control_hz"), *control_hz);
+            if let Some(g) = pid {
+                pid_gains(c, &format!("{p}.pid"), g);
+            }
         }
         Policy::Release { duration_s } => c.positive(&format!("{p}.duration_s"), *duration_s),
         Policy::GraspAt { position_m, tolerance_m, hover_m, max_command, control_hz, .. } => {
@@ -411,7 +414,10 @@ fn reset_step(c: &mut Checker, p: &str, s: &ResetStep, names: &TaskNames, t: &Ta
                 }
             }
         }
-        ResetStep::NavigateTo { position_m, jitter_m, tolerance_m, yaw_tolerance_deg, timeout_s, .. } => {
+        ResetStep::NavigateTo { position_m, jitter_m, tolerance_m, yaw_tolerance_deg, timeout_s, pid, .. } => {
+            if let Some(g) = pid {
+                pid_gains(c, &format!("{p}.pid"), g);
+            }
             let r = Region {
                 min: std::array::from_fn(|i| position_m[i] - jitter_m[i].abs()),
                 max: std::array::from_fn(|i| position_m[i] + jitter_m[i].abs()),
@@ -988,4 +994,15 @@ fn truth_detectors(c: &mut Checker, p: &str, d: &Detector, on: &str) {
         }
         _ => {}
     }
+}
+
+/// A navigation controller's gains: each non-negative and finite, a proportional gain on every
+/// loop, and an integral limit within full command.
+fn pid_gains(c: &mut Checker, p: &str, g: &crate::task::PidGains) {
+    for (name, axis) in [("horizontal", &g.horizontal), ("vertical", &g.vertical), ("yaw", &g.yaw)] {
+        c.positive(&format!("{p}.{name}.p"), axis.p);
+        c.non_negative(&format!("{p}.{name}.i"), axis.i);
+        c.non_negative(&format!("{p}.{name}.d"), axis.d);
+    }
+    c.within(&format!("{p}.integral_limit"), g.integral_limit, 0.0, 1.0);
 }

@@ -279,6 +279,9 @@ pub enum Policy {
         height_m: f64,
         #[serde(default = "control_hz")]
         control_hz: f64,
+        /// The navigation controller's gains (default: [`PidGains::default`]).
+        #[serde(default)]
+        pid: Option<PidGains>,
     },
     /// Grasps at a known place with no camera of the vehicle's own: over it at a hover height on
     /// the pool-camera fix, down until the jaws' centre is there, close; when the jaws close on
@@ -476,6 +479,9 @@ pub enum ResetStep {
         #[serde(default = "yaw_tol")]
         yaw_tolerance_deg: f64,
         timeout_s: f64,
+        /// The navigation controller's gains (default: [`PidGains::default`]).
+        #[serde(default)]
+        pid: Option<PidGains>,
     },
     /// Open the gripper and wait for it.
     Release {
@@ -512,6 +518,65 @@ pub enum ResetStep {
         then: WhenEmpty,
     },
 }
+/// The gains of one PID loop, in normalised command (-1..1 of the axis's thrust) per metre of
+/// error (`p`), per metre-second of accumulated error (`i`) and per metre per second of measured
+/// velocity (`d`, on the measurement, so a new goal gives no kick); radians for yaw.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PidAxis {
+    pub p: f64,
+    #[serde(default)]
+    pub i: f64,
+    #[serde(default)]
+    pub d: f64,
+}
+
+/// The navigation controller on the pool-camera pose (`navigate_to`, the `navigate` policy):
+/// one loop for the horizontal position (surge and sway, in the pool frame, turned into the
+/// body frame), one for height (heave) and one for heading (yaw). The integral, which holds
+/// a steady current or a held object's weight, is limited to `integral_limit` of full command
+/// and stops growing while the command is saturated (anti-windup).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PidGains {
+    #[serde(default = "PidGains::horizontal")]
+    pub horizontal: PidAxis,
+    #[serde(default = "PidGains::vertical")]
+    pub vertical: PidAxis,
+    #[serde(default = "PidGains::yaw")]
+    pub yaw: PidAxis,
+    #[serde(default = "PidGains::integral_limit")]
+    pub integral_limit: f64,
+}
+
+impl PidGains {
+    fn horizontal() -> PidAxis {
+        PidAxis { p: 2.5, i: 0.8, d: 2.5 }
+    }
+    fn vertical() -> PidAxis {
+        PidAxis { p: 4.0, i: 1.0, d: 3.0 }
+    }
+    fn yaw() -> PidAxis {
+        PidAxis { p: 1.2, i: 0.0, d: 0.3 }
+    }
+    fn integral_limit() -> f64 {
+        0.9
+    }
+}
+
+/// Gains that hold the shipped vehicle (FIFISH V-EVO class, 3.8 kg) on station with the
+/// heaviest shipped object in the jaws and in a 0.15 m/s current.
+impl Default for PidGains {
+    fn default() -> Self {
+        PidGains {
+            horizontal: Self::horizontal(),
+            vertical: Self::vertical(),
+            yaw: Self::yaw(),
+            integral_limit: Self::integral_limit(),
+        }
+    }
+}
+
 fn yaw_tol() -> f64 {
     15.0
 }

@@ -2,7 +2,7 @@
 //! episodes (the paper: hold the object, navigate to the start pose, release it, back off
 //! backward and upward for 2 s). They run at base speed, not at the trial's gains.
 
-use super::control::pose_pd;
+use super::control::PosePid;
 use aquabot_robot::{action, PoseEstimate, Proprioception, Robot, RobotError};
 use aquabot_spec::task::{self, Scene};
 use aquabot_types::rng::Rng;
@@ -32,19 +32,26 @@ pub fn build(spec: &task::ResetStep, scene: &Scene, seed: u64) -> Option<Box<dyn
         task::ResetStep::SceneReset { object_in_gripper } => {
             Box::new(SceneReset { scene: scene.clone(), seed, object_in_gripper: object_in_gripper.clone() })
         }
-        task::ResetStep::NavigateTo { position_m, jitter_m, yaw_deg, tolerance_m, yaw_tolerance_deg, timeout_s } => {
-            Box::new(NavigateTo {
-                position_m: *position_m,
-                jitter_m: *jitter_m,
-                yaw_rad: yaw_deg.map(f64::to_radians),
-                tolerance_m: *tolerance_m,
-                yaw_tolerance_rad: yaw_tolerance_deg.to_radians(),
-                timeout_s: *timeout_s,
-                goal: *position_m,
-                started_s: 0.0,
-                settled_since: None,
-            })
-        }
+        task::ResetStep::NavigateTo {
+            position_m,
+            jitter_m,
+            yaw_deg,
+            tolerance_m,
+            yaw_tolerance_deg,
+            timeout_s,
+            pid,
+        } => Box::new(NavigateTo {
+            position_m: *position_m,
+            jitter_m: *jitter_m,
+            yaw_rad: yaw_deg.map(f64::to_radians),
+            tolerance_m: *tolerance_m,
+            yaw_tolerance_rad: yaw_tolerance_deg.to_radians(),
+            timeout_s: *timeout_s,
+            goal: *position_m,
+            started_s: 0.0,
+            settled_since: None,
+            pid: PosePid::new(pid.unwrap_or_default()),
+        }),
         task::ResetStep::Release { duration_s } => {
             let mut a = [0.0; action::DIM];
             a[action::OPEN] = 1.0;
@@ -83,8 +90,8 @@ impl ResetAction for SceneReset {
     }
 }
 
-/// PD on the localisation pose to a (jittered) target, done when within tolerance and slow for
-/// half a second; failed at the timeout. Holds what the gripper holds.
+/// PID on the localisation pose to a (jittered) target, done when within tolerance for half a
+/// second; failed at the timeout. Holds what the gripper holds.
 pub struct NavigateTo {
     position_m: [f64; 3],
     jitter_m: [f64; 3],
@@ -95,6 +102,7 @@ pub struct NavigateTo {
     goal: [f64; 3],
     started_s: f64,
     settled_since: Option<f64>,
+    pid: PosePid,
 }
 
 impl ResetAction for NavigateTo {
@@ -105,12 +113,13 @@ impl ResetAction for NavigateTo {
         self.goal = std::array::from_fn(|i| self.position_m[i] + rng.range(-self.jitter_m[i], self.jitter_m[i]));
         self.started_s = t_s;
         self.settled_since = None;
+        self.pid.reset();
         Ok(())
     }
-    fn step(&mut self, t_s: f64, pose: &PoseEstimate, _p: &Proprioception) -> StepStatus {
+    fn step(&mut self, t_s: f64, pose: &PoseEstimate, proprio: &Proprioception) -> StepStatus {
         let d: f64 = (0..3).map(|i| (self.goal[i] - pose.position_m[i]).powi(2)).sum::<f64>().sqrt();
         let yaw_ok = self.yaw_rad.is_none_or(|y| wrap(y - pose.rpy_rad[2]).abs() < self.yaw_tolerance_rad);
-        // Without a fix the position means nothing: not settled, and pose_pd gives no thrust.
+        // Without a fix the position means nothing: not settled, and the controller gives no thrust.
         let fixed = pose.quality != aquabot_robot::FixQuality::None;
         if fixed && d < self.tolerance_m && yaw_ok {
             let since = *self.settled_since.get_or_insert(t_s);
@@ -127,7 +136,9 @@ impl ResetAction for NavigateTo {
             ));
         }
         let mut a = [0.0; action::DIM];
-        a[..6].copy_from_slice(&pose_pd(pose, self.goal, self.yaw_rad, self.tolerance_m, 0.6));
+        let yaw_rate = proprio.rates_radps[2];
+        let m = self.pid.command(t_s, pose, yaw_rate, self.goal, self.yaw_rad, self.tolerance_m, 1.0);
+        a[..6].copy_from_slice(&m);
         StepStatus::Running(a)
     }
 }

@@ -41,9 +41,13 @@ pub fn build(spec: &task::Policy, spec_dir: &Path, scene: &task::Scene) -> Resul
                 scene,
             ))
         }
-        task::Policy::Navigate { target, tolerance_m, height_m, control_hz } => {
-            Box::new(navigate::Navigate::new(target.clone(), *tolerance_m, *height_m, *control_hz))
-        }
+        task::Policy::Navigate { target, tolerance_m, height_m, control_hz, pid } => Box::new(navigate::Navigate::new(
+            target.clone(),
+            *tolerance_m,
+            *height_m,
+            *control_hz,
+            pid.unwrap_or_default(),
+        )),
         task::Policy::Release { duration_s } => Box::new(release::Release::new(*duration_s)),
         task::Policy::GraspAt { position_m, jaws_body_m, tolerance_m, hover_m, max_command, control_hz } => Box::new(
             grasp_at::GraspAt::new(*position_m, *jaws_body_m, *tolerance_m, *hover_m, *max_command, *control_hz),

@@ -1,21 +1,24 @@
 //! The `navigate` policy kind: to a zone at a fixed height on the pool-camera pose.
 
 use aquabot_robot::action;
+use aquabot_spec::task::PidGains;
 
-use crate::core::control::pose_pd;
+use crate::core::control::PosePid;
 use crate::core::policy::{ActionChunk, Needs, Observation, Policy};
 
-/// PD steering on the localisation pose to a zone at a fixed height, holding whatever is in the gripper.
+/// PID steering on the localisation pose to a zone at a fixed height, holding whatever is in
+/// the gripper.
 pub struct Navigate {
     target: String,
     tolerance_m: f64,
     height_m: f64,
     control_hz: f64,
+    pid: PosePid,
 }
 
 impl Navigate {
-    pub fn new(target: String, tolerance_m: f64, height_m: f64, control_hz: f64) -> Self {
-        Navigate { target, tolerance_m, height_m, control_hz }
+    pub fn new(target: String, tolerance_m: f64, height_m: f64, control_hz: f64, pid: PidGains) -> Self {
+        Navigate { target, tolerance_m, height_m, control_hz, pid: PosePid::new(pid) }
     }
 }
 
@@ -34,7 +37,8 @@ impl Policy for Navigate {
         let Some(zone) = obs.context.zone(&self.target) else { return vec![a] };
         let c = zone.region.center();
         let goal = [c[0], c[1], self.height_m];
-        a[..6].copy_from_slice(&pose_pd(&obs.pose, goal, None, self.tolerance_m, 0.5));
+        let m = self.pid.command(obs.t_s, &obs.pose, obs.proprio.rates_radps[2], goal, None, self.tolerance_m, 0.5);
+        a[..6].copy_from_slice(&m);
         vec![a]
     }
 }
