@@ -69,3 +69,31 @@ fn navigate_to_reaches_5_cm_at_every_height_holding_the_rock_in_still_water_and_
     }
     assert!(failures.is_empty(), "{failures:#?}");
 }
+
+/// The shipped cross-current variant of grasping: the reset holds its goal in the current and
+/// the scripted expert leans into the drift (20 episodes of experiments/grasping_current_expert.yaml).
+#[test]
+fn the_expert_grasps_in_a_steady_cross_current_and_the_resets_hold() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("trials.db");
+    let run = common::aquabot()
+        .args(["run", "experiments/grasping_current_expert.yaml", "--db"])
+        .arg(&db)
+        .current_dir(repo())
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let out = common::aquabot()
+        .args(["sql", "--db"])
+        .arg(&db)
+        .args(["--csv", "SELECT sum(state = 'COMPLETE'), sum(success = 1), count(*) FROM trial_summary"])
+        .output()
+        .unwrap();
+    let csv = String::from_utf8_lossy(&out.stdout);
+    let row: Vec<usize> = csv.lines().nth(1).unwrap().split(',').map(|v| v.trim().parse().unwrap()).collect();
+    let (judged, grasped, trials) = (row[0], row[1], row[2]);
+    assert_eq!(trials, 20, "{csv}");
+    // A trial whose reset fails is FAIL (not judged); a judged one is COMPLETE.
+    assert!(judged >= 19, "resets held on {judged} of 20: {csv}");
+    assert!(grasped >= 18, "the expert grasped {grasped} of 20: {csv}");
+}

@@ -38,6 +38,20 @@ const STAND_OFF_M: f64 = 0.3;
 /// the jaws and its body does not rub along the floor.
 const DRAG_MARGIN_M: f64 = 0.25;
 const DRAG_LIFT_M: f64 = 0.04;
+/// Leaning into a current, as a pilot does. The vehicle drifts with the water where the stick
+/// does not explain its motion (about `STICK_SPEED` m/s per unit of stick at cruise); the pilot
+/// sees that drift over a few seconds (`DRIFT_TAU_S`) and holds the stick against it,
+/// `LEAN_PER_MPS` of stick per m/s of drift. What that lean misses shows as a standing error
+/// at the object: within `TRIM_NEAR_M` of it the pilot adds `TRIM_GAIN` of stick per
+/// metre-second of that error (at most `TRIM_LIMIT`). The whole lean is at most `LEAN_MAX` of
+/// full stick, past the cruise deflection: that is what a lean is for.
+const STICK_SPEED: f64 = 0.5;
+const DRIFT_TAU_S: f64 = 2.0;
+const LEAN_PER_MPS: f64 = 1.5;
+const TRIM_NEAR_M: f64 = 0.15;
+const TRIM_GAIN: f64 = 0.6;
+const TRIM_LIMIT: f64 = 0.5;
+const LEAN_MAX: f64 = 0.8;
 
 pub struct ScriptedExpert {
     skill: Skill,
@@ -61,6 +75,10 @@ pub struct ScriptedExpert {
     staged: bool,
     /// The jaws' height when the grasp closed (a drag holds the object a little above it).
     grasp_height: Option<f64>,
+    /// The drift the pilot has seen, pool frame (x, y), m/s: see [`STICK_SPEED`].
+    drift: [f64; 2],
+    /// The stick added against a standing error close to the object, pool frame (x, y).
+    trim: [f64; 2],
 }
 
 impl ScriptedExpert {
@@ -99,6 +117,8 @@ impl ScriptedExpert {
             grip: None,
             staged: false,
             grasp_height: None,
+            drift: [0.0; 2],
+            trim: [0.0; 2],
         }
     }
 
@@ -146,6 +166,36 @@ impl ScriptedExpert {
             a[action::HEAVE] = clamp(-2.5 * v[2]);
         }
         a[action::YAW] = clamp(-0.5 * v[5]);
+    }
+
+    /// Leans into a steady drift (see [`STICK_SPEED`]): the part of the vehicle's horizontal
+    /// motion its stick does not explain, low-pass filtered, and the standing error near the
+    /// object, turned into a stick against them (pool frame to body). In still water both
+    /// average out and the lean stays small.
+    fn lean(&mut self, gt: &GroundTruth, grip_point: [f64; 3], a: &mut [f64; action::DIM]) {
+        let e = [grip_point[0] - gt.jaw_center_m[0], grip_point[1] - gt.jaw_center_m[1]];
+        if (e[0] * e[0] + e[1] * e[1]).sqrt() < TRIM_NEAR_M {
+            for (t, e) in self.trim.iter_mut().zip(e) {
+                *t = (*t + TRIM_GAIN * e / self.control_hz).clamp(-TRIM_LIMIT, TRIM_LIMIT);
+            }
+        }
+        let yaw = gt.rpy_rad[2];
+        let (c, s) = (yaw.cos(), yaw.sin());
+        let body_to_pool = |x: f64, y: f64| [c * x - s * y, s * x + c * y];
+        let v = body_to_pool(gt.velocity_body[0], gt.velocity_body[1]);
+        let dt = 1.0 / self.control_hz;
+        let k = dt / (DRIFT_TAU_S + dt);
+        let trim = self.trim;
+        let lean = |d: f64, i: usize| (-LEAN_PER_MPS * d + trim[i]).clamp(-LEAN_MAX, LEAN_MAX);
+        let (lx, ly) = (lean(self.drift[0], 0), lean(self.drift[1], 1));
+        let t = [c * lx + s * ly, -s * lx + c * ly];
+        a[action::SURGE] = (a[action::SURGE] + t[0]).clamp(-1.0, 1.0);
+        a[action::SWAY] = (a[action::SWAY] + t[1]).clamp(-1.0, 1.0);
+        let stick = body_to_pool(a[action::SURGE], a[action::SWAY]);
+        for i in 0..2 {
+            let unexplained = v[i] - STICK_SPEED * stick[i];
+            self.drift[i] += k * (unexplained - self.drift[i]);
+        }
     }
 
     /// Where the jaws should go for `obj` (its grip's stand-off point or the grip itself, or an
@@ -233,6 +283,8 @@ impl Policy for ScriptedExpert {
         self.grip = None;
         self.staged = false;
         self.grasp_height = None;
+        self.drift = [0.0; 2];
+        self.trim = [0.0; 2];
     }
 
     fn act(&mut self, obs: &Observation) -> ActionChunk {
@@ -291,6 +343,7 @@ impl Policy for ScriptedExpert {
         a[action::SWAY] = if far { clamp(-v[1]) } else { clamp(KP * e[1] - KD * v[1]) };
         a[action::HEAVE] = clamp(KP * e[2] - KD * v[2]);
         a[action::PITCH] = clamp(-gt.rpy_rad[1]);
+        self.lean(&gt, grip_point, &mut a);
 
         let speed = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
         // Vertically: level with the object, or as low as the floor lets the jaws go with the
