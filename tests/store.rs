@@ -204,6 +204,27 @@ fn sql_reads_and_refuses_writes_leaving_the_file_unchanged() {
     let table = String::from_utf8(out.stdout).unwrap();
     assert!(table.contains("complete") && table.contains("(1 row)"), "{table}");
 
+    // A reader that stops early (`aquabot sql ... | head`) ends the output quietly, table or CSV.
+    let many = "WITH RECURSIVE n(i) AS (SELECT 1 UNION ALL SELECT i + 1 FROM n WHERE i < 200000) SELECT i FROM n";
+    for csv in [false, true] {
+        use std::io::Read;
+        let mut child = aquabot()
+            .args(["sql", "--db"])
+            .arg(&db)
+            .arg(many)
+            .args(csv.then_some("--csv"))
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut first = [0u8; 64];
+        child.stdout.take().unwrap().read_exact(&mut first).unwrap();
+        // The pipe's reading end is closed here, with most of the rows unwritten.
+        let out = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success() && err.is_empty(), "csv {csv}: {:?} {err}", out.status);
+    }
+
     let missing = aquabot().args(["sql", "--db"]).arg(dir.path().join("nope.db")).arg("SELECT 1").output().unwrap();
     assert_eq!(missing.status.code(), Some(2));
     assert!(!dir.path().join("nope.db").exists(), "sql must not create a database");

@@ -15,8 +15,11 @@ pub fn run(db: &Path, query: &str, csv: bool) -> CliResult {
         }
         other => CliError::failed(other),
     })?;
-    if csv { print_csv(&result) } else { print_table(&result) }.map_err(CliError::failed)?;
-    Ok(ExitCode::SUCCESS)
+    match if csv { print_csv(&result) } else { print_table(&result) } {
+        // A reader that stopped early (`| head`) wants no more: not an error of the query.
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(ExitCode::SUCCESS),
+        r => r.map(|()| ExitCode::SUCCESS).map_err(CliError::failed),
+    }
 }
 
 fn print_table(r: &QueryResult) -> std::io::Result<()> {
@@ -25,16 +28,23 @@ fn print_table(r: &QueryResult) -> std::io::Result<()> {
     for row in &r.rows {
         t.add_row(row.iter().map(|c| c.clone().unwrap_or_default()));
     }
-    println!("{t}");
-    println!("({} row{})", r.rows.len(), if r.rows.len() == 1 { "" } else { "s" });
-    Ok(())
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "{t}")?;
+    writeln!(out, "({} row{})", r.rows.len(), if r.rows.len() == 1 { "" } else { "s" })?;
+    out.flush()
 }
 
 fn print_csv(r: &QueryResult) -> std::io::Result<()> {
+    // The writer's own error hides the I/O error's kind (a closed pipe): unwrap it.
+    let io = |e: csv::Error| match e.into_kind() {
+        csv::ErrorKind::Io(e) => e,
+        other => std::io::Error::other(format!("{other:?}")),
+    };
     let mut w = csv::Writer::from_writer(std::io::stdout());
-    w.write_record(&r.columns)?;
+    w.write_record(&r.columns).map_err(io)?;
     for row in &r.rows {
-        w.write_record(row.iter().map(|c| c.as_deref().unwrap_or("")))?;
+        w.write_record(row.iter().map(|c| c.as_deref().unwrap_or(""))).map_err(io)?;
     }
     w.flush()
 }
