@@ -143,3 +143,31 @@ fn semantic_checks_report_all_problems_at_once() {
     let paths: Vec<_> = errs.0.iter().map(|e| e.path.as_str()).collect();
     assert_eq!(paths, ["scene.objects[0].mass_kg", "safety.thrust_cap"]);
 }
+
+/// `validate --try N` runs a task's reset and demonstrator and names what fails: here a drop
+/// point the vehicle cannot reach within the step's timeout, at its reset step.
+#[test]
+fn validate_try_reports_the_reset_step_that_cannot_reach_its_drop_point() {
+    let dir = tempfile::tempdir().unwrap();
+    let task = std::fs::read_to_string(repo().join("tasks/grasping.yaml")).unwrap();
+    let reachable = "- {kind: navigate_to, position_m: [0.0, 0.0, 0.25], jitter_m: [0.3, 0.3, 0.0], tolerance_m: 0.1, timeout_s: 30}";
+    assert!(task.contains(reachable));
+    let far =
+        task.replace(reachable, "- {kind: navigate_to, position_m: [1.8, 1.8, 0.25], tolerance_m: 0.1, timeout_s: 8}");
+    let path = dir.path().join("far_drop.yaml");
+    std::fs::write(&path, far).unwrap();
+    let out = aquabot().args(["validate", "--try", "2"]).arg(&path).current_dir(repo()).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(1), "{text}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        text.contains(
+            "seed 1: reset.steps[1] (navigate_to): reset_failed: navigate_to did not reach (1.80, 1.80, 0.25)"
+        ),
+        "{text}"
+    );
+    assert!(text.contains("failed: reset.steps[1] (navigate_to) (2 of 2)"), "{text}");
+    // The shipped task tries clean.
+    let ok = aquabot().args(["validate", "--try", "2", "tasks/grasping.yaml"]).current_dir(repo()).output().unwrap();
+    let text = String::from_utf8_lossy(&ok.stdout);
+    assert!(ok.status.success() && text.contains("all 2 succeeded"), "{text}");
+}

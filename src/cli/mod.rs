@@ -87,6 +87,10 @@ pub(crate) enum Command {
     Validate {
         #[arg(required = true)]
         files: Vec<PathBuf>,
+        /// Also run N episodes of each task's reset and demonstrator on the simulator and
+        /// report what fails (reset step, stage, reason): a new task's reachability in seconds.
+        #[arg(long = "try", value_name = "N")]
+        tries: Option<u32>,
     },
     /// Write the JSON Schemas of the spec kinds (task, experiment and rig .schema.json).
     Schema {
@@ -660,7 +664,7 @@ pub(crate) fn bar_line(bar: &indicatif::ProgressBar, line: String) {
 
 fn run(command: Command, bin: &Binary) -> CliResult {
     match command {
-        Command::Validate { files } => validate(&files),
+        Command::Validate { files, tries } => validate(&files, tries, bin),
         Command::Schema { out, check } => schema(&out, check),
         Command::Sql { db, query, csv } => sql::run(&db, &query, csv),
         Command::Report(args) => report_cmd::report(args),
@@ -677,11 +681,17 @@ fn run(command: Command, bin: &Binary) -> CliResult {
     }
 }
 
-fn validate(files: &[PathBuf]) -> CliResult {
+fn validate(files: &[PathBuf], tries: Option<u32>, bin: &Binary) -> CliResult {
     let mut bad = 0usize;
+    let mut tasks = Vec::new();
     for f in files {
         match aquabot_spec::validate_file(f) {
-            Ok(kind) => println!("ok   {} ({})", f.display(), kind.name()),
+            Ok(kind) => {
+                println!("ok   {} ({})", f.display(), kind.name());
+                if kind == aquabot_spec::SpecKind::Task {
+                    tasks.push(f.clone());
+                }
+            }
             Err(errors) => {
                 bad += 1;
                 eprintln!("{errors}");
@@ -691,7 +701,10 @@ fn validate(files: &[PathBuf]) -> CliResult {
     if bad > 0 {
         return Err(CliError::BadInput(format!("{bad} of {} file(s) have errors", files.len())));
     }
-    Ok(ExitCode::SUCCESS)
+    match tries {
+        Some(n) => run_cmd::try_tasks(&tasks, n, bin),
+        None => Ok(ExitCode::SUCCESS),
+    }
 }
 
 fn schema(out: &std::path::Path, check: bool) -> CliResult {

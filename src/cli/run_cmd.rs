@@ -372,41 +372,129 @@ pub fn episode(cmd: Command, bin: &Binary) -> CliResult {
     });
     // A vehicle disarms when its robot is dropped, before the result is printed.
     drop(robot);
-    match result {
-        Ok(r) => {
-            let value = r.value(&task.spec.reward);
-            if args.json {
-                let events: Vec<_> = r
-                    .events
-                    .iter()
-                    .map(|e| serde_json::json!({"t_s": e.t_s, "kind": e.kind, "detail": e.detail}))
-                    .collect();
-                println!(
-                    "{}",
-                    serde_json::json!({
-                        "task": task.spec.name, "seed": args.seed, "success": r.success(),
-                        "outcome": format!("{:?}", r.outcome).to_lowercase(),
-                        "completion_time_s": r.completion_time_s, "value": value,
-                        "failure_reason": r.failure_reason, "duration_s": r.duration_s,
-                        "reset_attempts": r.reset_attempts, "telemetry_rows": telemetry.len(), "events": events,
-                    })
-                );
-            } else {
-                println!("task {} seed {}: {:?}", task.spec.name, args.seed, r.outcome);
-                match r.completion_time_s {
-                    Some(t) => println!("completion time {t:.2} s (value {value:.2})"),
-                    None => println!("failed: {} (value {value:.2})", r.failure_reason.as_deref().unwrap_or("?")),
-                }
-                for e in &r.events {
-                    println!("  {:>7.2} s  {:<16} {}", e.t_s, e.kind, e.detail);
-                }
-            }
+    let r = result.map_err(CliError::failed)?;
+    print_episode(&task.spec, args.seed, &r, telemetry.len(), args.json);
+    if r.success() {
+        Ok(ExitCode::SUCCESS)
+    } else {
+        Err(CliError::CheckFailed)
+    }
+}
+
+/// An episode's result: one JSON object, or a summary and its events.
+fn print_episode(
+    task: &aquabot_spec::TaskSpec,
+    seed: u64,
+    r: &aquabot_engine::episode::EpisodeResult,
+    telemetry_rows: usize,
+    json: bool,
+) {
+    let value = r.value(&task.reward);
+    if json {
+        let events: Vec<_> =
+            r.events.iter().map(|e| serde_json::json!({"t_s": e.t_s, "kind": e.kind, "detail": e.detail})).collect();
+        println!(
+            "{}",
+            serde_json::json!({
+                "task": task.name, "seed": seed, "success": r.success(),
+                "outcome": format!("{:?}", r.outcome).to_lowercase(),
+                "completion_time_s": r.completion_time_s, "value": value,
+                "failure_reason": r.failure_reason, "duration_s": r.duration_s,
+                "reset_attempts": r.reset_attempts, "telemetry_rows": telemetry_rows, "events": events,
+            })
+        );
+    } else {
+        println!("task {} seed {}: {:?}", task.name, seed, r.outcome);
+        match r.completion_time_s {
+            Some(t) => println!("completion time {t:.2} s (value {value:.2})"),
+            None => println!("failed: {} (value {value:.2})", r.failure_reason.as_deref().unwrap_or("?")),
+        }
+        for e in &r.events {
+            println!("  {:>7.2} s  {:<16} {}", e.t_s, e.kind, e.detail);
+        }
+    }
+}
+
+/// `aquabot validate --try N`: N episodes (seeds 1..=N) of each task's reset and demonstrator
+/// (`training.demonstrator`, else its policy) on the simulator in-process, each reported with
+/// what failed: the reset step (index and kind) or the stage, and the reason. Exit 1 when any
+/// episode failed.
+pub fn try_tasks(tasks: &[PathBuf], n: u32, bin: &Binary) -> CliResult {
+    let mut failed_tasks = 0usize;
+    for path in tasks {
+        let loaded = aquabot_spec::load_task(path).map_err(|e| CliError::BadInput(e.to_string()))?;
+        let mut spec = loaded.spec.clone();
+        if let Some(d) = &spec.training.demonstrator {
+            spec.policy = d.clone();
+        }
+        let robots = match robots_here(bin, spec.native_need(), None, &RobotRequest::default())? {
+            Ok(robots) => robots,
+            Err(needs) => return super::exec(needs),
+        };
+        let rt = super::runtime_or_fail()?;
+        let jaw_gauge = aquabot_engine::jaw_gauge(&spec, None, robots.as_ref()).map_err(CliError::failed)?;
+        println!("try  {} ({} episodes, policy {}):", path.display(), n, spec.policy.kind());
+        let mut failures: Vec<String> = Vec::new();
+        for seed in 1..=u64::from(n) {
+            let mut robot = robots.build().map_err(CliError::failed)?;
+            let plan = EpisodePlan {
+                task: &spec,
+                task_dir: loaded.dir(),
+                policy_override: None,
+                gains: spec.speed.gains(&[]),
+                seed,
+                telemetry_hz: 10.0,
+                record_cameras: Vec::new(),
+                jaw_gauge: jaw_gauge.as_ref(),
+                operator: None,
+            };
+            let stop = AtomicBool::new(false);
+            let mut clock = RobotClock::for_robots(robots.time_base(), None);
+            let mut telemetry: Vec<TelemetryRow> = Vec::new();
+            let r = rt.block_on(run_episode(robot.as_mut(), &mut clock, &plan, &mut telemetry, &stop));
+            let r = r.map_err(CliError::failed)?;
             if r.success() {
-                Ok(ExitCode::SUCCESS)
+                println!("  seed {seed}: ok, {:.2} s", r.completion_time_s.unwrap_or(f64::NAN));
             } else {
-                Err(CliError::CheckFailed)
+                let place = failed_part(&r);
+                println!("  seed {seed}: {place}: {}", r.failure_reason.as_deref().unwrap_or("?"));
+                failures.push(place);
             }
         }
-        Err(e) => Err(CliError::failed(e)),
+        if failures.is_empty() {
+            println!("  all {n} succeeded");
+        } else {
+            failed_tasks += 1;
+            let mut counts: Vec<(String, usize)> = Vec::new();
+            for f in failures {
+                match counts.iter_mut().find(|(p, _)| *p == f) {
+                    Some((_, c)) => *c += 1,
+                    None => counts.push((f, 1)),
+                }
+            }
+            let said: Vec<String> = counts.iter().map(|(p, c)| format!("{p} ({c} of {n})")).collect();
+            println!("  failed: {}", said.join(", "));
+        }
+    }
+    if failed_tasks > 0 {
+        Err(CliError::CheckFailed)
+    } else {
+        Ok(ExitCode::SUCCESS)
+    }
+}
+
+/// Where a failed episode failed, from its events: the reset step that was running (its index
+/// and kind) when the reset failed, else the stage that was running.
+fn failed_part(r: &aquabot_engine::episode::EpisodeResult) -> String {
+    let last = |kind: &str| r.events.iter().rev().find(|e| e.kind == kind);
+    if r.outcome == aquabot_engine::episode::Outcome::ResetFailed {
+        return match last("reset_step") {
+            Some(e) => format!("reset.steps[{}] ({})", e.detail["index"], e.detail["kind"].as_str().unwrap_or("?")),
+            None => "reset".to_string(),
+        };
+    }
+    match last("stage_start") {
+        Some(e) => format!("stage `{}`", e.detail["stage"].as_str().unwrap_or("?")),
+        None => "episode".to_string(),
     }
 }
