@@ -23,12 +23,12 @@ scene:
       color_rgb: [0.55, 0.50, 0.42]
       start: {min: [0.3, -0.2, 0.0], max: [0.6, 0.2, 0.0]}
   held_at_start: rock
-# The reset leaves the jaws' centre at (0.25, 0, 0.18) facing +x: the rock lands below it, at
-# (0.24, 0, 0.025); the jaws close on it with their centre 5 cm up (their lower edge just clear of
-# the floor).
+# The reset holds (0, 0, 0.25) facing +x to within 3 cm and opens the jaws: the rock lands at
+# about (0.18-0.21, 0, 0.025) (the vehicle rises and pitches as it lets go); the jaws close on it
+# with their centre 5 cm up (their lower edge just clear of the floor).
 policy:
   kind: grasp_at
-  position_m: [0.24, 0.0, 0.05]
+  position_m: [0.19, 0.0, 0.05]
   tolerance_m: 0.015
   hover_m: 0.15
   max_command: 0.4
@@ -38,7 +38,7 @@ reset:
     # Nobody puts the rock back after a trial that did not grasp it: grasp it again first (at
     # base speed, where the rock lies), and if that fails too, ask the person at the terminal.
     - {kind: regrasp, attempts: 2, timeout_s: 60, then: ask}
-    - {kind: navigate_to, position_m: [0.0, 0.0, 0.25], yaw_deg: 0, yaw_tolerance_deg: 5, tolerance_m: 0.08, timeout_s: 40}
+    - {kind: navigate_to, position_m: [0.0, 0.0, 0.25], yaw_deg: 0, yaw_tolerance_deg: 5, tolerance_m: 0.03, timeout_s: 40}
     - {kind: release, duration_s: 1.0}
     - {kind: back_off, velocity: {surge: -0.5, heave: 0.5}, duration_s: 2.0}
 stages:

@@ -528,7 +528,7 @@ fn a_reset_that_cannot_regrasp_over_mavlink_asks_a_person_and_goes_on_once_they_
     grasping_mavlink_task(
         dir.path(),
         &[
-            ("position_m: [0.24, 0.0, 0.05]", "position_m: [0.24, 0.5, 0.05]"),
+            ("position_m: [0.19, 0.0, 0.05]", "position_m: [0.19, 0.5, 0.05]"),
             ("    timeout_s: 60\nreward", "    timeout_s: 1\nreward"),
             (
                 "{kind: regrasp, attempts: 2, timeout_s: 60, then: ask}",

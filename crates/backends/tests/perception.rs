@@ -284,7 +284,13 @@ fn losing_one_pool_camera_degrades_the_fix_and_losing_both_removes_it() {
     // Flying on it is refused: the pose controller gives no thrust.
     let pose = robot.pose_estimate();
     let mut pid = aquabot_engine::core::control::PosePid::new(Default::default());
-    assert_eq!(pid.command(robot.time_s(), &pose, 0.0, [1.0, 1.0, 0.5], Some(0.5), 0.1, 0.6), [0.0; 6]);
+    let goal = aquabot_engine::core::control::Goal {
+        position_m: [1.0, 1.0, 0.5],
+        yaw_rad: Some(0.5),
+        tolerance_m: 0.1,
+        max_cmd: 0.6,
+    };
+    assert_eq!(pid.command(robot.time_s(), &pose, 0.0, &goal), [0.0; 6]);
     robot.set_pool_camera_lost(0, false);
     robot.set_pool_camera_lost(1, false);
     robot.advance(0.3).unwrap();

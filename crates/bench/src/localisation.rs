@@ -4,7 +4,7 @@
 //! Time is measured twice: wall time, and the thread's own CPU time (Linux's schedstat), which is
 //! what a fix costs on one core even on a machine whose other work delays it.
 
-use aquabot_engine::core::control::PosePid;
+use aquabot_engine::core::control::{Goal, PosePid};
 use std::time::Instant;
 
 use aquabot_perception::localise::Localiser;
@@ -56,7 +56,8 @@ fn steer(pid: &mut PosePid, truth: &aquabot_robot::GroundTruth, goal: &[f64; 3],
     };
     let mut cmd = Command::IDLE;
     let yaw_rate = truth.velocity_body[5];
-    cmd.action[..6].copy_from_slice(&pid.command(t_s, &pose, yaw_rate, *goal, Some(0.2 * t_s), 0.1, 0.6));
+    let goal = Goal { position_m: *goal, yaw_rad: Some(0.2 * t_s), tolerance_m: 0.1, max_cmd: 0.6 };
+    cmd.action[..6].copy_from_slice(&pid.command(t_s, &pose, yaw_rate, &goal));
     cmd
 }
 

@@ -17,6 +17,17 @@ const INTEGRATE_WITHIN_M: f64 = 0.4;
 /// The time constant of the low-pass filter on the velocity from successive fixes.
 const VELOCITY_TAU_S: f64 = 0.15;
 
+/// Where a navigation goes: a position in the pool frame, optionally a heading; inside
+/// `tolerance_m` the proportional horizontal action halves, so the vehicle settles instead of
+/// hunting; every axis's command stays within `max_cmd`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Goal {
+    pub position_m: [f64; 3],
+    pub yaw_rad: Option<f64>,
+    pub tolerance_m: f64,
+    pub max_cmd: f64,
+}
+
 /// PID on the pose estimate toward a goal in the pool frame, returning the normalised motion
 /// command in the body frame. Holds state (the integrals, the velocity estimate): one per
 /// navigation, [`PosePid::reset`] for a new one. With no fix it gives zero thrust rather than
@@ -44,19 +55,9 @@ impl PosePid {
         *self = PosePid::new(self.gains);
     }
 
-    /// The command at `t_s` toward `goal` (and `yaw_goal` if given), each axis within
-    /// `max_cmd`; `yaw_rate` is the IMU's (rad/s). Inside `tolerance_m` the proportional
-    /// horizontal action halves, so the vehicle settles instead of hunting.
-    pub fn command(
-        &mut self,
-        t_s: f64,
-        pose: &PoseEstimate,
-        yaw_rate: f64,
-        goal: [f64; 3],
-        yaw_goal: Option<f64>,
-        tolerance_m: f64,
-        max_cmd: f64,
-    ) -> [f64; 6] {
+    /// The command at `t_s` toward `goal`; `yaw_rate` is the IMU's (rad/s).
+    pub fn command(&mut self, t_s: f64, pose: &PoseEstimate, yaw_rate: f64, goal: &Goal) -> [f64; 6] {
+        let Goal { position_m: goal, yaw_rad: yaw_goal, tolerance_m, max_cmd } = *goal;
         let mut m = [0.0; 6];
         if pose.quality == FixQuality::None {
             self.last_tick_s = None;
@@ -114,9 +115,8 @@ impl PosePid {
             Some((t, p)) if pose.t_s - t < 0.5 => {
                 let dt = pose.t_s - t;
                 let a = 1.0 - (-dt / VELOCITY_TAU_S).exp();
-                for k in 0..3 {
-                    let raw = (pose.position_m[k] - p[k]) / dt;
-                    self.velocity[k] += a * (raw - self.velocity[k]);
+                for ((v, now), then) in self.velocity.iter_mut().zip(pose.position_m).zip(p) {
+                    *v += a * ((now - then) / dt - *v);
                 }
                 self.last_fix = Some((pose.t_s, pose.position_m));
             }

@@ -2,7 +2,7 @@
 //! episodes (the paper: hold the object, navigate to the start pose, release it, back off
 //! backward and upward for 2 s). They run at base speed, not at the trial's gains.
 
-use super::control::PosePid;
+use super::control::{Goal, PosePid};
 use aquabot_robot::{action, PoseEstimate, Proprioception, Robot, RobotError};
 use aquabot_spec::task::{self, Scene};
 use aquabot_types::rng::Rng;
@@ -137,7 +137,8 @@ impl ResetAction for NavigateTo {
         }
         let mut a = [0.0; action::DIM];
         let yaw_rate = proprio.rates_radps[2];
-        let m = self.pid.command(t_s, pose, yaw_rate, self.goal, self.yaw_rad, self.tolerance_m, 1.0);
+        let goal = Goal { position_m: self.goal, yaw_rad: self.yaw_rad, tolerance_m: self.tolerance_m, max_cmd: 1.0 };
+        let m = self.pid.command(t_s, pose, yaw_rate, &goal);
         a[..6].copy_from_slice(&m);
         StepStatus::Running(a)
     }

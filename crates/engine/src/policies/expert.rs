@@ -52,6 +52,8 @@ const TRIM_NEAR_M: f64 = 0.15;
 const TRIM_GAIN: f64 = 0.6;
 const TRIM_LIMIT: f64 = 0.5;
 const LEAN_MAX: f64 = 0.8;
+/// A drift slower than this goes unnoticed (the pilot's own manoeuvres blur it): no lean.
+const DRIFT_NOTICE_MPS: f64 = 0.03;
 
 pub struct ScriptedExpert {
     skill: Skill,
@@ -170,11 +172,12 @@ impl ScriptedExpert {
 
     /// Leans into a steady drift (see [`STICK_SPEED`]): the part of the vehicle's horizontal
     /// motion its stick does not explain, low-pass filtered, and the standing error near the
-    /// object, turned into a stick against them (pool frame to body). In still water both
-    /// average out and the lean stays small.
+    /// object, turned into a stick against them (pool frame to body). In still water the drift
+    /// stays below what a pilot notices ([`DRIFT_NOTICE_MPS`]) and there is no lean.
     fn lean(&mut self, gt: &GroundTruth, grip_point: [f64; 3], a: &mut [f64; action::DIM]) {
         let e = [grip_point[0] - gt.jaw_center_m[0], grip_point[1] - gt.jaw_center_m[1]];
-        if (e[0] * e[0] + e[1] * e[1]).sqrt() < TRIM_NEAR_M {
+        let noticed = self.drift[0].hypot(self.drift[1]) > DRIFT_NOTICE_MPS;
+        if noticed && (e[0] * e[0] + e[1] * e[1]).sqrt() < TRIM_NEAR_M {
             for (t, e) in self.trim.iter_mut().zip(e) {
                 *t = (*t + TRIM_GAIN * e / self.control_hz).clamp(-TRIM_LIMIT, TRIM_LIMIT);
             }
@@ -186,7 +189,13 @@ impl ScriptedExpert {
         let dt = 1.0 / self.control_hz;
         let k = dt / (DRIFT_TAU_S + dt);
         let trim = self.trim;
-        let lean = |d: f64, i: usize| (-LEAN_PER_MPS * d + trim[i]).clamp(-LEAN_MAX, LEAN_MAX);
+        let lean = |d: f64, i: usize| {
+            if noticed {
+                (-LEAN_PER_MPS * d + trim[i]).clamp(-LEAN_MAX, LEAN_MAX)
+            } else {
+                0.0
+            }
+        };
         let (lx, ly) = (lean(self.drift[0], 0), lean(self.drift[1], 1));
         let t = [c * lx + s * ly, -s * lx + c * ly];
         a[action::SURGE] = (a[action::SURGE] + t[0]).clamp(-1.0, 1.0);

@@ -3,7 +3,7 @@
 use aquabot_robot::action;
 use aquabot_spec::task::PidGains;
 
-use crate::core::control::PosePid;
+use crate::core::control::{Goal, PosePid};
 use crate::core::policy::{ActionChunk, Needs, Observation, Policy};
 
 /// PID steering on the localisation pose to a zone at a fixed height, holding whatever is in
@@ -36,8 +36,13 @@ impl Policy for Navigate {
         let mut a = [0.0; action::DIM];
         let Some(zone) = obs.context.zone(&self.target) else { return vec![a] };
         let c = zone.region.center();
-        let goal = [c[0], c[1], self.height_m];
-        let m = self.pid.command(obs.t_s, &obs.pose, obs.proprio.rates_radps[2], goal, None, self.tolerance_m, 0.5);
+        let goal = Goal {
+            position_m: [c[0], c[1], self.height_m],
+            yaw_rad: None,
+            tolerance_m: self.tolerance_m,
+            max_cmd: 0.5,
+        };
+        let m = self.pid.command(obs.t_s, &obs.pose, obs.proprio.rates_radps[2], &goal);
         a[..6].copy_from_slice(&m);
         vec![a]
     }
