@@ -421,17 +421,15 @@ fn print_episode(
 /// episode failed.
 pub fn try_tasks(tasks: &[PathBuf], n: u32, bin: &Binary) -> CliResult {
     let mut failed_tasks = 0usize;
+    let rt = super::runtime_or_fail()?;
     for path in tasks {
         let loaded = aquabot_spec::load_task(path).map_err(|e| CliError::BadInput(e.to_string()))?;
         let mut spec = loaded.spec.clone();
-        if let Some(d) = &spec.training.demonstrator {
-            spec.policy = d.clone();
-        }
+        spec.policy = loaded.spec.demonstrator().clone();
         let robots = match robots_here(bin, spec.native_need(), None, &RobotRequest::default())? {
             Ok(robots) => robots,
             Err(needs) => return super::exec(needs),
         };
-        let rt = super::runtime_or_fail()?;
         let jaw_gauge = aquabot_engine::jaw_gauge(&spec, None, robots.as_ref()).map_err(CliError::failed)?;
         println!("try  {} ({} episodes, policy {}):", path.display(), n, spec.policy.kind());
         let mut failures: Vec<String> = Vec::new();

@@ -48,7 +48,7 @@ pub fn collect(
             }
         }
     }
-    let demonstrator = loaded.spec.training.demonstrator.as_ref().unwrap_or(&loaded.spec.policy);
+    let demonstrator = loaded.spec.demonstrator();
     if demonstrator.kind() != "scripted_expert" {
         return Err(CliError::bad(format!(
             "{}: demos are collected from a scripted_expert policy, this task's is `{}` \

@@ -380,6 +380,11 @@ impl TaskSpec {
     /// What of this task needs a native library to run, if anything: a learned policy kind (its
     /// own or a stage's: libtorch), else a gripper_stall that reads the jaws from the front
     /// camera (OpenCV).
+    /// The policy that demonstrates the task: `training.demonstrator`, else the task's policy.
+    pub fn demonstrator(&self) -> &Policy {
+        self.training.demonstrator.as_ref().unwrap_or(&self.policy)
+    }
+
     pub fn native_need(&self) -> Option<NativeNeed> {
         let mut policies = std::iter::once(&self.policy).chain(self.stages.iter().filter_map(|s| s.policy.as_ref()));
         if let Some(p) = policies.find(|p| p.is_learned()) {
