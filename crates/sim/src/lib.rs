@@ -1,5 +1,6 @@
 //! The simulated FIFISH-class ROV and its pool: hydrodynamics ([`vehicle`]), the world with
-//! current, objects, gripper and contacts ([`world`]), and rendered cameras ([`render`]).
+//! current, objects, gripper and contacts ([`world`]; fixed bodies: [`structure`]), and rendered
+//! cameras ([`render`]).
 //!
 //! It knows scenes (what to place), not tasks or trials. The `Robot` backend that wraps it, with
 //! camera latency and sensor noise, is [`robot::SimRobot`]; pool-camera localisation is handed to
@@ -9,6 +10,7 @@ pub mod factory;
 pub mod params;
 pub mod render;
 pub mod robot;
+pub mod structure;
 pub mod vehicle;
 pub mod world;
 

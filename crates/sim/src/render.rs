@@ -1,5 +1,5 @@
 //! Camera rendering by ray casting against analytic primitives: the pool's floor, walls and
-//! surface, objects (boxes, spheres, cylinders), bins, the hull and the gripper's jaws.
+//! surface, objects (boxes, spheres, cylinders), structures, bins, the hull and the gripper's jaws.
 //!
 //! Underwater image formation (as in OceanSim), per channel:
 //! `I = J exp(-b d) + B_inf (1 - exp(-b d))`, with `d` the distance to the camera, `b` the
@@ -199,6 +199,16 @@ impl Renderer {
                     color: o.color,
                 });
             }
+        }
+        for b in &world.structures {
+            let rot = b.rotation.inverse().to_rotation_matrix().into_inner().cast::<f32>();
+            let c = b.center.cast::<f32>();
+            self.prims.push(match b.shape {
+                Shape::Cylinder => {
+                    Prim::Cylinder { c, rot, half_len: b.half.x as f32, r: b.half.y as f32, color: b.color }
+                }
+                _ => Prim::Box { c, rot, half: b.half.cast::<f32>(), color: b.color },
+            });
         }
         for z in &world.zones {
             if z.kind != ZoneKind::Bin {

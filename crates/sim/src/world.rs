@@ -7,11 +7,13 @@
 //! into an object shoves it across the floor; closing the jaws on it while moving fast knocks it
 //! away and the jaws close fully (a missed grasp); closing gently holds it with the jaws stopped at
 //! its width. A held object adds its mass to the vehicle and its weight, buoyancy, drag and floor
-//! friction to the vehicle's load; too much load and it slips out.
+//! friction to the vehicle's load; too much load and it slips out. Objects press on one another
+//! sphere to sphere, and fixed structures ([`Body`]) hold objects up and push the robot off.
 
 use nalgebra::{UnitQuaternion, Vector3, Vector6};
 
 use super::params::{GripperParams, VehicleParams, G, RHO_WATER};
+use super::structure::Body;
 use super::vehicle::Vehicle;
 use aquabot_robot::Fault;
 use aquabot_spec::task::{ObjectKind, Scene, Shape, Spawn, Zone};
@@ -245,6 +247,7 @@ pub struct World {
     pub gripper: Gripper,
     pub objects: Vec<SimObject>,
     pub zones: Vec<Zone>,
+    pub structures: Vec<Body>,
     pub current: Vector3<f64>,
     current_mean: Vector3<f64>,
     current_sigma: f64,
@@ -284,15 +287,15 @@ impl World {
         );
         let yaw = place.range(scene.robot_start.yaw_deg[0], scene.robot_start.yaw_deg[1]).to_radians();
         vehicle.attitude = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
+        let structures: Vec<Body> = scene.structures.iter().map(Body::new).collect();
         let mut objects = Vec::with_capacity(specs.len());
         for spec in specs {
             let mut o = SimObject::new(spec);
             let s = &spec.start;
-            o.position = Vector3::new(
-                place.range(s.min[0], s.max[0]),
-                place.range(s.min[1], s.max[1]),
-                place.range(s.min[2], s.max[2]).max(o.half_height),
-            );
+            let (x, y) = (place.range(s.min[0], s.max[0]), place.range(s.min[1], s.max[1]));
+            // At least resting on the floor, or on the top of a structure under it.
+            let surface = structures.iter().filter_map(|b| b.top_at(x, y)).fold(0.0, f64::max);
+            o.position = Vector3::new(x, y, place.range(s.min[2], s.max[2]).max(surface + o.half_height));
             o.yaw = place.range(spec.yaw_deg[0], spec.yaw_deg[1]).to_radians();
             objects.push(o);
         }
@@ -302,6 +305,7 @@ impl World {
             gripper: Gripper { params: gripper, opening: 1.0, rate: 0.0, rate_cmd: 0.0, missed: false },
             objects,
             zones: scene.zones.clone(),
+            structures,
             current: Vector3::from(scene.current.mean_mps),
             current_mean: Vector3::from(scene.current.mean_mps),
             current_sigma: scene.current.sigma_mps,
@@ -475,6 +479,37 @@ impl World {
                 add_wrench(external, &self.vehicle.attitude, &r, &f);
             }
         }
+        if self.structures.is_empty() {
+            return;
+        }
+        // Structures: the same points, the hull's face centres (which an edge or a pipe can
+        // touch between the corners) and the jaws' front edge, top to bottom (a vehicle pushed
+        // against a wall by its jaw tips pitches up until their tops touch).
+        let faces = [0, 1, 2].into_iter().flat_map(|k| {
+            [1.0, -1.0].map(|s| {
+                let mut c = Vector3::zeros();
+                c[k] = s * h[k];
+                c
+            })
+        });
+        let jaw_front = [0.0, 1.0]
+            .map(|up| Vector3::from(g.center_m) + Vector3::new(g.jaw_half_length_m, 0.0, up * g.jaw_half_height_m));
+        for r in points.into_iter().chain(faces).chain(jaw_front) {
+            let p = self.vehicle.position + self.vehicle.attitude * r;
+            let v = self.vehicle.point_velocity_pool(&r);
+            let mut f = Vector3::zeros();
+            for b in &self.structures {
+                if let Some((depth, n)) = b.point_contact(&p, &self.vehicle.position) {
+                    let vn = v.dot(&n);
+                    let fn_ = (CONTACT_K * depth - CONTACT_C * vn).max(0.0);
+                    let vt = v - n * vn;
+                    f += n * fn_ - vt * (0.5 * CONTACT_C).min(fn_ / (vt.norm() + 1e-6));
+                }
+            }
+            if f != Vector3::zeros() {
+                add_wrench(external, &self.vehicle.attitude, &r, &f);
+            }
+        }
     }
 
     /// Free objects: their own dynamics, and their contacts with the robot (reaction on the hull).
@@ -485,11 +520,14 @@ impl World {
         let (lx, ly, depth) = (0.5 * self.pool_m.x, 0.5 * self.pool_m.y, self.pool_m.z);
         let vehicle_mass = self.vehicle.params.mass_kg;
         let grip_force = self.gripper.params.grip_force_n;
-        for i in 0..self.objects.len() {
+        let pairs = self.pair_forces(external);
+        for (i, pair) in pairs.iter().enumerate() {
             if self.objects[i].held_offset.is_some() {
                 continue;
             }
-            let mut force = Vector3::new(0.0, 0.0, -self.objects[i].net_weight_n());
+            let mut force = Vector3::new(0.0, 0.0, -self.objects[i].net_weight_n()) + pair;
+            // Resting on a structure's top (friction there may stop the object, as the floor's).
+            let mut supported = false;
             let o = &self.objects[i];
             let m = o.effective_mass();
             let (k_c, c_c) =
@@ -545,6 +583,8 @@ impl World {
                         add_wrench(external, &q, &contact_body, &(-f));
                     }
                 }
+                let (f, on_top) = self.structure_push(o, &c, *radius, (k_c, c_c));
+                (force, supported) = (force + f, supported || on_top);
                 // Floor and walls.
                 let bottom = c.z - radius;
                 let mut floor_n = 0.0;
@@ -582,12 +622,96 @@ impl World {
             o.velocity = current + (o.velocity - current) / (1.0 + dt * drag_per_v / m);
             // Friction may stop an object, never reverse it.
             let new_h = Vector3::new(o.velocity.x, o.velocity.y, 0.0);
-            if old_h.dot(&new_h) < 0.0 && o.position.z - o.half_height < 0.01 {
+            if old_h.dot(&new_h) < 0.0 && (supported || o.position.z - o.half_height < 0.01) {
                 o.velocity.x = 0.0;
                 o.velocity.y = 0.0;
             }
             o.position += o.velocity * dt;
         }
+    }
+
+    /// Structures against one of an object's spheres: pressed out along the surface's normal,
+    /// with friction along it (Coulomb, or viscous where that is less, so a resting object stays
+    /// put). Returns the force and whether a structure holds the sphere up.
+    fn structure_push(
+        &self,
+        o: &SimObject,
+        c: &Vector3<f64>,
+        radius: f64,
+        (k, damp): (f64, f64),
+    ) -> (Vector3<f64>, bool) {
+        let (mut force, mut on_top) = (Vector3::zeros(), false);
+        for b in &self.structures {
+            if let Some((depth, n)) = b.contact(c, radius) {
+                let vn = o.velocity.dot(&n);
+                let fn_ = (k * depth - damp * vn).max(0.0);
+                let vt = o.velocity - n * vn;
+                force += n * fn_ - vt * damp.min(o.friction.min(b.friction) * fn_ / (vt.norm() + 1e-9));
+                on_top |= n.z > 0.5 && fn_ > 0.0;
+            }
+        }
+        (force, on_top)
+    }
+
+    /// Objects pressing on one another, sphere to sphere, with friction (Coulomb, or viscous
+    /// where that is less): the force on each object, and, where a held object presses on a
+    /// free one, the reaction on the vehicle through the jaws.
+    fn pair_forces(&self, external: &mut Vector6<f64>) -> Vec<Vector3<f64>> {
+        let n = self.objects.len();
+        let mut forces = vec![Vector3::zeros(); n];
+        if n < 2 {
+            return forces;
+        }
+        let (pv, q) = (self.vehicle.position, self.vehicle.attitude);
+        let spheres: Vec<Vec<(Vector3<f64>, f64)>> = self
+            .objects
+            .iter()
+            .map(|o| {
+                let rot = o.pool_rotation(&q);
+                o.spheres.iter().map(|(c, r)| (o.position + rot * c, *r)).collect()
+            })
+            .collect();
+        // A held object moves with the vehicle: its side of a contact has both masses.
+        let mass = |o: &SimObject| {
+            o.effective_mass() + if o.held_offset.is_some() { self.vehicle.params.mass_kg } else { 0.0 }
+        };
+        for i in 0..n {
+            for j in i + 1..n {
+                let (a, b) = (&self.objects[i], &self.objects[j]);
+                if a.held_offset.is_some() && b.held_offset.is_some() {
+                    continue;
+                }
+                let (ma, mb) = (mass(a), mass(b));
+                let mu = ma * mb / (ma + mb);
+                let (k, c) =
+                    (mu * OBJECT_CONTACT_W * OBJECT_CONTACT_W, 2.0 * OBJECT_CONTACT_ZETA * mu * OBJECT_CONTACT_W);
+                let friction = a.friction.min(b.friction);
+                let rel_v = a.velocity - b.velocity;
+                for (ca, ra) in &spheres[i] {
+                    for (cb, rb) in &spheres[j] {
+                        let d = ca - cb;
+                        let dist = d.norm();
+                        if dist >= ra + rb || dist < 1e-9 {
+                            continue;
+                        }
+                        let normal = d / dist;
+                        let vn = rel_v.dot(&normal);
+                        let fn_ = (k * (ra + rb - dist) - c * vn).max(0.0);
+                        let vt = rel_v - normal * vn;
+                        let f = normal * fn_ - vt * c.min(friction * fn_ / (vt.norm() + 1e-9));
+                        forces[i] += f;
+                        forces[j] -= f;
+                        let at_body = q.inverse() * (cb + normal * *rb - pv);
+                        if a.held_offset.is_some() {
+                            add_wrench(external, &q, &at_body, &f);
+                        } else if b.held_offset.is_some() {
+                            add_wrench(external, &q, &at_body, &(-f));
+                        }
+                    }
+                }
+            }
+        }
+        forces
     }
 
     /// The load a held object puts on the vehicle, and slipping when it is too much.

@@ -343,7 +343,13 @@ fn the_humanoid_is_held_by_a_forearm_across_the_jaws() {
 fn a_plastic_bag_drifts_with_the_current() {
     let task = aquabot_spec::load_task(&repo().join("tasks/trash_sorting.yaml")).unwrap();
     let mut scene = task.spec.scene.clone();
+    // The bag and a rock, apart (the task draws every object from the same spot).
     scene.spawn = aquabot_spec::task::Spawn::All;
+    scene.objects.retain(|o| o.name == "bag_white" || o.name == "rock_dark");
+    scene.objects[0].start.min[1] = 0.3;
+    scene.objects[0].start.max[1] = 0.3;
+    scene.objects[1].start.min[1] = -0.3;
+    scene.objects[1].start.max[1] = -0.3;
     scene.current.mean_mps = [0.05, 0.0, 0.0];
     scene.current.sigma_mps = 0.0;
     let mut r = SimRobot::new(SimConfig::default());
@@ -375,4 +381,142 @@ fn the_thrust_cap_limits_every_thruster() {
     let peak = w.vehicle.thruster_cmd.iter().fold(0.0f64, |a, x| a.max(x.abs()));
     // Force goes as u|u|: a 0.3 force cap is a sqrt(0.3) input cap.
     assert!(peak <= 0.3f64.sqrt() + 1e-9 && peak > 0.5, "peak thruster input {peak}");
+}
+
+/// The still grasping scene with a 0.3 m ledge (`tasks/grasping_ledge.yaml`'s) and, instead of
+/// the rock, the given task's objects, each starting over the ledge.
+fn on_a_ledge(task: &str, objects: &[&str]) -> Scene {
+    let ledge = aquabot_spec::load_task(&repo().join("tasks/grasping_ledge.yaml")).unwrap().spec.scene;
+    let from = aquabot_spec::load_task(&repo().join(task)).unwrap().spec.scene;
+    let mut s = still_scene();
+    s.structures = ledge.structures;
+    s.robot_start = ledge.robot_start;
+    s.objects = from.objects.into_iter().filter(|o| objects.contains(&o.name.as_str())).collect();
+    s.spawn = aquabot_spec::task::Spawn::All;
+    for (k, o) in s.objects.iter_mut().enumerate() {
+        let y = -0.3 + 0.3 * k as f64;
+        o.start = aquabot_spec::Region { min: [0.7, y, 0.0], max: [0.7, y, 0.0] };
+        o.yaw_deg = [0.0, 0.0];
+    }
+    s
+}
+
+/// A rock, the lightest bag and the 6.8 kg humanoid placed on a 0.3 m ledge rest on its top for
+/// a minute of still water, neither sinking into it nor sliding off; without the ledge the same
+/// start puts them on the floor.
+#[test]
+fn objects_placed_on_a_ledge_stay_there_for_a_minute() {
+    let scenes = [
+        on_a_ledge("tasks/grasping.yaml", &["rock"]),
+        on_a_ledge("tasks/trash_sorting.yaml", &["bag_clear", "rock_red"]),
+        on_a_ledge("tasks/rescue_retrieval.yaml", &["humanoid"]),
+    ];
+    for scene in scenes {
+        let mut r = robot(&scene, 1, &[]);
+        r.world_mut().unwrap().vehicle.position = Vector3::new(-1.5, 0.0, 0.8);
+        let rest: Vec<(String, Vector3<f64>)> =
+            r.world().unwrap().objects.iter().map(|o| (o.name.clone(), o.position)).collect();
+        r.send(&Command::IDLE).unwrap();
+        r.advance(60.0).unwrap();
+        let w = r.world().unwrap();
+        for (o, (name, start)) in w.objects.iter().zip(&rest) {
+            let bottom = o.position.z - o.spheres.iter().map(|(c, r)| r - c.z).fold(0.0, f64::max);
+            assert!(start.z > 0.3 && (bottom - 0.3).abs() < 0.01, "{name} rests with its bottom at {bottom:.3} m");
+            let slid = (o.position - start).xy().norm();
+            assert!(slid < 0.02, "{name} moved {slid:.3} m on the ledge in 60 s");
+            assert!(o.velocity.norm() < 0.005, "{name} still moves at {:.4} m/s", o.velocity.norm());
+        }
+    }
+    let mut bare = on_a_ledge("tasks/grasping.yaml", &["rock"]);
+    bare.structures.clear();
+    let r = robot(&bare, 1, &[]);
+    assert!(r.world().unwrap().objects[0].position.z < 0.05, "without the ledge the rock starts on the floor");
+}
+
+/// A rock dropped on another comes to rest on top of it; a held rock pushed into a free one
+/// shoves it along the floor (the reaction reaches the vehicle through the jaws).
+#[test]
+fn objects_rest_on_and_push_one_another() {
+    let scene = on_a_ledge("tasks/trash_sorting.yaml", &["rock_red", "rock_dark"]);
+    let mut stack = scene.clone();
+    stack.structures.clear();
+    let mut r = robot(&stack, 1, &[]);
+    {
+        let w = r.world_mut().unwrap();
+        w.vehicle.position = Vector3::new(-1.5, 0.0, 0.8);
+        let below = w.objects[0].position;
+        w.objects[1].position = below + Vector3::new(0.005, 0.0, 0.2);
+    }
+    r.send(&Command::IDLE).unwrap();
+    r.advance(10.0).unwrap();
+    let w = r.world().unwrap();
+    let (a, b) = (&w.objects[0], &w.objects[1]);
+    assert!(
+        b.position.z > a.position.z + 0.03,
+        "the top rock sank to {:.3} m over {:.3} m",
+        b.position.z,
+        a.position.z
+    );
+    assert!(b.velocity.norm() < 0.01 && a.velocity.norm() < 0.01, "the stack still moves");
+
+    let mut r = robot(&stack, 1, &[]);
+    r.reset_scene(&stack, 1, Some("rock_red")).unwrap();
+    let start = {
+        let w = r.world_mut().unwrap();
+        w.vehicle.attitude = UnitQuaternion::identity();
+        let jaw = Vector3::from(w.gripper.params.center_m);
+        w.vehicle.position = Vector3::new(0.0, 0.0, 0.06 - jaw.z);
+        let held = w.vehicle.position + jaw;
+        w.objects[0].position = held;
+        w.objects[1].position = Vector3::new(held.x + 0.2, held.y, w.objects[1].half_height);
+        w.objects[1].position
+    };
+    let mut cmd = Command::IDLE;
+    cmd.action[action::SURGE] = 0.6;
+    cmd.action[action::CLOSE] = 1.0;
+    r.send(&cmd).unwrap();
+    r.advance(3.0).unwrap();
+    let w = r.world().unwrap();
+    assert_eq!(w.held().map(|i| w.objects[i].name.as_str()), Some("rock_red"));
+    assert!(w.objects[1].position.x > start.x + 0.1, "the free rock moved only to x = {:.3}", w.objects[1].position.x);
+}
+
+/// Driving into a wall stops the hull at its face, and the front camera sees it.
+#[test]
+fn the_robot_stops_at_a_structure_and_the_cameras_see_it() {
+    let mut scene = still_scene();
+    let mut wall = on_a_ledge("tasks/grasping.yaml", &["rock"]).structures.remove(0);
+    wall.center_m = [1.0, 0.0, 0.75];
+    wall.size_m = [0.1, 2.0, 1.5];
+    let mut without = robot(&scene, 2, &[]);
+    scene.structures.push(wall);
+    let mut with = robot(&scene, 2, &[]);
+    for r in [&mut with, &mut without] {
+        let w = r.world_mut().unwrap();
+        w.objects.clear();
+        w.vehicle.position = Vector3::new(0.2, 0.0, 0.6);
+        w.vehicle.attitude = UnitQuaternion::identity();
+    }
+    let (a, b) = (with.render_now(CameraId::Front).unwrap(), without.render_now(CameraId::Front).unwrap());
+    let diff = a.rgb.iter().zip(&b.rgb).filter(|(x, y)| x.abs_diff(**y) > 20).count();
+    assert!(diff > a.rgb.len() / 4, "the wall changes only {diff} of {} bytes", a.rgb.len());
+    let mut cmd = Command::IDLE;
+    cmd.action[action::SURGE] = 1.0;
+    cmd.speed_gains = [3.0; 6];
+    for r in [&mut with, &mut without] {
+        r.send(&cmd).unwrap();
+        r.advance(4.0).unwrap();
+    }
+    // Nothing of the robot ahead of the wall's face (the vehicle may pitch against it).
+    let w = with.world().unwrap();
+    let g = &w.gripper.params;
+    for up in [-1.0, 0.0, 1.0] {
+        let tip = Vector3::from(g.center_m) + Vector3::new(g.jaw_half_length_m, 0.0, up * g.jaw_half_height_m);
+        let x = (w.vehicle.position + w.vehicle.attitude * tip).x;
+        assert!(x < 0.95 + 0.01, "the jaws' front reached x = {x:.3} m, into the wall at 0.95 m");
+    }
+    let hull = (w.vehicle.position + w.vehicle.attitude * Vector3::new(w.vehicle.params.hull_half_m[0], 0.0, 0.0)).x;
+    assert!(hull < 0.95 + 0.01, "the hull's front reached x = {hull:.3} m");
+    assert!(without.world().unwrap().vehicle.position.x > 1.0, "without the wall the robot drives on");
+    assert!(with.world().unwrap().fault.is_none());
 }

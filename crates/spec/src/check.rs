@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use super::common::{Axis, Region, Vec3};
 use super::experiment::{EpsilonSchedule, ExperimentKind, ExperimentSpec};
 use super::task::{
-    CameraName, Detector, OpeningSource, Policy, ResetStep, Skill, Spawn, TaskSpec, ZoneKind, BIN_FOR_CLASS,
+    CameraName, Detector, OpeningSource, Policy, ResetStep, Shape, Skill, Spawn, TaskSpec, ZoneKind, BIN_FOR_CLASS,
 };
 use super::yaml::{self, Node};
 use super::{SpecError, SpecErrors};
@@ -231,10 +231,41 @@ fn scene(c: &mut Checker, t: &TaskSpec) {
         c.region(&format!("{p}.start"), &o.start, pool);
         c.range2(&format!("{p}.yaw_deg"), o.yaw_deg);
     }
+    structures(c, t);
     c.unique(|i| format!("scene.zones[{i}].name"), t.scene.zones.iter().map(|z| z.name.as_str()));
     for (i, z) in t.scene.zones.iter().enumerate() {
         c.identifier(&format!("scene.zones[{i}].name"), &z.name);
         c.region(&format!("scene.zones[{i}].region"), &z.region, pool);
+    }
+}
+
+/// Fixed bodies: named once, boxes or cylinders of positive size whose centre is in the pool.
+fn structures(c: &mut Checker, t: &TaskSpec) {
+    let pool = t.scene.pool.size_m;
+    c.unique(|i| format!("scene.structures[{i}].name"), t.scene.structures.iter().map(|s| s.name.as_str()));
+    for (i, s) in t.scene.structures.iter().enumerate() {
+        let p = format!("scene.structures[{i}]");
+        c.identifier(&format!("{p}.name"), &s.name);
+        if s.shape == Shape::Sphere {
+            c.error(&format!("{p}.shape"), "a structure is a `box` or a `cylinder`");
+        }
+        for (k, v) in s.size_m.iter().enumerate() {
+            c.positive(&format!("{p}.size_m[{k}]"), *v);
+        }
+        for (k, v) in s.color_rgb.iter().enumerate() {
+            c.within(&format!("{p}.color_rgb[{k}]"), *v, 0.0, 1.0);
+        }
+        c.non_negative(&format!("{p}.friction"), s.friction);
+        let (lo, hi) = ([-pool[0] / 2.0, -pool[1] / 2.0, 0.0], [pool[0] / 2.0, pool[1] / 2.0, pool[2]]);
+        if (0..3).any(|k| !(lo[k]..=hi[k]).contains(&s.center_m[k])) {
+            c.error(
+                &format!("{p}.center_m"),
+                format!(
+                    "{:?} is outside the pool (x in [{}, {}], y in [{}, {}], z in [0, {}])",
+                    s.center_m, lo[0], hi[0], lo[1], hi[1], hi[2]
+                ),
+            );
+        }
     }
 }
 

@@ -63,6 +63,10 @@ pub struct Scene {
     pub spawn: Spawn,
     #[serde(default)]
     pub zones: Vec<Zone>,
+    /// Fixed bodies: ledges, shelves, walls, pipes. Objects rest on them and the robot and its
+    /// jaws collide with them; the cameras see them.
+    #[serde(default)]
+    pub structures: Vec<Structure>,
     /// The object a person hands the robot once, before the first episode, for tasks whose
     /// reset has no `scene_reset` (a real vehicle's): the first scene starts with it in the jaws.
     #[serde(default)]
@@ -209,6 +213,36 @@ pub enum Shape {
     Box,
     Sphere,
     Cylinder,
+}
+
+/// A fixed body in the pool (it never moves): a box, or a cylinder lying along its own x axis (a
+/// pipe), turned `yaw_deg` about the vertical.
+///
+/// ```yaml
+/// - {name: ledge, shape: box, center_m: [0.6, 0.0, 0.15], size_m: [0.5, 0.8, 0.3]}
+/// ```
+/// An object whose start lies over a structure rests on its top.
+#[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Structure {
+    pub name: String,
+    /// `box` or `cylinder`.
+    pub shape: Shape,
+    /// The body's centre in the pool frame.
+    pub center_m: Vec3,
+    /// Extents in metres: box [x, y, z]; cylinder [length, d, d].
+    pub size_m: Vec3,
+    #[serde(default)]
+    pub yaw_deg: f64,
+    /// Colour in linear RGB, each in [0, 1].
+    #[serde(default = "structure_color")]
+    pub color_rgb: Vec3,
+    /// Coulomb friction of what rests on or slides along it.
+    #[serde(default = "friction")]
+    pub friction: f64,
+}
+fn structure_color() -> Vec3 {
+    [0.45, 0.45, 0.42]
 }
 
 /// A named region of the pool: a sorting bin or a target zone.
