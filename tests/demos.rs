@@ -349,3 +349,61 @@ fn collecting_with_kind_spawns_only_those_objects_records_it_and_replays_it() {
 fn sim_robots() -> Box<dyn aquabot_robot::RobotFactory> {
     aquabot_backends::for_rig(None, &aquabot_robot::RobotRequest::default()).expect("the simulator's factory")
 }
+
+/// `training.randomise` draws each demonstration's world from its seed (here the current's speed
+/// and heading and the rock's mass), records what it drew in the episode's `source`, and a replay
+/// runs in the same world.
+#[test]
+fn randomised_demonstrations_draw_their_world_per_episode_and_say_so() {
+    use aquabot_engine::workflows::demos::randomised;
+    let dir = tempfile::tempdir().unwrap();
+    let spec = std::fs::read_to_string(repo().join("tasks/grasping.yaml")).unwrap();
+    let spec = spec.replace(
+        "training:\n",
+        "training:\n  randomise: {current_mps: [0.0, 0.1], current_heading_deg: [0, 360], object_mass_kg: [0.3, 0.6]}\n",
+    );
+    let task = dir.path().join("grasping.yaml");
+    std::fs::write(&task, spec).unwrap();
+    let db = dir.path().join("d.db");
+    let out = aquabot()
+        .args(["demos", "collect", "--task"])
+        .arg(&task)
+        .args(["--episodes", "2", "--seed", "5", "--out"])
+        .arg(&db)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let episodes = rt().block_on(async {
+        let store = DemoStore::open(&db, false).await.unwrap();
+        let eps = store.episodes().await.unwrap();
+        store.close().await;
+        eps
+    });
+    assert!(!episodes.is_empty(), "the expert grasps in a current of at most 0.1 m/s");
+    let loaded = aquabot_spec::load_task(&task).unwrap().spec;
+    let mut drawn = Vec::new();
+    for e in &episodes {
+        let (world, said) = randomised(&loaded, e.seed).unwrap();
+        assert!(e.source.ends_with(&said), "{} does not end with {said}", e.source);
+        assert!(said.contains("current_mps:") && said.contains("object_mass_kg:"), "{said}");
+        let speed = world.scene.current.mean_mps[0].hypot(world.scene.current.mean_mps[1]);
+        assert!(speed <= 0.1 + 1e-12 && (0.3..=0.6).contains(&world.scene.objects[0].mass_kg), "{said}");
+        drawn.push(said);
+    }
+    // Replayed in the world it was recorded in (a current of up to 0.1 m/s would otherwise
+    // carry the replay far off the recording).
+    let e = &episodes[0];
+    let loaded = aquabot_spec::load_task(&task).unwrap();
+    let steps = rt().block_on(async {
+        let store = DemoStore::open(&db, false).await.unwrap();
+        let steps = store.steps(e.episode_id).await.unwrap();
+        store.close().await;
+        steps
+    });
+    let (dev, success, _) = rt()
+        .block_on(aquabot_engine::workflows::demos::replay(&loaded, sim_robots().as_ref(), e.seed, &[], &steps))
+        .unwrap();
+    assert!(success && dev < 0.15, "replay: success {success}, drifted {dev:.3} m from the recording");
+    drawn.dedup();
+    assert_eq!(drawn.len(), episodes.len(), "each episode draws its own world: {drawn:?}");
+}

@@ -97,3 +97,38 @@ fn the_expert_grasps_in_a_steady_cross_current_and_the_resets_hold() {
     assert!(judged >= 19, "resets held on {judged} of 20: {csv}");
     assert!(grasped >= 18, "the expert grasped {grasped} of 20: {csv}");
 }
+
+/// A sweep over the current's speed (`grid: {disturbance: current_mps}`) runs each value on its
+/// own copy of the task, as a sweep over gains runs each gain: the expert grasps in still water
+/// and cannot at 0.3 m/s (the thrust limit the README gives).
+#[test]
+fn a_sweep_over_the_current_runs_each_speed_and_finds_where_the_expert_gives_out() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("trials.db");
+    let run = common::aquabot()
+        .args(["run", "experiments/grasping_current_sweep.yaml", "--episodes", "3", "--db"])
+        .arg(&db)
+        .current_dir(repo())
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let out = common::aquabot()
+        .args(["sql", "--db"])
+        .arg(&db)
+        .args([
+            "--csv",
+            "SELECT variant, sum(state = 'COMPLETE'), sum(success = 1) FROM trial_summary GROUP BY variant",
+        ])
+        .output()
+        .unwrap();
+    let csv = String::from_utf8_lossy(&out.stdout).to_string();
+    let row = |v: &str| -> (usize, usize) {
+        let line = csv.lines().find(|l| l.starts_with(&format!("{v},"))).unwrap_or_else(|| panic!("no {v}: {csv}"));
+        let f: Vec<usize> = line.split(',').skip(1).map(|x| x.trim().parse().unwrap()).collect();
+        (f[0], f[1])
+    };
+    assert_eq!(csv.lines().count(), 1 + 7, "one arm per value: {csv}");
+    assert_eq!(row("current_mps=0"), (3, 3), "{csv}");
+    let (judged, grasped) = row("current_mps=0.3");
+    assert_eq!((judged, grasped), (3, 0), "{csv}");
+}

@@ -5,6 +5,7 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 use super::common::{Axis, Region, Vec3};
+use super::disturbance::Disturbance;
 use super::experiment::{EpsilonSchedule, ExperimentKind, ExperimentSpec};
 use super::task::{
     CameraName, Detector, OpeningSource, Policy, ResetStep, Shape, Skill, Spawn, TaskSpec, ZoneKind, BIN_FOR_CLASS,
@@ -317,8 +318,24 @@ fn training(c: &mut Checker, tr: &super::task::Training) {
     c.at_least("training.window", tr.window, 1);
     c.positive("training.lr", tr.lr);
     c.unique(|i| format!("training.proprioception[{i}]"), tr.proprioception.iter().map(|k| k.name()));
+    for (d, r) in &tr.randomise {
+        let p = format!("training.randomise.{d}");
+        c.range2(&p, *r);
+        disturbance_value(c, &p, *d, r[0]);
+    }
     if !(tr.validation > 0.0 && tr.validation < 1.0) {
         c.error("training.validation", format!("must be a fraction in (0, 1), got {}", tr.validation));
+    }
+}
+
+/// A value a disturbance may take.
+fn disturbance_value(c: &mut Checker, path: &str, d: Disturbance, v: f64) {
+    if !v.is_finite() {
+        c.error(path, format!("must be a finite number, got {v}"));
+    } else if let Some(min) = d.minimum() {
+        if v < min {
+            c.error(path, format!("{d} must be >= {min}, got {v}"));
+        }
     }
 }
 
@@ -559,7 +576,13 @@ pub fn experiment_alone(c: &mut Checker, e: &ExperimentSpec) {
     only(c, "exploration", e.exploration.is_some(), &[SelfLearning]);
     only(c, "surrogate", e.surrogate.is_some(), &[SelfLearning]);
     only(c, "parameters", e.parameters.is_some(), &[SelfLearning]);
-    only(c, "params", e.params.is_some(), &[Evaluate]);
+    let over_world = e.grid.as_ref().is_some_and(|g| g.disturbance.is_some());
+    if e.params.is_some() && !(e.kind == Evaluate || (e.kind == Sweep && over_world)) {
+        c.error(
+            "params",
+            format!("`params` applies to kind evaluate, or a sweep over a `disturbance`, not {}", e.kind.name()),
+        );
+    }
     only(c, "variants", e.variants.is_some(), &[Evaluate]);
     only(c, "grid", e.grid.is_some(), &[Sweep]);
     only(c, "source", e.source.is_some(), &[Transfer]);
@@ -610,16 +633,28 @@ pub fn experiment_alone(c: &mut Checker, e: &ExperimentSpec) {
     }
     if let Some(g) = &e.grid {
         if g.values.is_empty() {
-            c.error("grid.values", "list at least one gain");
+            c.error("grid.values", "list at least one value");
         }
         for (i, v) in g.values.iter().enumerate() {
-            c.positive(&format!("grid.values[{i}]"), *v);
+            match g.disturbance {
+                None => c.positive(&format!("grid.values[{i}]"), *v),
+                Some(d) => disturbance_value(c, &format!("grid.values[{i}]"), d, *v),
+            }
             if g.values[..i].contains(v) {
                 c.error(&format!("grid.values[{i}]"), format!("{v} is listed twice"));
             }
         }
         if let Some(d) = &g.dimensions {
             c.unique(|i| format!("grid.dimensions[{i}]"), d.iter().map(|a| a.name()));
+            if g.disturbance.is_some() {
+                c.error(
+                    "grid.dimensions",
+                    "a grid over a `disturbance` runs at the gains of `params`, not over dimensions",
+                );
+            }
+        }
+        if g.object.is_some() && g.disturbance != Some(Disturbance::ObjectMassKg) {
+            c.error("grid.object", "`object` names whose mass an `object_mass_kg` grid varies");
         }
     }
     if let Some(s) = &e.source {
@@ -709,6 +744,9 @@ pub fn experiment_with_task(c: &mut Checker, e: &ExperimentSpec, t: &TaskSpec) {
         }
     }
     let names = TaskNames::of(t);
+    if let Some(o) = e.grid.as_ref().and_then(|g| g.object.as_deref()) {
+        names.object(c, "grid.object", o);
+    }
     if let Some(p) = &e.policy {
         policy(c, "policy", p, &names);
     }

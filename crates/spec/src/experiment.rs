@@ -8,6 +8,7 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use super::common::Axis;
+use super::disturbance::Disturbance;
 use super::task::Policy;
 
 /// A campaign.
@@ -261,7 +262,12 @@ pub struct Variant {
 }
 
 /// A sweep grid: every listed dimension takes the same gain at each point (`tied`), or the
-/// Cartesian product of `values` over the dimensions (`product`).
+/// Cartesian product of `values` over the dimensions (`product`). With `disturbance`, the values
+/// are of that number of the task's world instead, at the speed gains of `params`:
+///
+/// ```yaml
+/// grid: {disturbance: current_mps, values: [0.0, 0.05, 0.10, 0.15]}
+/// ```
 #[derive(Clone, Debug, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Grid {
@@ -271,6 +277,12 @@ pub struct Grid {
     pub dimensions: Option<Vec<Axis>>,
     #[serde(default)]
     pub mode: GridMode,
+    /// Sweep this number of the task's world instead of the gains.
+    #[serde(default)]
+    pub disturbance: Option<Disturbance>,
+    /// With `disturbance: object_mass_kg`: the object whose mass it is (default: every object).
+    #[serde(default)]
+    pub object: Option<String>,
 }
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]

@@ -13,6 +13,7 @@
 
 pub mod check;
 pub mod common;
+pub mod disturbance;
 pub mod experiment;
 pub mod rig;
 pub mod task;

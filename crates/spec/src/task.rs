@@ -11,6 +11,7 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use super::common::{defaults, Axis, Range2, Region, Vec3};
+use super::disturbance::Disturbance;
 
 /// A task: one manipulation job the robot can be asked to do, episode after episode.
 ///
@@ -892,6 +893,12 @@ pub struct Training {
     /// only through perspective; the gripper's opening tells whether it is already closing.
     #[serde(default)]
     pub proprioception: Vec<ProprioSignal>,
+    /// Domain randomisation: each demonstration (scripted or DAgger) draws these numbers of the
+    /// task's world uniformly from their ranges, seeded by its episode, e.g.
+    /// `{current_mps: [0.0, 0.15], current_heading_deg: [0, 360]}`; the episode's `source` says
+    /// what it drew.
+    #[serde(default)]
+    pub randomise: BTreeMap<Disturbance, Range2>,
 }
 
 impl Default for Training {
@@ -911,6 +918,7 @@ impl Default for Training {
             window: training::window(),
             validation: training::validation(),
             proprioception: Vec::new(),
+            randomise: BTreeMap::new(),
         }
     }
 }

@@ -187,6 +187,18 @@ async fn arms<S: TrialStore>(exp: &LoadedExperiment, store: &S) -> Result<Vec<Ar
         },
         ExperimentKind::Sweep => {
             let Some(grid) = &e.grid else { return Err(ExperimentError::SweepNeedsGrid.into()) };
+            if let Some(d) = grid.disturbance {
+                // One arm per value, each on its own copy of the task (after the transfer's).
+                let first = 1 + exp.transfer_tasks.len();
+                return Ok((grid.values.iter().enumerate())
+                    .map(|(k, v)| Arm {
+                        label: Some(format!("{d}={v}")),
+                        task: first + k,
+                        variant: None,
+                        params: fixed.clone(),
+                    })
+                    .collect());
+            }
             let dims = grid.dimensions.clone().unwrap_or_else(|| task.speed.dimensions.clone());
             let points: Vec<Vec<(Axis, f64)>> = match grid.mode {
                 GridMode::Tied => grid.values.iter().map(|v| dims.iter().map(|a| (*a, *v)).collect()).collect(),
@@ -247,6 +259,24 @@ async fn arms<S: TrialStore>(exp: &LoadedExperiment, store: &S) -> Result<Vec<Ar
             out
         }
     })
+}
+
+/// A sweep over a disturbance: the task once per grid value, that value written into it
+/// (recorded as the same task file; the trial's variant names the value).
+fn disturbed_tasks(exp: &LoadedExperiment) -> Vec<Loaded<TaskSpec>> {
+    let Some(grid) = exp.experiment.spec.grid.as_ref().filter(|_| exp.experiment.spec.kind == ExperimentKind::Sweep)
+    else {
+        return Vec::new();
+    };
+    let Some(d) = grid.disturbance else { return Vec::new() };
+    grid.values
+        .iter()
+        .map(|v| {
+            let mut t = exp.task.clone();
+            d.apply(&mut t.spec, *v, grid.object.as_deref());
+            t
+        })
+        .collect()
 }
 
 /// A source study and its COMPLETE trials (confirmations left out), or an error naming it when
@@ -348,7 +378,9 @@ where
     let space = exp.parameter_space();
     let arms = arms(exp, store).await?;
     let budget = per_setting * arms.len() as u64;
-    let tasks: Vec<&Loaded<TaskSpec>> = std::iter::once(&exp.task).chain(exp.transfer_tasks.iter()).collect();
+    let disturbed = disturbed_tasks(exp);
+    let tasks: Vec<&Loaded<TaskSpec>> =
+        std::iter::once(&exp.task).chain(exp.transfer_tasks.iter()).chain(disturbed.iter()).collect();
 
     let study_name = opts.study.clone().unwrap_or_else(|| e.name.clone());
     let (study, aborted) = open_study(exp, store, &study_name, budget, progress).await?;

@@ -203,6 +203,27 @@ pub fn episode_gains(spec: &TaskSpec, seed: u64, (low, high): (f64, f64)) -> Vec
     spec.speed.dimensions.iter().map(|a| (*a, rng.range(low, high))).collect()
 }
 
+/// How an episode's `source` records the world its task's `training.randomise` drew.
+const WORLD: &str = " world=";
+
+/// Domain randomisation (`training.randomise`): the task with each listed number of its world
+/// drawn uniformly for this episode, from a stream of its seed, and what was drawn (for the
+/// episode's `source`); None when the task randomises nothing.
+pub fn randomised(spec: &TaskSpec, seed: u64) -> Option<(TaskSpec, String)> {
+    if spec.training.randomise.is_empty() {
+        return None;
+    }
+    let mut rng = aquabot_types::rng::Rng::derive(seed, 0x0077_6f72_6c64);
+    let mut task = spec.clone();
+    let mut drawn = Vec::new();
+    for (d, [low, high]) in &spec.training.randomise {
+        let v = rng.range(*low, *high);
+        d.apply(&mut task, v, None);
+        drawn.push(format!("{d}:{v:.4}"));
+    }
+    Some((task, format!("{WORLD}{}", drawn.join(","))))
+}
+
 /// How an episode's `source` records the object kinds its collection was restricted to.
 const KINDS: &str = " kinds=";
 
@@ -211,7 +232,7 @@ const KINDS: &str = " kinds=";
 pub fn source_kinds(source: &str) -> Vec<ObjectKind> {
     source
         .split_once(KINDS)
-        .map(|(_, list)| list.split(',').filter_map(ObjectKind::from_name).collect())
+        .map(|(_, rest)| rest.split(' ').next().unwrap_or("").split(',').filter_map(ObjectKind::from_name).collect())
         .unwrap_or_default()
 }
 
@@ -337,8 +358,9 @@ pub async fn collect(
             Demonstrator::Dagger { speed_gains: Some(range), .. } => episode_gains(&spec, episode_seed, range),
             _ => Vec::new(),
         };
+        let world = randomised(&spec, episode_seed);
         let plan = EpisodePlan {
-            task: &spec,
+            task: world.as_ref().map_or(&spec, |w| &w.0),
             task_dir: task.dir(),
             policy_override: None,
             gains: spec.speed.gains(&params),
@@ -361,11 +383,12 @@ pub async fn collect(
         }
         report.frames += rec.frames.len();
         report.steps += rec.steps.len();
+        let drawn = world.map_or(String::new(), |w| w.1);
         let source = match demonstrator {
-            Demonstrator::Expert => format!("{}{only}", spec.policy.kind()),
+            Demonstrator::Expert => format!("{}{only}{drawn}", spec.policy.kind()),
             Demonstrator::Dagger { checkpoint, speed_gains, .. } => {
                 let gains = speed_gains.map_or(String::new(), |(lo, hi)| format!("{GAINS}{lo}:{hi}"));
-                format!("dagger:{}{gains}{only}", checkpoint.display())
+                format!("dagger:{}{gains}{only}{drawn}", checkpoint.display())
             }
         };
         store.save(&rec.into_demo(task, episode_seed, source, &r)).await?;
@@ -415,6 +438,10 @@ pub async fn replay(
     let stop = AtomicBool::new(false);
     let mut spec = task.spec.clone();
     restrict_kinds(&mut spec, kinds)?;
+    // The world its collection drew for this seed.
+    if let Some((world, _)) = randomised(&spec, seed) {
+        spec = world;
+    }
     let plan = EpisodePlan {
         task: &spec,
         task_dir: task.dir(),
