@@ -74,22 +74,11 @@ fn navigate_to_reaches_5_cm_at_every_height_holding_the_rock_in_still_water_and_
 /// the scripted expert leans into the drift (20 episodes of experiments/grasping_current_expert.yaml).
 #[test]
 fn the_expert_grasps_in_a_steady_cross_current_and_the_resets_hold() {
-    let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("trials.db");
-    let run = common::aquabot()
-        .args(["run", "experiments/grasping_current_expert.yaml", "--db"])
-        .arg(&db)
-        .current_dir(repo())
-        .output()
-        .unwrap();
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    let out = common::aquabot()
-        .args(["sql", "--db"])
-        .arg(&db)
-        .args(["--csv", "SELECT sum(state = 'COMPLETE'), sum(success = 1), count(*) FROM trial_summary"])
-        .output()
-        .unwrap();
-    let csv = String::from_utf8_lossy(&out.stdout);
+    let csv = common::run_and_query(
+        "experiments/grasping_current_expert.yaml",
+        &[],
+        "SELECT sum(state = 'COMPLETE'), sum(success = 1), count(*) FROM trial_summary",
+    );
     let row: Vec<usize> = csv.lines().nth(1).unwrap().split(',').map(|v| v.trim().parse().unwrap()).collect();
     let (judged, grasped, trials) = (row[0], row[1], row[2]);
     assert_eq!(trials, 20, "{csv}");
@@ -103,25 +92,11 @@ fn the_expert_grasps_in_a_steady_cross_current_and_the_resets_hold() {
 /// and cannot at 0.3 m/s (the thrust limit the README gives).
 #[test]
 fn a_sweep_over_the_current_runs_each_speed_and_finds_where_the_expert_gives_out() {
-    let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("trials.db");
-    let run = common::aquabot()
-        .args(["run", "experiments/grasping_current_sweep.yaml", "--episodes", "3", "--db"])
-        .arg(&db)
-        .current_dir(repo())
-        .output()
-        .unwrap();
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    let out = common::aquabot()
-        .args(["sql", "--db"])
-        .arg(&db)
-        .args([
-            "--csv",
-            "SELECT variant, sum(state = 'COMPLETE'), sum(success = 1) FROM trial_summary GROUP BY variant",
-        ])
-        .output()
-        .unwrap();
-    let csv = String::from_utf8_lossy(&out.stdout).to_string();
+    let csv = common::run_and_query(
+        "experiments/grasping_current_sweep.yaml",
+        &["--episodes", "3"],
+        "SELECT variant, sum(state = 'COMPLETE'), sum(success = 1) FROM trial_summary GROUP BY variant",
+    );
     let row = |v: &str| -> (usize, usize) {
         let line = csv.lines().find(|l| l.starts_with(&format!("{v},"))).unwrap_or_else(|| panic!("no {v}: {csv}"));
         let f: Vec<usize> = line.split(',').skip(1).map(|x| x.trim().parse().unwrap()).collect();

@@ -3,27 +3,15 @@
 
 mod common;
 
-use common::repo;
-
 /// `experiments/grasping_ledge_expert.yaml`: 20 episodes of the expert at base speed. At least
 /// 18 grasp the rock, and in every trial the vehicle stays above the ledge's top (its centre
 /// never below 0.3 m): the rock was taken off the ledge, not off the floor.
 #[test]
 fn the_expert_grasps_a_rock_off_a_ledge() {
-    let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("trials.db");
-    let run = common::aquabot()
-        .args(["run", "experiments/grasping_ledge_expert.yaml", "--db"])
-        .arg(&db)
-        .current_dir(repo())
-        .output()
-        .unwrap();
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
     let query = "SELECT count(*), sum(success = 1), \
                  (SELECT count(*) FROM (SELECT trial_id FROM aquabot_telemetry GROUP BY trial_id HAVING min(z_m) > 0.3)) \
                  FROM trial_summary";
-    let out = common::aquabot().args(["sql", "--db"]).arg(&db).args(["--csv", query]).output().unwrap();
-    let csv = String::from_utf8_lossy(&out.stdout);
+    let csv = common::run_and_query("experiments/grasping_ledge_expert.yaml", &[], query);
     let row: Vec<usize> = csv.lines().nth(1).unwrap().split(',').map(|v| v.trim().parse().unwrap()).collect();
     let (trials, grasped, above) = (row[0], row[1], row[2]);
     assert_eq!(trials, 20, "{csv}");

@@ -81,3 +81,16 @@ pub fn grasping_mavlink_task(dir: &Path, edits: &[(&str, &str)]) -> PathBuf {
     std::fs::write(&path, text).unwrap();
     path
 }
+
+/// Runs `aquabot run EXPERIMENT ARGS...` from the repository into a fresh store and returns
+/// the CSV `query` gives on it, header first.
+#[allow(dead_code)]
+pub fn run_and_query(experiment: &str, args: &[&str], query: &str) -> String {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("trials.db");
+    let run = aquabot().args(["run", experiment]).args(args).arg("--db").arg(&db).current_dir(repo()).output().unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let out = aquabot().args(["sql", "--db"]).arg(&db).args(["--csv", query]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).to_string()
+}

@@ -7,15 +7,17 @@
 //!
 //! - **p(success | params)**: a Bayesian logistic regression on quadratic features of the
 //!   params, fitted to every COMPLETE trial ([`SuccessModel`]);
-//! - **time | success**: an ensemble of MLPs on the normalised log completion time of the
-//!   successes only;
+//! - **time | success**: how the gains scale it ([`WorkModel`]: a fixed part and each axis's work
+//!   over its gain), and an ensemble of MLPs on what that leaves of the successes' log times;
 //! - **expected value** `E = s * T + (1 - s) * F`, with `F` the failure value the history records.
 //!
-//! A suggestion minimises an optimistic `E` (the success logit at its posterior mean plus one
-//! standard deviation, the time at the ensemble's mean minus its spread), so it explores where
-//! the models are unsure, not where failures are known: there the chance is surely low. The search draws candidates around the
-//! trials the model rates best and uniformly in the box, keeps each within a trust radius of some
-//! trial, and refines the best locally.
+//! A suggestion minimises an optimistic `E` (the success logit half a posterior standard
+//! deviation above its mean; the time with the ensemble's spread counted against it, since
+//! optimism about time draws the search to settings that are fast when they work), so it
+//! explores where the success model is unsure, not where failures are known. The search draws
+//! candidates around the trials the model rates best, along each axis alone from them (the work
+//! model says a faster axis saves time where no trial has been), and uniformly in the box; it
+//! keeps each within a trust radius of some trial and refines the best locally.
 //!
 //! A **recommendation** (what a user should run now) minimises a pessimistic `E` (spread counted
 //! against it) close to the trials, so it is the setting the whole history supports, not the
@@ -23,6 +25,7 @@
 
 use super::ensemble::{train_ensemble, Settings};
 use super::mlp::{Mlp, Workspace};
+use super::work::WorkModel;
 use super::{Parameter, TrialRecord};
 use aquabot_store::TrialState;
 use aquabot_types::rng::Rng;
@@ -86,16 +89,22 @@ pub struct Prediction {
     /// The success logit's posterior mean and standard deviation.
     pub logit_mean: f64,
     pub logit_sd: f64,
-    /// Normalised log time given success, and its spread.
+    /// The log of the work model's time (seconds).
+    pub log_work: f64,
+    /// Normalised log time given success, beyond the work model's, and its spread.
     pub log_time_mean: f32,
     pub log_time_spread: f32,
 }
 
 /// The two fitted ensembles and what decodes their outputs.
 pub struct Model {
+    work: WorkModel,
+    /// Each parameter's (low, high), to read a scaled setting as gains.
+    bounds: Vec<(f64, f64)>,
     time: Vec<Mlp>,
     success: SuccessModel,
-    /// Mean and std of the successes' log times (the time model's targets are normalised).
+    /// Mean and std of the successes' log times beyond the work model's (the time ensemble's
+    /// targets are normalised).
     log_mean: f64,
     log_std: f64,
     /// The variance of the successes' log times about the time model (its training residuals):
@@ -268,11 +277,21 @@ fn mean_spread(values: &[f32]) -> (f32, f32) {
 }
 
 impl Model {
-    /// Fits both ensembles to the observations (inputs already scaled to [-1, 1]). Needs at
-    /// least one success.
-    pub fn fit(settings: &Settings, xs: &[Vec<f32>], obs: &[Observation], rng: &mut Rng) -> Model {
+    /// Fits the models to the observations (`xs`: their params scaled to [-1, 1] over `space`).
+    /// Needs at least one success.
+    pub fn fit(settings: &Settings, space: &[Parameter], xs: &[Vec<f32>], obs: &[Observation], rng: &mut Rng) -> Model {
         let d = xs.first().map_or(0, |x| x.len());
-        let logs: Vec<f64> = obs.iter().filter(|o| o.success).map(|o| o.value.max(1e-3).ln()).collect();
+        let bounds: Vec<(f64, f64)> = space.iter().map(|s| (s.low, s.high)).collect();
+        let usable: Vec<bool> = bounds.iter().map(|&(low, _)| low > 0.0).collect();
+        let wins: Vec<&Observation> = obs.iter().filter(|o| o.success).collect();
+        let work = WorkModel::fit(
+            &wins.iter().map(|o| o.params.clone()).collect::<Vec<_>>(),
+            &wins.iter().map(|o| o.value).collect::<Vec<_>>(),
+            &usable,
+        );
+        // What the work model leaves of each success's log time.
+        let beyond = |o: &Observation| o.value.max(1e-3).ln() - work.time_s(&o.params).max(1e-3).ln();
+        let logs: Vec<f64> = wins.iter().map(|o| beyond(o)).collect();
         let log_mean = logs.iter().sum::<f64>() / logs.len().max(1) as f64;
         let log_std =
             (logs.iter().map(|x| (x - log_mean).powi(2)).sum::<f64>() / logs.len().max(1) as f64).sqrt().max(0.05);
@@ -280,7 +299,7 @@ impl Model {
             .iter()
             .zip(obs)
             .filter(|(_, o)| o.success)
-            .map(|(x, o)| (x.clone(), ((o.value.max(1e-3).ln() - log_mean) / log_std) as f32))
+            .map(|(x, o)| (x.clone(), ((beyond(o) - log_mean) / log_std) as f32))
             .unzip();
         let (time, time_train_loss) = train_ensemble(settings, d, &txs, &tys, rng);
         let mut ws = Workspace::default();
@@ -298,6 +317,8 @@ impl Model {
         let success = SuccessModel::fit(xs, &labels);
         let success_train_loss = success.train_loss;
         Model {
+            work,
+            bounds,
             time,
             success,
             log_mean,
@@ -310,6 +331,13 @@ impl Model {
         }
     }
 
+    /// The log of the work model's time at a setting scaled to [-1, 1].
+    fn log_work(&self, x: &[f32]) -> f64 {
+        let gains: Vec<f64> =
+            x.iter().zip(&self.bounds).map(|(u, (low, high))| low + (high - low) * (*u as f64 + 1.0) / 2.0).collect();
+        self.work.time_s(&gains).max(1e-3).ln()
+    }
+
     /// Predictions at `x.len() / d` settings (row-major, scaled to [-1, 1]).
     pub fn predict(&mut self, x: &[f32], d: usize) -> Vec<Prediction> {
         let count = x.len() / d;
@@ -317,8 +345,9 @@ impl Model {
         (0..count)
             .map(|i| {
                 let (tm, ts) = mean_spread(&times.iter().map(|t| t[i]).collect::<Vec<_>>());
-                let (logit_mean, logit_sd) = self.success.logit(&x[i * d..(i + 1) * d]);
-                Prediction { logit_mean, logit_sd, log_time_mean: tm, log_time_spread: ts }
+                let xi = &x[i * d..(i + 1) * d];
+                let (logit_mean, logit_sd) = self.success.logit(xi);
+                Prediction { logit_mean, logit_sd, log_work: self.log_work(xi), log_time_mean: tm, log_time_spread: ts }
             })
             .collect()
     }
@@ -326,7 +355,8 @@ impl Model {
     /// The mean completion time given success, in seconds, with the log time `kappa` ensemble
     /// spreads below the ensemble's mean.
     pub fn time_s(&self, p: &Prediction, kappa: f32) -> f64 {
-        let log_median = self.log_mean + self.log_std * (p.log_time_mean - kappa * p.log_time_spread) as f64;
+        let log_median =
+            p.log_work + self.log_mean + self.log_std * (p.log_time_mean - kappa * p.log_time_spread) as f64;
         (log_median + 0.5 * self.residual_var).exp()
     }
 
@@ -385,7 +415,7 @@ pub fn fit_and_choose(
             .collect()
     };
     let xs: Vec<Vec<f32>> = obs.iter().map(|o| to_unit(&o.params)).collect();
-    let mut model = Model::fit(settings, &xs, obs, rng);
+    let mut model = Model::fit(settings, space, &xs, obs, rng);
     let w = attitude.weights();
     let (radius, mean) = (w.radius, Weights { success: 0.0, time: 0.0, radius: 0.0 });
 
@@ -403,6 +433,17 @@ pub fn fit_and_choose(
         for k in 0..per_anchor {
             let sigma = [0.05f32, 0.15, 0.3][k % 3];
             cands.push(a.iter().map(|v| v + sigma * rng.normal() as f32).collect());
+        }
+    }
+    // One axis at a time from each anchor, across the box: a campaign that reached good
+    // settings with an axis at a bound otherwise rarely tries that axis alone elsewhere.
+    for a in &anchors {
+        for k in 0..d {
+            for _ in 0..4 {
+                let mut c = (*a).clone();
+                c[k] = rng.range(-1.0, 1.0) as f32;
+                cands.push(c);
+            }
         }
     }
     if attitude == Attitude::Explore {
@@ -437,21 +478,21 @@ pub fn fit_and_choose(
             .unwrap_or((0, f64::INFINITY));
         (cands[i].clone(), preds[i], a)
     };
-    let (mut best, mut pred, mut acq) = best_of(&mut model, &mut cands);
+    let (mut best, mut pred, acq) = best_of(&mut model, &mut cands);
     // Local refinement around the best candidate.
     let mut local: Vec<Vec<f32>> = std::iter::once(best.clone())
         .chain((0..per_anchor).map(|_| best.iter().map(|v| v + 0.03 * rng.normal() as f32).collect()))
         .collect();
     let (b2, p2, a2) = best_of(&mut model, &mut local);
     if a2 < acq {
-        (best, pred, acq) = (b2, p2, a2);
+        (best, pred) = (b2, p2);
     }
     Choice {
         params: from_unit(&best),
         expected_value: model.expected(&pred, mean),
         success: model.success(&pred, 0.0),
         time_s: model.time_s(&pred, 0.0),
-        acquisition: acq,
+        acquisition: model.expected(&pred, w),
         success_logit_sd: pred.logit_sd,
         time_train_loss: model.time_train_loss,
         success_train_loss: model.success_train_loss,
@@ -460,4 +501,46 @@ pub fn fit_and_choose(
 
 fn dist2(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Axis;
+    use aquabot_spec::experiment::{Surrogate, SurrogateVariant};
+
+    fn space() -> Vec<Parameter> {
+        Axis::PAPER.iter().map(|&name| Parameter { name, low: 0.5, high: 3.0 }).collect()
+    }
+
+    /// A policy that never fails and whose time each axis's gain divides, and a history as a
+    /// campaign leaves it when it has settled with one axis (the second) at its lower bound: 20
+    /// random trials, then 40 around the settled setting. Both the next suggestion and the
+    /// recommendation raise that axis, which the settled trials never did.
+    #[test]
+    fn an_axis_left_at_its_lower_bound_is_tried_faster() {
+        let work = [6.0, 4.0, 1.0, 0.5, 0.5];
+        let time = |g: &[f64]| 2.0 + work.iter().zip(g).map(|(w, g)| w / g).sum::<f64>();
+        let mut rng = Rng::new(11);
+        let mut obs = Vec::new();
+        for k in 0..60 {
+            let params: Vec<f64> = if k < 20 {
+                (0..5).map(|_| rng.range(0.5, 3.0)).collect()
+            } else {
+                [2.6, 0.5, 2.0, 1.5, 1.5]
+                    .iter()
+                    .enumerate()
+                    .map(|(i, c)| if i == 1 { 0.5 } else { (c + 0.15 * rng.normal()).clamp(0.5, 3.0) })
+                    .collect()
+            };
+            let value = time(&params) * (0.05 * rng.normal()).exp();
+            obs.push(Observation { params, success: true, value });
+        }
+        let settings = Settings::resolve(&Surrogate { variant: SurrogateVariant::FailureAware, ..Default::default() });
+        for attitude in [Attitude::Explore, Attitude::Recommend] {
+            let c = fit_and_choose(&settings, &space(), &obs, attitude, &mut Rng::new(5));
+            assert!(c.params[1] > 0.8, "{attitude:?} keeps the second axis at {:.2}: {:?}", c.params[1], c.params);
+            assert!(time(&c.params) < time(&[2.6, 0.5, 2.0, 1.5, 1.5]), "{attitude:?}: {:?}", c.params);
+        }
+    }
 }

@@ -13,6 +13,7 @@ pub mod random;
 pub mod study;
 pub mod surrogate;
 pub mod synthetic;
+pub mod work;
 
 use std::collections::BTreeMap;
 
