@@ -19,6 +19,26 @@ fn trials(db: &std::path::Path, study: &str) -> Vec<aquabot_store::TrialRecord> 
     })
 }
 
+/// Waits (up to a minute, however busy the host) until the study has a RUNNING trial numbered
+/// `at_least` or more, read from the store as another process writes it; returns its number.
+fn wait_for_running(db: &std::path::Path, study: &str, at_least: i64) -> i64 {
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    loop {
+        let running = rt().block_on(async {
+            let store = SqliteStore::open_read_only(db).await.ok()?;
+            let id = store.find_study(study).await.ok()??;
+            let t = store.trials(id).await.ok()?;
+            store.close().await;
+            t.iter().find(|t| t.state == TrialState::Running && t.number >= at_least).map(|t| t.number)
+        });
+        if let Some(n) = running {
+            return n;
+        }
+        assert!(std::time::Instant::now() < deadline, "no RUNNING trial numbered {at_least} or more within 60 s");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
 #[test]
 fn a_ten_episode_expert_campaign_records_ten_complete_trials() {
     let dir = tempfile::tempdir().unwrap();
@@ -66,9 +86,12 @@ fn kill_9_at_random_moments_loses_and_duplicates_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("k.db");
     let exp = repo().join("experiments/grasping_expert_baseline.yaml");
-    // Paced at 40x real time an episode (~17 simulated s) takes ~0.4 s, so kills land mid-trial.
+    // Paced at 40x real time an episode (~17 simulated s) takes ~0.4 s. Each kill waits for a
+    // trial the last one did not see to be RUNNING, then strikes at once (the first) or up to
+    // 0.3 s later, so at least one lands mid-trial and the rest anywhere near it.
     let mut rng = aquabot_types::rng::Rng::new(2024);
-    for _ in 0..3 {
+    let mut next = 0;
+    for k in 0..3 {
         let mut child = aquabot()
             .arg("run")
             .arg(&exp)
@@ -79,7 +102,10 @@ fn kill_9_at_random_moments_loses_and_duplicates_nothing() {
             .stderr(Stdio::null())
             .spawn()
             .unwrap();
-        std::thread::sleep(Duration::from_millis(rng.range(600.0, 1800.0) as u64));
+        next = wait_for_running(&db, "grasping_expert_baseline", next) + 1;
+        if k > 0 {
+            std::thread::sleep(Duration::from_millis(rng.range(0.0, 300.0) as u64));
+        }
         child.kill().unwrap(); // SIGKILL
         child.wait().unwrap();
     }
@@ -114,7 +140,8 @@ fn ctrl_c_aborts_the_current_trial_cleanly_and_a_rerun_finishes() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_millis(1500));
+    // A trial under way: the interrupt lands in it, however busy the host.
+    wait_for_running(&db, "grasping_expert_baseline", 1);
     let status = std::process::Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
     assert!(status.success());
     let out = child.wait_with_output().unwrap();
