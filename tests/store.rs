@@ -240,3 +240,85 @@ fn every_event_kind_has_one_stored_name_that_reads_back() {
     }
     assert_eq!(EventKind::from_name("no_such_event"), None);
 }
+
+/// A tmpfs of a given size mounted on a folder for as long as it lives (the test needs the
+/// right to mount, as root has here; where the OS refuses, it says so and is skipped).
+struct SmallDisk {
+    dir: tempfile::TempDir,
+}
+
+impl SmallDisk {
+    fn mount(size: &str) -> Option<SmallDisk> {
+        let dir = tempfile::tempdir().unwrap();
+        let ok = std::process::Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(dir.path())
+            .status()
+            .is_ok_and(|s| s.success());
+        ok.then_some(SmallDisk { dir })
+    }
+    fn grow(&self, size: &str) {
+        let s = std::process::Command::new("mount")
+            .args(["-o", &format!("remount,size={size}")])
+            .arg(self.dir.path())
+            .status()
+            .unwrap();
+        assert!(s.success());
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("umount").arg(self.dir.path()).status();
+    }
+}
+
+/// A store whose disk fills mid-campaign: the campaign stops with an error that names the
+/// file and says what to do; nothing committed is lost (integrity_check passes); once space is
+/// freed the same command resumes to its budget, the trial the disk cut short marked aborted.
+#[test]
+fn a_full_disk_stops_the_campaign_saying_what_to_do_and_it_resumes_once_space_is_freed() {
+    let Some(disk) = SmallDisk::mount("3m") else {
+        eprintln!("skipped: this host does not let the test mount a tmpfs");
+        return;
+    };
+    let db = disk.dir.path().join("trials.db");
+    let run = || {
+        aquabot()
+            .args([
+                "run",
+                "experiments/grasping_self_learning_expert.yaml",
+                "--episodes",
+                "30",
+                "--confirm",
+                "0",
+                "--db",
+            ])
+            .arg(&db)
+            .current_dir(repo())
+            .output()
+            .unwrap()
+    };
+    let full = run();
+    let stderr = String::from_utf8_lossy(&full.stderr);
+    assert_eq!(full.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains(&db.display().to_string()) && stderr.contains("disk holding the store is full"),
+        "{stderr}"
+    );
+    let sql = |q: &str| {
+        let out = aquabot().args(["sql", "--db"]).arg(&db).args(["--csv", q]).output().unwrap();
+        String::from_utf8_lossy(&out.stdout).lines().nth(1).unwrap_or_default().to_string()
+    };
+    assert_eq!(sql("PRAGMA integrity_check"), "ok");
+    let before: usize = sql("SELECT count(*) FROM trial_summary WHERE state = 'COMPLETE'").parse().unwrap();
+    assert!(before > 0 && before < 30, "{before} trials were recorded before the disk filled");
+    disk.grow("64m");
+    let again = run();
+    assert!(again.status.success(), "{}", String::from_utf8_lossy(&again.stderr));
+    assert_eq!(sql("PRAGMA integrity_check"), "ok");
+    assert_eq!(
+        sql("SELECT sum(state = 'COMPLETE'), sum(state = 'RUNNING'), sum(failure_reason = 'aborted'), count(DISTINCT number) = count(*) FROM trial_summary"),
+        "30,0,1,1"
+    );
+}

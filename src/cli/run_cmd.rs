@@ -198,6 +198,10 @@ pub fn run(cmd: Command, bin: &Binary) -> CliResult {
                     Ok(ExitCode::SUCCESS)
                 }
             }
+            // The store's trouble names its file.
+            Err(aquabot_engine::EngineError::Store(e)) => {
+                Err(CliError::Failed(format!("error: {}: {e}", db.display())))
+            }
             Err(e) => Err(CliError::failed(e)),
         }
     })

@@ -21,7 +21,7 @@ pub enum StoreError {
     Open { path: String, source: sqlx::Error },
     #[error("store `{path}`: cannot apply the schema migrations: {source}")]
     Migrate { path: String, source: sqlx::migrate::MigrateError },
-    #[error("store: {0}")]
+    #[error("store: {}", sql_message(.0))]
     Sql(#[from] sqlx::Error),
     #[error("store: no study named `{0}`")]
     NoStudy(String),
@@ -31,6 +31,25 @@ pub enum StoreError {
     NotRunning { trial_id: i64, state: String },
     #[error("store: {0}")]
     Invalid(String),
+}
+
+/// SQLite's error, and what to do about it where the file or its disk is the trouble (by its
+/// primary result code: 13 full, 11 corrupt, 26 not a database, 8 read-only).
+pub fn sql_message(e: &sqlx::Error) -> String {
+    let code = e.as_database_error().and_then(|d| d.code()).and_then(|c| c.parse::<i64>().ok());
+    let advice = match code.map(|c| c & 0xff) {
+        Some(13) => {
+            "the disk holding the store is full: free space and run the same command again; every trial \
+             recorded so far is kept, and a campaign resumes where it stopped"
+        }
+        Some(11) | Some(26) => {
+            "the store file is damaged or is not a store: keep a copy, check it with `sqlite3 FILE 'PRAGMA \
+             integrity_check'`, and point --db at a good one"
+        }
+        Some(8) => "the store file or its folder is read-only: check its permissions",
+        _ => return e.to_string(),
+    };
+    format!("{e} ({advice})")
 }
 
 /// Optuna's trial states (WAITING and PRUNED are read, never written by AquaBot).
