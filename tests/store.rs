@@ -322,3 +322,46 @@ fn a_full_disk_stops_the_campaign_saying_what_to_do_and_it_resumes_once_space_is
         "30,0,1,1"
     );
 }
+
+/// A store cut short, with flipped bits, or that is no store at all: `aquabot run` exits 1 and
+/// `aquabot sql` 2, each naming the file and what to do, and neither panics.
+#[test]
+fn a_damaged_store_is_named_with_what_to_do() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = dir.path().join("good.db");
+    let out = aquabot()
+        .args(["run", "experiments/grasping_expert_baseline.yaml", "--episodes", "2", "--db"])
+        .arg(&good)
+        .current_dir(repo())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let bytes = std::fs::read(&good).unwrap();
+    let mut flipped = bytes.clone();
+    for i in (0..flipped.len()).step_by(997) {
+        flipped[i] ^= 0x5a;
+    }
+    let damaged = [
+        ("cut.db", bytes[..bytes.len() / 3].to_vec()),
+        ("flipped.db", flipped),
+        ("text.db", b"not a store at all\n".repeat(100)),
+    ];
+    for (name, content) in damaged {
+        let db = dir.path().join(name);
+        std::fs::write(&db, content).unwrap();
+        let run = aquabot()
+            .args(["run", "experiments/grasping_expert_baseline.yaml", "--db"])
+            .arg(&db)
+            .current_dir(repo())
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        assert_eq!(run.status.code(), Some(1), "{name}: {stderr}");
+        assert!(stderr.contains(name) && stderr.contains("damaged or is not a store"), "{name}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{name}: {stderr}");
+        let sql = aquabot().args(["sql", "--db"]).arg(&db).arg("SELECT count(*) FROM trial_summary").output().unwrap();
+        let stderr = String::from_utf8_lossy(&sql.stderr);
+        assert_eq!(sql.status.code(), Some(2), "{name}: {stderr}");
+        assert!(stderr.contains("damaged or is not a store") && !stderr.contains("panicked"), "{name}: {stderr}");
+    }
+}

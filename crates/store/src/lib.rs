@@ -17,7 +17,7 @@ pub use sqlite::SqliteStore;
 /// Errors of the trial store.
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
-    #[error("store `{path}`: {source}")]
+    #[error("store `{path}`: {}", sql_message(.source))]
     Open { path: String, source: sqlx::Error },
     #[error("store `{path}`: cannot apply the schema migrations: {source}")]
     Migrate { path: String, source: sqlx::migrate::MigrateError },
