@@ -232,7 +232,9 @@ pub fn sweep_points(s: &StudyData) -> Vec<SweepPoint> {
         .iter()
         .map(|arm| SweepPoint {
             label: arm.label.clone().unwrap_or_else(|| s.name.clone()),
-            gain: single_gain(&arm.trials),
+            // An arm of a sweep over the world (`current_mps=0.15`) ran at fixed gains: it has no
+            // gain of its own to be drawn against.
+            gain: if arm.label.as_deref().is_some_and(is_disturbance_arm) { None } else { single_gain(&arm.trials) },
             stats: stats(&arm.trials),
         })
         .collect();
@@ -243,6 +245,12 @@ pub fn sweep_points(s: &StudyData) -> Vec<SweepPoint> {
         (None, None) => std::cmp::Ordering::Equal,
     });
     points
+}
+
+/// Whether a sweep arm's label names a value of a disturbance (`current_mps=0.15`).
+fn is_disturbance_arm(label: &str) -> bool {
+    let name = label.split_once('=').map_or("", |(k, _)| k);
+    aquabot_spec::disturbance::Disturbance::ALL.iter().any(|d| d.name() == name)
 }
 
 /// The gain shared by every param of every trial, if there is one.

@@ -172,3 +172,24 @@ fn mean_std_is_the_population_std() {
     assert_eq!(mean_std(&[]), None);
     assert_eq!(mean_std(&[2.0, 4.0]), Some((3.0, 1.0)));
 }
+
+#[test]
+fn a_sweep_over_the_world_has_no_gain_to_draw_its_points_against() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("w.db");
+    rt().block_on(async {
+        let store = SqliteStore::open(&db).await.unwrap();
+        let exp = "name: current_sweep\nkind: sweep\ntask: ../tasks/grasping.yaml\nepisodes: 1\n";
+        let id = study(&store, "current_sweep", exp, ("tasks/grasping.yaml", GRASPING)).await;
+        trial(&store, id, "grasping", Some("current_mps=0"), Success(10.0), &[]).await;
+        trial(&store, id, "grasping", Some("current_mps=0.15"), Success(14.0), &[]).await;
+        store.close().await;
+    });
+    let report = load_all(&db);
+    let selected = report.select(&[]).unwrap();
+    let points = super::data::sweep_points(selected[0]);
+    assert_eq!(points.len(), 2);
+    assert!(points.iter().all(|p| p.gain.is_none()), "every trial ran at gain 1, which is not what was swept");
+    let out = dir.path().join("fig6.png");
+    assert!(super::figures::efficiency_vs_speed("w", &points, &out).is_err(), "no figure of gains from a world sweep");
+}
