@@ -75,7 +75,7 @@ fn collected_demos_have_frames_and_actions_at_their_rates_and_replay_closely() {
     // Replaying the recorded actions from the same seed reproduces the demo closely.
     let loaded = aquabot_spec::load_task(&task).unwrap();
     let (dev, success, _) = rt()
-        .block_on(aquabot_engine::workflows::demos::replay(&loaded, sim_robots().as_ref(), e.seed, &[], &steps))
+        .block_on(aquabot_engine::workflows::demos::replay(&loaded, sim_robots().as_ref(), e.seed, &e.source, &steps))
         .unwrap();
     assert!(success, "the replay should grasp too");
     assert!(dev < 0.15, "replay drifted {dev:.3} m from the recording");
@@ -192,15 +192,28 @@ fn a_policy_trained_on_demos_runs_in_episodes_and_campaigns() {
         .output()
         .unwrap();
     assert_eq!(bad.status.code(), Some(2), "a reversed range is bad input");
-    rt().block_on(async {
+    let (fast, fast_steps) = rt().block_on(async {
         let store = DemoStore::open(&db, false).await.unwrap();
         let eps = store.episodes().await.unwrap();
-        let fast: Vec<_> = eps.iter().filter(|e| e.source.contains(" gains=2:3")).collect();
+        let fast: Vec<_> = eps.iter().filter(|e| e.source.contains(" gains=2:3")).cloned().collect();
         assert_eq!(fast.len(), 1, "{:?}", eps.iter().map(|e| &e.source).collect::<Vec<_>>());
         let steps = store.steps(fast[0].episode_id).await.unwrap();
         assert!(steps.iter().filter_map(|s| s.label).all(|l| l[6] + l[7] == 1.0));
         store.close().await;
+        (fast[0].clone(), steps)
     });
+    // Its replay runs at the gains it was driven at, so it retraces the recording.
+    let loaded = aquabot_spec::load_task(&task).unwrap();
+    let (dev, _, _) = rt()
+        .block_on(aquabot_engine::workflows::demos::replay(
+            &loaded,
+            sim_robots().as_ref(),
+            fast.seed,
+            &fast.source,
+            &fast_steps,
+        ))
+        .unwrap();
+    assert!(dev < 0.15, "the replay at its own gains drifted {dev:.3} m from the recording");
     let spec = aquabot_spec::load_task(&task).unwrap().spec;
     let g = aquabot_engine::workflows::demos::episode_gains(&spec, 78, (2.0, 3.0));
     assert_eq!(g.len(), spec.speed.dimensions.len());
@@ -334,6 +347,9 @@ fn collecting_with_kind_spawns_only_those_objects_records_it_and_replays_it() {
         assert_eq!(source_kinds(&e.source), [ObjectKind::Rock]);
     }
     assert!(source_kinds("scripted_expert").is_empty());
+    use aquabot_engine::workflows::demos::source_gains;
+    assert_eq!(source_gains("dagger:r0.safetensors gains=0.5:3 kinds=rock world=current_mps:0.1"), Some((0.5, 3.0)));
+    assert_eq!(source_gains("scripted_expert kinds=rock"), None);
     let replay = aquabot()
         .args(["demos", "replay", "--dataset"])
         .arg(&db)
@@ -401,7 +417,7 @@ fn randomised_demonstrations_draw_their_world_per_episode_and_say_so() {
         steps
     });
     let (dev, success, _) = rt()
-        .block_on(aquabot_engine::workflows::demos::replay(&loaded, sim_robots().as_ref(), e.seed, &[], &steps))
+        .block_on(aquabot_engine::workflows::demos::replay(&loaded, sim_robots().as_ref(), e.seed, &e.source, &steps))
         .unwrap();
     assert!(success && dev < 0.15, "replay: success {success}, drifted {dev:.3} m from the recording");
     drawn.dedup();

@@ -205,8 +205,7 @@ pub fn replay(dataset: &Path, episode: i64, task: &Path) -> CliResult {
         if ep.task_sha256 != loaded.sha256 {
             eprintln!("warning: {} differs from the task text the demo was recorded with", task.display());
         }
-        let kinds = aquabot_engine::workflows::demos::source_kinds(&ep.source);
-        match aquabot_engine::workflows::demos::replay(&loaded, robots.as_ref(), ep.seed, &kinds, &steps).await {
+        match aquabot_engine::workflows::demos::replay(&loaded, robots.as_ref(), ep.seed, &ep.source, &steps).await {
             Ok((dev, success, _)) => {
                 println!(
                     "replayed episode {episode}: success {success}, largest pose deviation {dev:.4} m over {} steps",

@@ -203,6 +203,14 @@ pub fn episode_gains(spec: &TaskSpec, seed: u64, (low, high): (f64, f64)) -> Vec
     spec.speed.dimensions.iter().map(|a| (*a, rng.range(low, high))).collect()
 }
 
+/// The range of speed gains a DAgger episode's collection drew from (`demos collect
+/// --speed-gains`), read from its `source`.
+pub fn source_gains(source: &str) -> Option<(f64, f64)> {
+    let (_, rest) = source.split_once(GAINS)?;
+    let (lo, hi) = rest.split(' ').next()?.split_once(':')?;
+    Some((lo.parse().ok()?, hi.parse().ok()?))
+}
+
 /// How an episode's `source` records the world its task's `training.randomise` drew.
 const WORLD: &str = " world=";
 
@@ -424,20 +432,22 @@ impl Policy for Replay {
     }
 }
 
-/// Replays a recorded episode through the simulator from its seed; returns the largest distance
-/// between the recorded and the replayed pose estimates, and whether the replay succeeded too.
+/// Replays a recorded episode through the simulator from its seed, in the scene, world and at
+/// the speed gains its `source` says it was recorded with; returns the largest distance between
+/// the recorded and the replayed pose estimates, and whether the replay succeeded too.
 pub async fn replay(
     task: &Loaded<TaskSpec>,
     robots: &dyn RobotFactory,
     seed: u64,
-    kinds: &[ObjectKind],
+    source: &str,
     steps: &[DemoStep],
 ) -> Result<(f64, bool, Vec<DemoStep>), EngineError> {
+    let kinds = source_kinds(source);
     let mut robot = robots.build()?;
     let mut clock = SimClock::new();
     let stop = AtomicBool::new(false);
     let mut spec = task.spec.clone();
-    restrict_kinds(&mut spec, kinds)?;
+    restrict_kinds(&mut spec, &kinds)?;
     // The world its collection drew for this seed.
     if let Some((world, _)) = randomised(&spec, seed) {
         spec = world;
@@ -446,7 +456,7 @@ pub async fn replay(
         task: &spec,
         task_dir: task.dir(),
         policy_override: None,
-        gains: spec.speed.gains(&[]),
+        gains: spec.speed.gains(&source_gains(source).map_or(Vec::new(), |r| episode_gains(&spec, seed, r))),
         seed,
         telemetry_hz: 1.0,
         record_cameras: Vec::new(),
