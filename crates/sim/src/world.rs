@@ -463,10 +463,7 @@ impl World {
             let mut f = Vector3::zeros();
             let mut push = |depth: f64, n: Vector3<f64>| {
                 if depth > 0.0 {
-                    let vn = v.dot(&n);
-                    let fn_ = (CONTACT_K * depth - CONTACT_C * vn).max(0.0);
-                    let vt = v - n * vn;
-                    f += n * fn_ - vt * (0.5 * CONTACT_C).min(fn_ / (vt.norm() + 1e-6));
+                    f += hull_push(depth, &n, &v);
                 }
             };
             push(-p.z, Vector3::z());
@@ -500,10 +497,7 @@ impl World {
             let mut f = Vector3::zeros();
             for b in &self.structures {
                 if let Some((depth, n)) = b.point_contact(&p, &self.vehicle.position) {
-                    let vn = v.dot(&n);
-                    let fn_ = (CONTACT_K * depth - CONTACT_C * vn).max(0.0);
-                    let vt = v - n * vn;
-                    f += n * fn_ - vt * (0.5 * CONTACT_C).min(fn_ / (vt.norm() + 1e-6));
+                    f += hull_push(depth, &n, &v);
                 }
             }
             if f != Vector3::zeros() {
@@ -643,11 +637,9 @@ impl World {
         let (mut force, mut on_top) = (Vector3::zeros(), false);
         for b in &self.structures {
             if let Some((depth, n)) = b.contact(c, radius) {
-                let vn = o.velocity.dot(&n);
-                let fn_ = (k * depth - damp * vn).max(0.0);
-                let vt = o.velocity - n * vn;
-                force += n * fn_ - vt * damp.min(o.friction.min(b.friction) * fn_ / (vt.norm() + 1e-9));
-                on_top |= n.z > 0.5 && fn_ > 0.0;
+                let (f, pressed) = object_push(depth, &n, &o.velocity, (k, damp), o.friction.min(b.friction));
+                force += f;
+                on_top |= n.z > 0.5 && pressed;
             }
         }
         (force, on_top)
@@ -695,10 +687,7 @@ impl World {
                             continue;
                         }
                         let normal = d / dist;
-                        let vn = rel_v.dot(&normal);
-                        let fn_ = (k * (ra + rb - dist) - c * vn).max(0.0);
-                        let vt = rel_v - normal * vn;
-                        let f = normal * fn_ - vt * c.min(friction * fn_ / (vt.norm() + 1e-9));
+                        let (f, _) = object_push(ra + rb - dist, &normal, &rel_v, (k, c), friction);
                         forces[i] += f;
                         forces[j] -= f;
                         let at_body = q.inverse() * (cb + normal * *rb - pv);
@@ -853,6 +842,25 @@ impl World {
             self.fault = Some(Fault::Runaway(format!("speed {lin:.2} m/s, turn rate {ang:.2} rad/s")));
         }
     }
+}
+
+/// A point of the hull pressed `depth` into a surface with outward normal `n`, moving at `v`:
+/// the penalty spring and damper, and friction along the surface.
+fn hull_push(depth: f64, n: &Vector3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
+    let vn = v.dot(n);
+    let fn_ = (CONTACT_K * depth - CONTACT_C * vn).max(0.0);
+    let vt = v - n * vn;
+    n * fn_ - vt * (0.5 * CONTACT_C).min(fn_ / (vt.norm() + 1e-6))
+}
+
+/// An object's sphere pressed `depth` into a surface with outward normal `n`, moving at `v`
+/// relative to it: the spring and damper `(k, c)`, and friction `mu` along the surface (Coulomb,
+/// or viscous where that is less, so a resting object stays put). Also whether it pressed.
+fn object_push(depth: f64, n: &Vector3<f64>, v: &Vector3<f64>, (k, c): (f64, f64), mu: f64) -> (Vector3<f64>, bool) {
+    let vn = v.dot(n);
+    let fn_ = (k * depth - c * vn).max(0.0);
+    let vt = v - n * vn;
+    (n * fn_ - vt * c.min(mu * fn_ / (vt.norm() + 1e-9)), fn_ > 0.0)
 }
 
 /// Adds a force `f_pool` acting at body point `r` to a body-frame wrench.
