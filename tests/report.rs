@@ -225,20 +225,20 @@ fn a_missing_empty_or_foreign_db_is_bad_input() {
     let missing = dir.path().join("missing.db");
     let (code, _, stderr) = report(&missing, &[], &out);
     assert_eq!(code, 2, "{stderr}");
-    assert!(stderr.contains("missing.db") && stderr.contains("no such database file"), "{stderr}");
+    assert!(stderr.contains("missing.db") && stderr.contains("does not exist"), "{stderr}");
     assert!(!missing.exists(), "the report created the store");
 
     let empty_file = dir.path().join("empty.db");
     std::fs::write(&empty_file, b"").unwrap();
     let (code, _, stderr) = report(&empty_file, &[], &out);
     assert_eq!(code, 2, "{stderr}");
-    assert!(stderr.contains("empty.db") && stderr.contains("is not an AquaBot store"), "{stderr}");
+    assert!(stderr.contains("empty.db") && stderr.contains("is empty"), "{stderr}");
 
     let foreign = dir.path().join("notes.txt");
     std::fs::write(&foreign, "not a database, just text\n".repeat(100)).unwrap();
     let (code, _, stderr) = report(&foreign, &[], &out);
     assert_eq!(code, 2, "{stderr}");
-    assert!(stderr.contains("not a database"), "{stderr}");
+    assert!(stderr.contains("notes.txt") && stderr.contains("is not an SQLite file"), "{stderr}");
 
     let no_studies = dir.path().join("fresh.db");
     rt().block_on(async { aquabot_store::SqliteStore::open(&no_studies).await.unwrap().close().await });

@@ -45,8 +45,12 @@ fn a_classifier_trained_on_collected_frames_decides_the_held_objects_category() 
         .arg(&data)
         .output()
         .unwrap();
-    assert_eq!(again.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&again.stderr).contains("exists"));
+    // An existing folder is refused before anything runs (bad input, exit 2).
+    assert_eq!(again.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&again.stderr).contains("--out")
+            && String::from_utf8_lossy(&again.stderr).contains("exists")
+    );
     assert_eq!(before, snapshot(&data));
 
     let ckpt = dir.path().join("cls.safetensors");

@@ -323,8 +323,10 @@ fn a_full_disk_stops_the_campaign_saying_what_to_do_and_it_resumes_once_space_is
     );
 }
 
-/// A store cut short, with flipped bits, or that is no store at all: `aquabot run` exits 1 and
-/// `aquabot sql` 2, each naming the file and what to do, and neither panics.
+/// A store cut short, with flipped bits, or that is no store at all: each command names the file
+/// and what to do, and neither panics. `aquabot run` exits 1 on the cut store (SQLite finds the
+/// damage when it reads) and 2 where the file is not SQLite at all (its first bytes are checked
+/// before the command starts, naming --db); `aquabot sql` exits 2.
 #[test]
 fn a_damaged_store_is_named_with_what_to_do() {
     let dir = tempfile::tempdir().unwrap();
@@ -342,11 +344,11 @@ fn a_damaged_store_is_named_with_what_to_do() {
         flipped[i] ^= 0x5a;
     }
     let damaged = [
-        ("cut.db", bytes[..bytes.len() / 3].to_vec()),
-        ("flipped.db", flipped),
-        ("text.db", b"not a store at all\n".repeat(100)),
+        ("cut.db", bytes[..bytes.len() / 3].to_vec(), 1),
+        ("flipped.db", flipped, 2),
+        ("text.db", b"not a store at all\n".repeat(100), 2),
     ];
-    for (name, content) in damaged {
+    for (name, content, code) in damaged {
         let db = dir.path().join(name);
         std::fs::write(&db, content).unwrap();
         let run = aquabot()
@@ -356,7 +358,7 @@ fn a_damaged_store_is_named_with_what_to_do() {
             .output()
             .unwrap();
         let stderr = String::from_utf8_lossy(&run.stderr);
-        assert_eq!(run.status.code(), Some(1), "{name}: {stderr}");
+        assert_eq!(run.status.code(), Some(code), "{name}: {stderr}");
         assert!(stderr.contains(name) && stderr.contains("damaged or is not a store"), "{name}: {stderr}");
         assert!(!stderr.contains("panicked"), "{name}: {stderr}");
         let sql = aquabot().args(["sql", "--db"]).arg(&db).arg("SELECT count(*) FROM trial_summary").output().unwrap();

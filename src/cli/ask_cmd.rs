@@ -32,7 +32,7 @@ async fn ask_inner(args: &AskArgs) -> Result<String, CliError> {
             args.db.display()
         )));
     }
-    let store = SqliteStore::open(&args.db).await.map_err(fail)?;
+    let store = SqliteStore::open(&args.db).await.map_err(CliError::from_store)?;
     let study = match store.find_study(&args.study).await.map_err(fail)? {
         Some(id) => {
             if args.experiment.is_some() {

@@ -12,6 +12,7 @@
 //! process, same arguments, same exit code.
 
 mod ask_cmd;
+mod doors;
 mod operator;
 mod report_cmd;
 mod run_cmd;
@@ -49,6 +50,15 @@ impl CliError {
     /// `error: {e}`, exit 1.
     pub(crate) fn failed(e: impl std::fmt::Display) -> Self {
         CliError::Failed(format!("error: {e}"))
+    }
+    /// A store's error: bad input where the file given is the wrong one (a dataset, a newer
+    /// AquaBot's store), a failed run otherwise.
+    pub(crate) fn from_store(e: aquabot_store::StoreError) -> Self {
+        if e.is_wrong_file() {
+            CliError::bad(e)
+        } else {
+            CliError::failed(e)
+        }
     }
     /// Prints the message (if not told already) and gives the exit code.
     pub(crate) fn report(self) -> ExitCode {
@@ -663,6 +673,7 @@ pub(crate) fn bar_line(bar: &indicatif::ProgressBar, line: String) {
 }
 
 fn run(command: Command, bin: &Binary) -> CliResult {
+    doors::check(&command)?;
     match command {
         Command::Validate { files, tries } => validate(&files, tries, bin),
         Command::Schema { out, check } => schema(&out, check),

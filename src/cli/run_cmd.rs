@@ -162,7 +162,7 @@ pub fn run(cmd: Command, bin: &Binary) -> CliResult {
     };
     let stop = Arc::new(AtomicBool::new(false));
     rt.block_on(async {
-        let store = SqliteStore::open(&db).await.map_err(CliError::failed)?;
+        let store = SqliteStore::open(&db).await.map_err(CliError::from_store)?;
         {
             let stop = stop.clone();
             tokio::spawn(async move {

@@ -64,6 +64,8 @@ pub fn train(data: &Path, epochs: usize, seed: i64, out: &Path) -> CliResult {
             );
             Ok(ExitCode::SUCCESS)
         }
+        // A folder without the classes to train on is the input's fault.
+        Err(e @ aquabot_bc::bc::BcError::Dataset(_)) => Err(CliError::bad(e)),
         Err(e) => Err(CliError::failed(e)),
     }
 }

@@ -50,7 +50,7 @@ impl ReportError {
                 | ReportError::Store(
                     StoreError::Open { .. } | StoreError::Invalid(_) | StoreError::Sql(sqlx::Error::Database(_))
                 )
-        )
+        ) || matches!(self, ReportError::Store(e) if e.is_wrong_file())
     }
 }
 

@@ -75,6 +75,11 @@ pub struct DemoStore {
 }
 
 impl DemoStore {
+    /// The newest schema migration this build knows.
+    pub fn known_migration() -> i64 {
+        DEMO_MIGRATOR.iter().map(|m| m.version).max().unwrap_or(0)
+    }
+
     pub async fn open(path: &Path, create: bool) -> Result<Self, StoreError> {
         if create {
             if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -87,6 +92,7 @@ impl DemoStore {
                 source: sqlx::Error::Configuration("no such dataset file".into()),
             });
         }
+        super::file_kind::expect(path, super::Holds::Dataset, Self::known_migration()).await?;
         let pool = super::sqlite::writer_pool(path, create).await?;
         DEMO_MIGRATOR
             .run(&pool)

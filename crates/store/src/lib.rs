@@ -6,12 +6,14 @@
 //! The store records what it is told; it makes no engine decisions.
 
 pub mod demos;
+pub mod file_kind;
 pub mod query;
 pub mod sqlite;
 
 use std::collections::BTreeMap;
 use std::future::Future;
 
+pub use file_kind::{inspect, inspect_untouched, FileKind, Holds};
 pub use sqlite::SqliteStore;
 
 /// Errors of the trial store.
@@ -21,6 +23,13 @@ pub enum StoreError {
     Open { path: String, source: sqlx::Error },
     #[error("store `{path}`: cannot apply the schema migrations: {source}")]
     Migrate { path: String, source: sqlx::migrate::MigrateError },
+    #[error("`{path}` is {}, not {}", .holds.describe(), .want.describe())]
+    WrongKind { path: String, holds: Holds, want: Holds },
+    #[error(
+        "`{path}` was written by a newer AquaBot: its schema is at migration {version}, this build knows up to \
+         {known}; open it with that version or a later one, or give another file (nothing in it was changed)"
+    )]
+    Newer { path: String, version: i64, known: i64 },
     #[error("store: {}", sql_message(.0))]
     Sql(#[from] sqlx::Error),
     #[error("store: no study named `{0}`")]
@@ -31,6 +40,14 @@ pub enum StoreError {
     NotRunning { trial_id: i64, state: String },
     #[error("store: {0}")]
     Invalid(String),
+}
+
+impl StoreError {
+    /// The file given is the wrong one (another kind of file, or a newer AquaBot's): the input's
+    /// fault, not the run's.
+    pub fn is_wrong_file(&self) -> bool {
+        matches!(self, StoreError::WrongKind { .. } | StoreError::Newer { .. })
+    }
 }
 
 /// SQLite's error, and what to do about it where the file or its disk is the trouble (by its

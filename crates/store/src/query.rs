@@ -23,8 +23,14 @@ pub struct QueryResult {
 /// Runs one statement read-only against the store at `path`.
 pub async fn run_read_only(path: &Path, sql: &str) -> Result<QueryResult, StoreError> {
     super::sqlite::require_file(path)?;
-    let opts =
-        SqliteConnectOptions::new().filename(path).read_only(true).create_if_missing(false).pragma("query_only", "ON");
+    // The user's own statement, however long it takes, is no warning: sqlx's slow-statement
+    // log (stderr, after 1 s) is off.
+    let opts = SqliteConnectOptions::new()
+        .filename(path)
+        .read_only(true)
+        .create_if_missing(false)
+        .pragma("query_only", "ON")
+        .disable_statement_logging();
     let mut conn =
         opts.connect().await.map_err(|source| StoreError::Open { path: path.display().to_string(), source })?;
     let result = sqlx::query(sqlx::AssertSqlSafe(sql.to_string())).fetch_all(&mut conn).await;

@@ -117,7 +117,13 @@ impl SqliteStore {
         &self.pool
     }
 
+    /// The newest schema migration this build knows.
+    pub fn known_migration() -> i64 {
+        MIGRATOR.iter().map(|m| m.version).max().unwrap_or(0)
+    }
+
     async fn connect(path: &Path, create: bool) -> Result<Self, StoreError> {
+        super::file_kind::expect(path, super::Holds::TrialStore, Self::known_migration()).await?;
         let pool = writer_pool(path, create).await?;
         MIGRATOR.run(&pool).await.map_err(|source| StoreError::Migrate { path: path.display().to_string(), source })?;
         Ok(SqliteStore { pool, path: path.to_path_buf() })
