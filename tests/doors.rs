@@ -378,3 +378,66 @@ fn a_newer_schema_is_refused_and_left_unchanged() {
     assert_eq!(std::fs::read(&store).unwrap(), store_bytes, "the store was changed");
     assert_eq!(std::fs::read(&dataset).unwrap(), dataset_bytes, "the dataset was changed");
 }
+
+/// A dataset cut short or with flipped bits, and a checkpoint whose header is damaged or whose
+/// body is cut: each command that reads one names the file and says what to do, and none
+/// panics (issue 20, item 3).
+#[test]
+fn damaged_datasets_and_checkpoints_are_named_with_what_to_do() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let task = repo().join("tasks/grasping.yaml");
+    let good = dir.join("good.db");
+    let out = aquabot()
+        .args(["demos", "collect", "--episodes", "2", "--task"])
+        .arg(&task)
+        .arg("--out")
+        .arg(&good)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let bytes = std::fs::read(&good).unwrap();
+    let mut flipped = bytes.clone();
+    for i in (100..flipped.len()).step_by(997) {
+        flipped[i] ^= 0x5a;
+    }
+    for (name, content) in [("cut.db", bytes[..bytes.len() / 3].to_vec()), ("flipped.db", flipped)] {
+        let dataset = dir.join(name);
+        std::fs::write(&dataset, content).unwrap();
+        for args in [vec!["demos", "list", "--dataset"], vec!["train", "--task", task.to_str().unwrap(), "--dataset"]] {
+            let out = aquabot().args(&args).arg(&dataset).output().unwrap();
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert!(!out.status.success() && !stderr.contains("panicked"), "{args:?} {name}: {stderr}");
+            assert!(stderr.contains(name) && stderr.contains("damaged"), "{args:?} {name}: {stderr}");
+        }
+    }
+    // A safetensors file as `aquabot train` writes them (a tensor and its JSON header), then
+    // its header's bytes flipped, or its tensor data cut off.
+    let real = dir.join("real.safetensors");
+    let t = tch::Tensor::from_slice(&[0.5f32; 4096]);
+    tch::Tensor::write_safetensors(&[("w", &t)], &real).unwrap();
+    let bytes = std::fs::read(&real).unwrap();
+    let header = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let mut flipped = bytes.clone();
+    for b in &mut flipped[9..8 + header - 1] {
+        *b ^= 0x21;
+    }
+    for (name, content) in [("flipped.safetensors", flipped), ("cut.safetensors", bytes[..8 + header + 100].to_vec())] {
+        let ckpt = dir.join(name);
+        std::fs::write(&ckpt, content).unwrap();
+        let runs = [
+            vec!["train", "--task", task.to_str().unwrap(), "--dataset", good.to_str().unwrap(), "--init"],
+            vec!["demos", "collect", "--task", task.to_str().unwrap(), "--episodes", "1", "--dagger"],
+        ];
+        for args in runs {
+            let out = aquabot().args(&args).arg(&ckpt).arg("--out").arg(dir.join("out")).output().unwrap();
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert!(!out.status.success() && !stderr.contains("panicked"), "{args:?} {name}: {stderr}");
+            assert!(
+                stderr.contains(name) && stderr.contains("damaged or is not a safetensors checkpoint"),
+                "{args:?} {name}: {stderr}"
+            );
+        }
+    }
+    assert!(!dir.join("out").exists(), "a damaged input led to output");
+}

@@ -60,10 +60,14 @@ pub fn collect(
     let out = out.unwrap_or_else(|| default_dataset(task));
     let episodes = episodes.unwrap_or(loaded.spec.training.demos);
     let robots = super::rig_robots(rig, &loaded, aquabot_spec::OnRig::Demonstrations)?;
+    // A checkpoint that cannot be read is said before the dataset file is made.
+    if let Some((checkpoint, ..)) = &dagger {
+        aquabot_bc::bc::BcNet::load(checkpoint, tch::Device::Cpu).map_err(CliError::failed)?;
+    }
     let rt = crate::cli::runtime_or_fail()?;
     let result = rt.block_on(async {
-        let store = DemoStore::open(&out, true).await?;
-        let mut robot = robots.build().map_err(|e| aquabot_store::StoreError::Invalid(e.to_string()))?;
+        let store = DemoStore::open(&out, true).await.map_err(CliError::from_store)?;
+        let mut robot = robots.build().map_err(CliError::failed)?;
         let bar = indicatif::ProgressBar::new(episodes as u64);
         let who = match dagger {
             Some((checkpoint, stage_timeout_s, speed_gains)) => {
@@ -84,7 +88,7 @@ pub fn collect(
         .await;
         bar.finish_and_clear();
         store.close().await;
-        r.map_err(|e| aquabot_store::StoreError::Invalid(e.to_string()))
+        r.map_err(CliError::failed)
     });
     match result {
         Ok(r) => {
@@ -102,7 +106,7 @@ pub fn collect(
             );
             Ok(ExitCode::SUCCESS)
         }
-        Err(e) => Err(CliError::failed(e)),
+        Err(e) => Err(e),
     }
 }
 

@@ -22,10 +22,16 @@ use tch::{Device, Kind, Tensor};
 pub enum BcError {
     #[error("torch: {0}")]
     Torch(#[from] tch::TchError),
-    #[error("checkpoint {path}: {message}")]
+    #[error("checkpoint `{path}`: {message}")]
     Checkpoint { path: String, message: String },
     #[error("dataset: {0}")]
     Dataset(String),
+}
+
+/// What to say of a checkpoint that safetensors cannot read (cut short, bits flipped, or another
+/// kind of file), with what to do.
+pub(crate) fn damaged(e: &tch::TchError) -> String {
+    format!("is damaged or is not a safetensors checkpoint ({e}); train it again with `aquabot train`, or give another")
 }
 
 /// The policy's shape.
@@ -372,7 +378,7 @@ impl BcNet {
     /// Loads a checkpoint written by [`BcNet::save`].
     pub fn load(path: &Path, device: Device) -> Result<Self, BcError> {
         let err = |m: String| BcError::Checkpoint { path: path.display().to_string(), message: m };
-        let tensors = Tensor::read_safetensors(path)?;
+        let tensors = Tensor::read_safetensors(path).map_err(|e| err(damaged(&e)))?;
         let json =
             tensors.iter().find(|(n, _)| n == "__config_json").ok_or_else(|| err("no embedded config".into()))?;
         let bytes: Vec<u8> = Vec::<u8>::try_from(&json.1).map_err(|e| err(e.to_string()))?;

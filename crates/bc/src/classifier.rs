@@ -81,7 +81,7 @@ impl Classifier {
 
     pub fn load(path: &Path) -> Result<Self, BcError> {
         let err = |m: String| BcError::Checkpoint { path: path.display().to_string(), message: m };
-        let tensors = Tensor::read_safetensors(path)?;
+        let tensors = Tensor::read_safetensors(path).map_err(|e| err(crate::bc::damaged(&e)))?;
         let (_, classes) = tensors
             .iter()
             .find(|(n, _)| n == "__classes_json")

@@ -61,7 +61,7 @@ pub fn sql_message(e: &sqlx::Error) -> String {
         }
         Some(11) | Some(26) => {
             "the store file is damaged or is not a store: keep a copy, check it with `sqlite3 FILE 'PRAGMA \
-             integrity_check'`, and point --db at a good one"
+             integrity_check'`, and point --db (or --dataset) at a good one"
         }
         Some(8) => "the store file or its folder is read-only: check its permissions",
         _ => return e.to_string(),
