@@ -17,7 +17,7 @@ PYMAVLINK_VERSION="2.4.50"  # an independent MAVLink implementation: the tests' 
 MAVPROXY_VERSION="1.8.75"   # a real ground station and router, put between a campaign and the served sim
 SCIPY_VERSION="1.17.1"      # Optuna's GPSampler needs it (the last release for Python 3.11)
 CMAES_VERSION="0.13.1"      # Optuna's CmaEsSampler needs it
-DEB_PACKAGES=(libopencv-dev clang libclang-dev libudev-dev pkg-config libfontconfig1-dev libfreetype-dev fonts-dejavu-core libsqlite3-dev)
+DEB_PACKAGES=(libopencv-dev clang libclang-dev libudev-dev pkg-config libfontconfig1-dev libfreetype-dev fonts-dejavu-core libsqlite3-dev sqlite3)
 
 log() { printf '[bootstrap] %s\n' "$*" >&2; }
 

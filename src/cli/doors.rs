@@ -348,15 +348,38 @@ fn sqlite_kind(path: &Path, head: &[u8], want: Holds) -> Result<(), String> {
     }
 }
 
-/// A safetensors file: an 8-byte little-endian header length, then that much JSON, within the file.
+/// A safetensors file whole: an 8-byte little-endian header length, that much JSON naming each
+/// tensor's byte range, and the tensors' bytes, ending where the last range ends. A header with
+/// flipped bits or a file cut short is found here, before anything runs.
 fn safetensors(path: &Path, head: &[u8]) -> Result<(), String> {
-    let not = "is not a safetensors checkpoint (`aquabot train` writes one)";
-    let Some(n) = head.get(..8).map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8]))) else {
-        return Err(not.into());
+    let damaged = |why: &str| {
+        format!(
+            "is damaged or is not a safetensors checkpoint ({why}); train it again with `aquabot train`, or give \
+             another"
+        )
+    };
+    let n = match head.get(..8) {
+        Some(b) => u64::from_le_bytes(b.try_into().unwrap_or([0; 8])),
+        None => return Err(damaged("shorter than its 8-byte header length")),
     };
     let len = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
-    if n < 2 || n.saturating_add(8) > len || head.get(8) != Some(&b'{') {
-        return Err(not.into());
+    if n < 2 || n.saturating_add(8) > len {
+        return Err(damaged(&format!("its header claims {n} bytes of a {len}-byte file")));
+    }
+    let mut header = vec![0u8; n as usize];
+    let mut f = std::fs::File::open(path).map_err(|e| format!("cannot read it: {e}"))?;
+    f.read_exact(&mut [0u8; 8]).and_then(|_| f.read_exact(&mut header)).map_err(|e| format!("cannot read it: {e}"))?;
+    let Ok(serde_json::Value::Object(tensors)) = serde_json::from_slice::<serde_json::Value>(&header) else {
+        return Err(damaged("its header is not the JSON of a tensor table"));
+    };
+    let end = tensors
+        .iter()
+        .filter(|(name, _)| name.as_str() != "__metadata__")
+        .filter_map(|(_, t)| t.get("data_offsets")?.get(1)?.as_u64())
+        .max()
+        .unwrap_or(0);
+    if 8 + n + end != len {
+        return Err(damaged(&format!("its tensors end at byte {}, the file at {len}", 8 + n + end)));
     }
     Ok(())
 }

@@ -60,10 +60,6 @@ pub fn collect(
     let out = out.unwrap_or_else(|| default_dataset(task));
     let episodes = episodes.unwrap_or(loaded.spec.training.demos);
     let robots = super::rig_robots(rig, &loaded, aquabot_spec::OnRig::Demonstrations)?;
-    // A checkpoint that cannot be read is said before the dataset file is made.
-    if let Some((checkpoint, ..)) = &dagger {
-        aquabot_bc::bc::BcNet::load(checkpoint, tch::Device::Cpu).map_err(CliError::failed)?;
-    }
     let rt = crate::cli::runtime_or_fail()?;
     let result = rt.block_on(async {
         let store = DemoStore::open(&out, true).await.map_err(CliError::from_store)?;
