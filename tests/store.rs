@@ -323,6 +323,42 @@ fn a_full_disk_stops_the_campaign_saying_what_to_do_and_it_resumes_once_space_is
     );
 }
 
+/// A demonstration dataset whose disk fills mid-collection: `demos collect` stops naming the
+/// file and what to do; the episodes saved before are intact; once space is freed the same
+/// command completes the rest, none stored twice.
+#[test]
+fn a_full_disk_stops_a_collection_and_it_completes_once_space_is_freed() {
+    let Some(disk) = SmallDisk::mount("3m") else {
+        eprintln!("skipped: this host does not let the test mount a tmpfs");
+        return;
+    };
+    let dataset = disk.dir.path().join("demos.db");
+    let collect = || {
+        aquabot()
+            .args(["demos", "collect", "--task", "tasks/grasping.yaml", "--episodes", "6", "--out"])
+            .arg(&dataset)
+            .current_dir(repo())
+            .output()
+            .unwrap()
+    };
+    let full = collect();
+    let stderr = String::from_utf8_lossy(&full.stderr);
+    assert_eq!(full.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains(&dataset.display().to_string()) && stderr.contains("is full"), "{stderr}");
+    let sql = |q: &str| {
+        let out = aquabot().args(["sql", "--db"]).arg(&dataset).args(["--csv", q]).output().unwrap();
+        String::from_utf8_lossy(&out.stdout).lines().nth(1).unwrap_or_default().to_string()
+    };
+    assert_eq!(sql("PRAGMA integrity_check"), "ok");
+    let before: usize = sql("SELECT count(*) FROM demo_episodes").parse().unwrap();
+    assert!(before < 6, "{before} episodes were saved before the disk filled");
+    disk.grow("64m");
+    let again = collect();
+    assert!(again.status.success(), "{}", String::from_utf8_lossy(&again.stderr));
+    assert_eq!(sql("PRAGMA integrity_check"), "ok");
+    assert_eq!(sql("SELECT count(*), count(DISTINCT seed) FROM demo_episodes"), "6,6");
+}
+
 /// A store cut short, with flipped bits, or that is no store at all: each command names the file
 /// and what to do, and neither panics. `aquabot run` exits 1 on the cut store (SQLite finds the
 /// damage when it reads) and 2 where the file is not SQLite at all (its first bytes are checked

@@ -84,7 +84,7 @@ pub fn collect(
         .await;
         bar.finish_and_clear();
         store.close().await;
-        r.map_err(CliError::failed)
+        r.map_err(|e| CliError::failed(format!("{}: {e}", out.display())))
     });
     match result {
         Ok(r) => {
