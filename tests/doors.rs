@@ -56,6 +56,8 @@ const ROWS: &[Row] = &[
     row("report", "report --db F/store.db --out @", "--out", Kind::OutFolder),
     row("run", "run @ --db F/s.db", "<EXPERIMENT>", Kind::Experiment),
     row("run", "run EXP --db @ --episodes 1", "--db", Kind::NewStore),
+    row("worker", "worker @ --db F/s.db", "<EXPERIMENT>", Kind::Experiment),
+    row("worker", "worker EXP --db @ --episodes 1", "--db", Kind::NewStore),
     row("episode", "episode @", "<TASK>", Kind::Task),
     row("episode", "episode TASK --rig @", "--rig", Kind::Rig),
     row("ask", "ask --db @ --study x --experiment EXP", "--db", Kind::NewStore),
@@ -117,6 +119,7 @@ const ROWS: &[Row] = &[
     row("bench localisation", "bench localisation --fixes 1 --task @", "--task", Kind::Task),
     row("bench mavlink", "bench mavlink --seconds 1 --task @", "--task", Kind::Task),
     row("bench engine", "bench engine --episodes 1 --task @", "--task", Kind::Task),
+    row("bench workers", "bench workers --episodes 1 --experiment @", "--experiment", Kind::Experiment),
     row(
         "bench self-learning",
         "bench self-learning --episodes 1 --seeds 1 --experiment @",
@@ -372,7 +375,13 @@ fn a_newer_schema_is_refused_and_left_unchanged() {
     }
     // The library refuses it too (a campaign whose store comes from its spec, not a door).
     let err = common::rt().block_on(aquabot_store::SqliteStore::open(&store)).unwrap_err();
-    assert!(matches!(err, aquabot_store::StoreError::Newer { version: 999, .. }), "{err}");
+    assert!(
+        matches!(
+            err,
+            aquabot_store::StoreError::WrongFile { why: aquabot_store::Mismatch::Newer { version: 999, .. }, .. }
+        ),
+        "{err}"
+    );
     let err = common::rt().block_on(aquabot_store::demos::DemoStore::open(&dataset, false)).unwrap_err();
     assert!(err.to_string().contains("newer AquaBot"), "{err}");
     assert_eq!(std::fs::read(&store).unwrap(), store_bytes, "the store was changed");

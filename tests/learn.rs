@@ -266,3 +266,45 @@ fn optunas_tpe_suggests_through_the_bridge_reproducibly() {
     assert_eq!(sa.params.len(), 5);
     assert_ne!(a.suggest(&history, 16).unwrap().params, sa.params, "another trial number, another draw");
 }
+
+/// Two workers asking at once: the second asks with the first's trial RUNNING, told as a failure
+/// at the worst value seen (`study::with_pending`). Its suggestion moves away from the pending
+/// point, where the same ask without the pending trial lands next to it.
+#[test]
+fn a_pending_trial_is_told_as_a_lie_and_the_next_suggestion_goes_elsewhere() {
+    use aquabot_optim::study::with_pending;
+    use aquabot_optim::synthetic::risky_campaign;
+    let mut opt = SurrogateOptimizer {
+        space: space(),
+        seed: 3,
+        exploration: Exploration { epsilon: 0.0, ..Exploration::default() },
+        settings: Settings::resolve(&Surrogate { variant: SurrogateVariant::FailureAware, ..Default::default() }),
+        budget: 60,
+    };
+    let history = risky_campaign(&mut opt, 40, 3).unwrap();
+    let dist = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
+    let (mut with, mut without) = (0.0, 0.0);
+    for n in 40..44 {
+        let first = opt.suggest(&history, n).unwrap();
+        assert_eq!(first.mode, aquabot_store::TrialMode::Exploit);
+        let mut pending = aquabot_optim::synthetic::record(n, &first.params, true, 0.0, "exploit");
+        pending.state = TrialState::Running;
+        pending.value = None;
+        let mut asked = history.clone();
+        asked.push(pending);
+        let (told, numbers) = with_pending(&asked);
+        assert_eq!(numbers, vec![n]);
+        let lie = told.last().unwrap();
+        assert_eq!((lie.state, lie.success), (TrialState::Complete, Some(false)));
+        let worst = history.iter().filter_map(|t| t.value).fold(f64::MIN, f64::max);
+        assert_eq!(lie.value, Some(worst));
+        let of = |s: &aquabot_optim::Suggestion| s.params.iter().map(|x| x.1).collect::<Vec<f64>>();
+        let p = of(&first);
+        let second = opt.suggest(&told, n + 1).unwrap();
+        let blind = opt.suggest(&history, n + 1).unwrap();
+        with += dist(&of(&second), &p);
+        without += dist(&of(&blind), &p);
+    }
+    // Untold, the two asks differ only in their seed; told, the lie moves the second away.
+    assert!(with > 1.25 * without, "mean distance to the pending point: {with:.3} told, {without:.3} not told (x4)");
+}

@@ -128,7 +128,7 @@ fn trials_are_never_duplicated_and_stale_ones_are_aborted() {
         store.close().await;
 
         let store = SqliteStore::open(&db).await.unwrap();
-        let aborted = store.abort_stale_trials(study).await.unwrap();
+        let aborted = store.abort_stale_trials(study, None).await.unwrap();
         assert_eq!(aborted, vec![b.number]);
         let trials = store.trials(study).await.unwrap();
         assert_eq!(trials.len(), 2);

@@ -74,29 +74,33 @@ async fn ask_inner(args: &AskArgs) -> Result<String, CliError> {
     let exp = aquabot_spec::experiment_from_texts(Path::new(&ep), et, Path::new(&tp), tt).map_err(CliError::bad)?;
     let e = &exp.experiment.spec;
     let mut optimizer = build_optimizer(&exp, e.seed, e.episodes as u64, None, None);
-    let history = store.trials(study).await.map_err(fail)?;
-    let number = history.len() as i64;
-    let s = optimizer.suggest(&history, number).map_err(CliError::failed)?;
-    let attrs = trial_attrs(&s.attrs, s.mode);
-    let trial = store
-        .start_trial(
-            study,
-            &NewTrial {
-                params: param_values(&s.params, &exp.parameter_space()),
-                mode: s.mode,
-                seed: aquabot_types::rng::trial_seed(e.seed, number) as i64,
-                backend: aquabot_types::Backend::External.name().into(),
-                task_name: Some(exp.task.spec.name.clone()),
-                task_sha256: Some(exp.task.sha256.clone()),
-                policy_kind: None,
-                checkpoint_sha256: None,
-                variant: None,
-                localisation: None,
-                system_attrs: attrs,
-            },
-        )
-        .await
-        .map_err(fail)?;
+    // Asks not yet told are pending: told to the optimiser as lies, and the trial is claimed
+    // only as the number its suggestion was made for (another ask may have come in between).
+    let (s, trial) = loop {
+        let history = store.trials(study).await.map_err(fail)?;
+        let number = history.len() as i64;
+        let (told, pending) = aquabot_optim::study::with_pending(&history);
+        let mut s = optimizer.suggest(&told, number).map_err(CliError::failed)?;
+        if !pending.is_empty() {
+            s.attrs.insert(aquabot_optim::study::PENDING_KEY.into(), serde_json::json!(pending));
+        }
+        let new = NewTrial {
+            params: param_values(&s.params, &exp.parameter_space()),
+            mode: s.mode,
+            seed: aquabot_types::rng::trial_seed(e.seed, number) as i64,
+            backend: aquabot_types::Backend::External.name().into(),
+            task_name: Some(exp.task.spec.name.clone()),
+            task_sha256: Some(exp.task.sha256.clone()),
+            policy_kind: None,
+            checkpoint_sha256: None,
+            variant: None,
+            localisation: None,
+            system_attrs: trial_attrs(&s.attrs, s.mode),
+        };
+        if let Some(trial) = store.claim_trial(study, number, &new).await.map_err(fail)? {
+            break (s, trial);
+        }
+    };
     store.close().await;
     let params: serde_json::Map<String, serde_json::Value> =
         s.params.iter().map(|(a, v)| (a.name().to_string(), serde_json::json!(v))).collect();

@@ -79,9 +79,9 @@ pub(crate) fn doors(command: &Command) -> Vec<Door> {
             d.push(Some(door("--db", &args.db, Store { create: false })));
             d.push(Some(door("--out", &args.out, OutFolder)));
         }
-        Command::Run { experiment: e, db, .. } => {
-            d.push(Some(door("<EXPERIMENT>", e, experiment)));
-            d.push(maybe("--db", db, Store { create: true }));
+        Command::Run(args) | Command::Worker(args) => {
+            d.push(Some(door("<EXPERIMENT>", &args.experiment, experiment)));
+            d.push(maybe("--db", &args.db, Store { create: true }));
         }
         Command::Episode { task: t, rig: r, .. } => {
             d.push(Some(door("<TASK>", t, task)));
@@ -152,6 +152,7 @@ pub(crate) fn doors(command: &Command) -> Vec<Door> {
             | BenchCommand::Localisation { task: t, .. }
             | BenchCommand::Mavlink { task: t, .. }
             | BenchCommand::Engine { task: t, .. } => d.push(Some(door("--task", t, task))),
+            BenchCommand::Workers { experiment: e, .. } => d.push(Some(door("--experiment", e, experiment))),
             BenchCommand::SelfLearning { experiment: e, db, .. } => {
                 d.push(Some(door("--experiment", e, experiment)));
                 d.push(maybe("--db", db, Store { create: true }));
@@ -332,19 +333,9 @@ fn sqlite_kind(path: &Path, head: &[u8], want: Holds) -> Result<(), String> {
     // work) is left to the command's own open, which says why.
     let Ok(rt) = super::runtime_or_fail() else { return Ok(()) };
     let Ok(found) = rt.block_on(aquabot_store::inspect_untouched(path)) else { return Ok(()) };
-    if found.holds != want && found.holds != Holds::Nothing {
-        return Err(format!("is {}, not {}", found.holds.describe(), want.describe()));
-    }
-    let known = match want {
-        Holds::Dataset => aquabot_store::demos::DemoStore::known_migration(),
-        _ => aquabot_store::SqliteStore::known_migration(),
-    };
-    match found.newest_migration {
-        Some(v) if v > known => Err(format!(
-            "was written by a newer AquaBot: its schema is at migration {v}, this build knows up to {known}; \
-             open it with that version or a later one (nothing in it was changed)"
-        )),
-        _ => Ok(()),
+    match found.mismatch(want) {
+        Some(why) => Err(why.to_string()),
+        None => Ok(()),
     }
 }
 

@@ -122,39 +122,12 @@ pub(crate) enum Command {
     /// Tables I-V and Figs. 5-6 from a store alone: report.md, PNG and SVG figures, tables printed.
     #[command(long_about = report_cmd::LONG_ABOUT)]
     Report(report_cmd::ReportArgs),
-    /// Run (or resume) a campaign: every trial is recorded in the store.
-    Run {
-        experiment: PathBuf,
-        /// The store (default: the experiment's `store`).
-        #[arg(long)]
-        db: Option<PathBuf>,
-        /// Overrides the experiment's `episodes`.
-        #[arg(long)]
-        episodes: Option<u32>,
-        /// Overrides the experiment's `seed`.
-        #[arg(long)]
-        seed: Option<u64>,
-        /// Run the simulator at most this many times faster than real time.
-        #[arg(long)]
-        pace: Option<f64>,
-        /// Where the simulated robot's pose comes from (default: the experiment's rig, else
-        /// `emulated`): `cameras` runs the pool-camera pipeline on rendered views.
-        #[arg(long, value_parser = ["cameras", "emulated"])]
-        localisation: Option<String>,
-        /// self_learning: overrides the experiment's optimiser (comparisons against outside
-        /// anchors; the Optuna samplers run in the project venv's Python).
-        #[arg(long, value_parser = ["surrogate", "random", "optuna_tpe", "optuna_gp", "optuna_gp_constrained", "optuna_cmaes"])]
-        optimizer: Option<String>,
-        /// self_learning: overrides the surrogate's variant.
-        #[arg(long, value_parser = ["failure_aware", "aquabot", "paper", "authors_code"])]
-        variant: Option<String>,
-        /// Overrides the study name (several methods or seeds in one store).
-        #[arg(long)]
-        study: Option<String>,
-        /// self_learning: overrides the experiment's `confirm.episodes` (0: no confirmation).
-        #[arg(long)]
-        confirm: Option<u32>,
-    },
+    /// Run (or resume) a campaign: every trial is recorded in the store. This process owns the
+    /// study: trials an earlier run left RUNNING are marked FAIL/aborted when it starts.
+    Run(run_cmd::CampaignArgs),
+    /// Join a campaign's study as one more worker (another process or machine on the same
+    /// store): trials RUNNING elsewhere are left to their workers until their heartbeat stops.
+    Worker(run_cmd::CampaignArgs),
     /// Run one episode of a task outside any campaign and print its result.
     Episode {
         task: PathBuf,
@@ -542,6 +515,22 @@ pub(crate) enum BenchCommand {
         #[arg(long, default_value = "tasks/grasping.yaml")]
         task: PathBuf,
     },
+    /// Episodes per second of a campaign with one worker and with N, each on a new store (keys
+    /// episodes_per_s_1, episodes_per_s_n, n, speedup).
+    Workers {
+        #[arg(long)]
+        json: bool,
+        #[arg(long, default_value_t = 20)]
+        episodes: u32,
+        #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(2..=64))]
+        n: u32,
+        #[arg(long, default_value = "experiments/grasping_expert_baseline.yaml")]
+        experiment: PathBuf,
+        /// `cameras`: the pool-camera pipeline on rendered views, every frame (a pool's
+        /// campaign); `emulated`: the pose given (the store's writes then dominate).
+        #[arg(long, default_value = "cameras", value_parser = ["cameras", "emulated"])]
+        localisation: String,
+    },
 }
 
 /// The async runtime every command that talks to a store or runs the engine uses (two workers:
@@ -683,7 +672,7 @@ fn run(command: Command, bin: &Binary) -> CliResult {
         Command::Tell { db, study, trial, value, failed } => {
             ask_cmd::tell(ask_cmd::TellArgs { db, study, trial, value, failed })
         }
-        cmd @ Command::Run { .. } => run_cmd::run(cmd, bin),
+        cmd @ (Command::Run(_) | Command::Worker(_)) => run_cmd::run(cmd, bin),
         cmd @ Command::Episode { .. } => run_cmd::episode(cmd, bin),
         other => {
             let needs = Tier::of(&other);

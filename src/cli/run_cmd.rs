@@ -73,47 +73,86 @@ impl Progress for Bar {
     }
 }
 
-pub struct RunArgs {
+/// The arguments of `aquabot run` and `aquabot worker`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct CampaignArgs {
     pub experiment: PathBuf,
+    /// The store (default: the experiment's `store`).
+    #[arg(long)]
     pub db: Option<PathBuf>,
+    /// Overrides the experiment's `episodes`.
+    #[arg(long)]
     pub episodes: Option<u32>,
+    /// Overrides the experiment's `seed` (every worker of a study must use the same).
+    #[arg(long)]
     pub seed: Option<u64>,
+    /// Run the simulator at most this many times faster than real time.
+    #[arg(long)]
     pub pace: Option<f64>,
-    pub localisation: Option<aquabot_spec::rig::LocalisationMode>,
-    pub optimizer: Option<aquabot_spec::experiment::OptimizerKind>,
-    pub variant: Option<aquabot_spec::experiment::SurrogateVariant>,
+    /// Where the simulated robot's pose comes from (default: the experiment's rig, else
+    /// `emulated`): `cameras` runs the pool-camera pipeline on rendered views.
+    #[arg(long, value_parser = ["cameras", "emulated"])]
+    pub localisation: Option<String>,
+    /// self_learning: overrides the experiment's optimiser (comparisons against outside
+    /// anchors; the Optuna samplers run in the project venv's Python).
+    #[arg(long, value_parser = ["surrogate", "random", "optuna_tpe", "optuna_gp", "optuna_gp_constrained", "optuna_cmaes"])]
+    pub optimizer: Option<String>,
+    /// self_learning: overrides the surrogate's variant.
+    #[arg(long, value_parser = ["failure_aware", "aquabot", "paper", "authors_code"])]
+    pub variant: Option<String>,
+    /// Overrides the study name (several methods or seeds in one store).
+    #[arg(long)]
     pub study: Option<String>,
+    /// self_learning: overrides the experiment's `confirm.episodes` (0: no confirmation).
+    #[arg(long)]
     pub confirm: Option<u32>,
+    /// Episodes run at once by this process, each worker with its own robot from the rig.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=64))]
+    pub workers: u32,
+    /// Seconds between a RUNNING trial's heartbeats in the store.
+    #[arg(long, value_name = "S", default_value_t = 10.0, value_parser = positive_seconds)]
+    pub heartbeat_interval: f64,
+    /// Seconds a RUNNING trial may go without a heartbeat before a worker marks it FAIL/aborted
+    /// (default: twice the heartbeat interval, as Optuna's).
+    #[arg(long, value_name = "S", value_parser = positive_seconds)]
+    pub grace_period: Option<f64>,
 }
 
-impl RunArgs {
-    /// The arguments of `aquabot run` (clap has checked the names; serde spells the enums the
-    /// same way).
-    pub fn from_cli(cmd: &Command) -> Option<RunArgs> {
+/// A clap-checked name as the enum serde spells the same way.
+fn named<T: serde::de::DeserializeOwned>(v: &Option<String>) -> Option<T> {
+    v.as_ref().and_then(|o| serde_json::from_value(serde_json::json!(o)).ok())
+}
+
+fn positive_seconds(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 && v < 1e6 => Ok(v),
+        _ => Err(format!("`{s}` is not a number of seconds above 0")),
+    }
+}
+
+impl CampaignArgs {
+    /// The options of the engine these arguments ask for (clap has checked the names; serde
+    /// spells the enums the same way). `join`: `aquabot worker`.
+    fn options(&self, join: bool) -> RunOptions {
+        RunOptions {
+            episodes: self.episodes,
+            seed: self.seed,
+            pace: self.pace,
+            optimizer: named(&self.optimizer),
+            variant: named(&self.variant),
+            study: self.study.clone(),
+            confirm: self.confirm,
+            workers: self.workers,
+            join,
+            heartbeat: std::time::Duration::from_secs_f64(self.heartbeat_interval),
+            grace: self.grace_period.map(std::time::Duration::from_secs_f64),
+            ..RunOptions::default()
+        }
+    }
+
+    fn localisation(&self) -> Option<aquabot_spec::rig::LocalisationMode> {
         use aquabot_spec::rig::LocalisationMode as Localisation;
-        let Command::Run { experiment, db, episodes, seed, pace, localisation, optimizer, variant, study, confirm } =
-            cmd
-        else {
-            return None;
-        };
-        Some(RunArgs {
-            experiment: experiment.clone(),
-            db: db.clone(),
-            episodes: *episodes,
-            seed: *seed,
-            pace: *pace,
-            localisation: localisation.as_ref().map(|l| {
-                if l == "cameras" {
-                    Localisation::Cameras
-                } else {
-                    Localisation::Emulated
-                }
-            }),
-            optimizer: optimizer.as_ref().and_then(|o| serde_json::from_value(serde_json::json!(o)).ok()),
-            variant: variant.as_ref().and_then(|v| serde_json::from_value(serde_json::json!(v)).ok()),
-            study: study.clone(),
-            confirm: *confirm,
-        })
+        self.localisation.as_ref().map(|l| if l == "cameras" { Localisation::Cameras } else { Localisation::Emulated })
     }
 }
 
@@ -134,8 +173,10 @@ fn robots_here(
 }
 
 pub fn run(cmd: Command, bin: &Binary) -> CliResult {
-    let Some(args) = RunArgs::from_cli(&cmd) else {
-        return (bin.rest)(cmd);
+    let (args, join) = match &cmd {
+        Command::Run(args) => (args.clone(), false),
+        Command::Worker(args) => (args.clone(), true),
+        _ => return (bin.rest)(cmd),
     };
     let exp = match aquabot_spec::load_experiment(&args.experiment) {
         Ok(e) => e,
@@ -143,23 +184,14 @@ pub fn run(cmd: Command, bin: &Binary) -> CliResult {
             return Err(CliError::BadInput(e.to_string()));
         }
     };
-    let request = RobotRequest { localisation: args.localisation, ..RobotRequest::default() };
+    let request = RobotRequest { localisation: args.localisation(), ..RobotRequest::default() };
     let robots = match robots_here(bin, exp.native_need(), exp.rig.as_ref(), &request)? {
         Ok(robots) => robots,
         Err(needs) => return super::exec(needs),
     };
     let rt = super::runtime_or_fail()?;
-    let db = args.db.unwrap_or_else(|| exp.store_path());
-    let opts = RunOptions {
-        episodes: args.episodes,
-        seed: args.seed,
-        pace: args.pace,
-        optimizer: args.optimizer,
-        variant: args.variant,
-        study: args.study,
-        confirm: args.confirm,
-        ..RunOptions::default()
-    };
+    let db = args.db.clone().unwrap_or_else(|| exp.store_path());
+    let opts = args.options(join);
     let stop = Arc::new(AtomicBool::new(false));
     rt.block_on(async {
         let store = SqliteStore::open(&db).await.map_err(CliError::from_store)?;

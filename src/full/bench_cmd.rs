@@ -283,6 +283,31 @@ pub fn bench_engine(task: &Path, episodes: u32, json: bool) -> CliResult {
     }
 }
 
+pub fn bench_workers(experiment: &Path, episodes: u32, n: u32, localisation: &str, json: bool) -> CliResult {
+    use aquabot_spec::rig::LocalisationMode;
+    let exp = aquabot_spec::load_experiment(experiment).map_err(|e| CliError::BadInput(e.to_string()))?;
+    let mode = if localisation == "cameras" { LocalisationMode::Cameras } else { LocalisationMode::Emulated };
+    let dir = tempdir_path();
+    let rt = crate::cli::runtime_or_fail()?;
+    let result = rt.block_on(aquabot_bench::workers::measure(&exp, episodes, n, mode, &dir));
+    let _ = std::fs::remove_dir_all(&dir);
+    let b = result.map_err(CliError::failed)?;
+    if json {
+        println!("{}", serde_json::to_string(&b).unwrap_or_default());
+    } else {
+        let mut t = comfy_table::Table::new();
+        t.set_header(["workers", "episodes per second", "last 20 trials' mean value (s)"]);
+        t.add_row(["1".to_string(), format!("{:.3}", b.episodes_per_s_1), format!("{:.2}", b.last20_mean_1)]);
+        t.add_row([b.n.to_string(), format!("{:.3}", b.episodes_per_s_n), format!("{:.2}", b.last20_mean_n)]);
+        println!("{t}");
+        println!(
+            "({} trials each, localisation {}, one after the other on this machine: {:.2}x with {} workers)",
+            b.episodes, b.localisation, b.speedup, b.n
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 fn tempdir_path() -> PathBuf {
     let p = std::env::temp_dir().join(format!("aquabot-compare-{}", std::process::id()));
     let _ = std::fs::create_dir_all(&p);

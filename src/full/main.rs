@@ -50,6 +50,9 @@ fn run(command: cli::Command) -> CliResult {
         cli::Command::Bench { which: cli::BenchCommand::Engine { json, episodes, task } } => {
             bench_cmd::bench_engine(&task, episodes, json)
         }
+        cli::Command::Bench { which: cli::BenchCommand::Workers { json, episodes, n, experiment, localisation } } => {
+            bench_cmd::bench_workers(&experiment, episodes, n, &localisation, json)
+        }
         cli::Command::Bench { which: cli::BenchCommand::Policy { json, steps } } => {
             bench_cmd::bench_policy(steps, json)
         }

@@ -112,6 +112,8 @@ pub enum ExperimentError {
     NoSettingLeft,
     #[error("no study {0}")]
     NoStudy(String),
+    #[error("workers: {0}")]
+    Workers(String),
 }
 
 #[cfg(test)]

@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 
 use aquabot_spec::experiment::{OptimizerKind, SurrogateVariant};
 use aquabot_spec::{Axis, Loaded, LoadedExperiment, Parameter};
-use aquabot_store::{ParamValue, SpecText, TrialMode};
+use aquabot_store::{ParamValue, SpecText, TrialMode, TrialRecord, TrialState};
 
 use crate::optuna::{sampler_name, OptunaOptimizer};
 use crate::random::RandomSearch;
@@ -72,4 +72,71 @@ pub fn trial_attrs(
         attrs.iter().map(|(k, v)| (format!("aquabot:{k}"), v.clone())).collect();
     out.insert("aquabot:mode".into(), serde_json::json!(mode.as_str()));
     out
+}
+
+/// The system attribute (`aquabot:pending`) listing the trials that were still RUNNING when a
+/// trial's params were chosen, and so were told to the optimiser as lies (see [`with_pending`]).
+pub const PENDING_KEY: &str = "pending";
+
+/// The history an optimiser is asked with while other trials are RUNNING (several workers on one
+/// study, or asks not yet told), and the numbers of those trials. Each pending trial is told as
+/// a failure at the worst value the study has seen: Optuna's constant liar, so the next
+/// suggestion goes elsewhere than a point already being tried, and counts where budgets are
+/// counted (a grid point or setting with an episode under way). With nothing RUNNING the history
+/// is the same.
+pub fn with_pending(history: &[TrialRecord]) -> (Vec<TrialRecord>, Vec<i64>) {
+    let worst = history
+        .iter()
+        .filter(|t| t.state == TrialState::Complete)
+        .filter_map(|t| t.value.filter(|v| v.is_finite()))
+        .fold(None, |w: Option<f64>, v| Some(w.map_or(v, |w| w.max(v))));
+    let mut pending = Vec::new();
+    let told = history
+        .iter()
+        .map(|t| {
+            if t.state != TrialState::Running {
+                return t.clone();
+            }
+            pending.push(t.number);
+            TrialRecord {
+                state: TrialState::Complete,
+                value: worst,
+                success: Some(false),
+                completion_time_s: None,
+                failure_reason: Some("pending".into()),
+                ..t.clone()
+            }
+        })
+        .collect();
+    (told, pending)
+}
+
+/// The history trial `number` was chosen from, rebuilt from the study's trials as they are now:
+/// the trials before it, those it records as pending back to RUNNING with no outcome. Asking the
+/// same optimiser with `with_pending` of this gives the same params (a suggestion is replayable
+/// from the store).
+pub fn history_at_ask(trials: &[TrialRecord], number: i64) -> Vec<TrialRecord> {
+    let pending: Vec<i64> = trials
+        .iter()
+        .find(|t| t.number == number)
+        .and_then(|t| t.system_attrs.get(&format!("aquabot:{PENDING_KEY}")))
+        .and_then(|v| serde_json::from_value(v.clone()).ok())
+        .unwrap_or_default();
+    trials
+        .iter()
+        .filter(|t| t.number < number)
+        .map(|t| {
+            if !pending.contains(&t.number) {
+                return t.clone();
+            }
+            TrialRecord {
+                state: TrialState::Running,
+                value: None,
+                success: None,
+                completion_time_s: None,
+                failure_reason: None,
+                ..t.clone()
+            }
+        })
+        .collect()
 }

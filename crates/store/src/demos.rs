@@ -92,7 +92,7 @@ impl DemoStore {
                 source: sqlx::Error::Configuration("no such dataset file".into()),
             });
         }
-        super::file_kind::expect(path, super::Holds::Dataset, Self::known_migration()).await?;
+        super::file_kind::expect(path, super::Holds::Dataset).await?;
         let pool = super::sqlite::writer_pool(path, create).await?;
         DEMO_MIGRATOR
             .run(&pool)

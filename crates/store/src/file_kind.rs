@@ -38,12 +38,48 @@ impl Holds {
     }
 }
 
+/// Why a file cannot be opened as the kind wanted: it holds another, or a newer AquaBot has
+/// migrated it past what this build knows. Displayed as the end of a sentence about the file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mismatch {
+    Kind { holds: Holds, want: Holds },
+    Newer { version: i64, known: i64 },
+}
+
+impl std::fmt::Display for Mismatch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Mismatch::Kind { holds, want } => write!(f, "is {}, not {}", holds.describe(), want.describe()),
+            Mismatch::Newer { version, known } => write!(
+                f,
+                "was written by a newer AquaBot: its schema is at migration {version}, this build knows up to \
+                 {known}; open it with that version or a later one, or give another file (nothing in it was changed)"
+            ),
+        }
+    }
+}
+
 /// What [`inspect`] found.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct FileKind {
     pub holds: Holds,
     /// The newest migration applied (sqlx's `_sqlx_migrations`), if any.
     pub newest_migration: Option<i64>,
+}
+
+impl FileKind {
+    /// Why this file cannot be opened as `want` by this build (none: it can; a file with no
+    /// tables yet can be either kind).
+    pub fn mismatch(&self, want: Holds) -> Option<Mismatch> {
+        if self.holds != want && self.holds != Holds::Nothing {
+            return Some(Mismatch::Kind { holds: self.holds, want });
+        }
+        let known = match want {
+            Holds::Dataset => super::demos::DemoStore::known_migration(),
+            _ => super::SqliteStore::known_migration(),
+        };
+        self.newest_migration.filter(|v| *v > known).map(|version| Mismatch::Newer { version, known })
+    }
 }
 
 /// Reads `path`'s tables and migration table read-only (`mode=ro`, `query_only`), with SQLite's
@@ -100,19 +136,16 @@ async fn inspect_with(path: &Path, immutable: bool) -> Result<FileKind, StoreErr
     found.map_err(open)
 }
 
-/// An error if the file at `path` (if it exists and is not empty) is found to hold another kind
-/// than `want`, or to be at a migration newer than this build knows (`known`: its newest). A
-/// file that cannot be read is left to the open that follows, which says why.
-pub(crate) async fn expect(path: &Path, want: Holds, known: i64) -> Result<(), StoreError> {
+/// An error if the file at `path` (if it exists and is not empty) is found to be one this build
+/// cannot open as `want` ([`FileKind::mismatch`]). A file that cannot be read is left to the
+/// open that follows, which says why.
+pub(crate) async fn expect(path: &Path, want: Holds) -> Result<(), StoreError> {
     if std::fs::metadata(path).map(|m| m.len() == 0).unwrap_or(true) {
         return Ok(());
     }
     let Ok(found) = inspect(path).await else { return Ok(()) };
-    if found.holds != want && found.holds != Holds::Nothing {
-        return Err(StoreError::WrongKind { path: path.display().to_string(), holds: found.holds, want });
-    }
-    match found.newest_migration {
-        Some(version) if version > known => Err(StoreError::Newer { path: path.display().to_string(), version, known }),
-        _ => Ok(()),
+    match found.mismatch(want) {
+        Some(why) => Err(StoreError::WrongFile { path: path.display().to_string(), why }),
+        None => Ok(()),
     }
 }

@@ -13,7 +13,7 @@ pub mod sqlite;
 use std::collections::BTreeMap;
 use std::future::Future;
 
-pub use file_kind::{inspect, inspect_untouched, FileKind, Holds};
+pub use file_kind::{inspect, inspect_untouched, FileKind, Holds, Mismatch};
 pub use sqlite::SqliteStore;
 
 /// Errors of the trial store.
@@ -23,13 +23,8 @@ pub enum StoreError {
     Open { path: String, source: sqlx::Error },
     #[error("store `{path}`: cannot apply the schema migrations: {source}")]
     Migrate { path: String, source: sqlx::migrate::MigrateError },
-    #[error("`{path}` is {}, not {}", .holds.describe(), .want.describe())]
-    WrongKind { path: String, holds: Holds, want: Holds },
-    #[error(
-        "`{path}` was written by a newer AquaBot: its schema is at migration {version}, this build knows up to \
-         {known}; open it with that version or a later one, or give another file (nothing in it was changed)"
-    )]
-    Newer { path: String, version: i64, known: i64 },
+    #[error("`{path}` {why}")]
+    WrongFile { path: String, why: Mismatch },
     #[error("store: {}", sql_message(.0))]
     Sql(#[from] sqlx::Error),
     #[error("store: no study named `{0}`")]
@@ -46,7 +41,7 @@ impl StoreError {
     /// The file given is the wrong one (another kind of file, or a newer AquaBot's): the input's
     /// fault, not the run's.
     pub fn is_wrong_file(&self) -> bool {
-        matches!(self, StoreError::WrongKind { .. } | StoreError::Newer { .. })
+        matches!(self, StoreError::WrongFile { .. })
     }
 }
 
@@ -387,6 +382,16 @@ pub trait TrialStore: Send + Sync {
         study: StudyId,
         trial: &NewTrial,
     ) -> impl Future<Output = Result<TrialRef, StoreError>> + Send;
+    /// Records a RUNNING trial as [`start_trial`](Self::start_trial) does, as number `number`
+    /// only: None (nothing written) when the study has another number of trials by then, so a
+    /// worker whose suggestion was made from an older history asks again. Deciding and claiming
+    /// in one transaction is what keeps workers from starting a trial the budget no longer needs.
+    fn claim_trial(
+        &self,
+        study: StudyId,
+        number: i64,
+        trial: &NewTrial,
+    ) -> impl Future<Output = Result<Option<TrialRef>, StoreError>> + Send;
     fn heartbeat(&self, trial: TrialRef) -> impl Future<Output = Result<(), StoreError>> + Send;
     /// Appends telemetry rows of a RUNNING trial (the engine's batched writer, during the episode).
     fn append_telemetry(
@@ -400,8 +405,15 @@ pub trait TrialStore: Send + Sync {
         trial: TrialRef,
         outcome: &TrialOutcome,
     ) -> impl Future<Output = Result<(), StoreError>> + Send;
-    /// Marks every RUNNING trial of the study FAIL with reason "aborted"; returns their numbers.
-    fn abort_stale_trials(&self, study: StudyId) -> impl Future<Output = Result<Vec<i64>, StoreError>> + Send;
+    /// Marks RUNNING trials of the study FAIL with reason "aborted" and returns their numbers:
+    /// every one (`silent_for` None: the process that owns the study is resuming), or those
+    /// whose last heartbeat is older than `silent_for` (their worker died; Optuna's
+    /// `grace_period`).
+    fn abort_stale_trials(
+        &self,
+        study: StudyId,
+        silent_for: Option<std::time::Duration>,
+    ) -> impl Future<Output = Result<Vec<i64>, StoreError>> + Send;
     /// All trials of the study, in number order.
     fn trials(&self, study: StudyId) -> impl Future<Output = Result<Vec<TrialRecord>, StoreError>> + Send;
     /// Records a recommendation; one fitted to as many trials as a recorded one is left as it was

@@ -123,9 +123,18 @@ impl SqliteStore {
     }
 
     async fn connect(path: &Path, create: bool) -> Result<Self, StoreError> {
-        super::file_kind::expect(path, super::Holds::TrialStore, Self::known_migration()).await?;
+        super::file_kind::expect(path, super::Holds::TrialStore).await?;
         let pool = writer_pool(path, create).await?;
-        MIGRATOR.run(&pool).await.map_err(|source| StoreError::Migrate { path: path.display().to_string(), source })?;
+        // Workers started together may migrate a new store at once: SQLite's migrator takes no
+        // lock, so the one that finds a migration applied under it reads the list again.
+        let mut tries = 0;
+        while let Err(source) = MIGRATOR.run(&pool).await {
+            tries += 1;
+            if tries == 5 {
+                return Err(StoreError::Migrate { path: path.display().to_string(), source });
+            }
+            tokio::time::sleep(Duration::from_millis(50 * tries)).await;
+        }
         Ok(SqliteStore { pool, path: path.to_path_buf() })
     }
 
@@ -139,6 +148,88 @@ impl SqliteStore {
 
     async fn write_tx(&self) -> Result<Transaction<'static, Sqlite>, StoreError> {
         Ok(self.pool.begin_with("BEGIN IMMEDIATE").await?)
+    }
+
+    /// Inserts a RUNNING trial numbered as the study's next; with `want` only if that is `want`.
+    async fn insert_trial(
+        &self,
+        study: StudyId,
+        want: Option<i64>,
+        trial: &NewTrial,
+    ) -> Result<Option<TrialRef>, StoreError> {
+        let mut tx = self.write_tx().await?;
+        let number: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM trials WHERE study_id = ?")
+            .bind(study.0)
+            .fetch_one(&mut *tx)
+            .await?;
+        if want.is_some_and(|w| w != number) {
+            return Ok(None);
+        }
+        let now = now_text();
+        let trial_id: i64 = sqlx::query_scalar(
+            "INSERT INTO trials (number, study_id, state, datetime_start) VALUES (?, ?, 'RUNNING', ?) RETURNING trial_id",
+        )
+        .bind(number)
+        .bind(study.0)
+        .bind(&now)
+        .fetch_one(&mut *tx)
+        .await?;
+        for p in &trial.params {
+            if !(p.low <= p.value && p.value <= p.high) {
+                return Err(StoreError::Invalid(format!(
+                    "param {} = {} is outside its distribution [{}, {}]",
+                    p.name, p.value, p.low, p.high
+                )));
+            }
+            sqlx::query(
+                "INSERT INTO trial_params (trial_id, param_name, param_value, distribution_json) VALUES (?, ?, ?, ?)",
+            )
+            .bind(trial_id)
+            .bind(&p.name)
+            .bind(p.value)
+            .bind(distribution_json(p))
+            .execute(&mut *tx)
+            .await?;
+        }
+        sqlx::query("INSERT INTO trial_heartbeats (trial_id, heartbeat) VALUES (?, ?)")
+            .bind(trial_id)
+            .bind(&now)
+            .execute(&mut *tx)
+            .await?;
+        for (k, v) in &trial.system_attrs {
+            sqlx::query("INSERT INTO trial_system_attributes (trial_id, key, value_json) VALUES (?, ?, ?)")
+                .bind(trial_id)
+                .bind(k)
+                .bind(v.to_string())
+                .execute(&mut *tx)
+                .await?;
+        }
+        let task_spec_id: Option<i64> = match &trial.task_sha256 {
+            Some(h) => {
+                sqlx::query_scalar("SELECT spec_id FROM aquabot_specs WHERE sha256 = ?")
+                    .bind(h)
+                    .fetch_optional(&mut *tx)
+                    .await?
+            }
+            None => None,
+        };
+        sqlx::query(
+            "INSERT INTO aquabot_trials (trial_id, mode, seed, backend, task_name, task_spec_id, policy_kind, checkpoint_sha256, variant, localisation) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+        )
+        .bind(trial_id)
+        .bind(trial.mode.as_str())
+        .bind(trial.seed)
+        .bind(&trial.backend)
+        .bind(&trial.task_name)
+        .bind(task_spec_id)
+        .bind(&trial.policy_kind)
+        .bind(&trial.checkpoint_sha256)
+        .bind(&trial.variant)
+        .bind(&trial.localisation)
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(Some(TrialRef { trial_id, number }))
     }
 
     async fn spec_id(tx: &mut Transaction<'static, Sqlite>, spec: &SpecText) -> Result<i64, StoreError> {
@@ -269,76 +360,12 @@ impl TrialStore for SqliteStore {
     }
 
     async fn start_trial(&self, study: StudyId, trial: &NewTrial) -> Result<TrialRef, StoreError> {
-        let mut tx = self.write_tx().await?;
-        let number: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM trials WHERE study_id = ?")
-            .bind(study.0)
-            .fetch_one(&mut *tx)
-            .await?;
-        let now = now_text();
-        let trial_id: i64 = sqlx::query_scalar(
-            "INSERT INTO trials (number, study_id, state, datetime_start) VALUES (?, ?, 'RUNNING', ?) RETURNING trial_id",
-        )
-        .bind(number)
-        .bind(study.0)
-        .bind(&now)
-        .fetch_one(&mut *tx)
-        .await?;
-        for p in &trial.params {
-            if !(p.low <= p.value && p.value <= p.high) {
-                return Err(StoreError::Invalid(format!(
-                    "param {} = {} is outside its distribution [{}, {}]",
-                    p.name, p.value, p.low, p.high
-                )));
-            }
-            sqlx::query(
-                "INSERT INTO trial_params (trial_id, param_name, param_value, distribution_json) VALUES (?, ?, ?, ?)",
-            )
-            .bind(trial_id)
-            .bind(&p.name)
-            .bind(p.value)
-            .bind(distribution_json(p))
-            .execute(&mut *tx)
-            .await?;
-        }
-        sqlx::query("INSERT INTO trial_heartbeats (trial_id, heartbeat) VALUES (?, ?)")
-            .bind(trial_id)
-            .bind(&now)
-            .execute(&mut *tx)
-            .await?;
-        for (k, v) in &trial.system_attrs {
-            sqlx::query("INSERT INTO trial_system_attributes (trial_id, key, value_json) VALUES (?, ?, ?)")
-                .bind(trial_id)
-                .bind(k)
-                .bind(v.to_string())
-                .execute(&mut *tx)
-                .await?;
-        }
-        let task_spec_id: Option<i64> = match &trial.task_sha256 {
-            Some(h) => {
-                sqlx::query_scalar("SELECT spec_id FROM aquabot_specs WHERE sha256 = ?")
-                    .bind(h)
-                    .fetch_optional(&mut *tx)
-                    .await?
-            }
-            None => None,
-        };
-        sqlx::query(
-            "INSERT INTO aquabot_trials (trial_id, mode, seed, backend, task_name, task_spec_id, policy_kind, checkpoint_sha256, variant, localisation) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-        )
-        .bind(trial_id)
-        .bind(trial.mode.as_str())
-        .bind(trial.seed)
-        .bind(&trial.backend)
-        .bind(&trial.task_name)
-        .bind(task_spec_id)
-        .bind(&trial.policy_kind)
-        .bind(&trial.checkpoint_sha256)
-        .bind(&trial.variant)
-        .bind(&trial.localisation)
-        .execute(&mut *tx)
-        .await?;
-        tx.commit().await?;
-        Ok(TrialRef { trial_id, number })
+        // With no number asked for, the next one is always taken.
+        self.insert_trial(study, None, trial).await?.ok_or_else(|| StoreError::Invalid("no trial number".into()))
+    }
+
+    async fn claim_trial(&self, study: StudyId, number: i64, trial: &NewTrial) -> Result<Option<TrialRef>, StoreError> {
+        self.insert_trial(study, Some(number), trial).await
     }
 
     async fn heartbeat(&self, trial: TrialRef) -> Result<(), StoreError> {
@@ -416,15 +443,24 @@ impl TrialStore for SqliteStore {
         Ok(())
     }
 
-    async fn abort_stale_trials(&self, study: StudyId) -> Result<Vec<i64>, StoreError> {
+    async fn abort_stale_trials(&self, study: StudyId, silent_for: Option<Duration>) -> Result<Vec<i64>, StoreError> {
+        // Trials beating since the cut-off belong to a live worker. A read first: most calls (a
+        // worker looking before each trial) find nothing stale and take no write lock.
+        let cutoff = silent_for.map(|g| {
+            let g = chrono::Duration::from_std(g).unwrap_or(chrono::Duration::MAX);
+            (chrono::Utc::now() - g).format("%Y-%m-%d %H:%M:%S%.6f").to_string()
+        });
+        if stale_trials(&self.pool, study, cutoff.as_deref()).await?.is_empty() {
+            return Ok(Vec::new());
+        }
         let mut tx = self.write_tx().await?;
-        let stale: Vec<(i64, i64)> = sqlx::query_as(
-            "SELECT trial_id, number FROM trials WHERE study_id = ? AND state = 'RUNNING' ORDER BY number",
-        )
-        .bind(study.0)
-        .fetch_all(&mut *tx)
-        .await?;
+        let stale = stale_trials(&mut *tx, study, cutoff.as_deref()).await?;
         let now = now_text();
+        let why = match silent_for {
+            None => "found RUNNING when the campaign resumed".to_string(),
+            Some(g) => format!("its heartbeat stopped: none for over {:.1} s", g.as_secs_f64()),
+        };
+        let detail = serde_json::json!({ "reason": why }).to_string();
         for (trial_id, _) in &stale {
             sqlx::query("UPDATE trials SET state = 'FAIL', datetime_complete = ? WHERE trial_id = ?")
                 .bind(&now)
@@ -435,12 +471,11 @@ impl TrialStore for SqliteStore {
                 .bind(trial_id)
                 .execute(&mut *tx)
                 .await?;
-            sqlx::query(
-                "INSERT INTO aquabot_events (trial_id, t_s, kind, detail) VALUES (?, 0, 'aborted', '{\"reason\":\"found RUNNING when the campaign resumed\"}')",
-            )
-            .bind(trial_id)
-            .execute(&mut *tx)
-            .await?;
+            sqlx::query("INSERT INTO aquabot_events (trial_id, t_s, kind, detail) VALUES (?, 0, 'aborted', ?)")
+                .bind(trial_id)
+                .bind(&detail)
+                .execute(&mut *tx)
+                .await?;
         }
         tx.commit().await?;
         Ok(stale.into_iter().map(|(_, n)| n).collect())
@@ -554,6 +589,24 @@ impl TrialStore for SqliteStore {
 }
 
 /// Appends rows after the trial's existing telemetry, numbering steps on.
+/// The study's RUNNING trials (number order) whose last heartbeat is before `cutoff` (Optuna's
+/// DATETIME text, which sorts as time), or every one with no cut-off.
+async fn stale_trials<'e, E: sqlx::Executor<'e, Database = Sqlite>>(
+    ex: E,
+    study: StudyId,
+    cutoff: Option<&str>,
+) -> Result<Vec<(i64, i64)>, sqlx::Error> {
+    sqlx::query_as(
+        "SELECT t.trial_id, t.number FROM trials t LEFT JOIN trial_heartbeats h ON h.trial_id = t.trial_id \
+         WHERE t.study_id = ?1 AND t.state = 'RUNNING' AND (?2 IS NULL OR h.heartbeat IS NULL OR h.heartbeat < ?2) \
+         ORDER BY t.number",
+    )
+    .bind(study.0)
+    .bind(cutoff)
+    .fetch_all(ex)
+    .await
+}
+
 async fn insert_telemetry(
     tx: &mut Transaction<'static, Sqlite>,
     trial: TrialRef,

@@ -6,6 +6,13 @@
 //! during the episode). On start, trials left RUNNING by a dead process are marked FAIL/aborted,
 //! so rerunning the same command after kill -9 or a power loss carries on: no trial is lost,
 //! duplicated, or counted twice.
+//!
+//! Several workers (threads of one process, `--workers N`, or processes on one store, `aquabot
+//! worker`) share a study through the store alone. Each asks with the trials RUNNING elsewhere
+//! told as lies (`study::with_pending`, recorded as `aquabot:pending`), claims its trial only if
+//! no other was started since it looked (`TrialStore::claim_trial`, one transaction), and starts
+//! none the budget no longer needs. A trial whose heartbeat stops for the grace period is marked
+//! FAIL/aborted by any worker, and the budget is still met.
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -18,6 +25,7 @@ use crate::episode::{run_episode, EpisodePlan, EpisodeResult, Outcome};
 use crate::{EngineError, ExperimentError};
 use aquabot_optim::random::GridSearch;
 pub use aquabot_optim::study::{build_optimizer, param_values, spec_text, trial_attrs};
+use aquabot_optim::study::{with_pending, PENDING_KEY};
 use aquabot_optim::{trial_seed, Optimizer};
 use aquabot_robot::RobotFactory;
 use aquabot_spec::experiment::GridMode;
@@ -48,6 +56,23 @@ pub struct RunOptions {
     pub confirm: Option<u32>,
     /// Whom a reset asks for help (`regrasp` with `then: ask`); none: nobody.
     pub operator: Option<OperatorHandle>,
+    /// Episodes run at once by this process, each worker its own robot (default 1).
+    pub workers: u32,
+    /// This process joins workers elsewhere (`aquabot worker`): trials found RUNNING are theirs
+    /// until their heartbeat stops, not left over from a dead run of this one.
+    pub join: bool,
+    /// How often a RUNNING trial's heartbeat is written (Optuna's `heartbeat_interval`).
+    pub heartbeat: std::time::Duration,
+    /// How long a RUNNING trial may go without a heartbeat before any worker marks it
+    /// FAIL/aborted (Optuna's `grace_period`; default twice the heartbeat, as Optuna's).
+    pub grace: Option<std::time::Duration>,
+}
+
+impl RunOptions {
+    /// The grace period in force.
+    pub fn grace(&self) -> std::time::Duration {
+        self.grace.unwrap_or(2 * self.heartbeat)
+    }
 }
 
 /// The person a campaign may ask, as options carry it.
@@ -73,6 +98,10 @@ impl Default for RunOptions {
             study: None,
             confirm: None,
             operator: None,
+            workers: 1,
+            join: false,
+            heartbeat: std::time::Duration::from_secs(10),
+            grace: None,
         }
     }
 }
@@ -360,7 +389,9 @@ fn arm_label_matches(t: &TrialRecord, arm: &Arm) -> bool {
     t.variant == arm.label
 }
 
-/// Runs (or resumes) a campaign on the simulator.
+/// Runs (or resumes) a campaign: `opts.workers` episodes at once (each worker its own robot from
+/// `robots` and its own clock), every trial asked for and told through `store`, until the budget
+/// of COMPLETE trials is met; then, for self-learning, the recommendation and its confirmation.
 pub async fn run_campaign<S>(
     exp: &LoadedExperiment,
     store: &S,
@@ -375,7 +406,6 @@ where
     let e = &exp.experiment.spec;
     let per_setting = opts.episodes.unwrap_or(e.episodes) as u64;
     let seed = opts.seed.unwrap_or(e.seed);
-    let space = exp.parameter_space();
     let arms = arms(exp, store).await?;
     let budget = per_setting * arms.len() as u64;
     let disturbed = disturbed_tasks(exp);
@@ -383,78 +413,47 @@ where
         std::iter::once(&exp.task).chain(exp.transfer_tasks.iter()).chain(disturbed.iter()).collect();
 
     let study_name = opts.study.clone().unwrap_or_else(|| e.name.clone());
-    let (study, aborted) = open_study(exp, store, &study_name, budget, progress).await?;
-
-    let mut optimizer = build_optimizer(exp, seed, budget, opts.optimizer, opts.variant);
-    let mut grid = GridSearch {
-        points: arms.iter().map(|a| (a.label.clone().unwrap_or_default(), a.params.clone())).collect(),
-        per_point: per_setting,
-    };
-    let localisation = robots.localisation().name();
+    let (study, aborted) = open_study(exp, store, &study_name, budget, opts, progress).await?;
     let jaw_gauges = tasks
         .iter()
         .map(|t| super::gauge::jaw_gauge(&t.spec, exp.rig.as_ref(), robots))
         .collect::<Result<Vec<_>, _>>()?;
-    let mut robot = robots.build()?;
-    // Simulated time for the simulator; a real vehicle moves on the wall clock.
-    let mut clock = RobotClock::for_robots(robots.time_base(), opts.pace);
     let history = learning_trials(&store.trials(study).await?);
     progress.begin(&study_name, budget, complete_count(&history).min(budget));
 
-    let mut trials = Trials {
+    let campaign = Campaign {
         store,
         study,
         exp,
-        tasks: &tasks,
-        space: &space,
-        localisation,
-        jaw_gauges: &jaw_gauges,
-        telemetry_hz: opts.telemetry_hz,
-        operator: opts.operator.clone().map(|o| o.0),
+        tasks,
+        space: exp.parameter_space(),
+        arms,
+        per_setting,
+        budget,
+        seed,
+        robots,
+        jaw_gauges,
+        opts,
         stop: &stop,
-        consecutive_failures: 0,
-        max_consecutive_failures: opts.max_consecutive_failures,
+        gave_up: AtomicBool::new(false),
+        asking: tokio::sync::Mutex::new(()),
     };
-    let mut interrupted = false;
-    loop {
-        let history = store.trials(study).await?;
-        let learning = learning_trials(&history);
-        if complete_count(&learning) >= budget {
-            break;
-        }
-        if stop.load(Ordering::Relaxed) {
-            interrupted = true;
-            break;
-        }
-        // A robot that faulted (a real vehicle's lost link) waits until it can go on, before the
-        // next trial is recorded; one that cannot stops the campaign, its history intact.
-        if let Some(fault) = robot.fault() {
-            tracing::warn!(%fault, "the robot faulted: waiting for it to recover before the next trial");
-            robot.recover()?;
-        }
-        let number = history.len() as i64;
-        let (arm, params, mode, attrs) =
-            choose(e.kind, &arms, &learning, number, optimizer.as_mut(), &mut grid, per_setting)?;
-        let trial = Planned { arm: &arm, params: &params, mode, attrs: &attrs, seed: trial_seed(seed, number) };
-        if trials.run(trial, robot.as_mut(), &mut clock, progress).await? == Outcome::Interrupted {
-            interrupted = true;
-            break;
-        }
-    }
+    let mut interrupted = campaign.run_workers(&Phase::Learn, progress).await?;
 
     // Self-learning ends with what to run now, and (when asked) its confirmation against base.
     let mut recommendation = None;
     if e.kind == ExperimentKind::SelfLearning && !interrupted {
         let history = store.trials(study).await?;
-        recommendation = recommend(store, study, &space, &learning_trials(&history), seed).await?;
+        recommendation = recommend(store, study, &campaign.space, &learning_trials(&history), seed).await?;
         let pairs = opts.confirm.or(e.confirm.as_ref().map(|c| c.episodes)).unwrap_or(0);
         if let (Some(rec), true) = (&recommendation, pairs > 0) {
             progress.note(&format!("confirming the recommendation: {pairs} episodes at it and {pairs} at base speed"));
-            interrupted = confirm(&mut trials, rec, pairs, seed, robot.as_mut(), &mut clock, progress).await?;
+            interrupted = campaign.run_workers(&Phase::Confirm { rec: rec.clone(), pairs }, progress).await?;
         }
     }
     let history = store.trials(study).await?;
-    let mut summary = summarize(study_name, e.kind, budget, &learning_trials(&history), &arms, aborted, interrupted);
+    let arms = &campaign.arms;
+    let mut summary = summarize(study_name, e.kind, budget, &learning_trials(&history), arms, aborted, interrupted);
     summary.confirmation = confirmation_summary(&history, recommendation.as_ref());
     summary.recommendation = recommendation;
     Ok(summary)
@@ -503,54 +502,6 @@ async fn recommend<S: TrialStore>(
     Ok(Some(rec))
 }
 
-/// Runs the confirmation pairs not yet COMPLETE: pair k is one episode at the recommendation and
-/// one at base speed, both on `confirm_seed(seed, k)`. Returns whether it was interrupted.
-async fn confirm<S: TrialStore + Clone + 'static, C: crate::core::clock::Clock>(
-    trials: &mut Trials<'_, S>,
-    rec: &Recommendation,
-    pairs: u32,
-    seed: u64,
-    robot: &mut dyn aquabot_robot::Robot,
-    clock: &mut C,
-    progress: &mut dyn Progress,
-) -> Result<bool, EngineError> {
-    let task = &trials.exp.task.spec;
-    let base: Vec<(Axis, f64)> = task.speed.dimensions.iter().map(|a| (*a, task.speed.base)).collect();
-    let arms = [
-        Arm { label: Some(confirm::RECOMMENDED.into()), task: 0, variant: None, params: axes_of(&rec.params) },
-        Arm { label: Some(confirm::BASE.into()), task: 0, variant: None, params: base },
-    ];
-    for k in 0..pairs {
-        let s = confirm_seed(seed, k);
-        let attrs = BTreeMap::from([
-            ("confirm_pair".to_string(), serde_json::json!(k)),
-            (confirm::RECOMMENDATION_KEY.to_string(), serde_json::json!(rec.trials_used)),
-        ]);
-        for arm in &arms {
-            loop {
-                let history = trials.store.trials(trials.study).await?;
-                let done = confirmations_of(&history, rec.trials_used)
-                    .any(|t| t.state == TrialState::Complete && t.variant == arm.label && t.seed == Some(s as i64));
-                if done {
-                    break;
-                }
-                if trials.stop.load(Ordering::Relaxed) {
-                    return Ok(true);
-                }
-                if let Some(fault) = robot.fault() {
-                    tracing::warn!(%fault, "the robot faulted: waiting for it to recover before the next trial");
-                    robot.recover()?;
-                }
-                let planned = Planned { arm, params: &arm.params, mode: TrialMode::Confirm, attrs: &attrs, seed: s };
-                if trials.run(planned, robot, clock, progress).await? == Outcome::Interrupted {
-                    return Ok(true);
-                }
-            }
-        }
-    }
-    Ok(false)
-}
-
 /// Pair k's seed: from a stream of its own, so no demonstration, DAgger round or campaign trial
 /// (all `trial_seed(their seed, k)`) shares it.
 pub fn confirm_seed(campaign_seed: u64, pair: u32) -> u64 {
@@ -583,90 +534,382 @@ pub struct Confirmation {
     pub base: ArmSummary,
 }
 
-/// One trial to run: its setting, params, how they were chosen, and its seed.
-struct Planned<'a> {
-    arm: &'a Arm,
-    params: &'a [(Axis, f64)],
+/// What a campaign's workers do next: learn (until the budget is met), or confirm a
+/// recommendation (`pairs` episodes at it and as many at base speed).
+enum Phase {
+    Learn,
+    Confirm { rec: Recommendation, pairs: u32 },
+}
+
+/// What a worker found to do when it looked at the study.
+enum Next {
+    /// A trial to claim and run.
+    Run(Job),
+    /// Nothing to start: what is left is RUNNING on other workers (one may still fail).
+    Wait,
+    /// The phase is over.
+    Done,
+}
+
+/// One trial to run: its number (claimed only if still the next), setting, params, how they
+/// were chosen, and its seed.
+struct Job {
+    number: i64,
+    arm: Arm,
+    params: Vec<(Axis, f64)>,
     mode: TrialMode,
-    attrs: &'a BTreeMap<String, serde_json::Value>,
+    attrs: BTreeMap<String, serde_json::Value>,
     seed: u64,
 }
 
-/// What every trial of a campaign is recorded and run with.
-struct Trials<'a, S> {
+/// The system attribute (`aquabot:worker`) naming the worker that ran a trial.
+pub const WORKER_KEY: &str = "worker";
+
+/// Worker `k` of this process as trials record it: `host:pid/k`.
+fn worker_name(k: u32) -> String {
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_default();
+    format!("{}:{}/{k}", host.trim(), std::process::id())
+}
+
+/// How often a worker with nothing to start looks at the study again.
+const WAIT_POLL: std::time::Duration = std::time::Duration::from_millis(200);
+
+/// A campaign as its workers share it: what every trial is recorded and run with.
+struct Campaign<'a, S> {
     store: &'a S,
     study: aquabot_store::StudyId,
     exp: &'a LoadedExperiment,
-    tasks: &'a [&'a Loaded<TaskSpec>],
-    space: &'a [Parameter],
-    localisation: &'a str,
-    jaw_gauges: &'a [Option<std::sync::Arc<dyn aquabot_types::JawReader>>],
-    telemetry_hz: f64,
-    operator: Option<Arc<dyn Operator>>,
-    stop: &'a Arc<AtomicBool>,
-    consecutive_failures: u32,
-    max_consecutive_failures: u32,
+    tasks: Vec<&'a Loaded<TaskSpec>>,
+    space: Vec<Parameter>,
+    arms: Vec<Arm>,
+    per_setting: u64,
+    budget: u64,
+    seed: u64,
+    robots: &'a dyn RobotFactory,
+    jaw_gauges: Vec<Option<Arc<dyn aquabot_types::JawReader>>>,
+    opts: &'a RunOptions,
+    stop: &'a AtomicBool,
+    /// Set by a worker that stopped with an error: the others start nothing more.
+    gave_up: AtomicBool,
+    /// Held by this process's worker that is choosing and claiming its next trial: a surrogate
+    /// fit already uses both cores, and one made beside another's would lose the claim and be
+    /// made again.
+    asking: tokio::sync::Mutex<()>,
 }
 
-impl<S: TrialStore + Clone + 'static> Trials<'_, S> {
-    /// Records the trial RUNNING before anything moves, runs its episode, records the outcome;
-    /// gives up after too many FAIL trials in a row.
+/// Progress of a worker on its own thread, handed to the campaign's [`Progress`].
+enum ProgressEvent {
+    Started(i64, Vec<(Axis, f64)>),
+    Finished(TrialReport),
+    Note(String),
+}
+
+struct Forward(std::sync::mpsc::Sender<ProgressEvent>);
+
+impl Progress for Forward {
+    fn trial_started(&mut self, number: i64, params: &[(Axis, f64)]) {
+        let _ = self.0.send(ProgressEvent::Started(number, params.to_vec()));
+    }
+    fn trial_finished(&mut self, report: &TrialReport) {
+        let _ = self.0.send(ProgressEvent::Finished(report.clone()));
+    }
+    fn note(&mut self, message: &str) {
+        let _ = self.0.send(ProgressEvent::Note(message.to_string()));
+    }
+}
+
+impl<S: TrialStore + Clone + 'static> Campaign<'_, S> {
+    /// Runs `phase` on `opts.workers` workers: one on this task, or each on a thread of its own
+    /// (so episodes run side by side on the cores) in this runtime. Returns whether it was
+    /// interrupted; the first worker's error, once every worker has stopped.
+    async fn run_workers(&self, phase: &Phase, progress: &mut dyn Progress) -> Result<bool, EngineError> {
+        let n = self.opts.workers.max(1);
+        if n == 1 {
+            return self.worker(0, phase, progress).await;
+        }
+        let handle = tokio::runtime::Handle::current();
+        if handle.runtime_flavor() != tokio::runtime::RuntimeFlavor::MultiThread {
+            return Err(ExperimentError::Workers("several workers need a multi-threaded runtime".into()).into());
+        }
+        tokio::task::block_in_place(|| {
+            std::thread::scope(|scope| {
+                let (tx, rx) = std::sync::mpsc::channel();
+                let mut workers = Vec::new();
+                for k in 0..n {
+                    let (tx, handle) = (tx.clone(), handle.clone());
+                    let worker =
+                        std::thread::Builder::new().name(format!("worker-{k}")).spawn_scoped(scope, move || {
+                            let r = handle.block_on(self.worker(k, phase, &mut Forward(tx)));
+                            if r.is_err() {
+                                self.gave_up.store(true, Ordering::Relaxed);
+                            }
+                            r
+                        });
+                    match worker {
+                        Ok(w) => workers.push(w),
+                        Err(e) => {
+                            self.gave_up.store(true, Ordering::Relaxed);
+                            return Err(ExperimentError::Workers(format!("cannot start a worker thread: {e}")).into());
+                        }
+                    }
+                }
+                drop(tx);
+                // Until every worker has stopped (and dropped its sender).
+                for event in rx {
+                    match event {
+                        ProgressEvent::Started(number, params) => progress.trial_started(number, &params),
+                        ProgressEvent::Finished(report) => progress.trial_finished(&report),
+                        ProgressEvent::Note(message) => progress.note(&message),
+                    }
+                }
+                let (mut interrupted, mut error) = (false, None);
+                for w in workers {
+                    match w.join() {
+                        Ok(Ok(i)) => interrupted |= i,
+                        Ok(Err(e)) => {
+                            error.get_or_insert(e);
+                        }
+                        Err(panic) => std::panic::resume_unwind(panic),
+                    }
+                }
+                error.map_or(Ok(interrupted), Err)
+            })
+        })
+    }
+
+    /// One worker: looks at the study, claims the next trial it needs (if no other worker has
+    /// started one since it looked), runs it, until the phase is over. Trials whose worker
+    /// stopped beating are marked FAIL/aborted on the way. Returns whether it was interrupted.
+    async fn worker(&self, k: u32, phase: &Phase, progress: &mut dyn Progress) -> Result<bool, EngineError> {
+        let me = serde_json::json!(worker_name(k));
+        let mut optimizer = build_optimizer(self.exp, self.seed, self.budget, self.opts.optimizer, self.opts.variant);
+        let mut grid = GridSearch {
+            points: self.arms.iter().map(|a| (a.label.clone().unwrap_or_default(), a.params.clone())).collect(),
+            per_point: self.per_setting,
+        };
+        let mut robot = self.robots.build()?;
+        // Simulated time for the simulator; a real vehicle moves on the wall clock.
+        let mut clock = RobotClock::for_robots(self.robots.time_base(), self.opts.pace);
+        let mut consecutive_failures = 0;
+        loop {
+            if self.stop.load(Ordering::Relaxed) {
+                return Ok(true);
+            }
+            if self.gave_up.load(Ordering::Relaxed) {
+                return Ok(false);
+            }
+            // A robot that faulted (a real vehicle's lost link) waits until it can go on, before
+            // the next trial is recorded; one that cannot stops the campaign, its history intact.
+            if let Some(fault) = robot.fault() {
+                tracing::warn!(%fault, "the robot faulted: waiting for it to recover before the next trial");
+                robot.recover()?;
+            }
+            let gone = self.store.abort_stale_trials(self.study, Some(self.opts.grace())).await?;
+            if !gone.is_empty() {
+                progress.note(&format!(
+                    "trial(s) {gone:?} stopped beating for over {:.0} s (their worker is gone): now FAIL/aborted",
+                    self.opts.grace().as_secs_f64()
+                ));
+            }
+            let asking = self.asking.lock().await;
+            let history = self.store.trials(self.study).await?;
+            let next = match phase {
+                Phase::Learn => self.next_learning(&history, optimizer.as_mut(), &mut grid)?,
+                Phase::Confirm { rec, pairs } => self.next_confirmation(&history, rec, *pairs),
+            };
+            let mut job = match next {
+                Next::Run(job) => job,
+                Next::Wait => {
+                    drop(asking);
+                    tokio::time::sleep(WAIT_POLL).await;
+                    continue;
+                }
+                Next::Done => return Ok(false),
+            };
+            job.attrs.insert(WORKER_KEY.into(), me.clone());
+            let task = self.tasks[job.arm.task];
+            let setting = Setting::of(&self.exp.experiment.spec, task, &job.arm);
+            let new = self.new_trial(&job, task, &setting, robot.backend().name());
+            // Another worker started a trial since this one looked: look again.
+            let Some(trial) = self.store.claim_trial(self.study, job.number, &new).await? else { continue };
+            drop(asking);
+            let outcome = self.run(trial, &job, &setting, robot.as_mut(), &mut clock, progress).await?;
+            if outcome.0 == Outcome::Interrupted {
+                return Ok(true);
+            }
+            if outcome.1.state == TrialState::Fail {
+                consecutive_failures += 1;
+                if consecutive_failures >= self.opts.max_consecutive_failures {
+                    return Err(EngineError::TooManyFailures {
+                        count: consecutive_failures,
+                        last: outcome.1.failure_reason.unwrap_or_default(),
+                    });
+                }
+            } else {
+                consecutive_failures = 0;
+            }
+        }
+    }
+
+    /// The next learning trial: none once the budget of COMPLETE trials is met, none to start
+    /// while the trials RUNNING would meet it, else the optimiser's (or grid's, or the next
+    /// setting's) choice from the history with the pending trials told as lies.
+    fn next_learning(
+        &self,
+        history: &[TrialRecord],
+        optimizer: &mut dyn Optimizer,
+        grid: &mut GridSearch,
+    ) -> Result<Next, EngineError> {
+        let learning = learning_trials(history);
+        if complete_count(&learning) >= self.budget {
+            return Ok(Next::Done);
+        }
+        let (told, pending) = with_pending(&learning);
+        if complete_count(&told) >= self.budget {
+            return Ok(Next::Wait);
+        }
+        let number = history.len() as i64;
+        let kind = self.exp.experiment.spec.kind;
+        let (arm, params, mode, mut attrs) =
+            choose(kind, &self.arms, &told, number, optimizer, grid, self.per_setting)?;
+        if !pending.is_empty() {
+            attrs.insert(PENDING_KEY.into(), serde_json::json!(pending));
+        }
+        Ok(Next::Run(Job { number, arm, params, mode, attrs, seed: trial_seed(self.seed, number) }))
+    }
+
+    /// The next confirmation episode: pair k is one at the recommendation and one at base speed,
+    /// both on `confirm_seed(seed, k)`, run in order until each has a COMPLETE trial.
+    fn next_confirmation(&self, history: &[TrialRecord], rec: &Recommendation, pairs: u32) -> Next {
+        let task = &self.exp.task.spec;
+        let base: Vec<(Axis, f64)> = task.speed.dimensions.iter().map(|a| (*a, task.speed.base)).collect();
+        let arms = [
+            Arm { label: Some(confirm::RECOMMENDED.into()), task: 0, variant: None, params: axes_of(&rec.params) },
+            Arm { label: Some(confirm::BASE.into()), task: 0, variant: None, params: base },
+        ];
+        let mine: Vec<&TrialRecord> = confirmations_of(history, rec.trials_used).collect();
+        let mut running = false;
+        for k in 0..pairs {
+            let seed = confirm_seed(self.seed, k);
+            for arm in &arms {
+                let has = |state| {
+                    mine.iter().any(|t| t.state == state && t.variant == arm.label && t.seed == Some(seed as i64))
+                };
+                if has(TrialState::Complete) {
+                    continue;
+                }
+                if has(TrialState::Running) {
+                    running = true;
+                    continue;
+                }
+                let attrs = BTreeMap::from([
+                    ("confirm_pair".to_string(), serde_json::json!(k)),
+                    (confirm::RECOMMENDATION_KEY.to_string(), serde_json::json!(rec.trials_used)),
+                ]);
+                let (number, params) = (history.len() as i64, arm.params.clone());
+                return Next::Run(Job { number, arm: arm.clone(), params, mode: TrialMode::Confirm, attrs, seed });
+            }
+        }
+        if running {
+            Next::Wait
+        } else {
+            Next::Done
+        }
+    }
+
+    /// What a job is recorded with when it is claimed.
+    fn new_trial(&self, job: &Job, task: &Loaded<TaskSpec>, setting: &Setting<'_>, backend: &str) -> NewTrial {
+        NewTrial {
+            params: param_values(&job.params, &self.space),
+            mode: job.mode,
+            seed: job.seed as i64,
+            backend: backend.into(),
+            task_name: Some(task.spec.name.clone()),
+            task_sha256: Some(task.sha256.clone()),
+            policy_kind: Some(setting.policy_kind.clone()),
+            checkpoint_sha256: setting.checkpoint_sha256.clone(),
+            variant: job.arm.label.clone(),
+            localisation: Some(self.robots.localisation().name().to_string()),
+            system_attrs: trial_attrs(&job.attrs, job.mode),
+        }
+    }
+
+    /// Runs a recorded trial's episode with its heartbeat and telemetry writer, and tells the store
+    /// its outcome (one transaction). A setup error is recorded as the trial's failure, then returned.
+    async fn run_trial<C: crate::core::clock::Clock>(
+        &self,
+        trial: aquabot_store::TrialRef,
+        robot: &mut dyn aquabot_robot::Robot,
+        clock: &mut C,
+        plan: &EpisodePlan<'_>,
+        task: &TaskSpec,
+    ) -> Result<(EpisodeResult, TrialOutcome), EngineError> {
+        let (store, stop, beat) = (self.store, self.stop, self.opts.heartbeat);
+        let heartbeat = {
+            let store = store.clone();
+            tokio::spawn(async move {
+                loop {
+                    tokio::time::sleep(beat).await;
+                    if store.heartbeat(trial).await.is_err() {
+                        break;
+                    }
+                }
+            })
+        };
+        let (mut sink, writer) = spawn_writer(store.clone(), trial, 4096, 256);
+        let result = run_episode(robot, clock, plan, &mut sink, stop).await;
+        drop(sink);
+        heartbeat.abort();
+        let written = writer.await??;
+        let result = match result {
+            Ok(r) => r,
+            Err(err) => {
+                // A setup error: the trial never ran. Record why, then stop the campaign.
+                let outcome = fail_outcome(format!("setup: {err}"));
+                store.finish_trial(trial, &outcome).await?;
+                return Err(err);
+            }
+        };
+        let outcome = to_outcome(&result, task, written);
+        match store.finish_trial(trial, &outcome).await {
+            Ok(()) => Ok((result, outcome)),
+            // Its heartbeat came late for the grace period (the process was stopped, the host
+            // starved it) and another worker marked it FAIL/aborted: what it found is lost, the
+            // campaign goes on.
+            Err(aquabot_store::StoreError::NotRunning { state, .. }) => {
+                tracing::warn!(trial = trial.number, %state, "the trial was marked aborted by another worker before it ended: its outcome is not recorded");
+                Ok((result, fail_outcome("aborted".into())))
+            }
+            Err(e) => Err(e.into()),
+        }
+    }
+
+    /// Runs a claimed trial's episode and records its outcome.
     async fn run<C: crate::core::clock::Clock>(
-        &mut self,
-        t: Planned<'_>,
+        &self,
+        trial: aquabot_store::TrialRef,
+        job: &Job,
+        setting: &Setting<'_>,
         robot: &mut dyn aquabot_robot::Robot,
         clock: &mut C,
         progress: &mut dyn Progress,
-    ) -> Result<Outcome, EngineError> {
-        let e = &self.exp.experiment.spec;
-        let task = self.tasks[t.arm.task];
-        let setting = Setting::of(e, task, t.arm);
-        let task_spec = setting.task.as_ref().unwrap_or(&task.spec);
-        let trial = self
-            .store
-            .start_trial(
-                self.study,
-                &NewTrial {
-                    params: param_values(t.params, self.space),
-                    mode: t.mode,
-                    seed: t.seed as i64,
-                    backend: robot.backend().name().into(),
-                    task_name: Some(task.spec.name.clone()),
-                    task_sha256: Some(task.sha256.clone()),
-                    policy_kind: Some(setting.policy_kind),
-                    checkpoint_sha256: setting.checkpoint_sha256,
-                    variant: t.arm.label.clone(),
-                    localisation: Some(self.localisation.to_string()),
-                    system_attrs: trial_attrs(t.attrs, t.mode),
-                },
-            )
-            .await?;
-        progress.trial_started(trial.number, t.params);
+    ) -> Result<(Outcome, TrialOutcome), EngineError> {
+        let task = self.tasks[job.arm.task];
+        progress.trial_started(trial.number, &job.params);
         let plan = EpisodePlan {
-            task: task_spec,
+            task: setting.task.as_ref().unwrap_or(&task.spec),
             task_dir: task.dir(),
             policy_override: setting.policy,
-            gains: task.spec.speed.gains(t.params),
-            seed: t.seed,
-            telemetry_hz: self.telemetry_hz,
+            gains: task.spec.speed.gains(&job.params),
+            seed: job.seed,
+            telemetry_hz: self.opts.telemetry_hz,
             record_cameras: Vec::new(),
-            jaw_gauge: self.jaw_gauges[t.arm.task].as_ref(),
-            operator: self.operator.clone(),
+            jaw_gauge: self.jaw_gauges[job.arm.task].as_ref(),
+            operator: self.opts.operator.clone().map(|o| o.0),
         };
-        let (result, outcome) = run_trial(self.store, trial, robot, clock, &plan, &task.spec, self.stop).await?;
-        progress.trial_finished(&TrialReport::of(trial.number, t.mode, t.arm, t.params, &outcome));
-        if result.outcome != Outcome::Interrupted && outcome.state == TrialState::Fail {
-            self.consecutive_failures += 1;
-            if self.consecutive_failures >= self.max_consecutive_failures {
-                return Err(EngineError::TooManyFailures {
-                    count: self.consecutive_failures,
-                    last: outcome.failure_reason.unwrap_or_default(),
-                });
-            }
-        } else {
-            self.consecutive_failures = 0;
-        }
-        Ok(result.outcome)
+        let (result, outcome) = self.run_trial(trial, robot, clock, &plan, &task.spec).await?;
+        progress.trial_finished(&TrialReport::of(trial.number, job.mode, &job.arm, &job.params, &outcome));
+        Ok((result.outcome, outcome))
     }
 }
 
@@ -706,12 +949,14 @@ impl<'e> Setting<'e> {
 }
 
 /// The study (created on the first run, with its specs and budget), and the trials an earlier
-/// process left RUNNING, now FAIL/aborted.
+/// process left RUNNING, now FAIL/aborted: every one when this process owns the study (`aquabot
+/// run`), those whose heartbeat stopped when it joins other workers (`aquabot worker`).
 async fn open_study<S: TrialStore>(
     exp: &LoadedExperiment,
     store: &S,
     name: &str,
     budget: u64,
+    opts: &RunOptions,
     progress: &mut dyn Progress,
 ) -> Result<(aquabot_store::StudyId, Vec<i64>), EngineError> {
     let e = &exp.experiment.spec;
@@ -728,7 +973,7 @@ async fn open_study<S: TrialStore>(
             ]),
         })
         .await?;
-    let aborted = store.abort_stale_trials(study).await?;
+    let aborted = store.abort_stale_trials(study, opts.join.then(|| opts.grace())).await?;
     if !aborted.is_empty() {
         progress.note(&format!(
             "resumed: trial(s) {aborted:?} were left RUNNING by an earlier process and are now FAIL/aborted"
@@ -775,47 +1020,6 @@ fn choose(
         .ok_or(ExperimentError::NoSettingLeft)?;
     let p = arm.params.clone();
     Ok((arm, p, TrialMode::Eval, BTreeMap::new()))
-}
-
-/// Runs a recorded trial's episode with its heartbeat and telemetry writer, and tells the store
-/// its outcome (one transaction). A setup error is recorded as the trial's failure, then returned.
-async fn run_trial<S: TrialStore + Clone + 'static, C: crate::core::clock::Clock>(
-    store: &S,
-    trial: aquabot_store::TrialRef,
-    robot: &mut dyn aquabot_robot::Robot,
-    clock: &mut C,
-    plan: &EpisodePlan<'_>,
-    task: &TaskSpec,
-    stop: &AtomicBool,
-) -> Result<(EpisodeResult, TrialOutcome), EngineError> {
-    let heartbeat = {
-        let store = store.clone();
-        tokio::spawn(async move {
-            loop {
-                tokio::time::sleep(std::time::Duration::from_secs(10)).await;
-                if store.heartbeat(trial).await.is_err() {
-                    break;
-                }
-            }
-        })
-    };
-    let (mut sink, writer) = spawn_writer(store.clone(), trial, 4096, 256);
-    let result = run_episode(robot, clock, plan, &mut sink, stop).await;
-    drop(sink);
-    heartbeat.abort();
-    let written = writer.await??;
-    let result = match result {
-        Ok(r) => r,
-        Err(err) => {
-            // A setup error: the trial never ran. Record why, then stop the campaign.
-            let outcome = fail_outcome(format!("setup: {err}"));
-            store.finish_trial(trial, &outcome).await?;
-            return Err(err);
-        }
-    };
-    let outcome = to_outcome(&result, task, written);
-    store.finish_trial(trial, &outcome).await?;
-    Ok((result, outcome))
 }
 
 impl TrialReport {
