@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # Installs what AquaBot needs on a fresh Debian machine, idempotently:
-#   1. Debian packages for the opencv, tch and gilrs builds;
+#   1. Debian packages for the opencv, tch and gilrs builds, the sqlite3 shell and PostgreSQL's
+#      server (the tests start one for studies shared by workers);
 #   2. a project-local Python venv (.venv, ignored by git) with torch (for libtorch, which tch links)
 #      and optuna (used by the tests to read our trial store, and as the outside anchor among
 #      optimisers, with scipy and cmaes for its GP and CMA-ES samplers), pymavlink and MAVProxy
-#      (the tests' independent MAVLink peers and router);
+#      (the tests' independent MAVLink peers and router), psycopg2 (optuna on PostgreSQL);
 #   3. the release build of the `aquabot` binary.
 # Sourced by ./run.sh and ./test.sh; safe to run again at any time.
 set -euo pipefail
@@ -17,7 +18,8 @@ PYMAVLINK_VERSION="2.4.50"  # an independent MAVLink implementation: the tests' 
 MAVPROXY_VERSION="1.8.75"   # a real ground station and router, put between a campaign and the served sim
 SCIPY_VERSION="1.17.1"      # Optuna's GPSampler needs it (the last release for Python 3.11)
 CMAES_VERSION="0.13.1"      # Optuna's CmaEsSampler needs it
-DEB_PACKAGES=(libopencv-dev clang libclang-dev libudev-dev pkg-config libfontconfig1-dev libfreetype-dev fonts-dejavu-core libsqlite3-dev sqlite3)
+PSYCOPG2_VERSION="2.9.13"   # optuna's driver for PostgreSQL studies (the tests load ours with it)
+DEB_PACKAGES=(libopencv-dev clang libclang-dev libudev-dev pkg-config libfontconfig1-dev libfreetype-dev fonts-dejavu-core libsqlite3-dev sqlite3 postgresql)
 
 log() { printf '[bootstrap] %s\n' "$*" >&2; }
 
@@ -46,6 +48,11 @@ fi
 if ! "$VENV/bin/python" -c "import scipy, cmaes, sys; sys.exit(0 if (scipy.__version__, cmaes.__version__)==('$SCIPY_VERSION', '$CMAES_VERSION') else 1)" 2>/dev/null; then
   log "installing scipy==$SCIPY_VERSION and cmaes==$CMAES_VERSION into .venv (Optuna's GP and CMA-ES samplers)"
   "$VENV/bin/pip" install -q --disable-pip-version-check "scipy==$SCIPY_VERSION" "cmaes==$CMAES_VERSION"
+fi
+
+if ! "$VENV/bin/python" -c "import psycopg2, sys; sys.exit(0 if psycopg2.__version__.split()[0]=='$PSYCOPG2_VERSION' else 1)" 2>/dev/null; then
+  log "installing psycopg2-binary==$PSYCOPG2_VERSION into .venv (optuna on PostgreSQL)"
+  "$VENV/bin/pip" install -q --disable-pip-version-check "psycopg2-binary==$PSYCOPG2_VERSION"
 fi
 
 # tch's build script (torch-sys) finds libtorch through this venv's torch; build.rs bakes its path

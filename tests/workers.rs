@@ -1,7 +1,8 @@
-//! Several workers on one study, through one SQLite store: threads of one process (`aquabot run
-//! --workers N`) and processes (`aquabot worker`), one of them killed with SIGKILL mid-trial.
+//! Several workers on one study: threads of one process (`aquabot run --workers N`) and
+//! processes (`aquabot worker`), one of them killed with SIGKILL mid-trial, on an SQLite file and
+//! on a real PostgreSQL server the test starts (`initdb` in a temporary folder, a loopback port).
 //! Each ends with the budget met exactly, every number once, nothing left RUNNING, and every
-//! suggestion replayable from the store.
+//! suggestion replayable from the store; optuna loads the PostgreSQL study and asks it a trial.
 
 mod common;
 
@@ -10,16 +11,20 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use aquabot_optim::study::{build_optimizer, history_at_ask, with_pending};
-use aquabot_store::{SqliteStore, TrialRecord, TrialRef, TrialState, TrialStore};
+use aquabot_store::{AnyStore, PgStore, SqliteStore, TrialRecord, TrialRef, TrialState, TrialStore};
 use common::*;
 
 const EXPERIMENT: &str = "experiments/grasping_self_learning_expert.yaml";
 const STUDY: &str = "grasping_self_learning_expert";
 
-/// The study's trials as the store holds them now (None until the study exists).
+/// The study's trials as the store holds them now (None until the study exists): an SQLite
+/// file read-only, or a PostgreSQL database by URL.
 fn trials(db: &Path) -> Option<Vec<TrialRecord>> {
     rt().block_on(async {
-        let store = SqliteStore::open_read_only(db).await.ok()?;
+        let store = match db.to_str().filter(|d| aquabot_store::postgres::is_url(d)) {
+            Some(url) => AnyStore::Postgres(PgStore::open(url).await.ok()?),
+            None => AnyStore::Sqlite(SqliteStore::open_read_only(db).await.ok()?),
+        };
         let id = store.find_study(STUDY).await.ok()??;
         let t = store.trials(id).await.ok();
         store.close().await;
@@ -107,8 +112,14 @@ fn wait_until(db: &Path, what: &str, check: impl Fn(&[TrialRecord]) -> bool) -> 
 #[test]
 fn a_worker_killed_mid_trial_is_marked_aborted_by_another_and_the_budget_is_still_met() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("shared.db");
-    let budget = 16;
+    killed_worker_on(&dir.path().join("shared.db"), 16);
+}
+
+/// Two `aquabot worker` processes on the store `db`, the first killed mid-trial: the second marks
+/// its trial FAIL/aborted when its heartbeat has been silent for the grace period, and meets the
+/// budget. Returns the study's trials.
+fn killed_worker_on(db: &Path, budget: u32) -> Vec<TrialRecord> {
+    let db = db.to_path_buf();
     let mut first = spawn_worker(&db, budget);
     wait_until(&db, "the first worker created the study", |_| true);
     let second = spawn_worker(&db, budget);
@@ -145,11 +156,124 @@ fn a_worker_killed_mid_trial_is_marked_aborted_by_another_and_the_budget_is_stil
     assert_eq!(killed.failure_reason.as_deref(), Some("aborted"));
     // The other worker said why, and went on with trials after it.
     let events = rt().block_on(async {
-        let store = SqliteStore::open_read_only(&db).await.unwrap();
+        let store = AnyStore::open_existing(&db).await.unwrap();
         store.events(TrialRef { trial_id: killed.trial_id, number: killed.number }).await.unwrap()
     });
     let why = events.iter().find(|e| e.kind == "aborted").map(|e| e.detail.to_string()).unwrap_or_default();
     assert!(why.contains("heartbeat stopped"), "{events:?}");
     assert!(t.iter().any(|t| t.number > killed.number && worker_of(t).contains(&second_pid)));
     assert_replayable(&t, budget as u64);
+    t
+}
+
+/// A PostgreSQL server from Debian's packages (bootstrap.sh installs them) in a temporary folder,
+/// on a free loopback port, trusting local connections; run by the `postgres` user when the
+/// tests run as root (initdb refuses root). Stopped, and its folder removed, on drop.
+struct PgServer {
+    dir: tempfile::TempDir,
+    bin: std::path::PathBuf,
+    port: u16,
+    root: bool,
+}
+
+impl PgServer {
+    fn start() -> PgServer {
+        let bin = std::fs::read_dir("/usr/lib/postgresql")
+            .ok()
+            .and_then(|d| d.flatten().map(|e| e.path().join("bin")).find(|b| b.join("initdb").exists()))
+            .expect("PostgreSQL's server (Debian's postgresql package, which bootstrap.sh installs) is not installed");
+        let root = std::process::Command::new("id").arg("-u").output().unwrap().stdout.starts_with(b"0");
+        let dir = tempfile::tempdir().unwrap();
+        if root {
+            let owner = std::process::Command::new("chown").arg("postgres").arg(dir.path()).status().unwrap();
+            assert!(owner.success(), "cannot hand the server's folder to the postgres user");
+        }
+        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        let server = PgServer { dir, bin, port, root };
+        let data = server.dir.path().join("data");
+        server.pg("initdb", &["-D", data.to_str().unwrap(), "-U", "aquabot", "--auth=trust", "-E", "UTF8"]);
+        let opts = format!("-p {port} -k {} -c listen_addresses=127.0.0.1", server.dir.path().display());
+        let log = server.dir.path().join("log");
+        server.pg("pg_ctl", &["-D", data.to_str().unwrap(), "-o", &opts, "-l", log.to_str().unwrap(), "-w", "start"]);
+        server
+    }
+
+    /// Runs one of the server's programs (as `postgres` when root); panics with its output if it fails.
+    fn pg(&self, program: &str, args: &[&str]) {
+        let exe = self.bin.join(program);
+        let mut cmd = if self.root {
+            let mut c = std::process::Command::new("runuser");
+            c.args(["-u", "postgres", "--"]).arg(&exe);
+            c
+        } else {
+            std::process::Command::new(&exe)
+        };
+        let out = cmd.args(args).current_dir(self.dir.path()).output().unwrap();
+        assert!(
+            out.status.success(),
+            "{program}: {}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+
+    /// A new database on the server, by URL.
+    fn database(&self, name: &str) -> String {
+        self.pg("createdb", &["-h", "127.0.0.1", "-p", &self.port.to_string(), "-U", "aquabot", name]);
+        format!("postgres://aquabot@127.0.0.1:{}/{name}", self.port)
+    }
+}
+
+impl Drop for PgServer {
+    fn drop(&mut self) {
+        let data = self.dir.path().join("data");
+        let exe = self.bin.join("pg_ctl");
+        let mut cmd = if self.root {
+            let mut c = std::process::Command::new("runuser");
+            c.args(["-u", "postgres", "--"]).arg(&exe);
+            c
+        } else {
+            std::process::Command::new(&exe)
+        };
+        let _ = cmd.args(["-D", data.to_str().unwrap_or_default(), "-m", "immediate", "stop"]).output();
+    }
+}
+
+#[test]
+fn two_workers_share_a_postgres_study_one_killed_and_optuna_reads_and_asks_it() {
+    let server = PgServer::start();
+    let url = server.database("shared");
+    let t = killed_worker_on(Path::new(&url), 16);
+    // The study as optuna itself reads it from PostgreSQL: every trial, then one more asked.
+    let script = format!(
+        "import optuna\n\
+         s = optuna.load_study(study_name='{STUDY}', storage='{}')\n\
+         ts = s.get_trials()\n\
+         print(len(ts), sum(t.state == optuna.trial.TrialState.COMPLETE for t in ts), len(ts[0].params))\n\
+         print('asked', s.ask().number)\n",
+        url.replace("postgres://", "postgresql+psycopg2://")
+    );
+    let out = std::process::Command::new(venv_python()).arg("-c").arg(&script).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let complete = t.iter().filter(|t| t.state == TrialState::Complete).count();
+    assert!(stdout.contains(&format!("{} {complete} 5\n", t.len())), "optuna read: {stdout}");
+    assert!(stdout.contains(&format!("asked {}", t.len())), "{stdout}");
+}
+
+#[test]
+fn two_workers_in_one_process_on_postgres_meet_the_budget_and_replay() {
+    let server = PgServer::start();
+    let url = server.database("threads");
+    let out = aquabot()
+        .arg("run")
+        .arg(repo().join(EXPERIMENT))
+        .args(["--episodes", "20", "--confirm", "0", "--workers", "2", "--db", &url])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let t = trials(Path::new(&url)).expect("the study exists");
+    assert_budget_met(&t, 20);
+    assert_eq!(t.iter().map(worker_of).collect::<BTreeSet<_>>().len(), 2);
+    assert_replayable(&t, 20);
 }

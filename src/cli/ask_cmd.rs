@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use super::{CliError, CliResult};
-use aquabot_store::SqliteStore;
+use aquabot_store::AnyStore;
 
 pub struct AskArgs {
     pub db: PathBuf,
@@ -25,14 +25,14 @@ async fn ask_inner(args: &AskArgs) -> Result<String, CliError> {
     use aquabot_optim::study::{build_optimizer, param_values, spec_text, trial_attrs};
     use aquabot_store::{NewStudy, NewTrial, TrialStore};
     let fail = CliError::failed;
-    let exists = args.db.is_file();
+    let exists = args.db.is_file() || args.db.to_str().is_some_and(aquabot_store::postgres::is_url);
     if !exists && args.experiment.is_none() {
         return Err(CliError::bad(format!(
             "{} does not exist: create the study with --experiment FILE",
             args.db.display()
         )));
     }
-    let store = SqliteStore::open(&args.db).await.map_err(CliError::from_store)?;
+    let store = AnyStore::open(&args.db).await.map_err(CliError::from_store)?;
     let study = match store.find_study(&args.study).await.map_err(fail)? {
         Some(id) => {
             if args.experiment.is_some() {
@@ -125,7 +125,7 @@ pub struct TellArgs {
 pub fn tell(args: TellArgs) -> CliResult {
     use aquabot_store::{TrialOutcome, TrialState, TrialStore};
     super::runtime_or_fail()?.block_on(async {
-        let store = SqliteStore::open_existing(&args.db).await.map_err(CliError::bad)?;
+        let store = AnyStore::open_existing(&args.db).await.map_err(CliError::bad)?;
         let Ok(Some(study)) = store.find_study(&args.study).await else {
             return Err(CliError::bad(format!("no study `{}` in {}", args.study, args.db.display())));
         };

@@ -19,7 +19,7 @@ use aquabot_engine::workflows::campaign::{
 };
 use aquabot_robot::RobotRequest;
 use aquabot_spec::Axis;
-use aquabot_store::{SqliteStore, TelemetryRow};
+use aquabot_store::{AnyStore, TelemetryRow};
 
 /// The progress bar: trial k/N, last and best time, the current speed vector, success rate.
 struct Bar {
@@ -194,7 +194,8 @@ pub fn run(cmd: Command, bin: &Binary) -> CliResult {
     let opts = args.options(join);
     let stop = Arc::new(AtomicBool::new(false));
     rt.block_on(async {
-        let store = SqliteStore::open(&db).await.map_err(CliError::from_store)?;
+        let store = AnyStore::open(&db).await.map_err(CliError::from_store)?;
+        let is_file = matches!(store, AnyStore::Sqlite(_));
         {
             let stop = stop.clone();
             tokio::spawn(async move {
@@ -219,7 +220,8 @@ pub fn run(cmd: Command, bin: &Binary) -> CliResult {
         match result {
             Ok(summary) => {
                 print_summary(&summary, &db);
-                if summary.kind == aquabot_spec::ExperimentKind::SelfLearning {
+                // The curve is drawn beside a store file (a report reads a database the same way).
+                if summary.kind == aquabot_spec::ExperimentKind::SelfLearning && is_file {
                     learning_curve_png(&db, &summary.study).await;
                 }
                 if summary.interrupted {

@@ -2,19 +2,133 @@
 //! schema plus AquaBot's own tables keyed by trial_id (see migrations/).
 //!
 //! The engine and the optimisers talk to [`TrialStore`] only; [`sqlite::SqliteStore`] is the
-//! embedded backend, and a shared Postgres store for several workers can sit beside it later.
-//! The store records what it is told; it makes no engine decisions.
+//! embedded backend, [`postgres::PgStore`] the one a study shared by workers on several machines
+//! lives in, and [`AnyStore`] whichever a `--db` argument names. The store records what it is
+//! told; it makes no engine decisions.
 
 pub mod demos;
 pub mod file_kind;
+pub mod postgres;
 pub mod query;
+mod rows;
 pub mod sqlite;
 
 use std::collections::BTreeMap;
 use std::future::Future;
 
 pub use file_kind::{inspect, inspect_untouched, FileKind, Holds, Mismatch};
+pub use postgres::PgStore;
 pub use sqlite::SqliteStore;
+
+/// The store a `--db` argument names: an SQLite file, or a PostgreSQL database by URL
+/// (`postgres://user@host:port/db`).
+#[derive(Clone, Debug)]
+pub enum AnyStore {
+    Sqlite(SqliteStore),
+    Postgres(PgStore),
+}
+
+impl AnyStore {
+    /// Opens (an SQLite file: creating) the store `arg` names and applies its migrations.
+    pub async fn open(arg: &std::path::Path) -> Result<Self, StoreError> {
+        match arg.to_str().filter(|a| postgres::is_url(a)) {
+            Some(url) => Ok(AnyStore::Postgres(PgStore::open(url).await?)),
+            None => Ok(AnyStore::Sqlite(SqliteStore::open(arg).await?)),
+        }
+    }
+
+    /// Opens the store `arg` names, which must exist already (an SQLite file is not created).
+    pub async fn open_existing(arg: &std::path::Path) -> Result<Self, StoreError> {
+        match arg.to_str().filter(|a| postgres::is_url(a)) {
+            Some(url) => Ok(AnyStore::Postgres(PgStore::open(url).await?)),
+            None => Ok(AnyStore::Sqlite(SqliteStore::open_existing(arg).await?)),
+        }
+    }
+
+    pub async fn close(self) {
+        match self {
+            AnyStore::Sqlite(s) => s.close().await,
+            AnyStore::Postgres(p) => p.close().await,
+        }
+    }
+
+    /// The experiment and task texts a study was created with: ((path, text), (path, text)).
+    pub async fn study_specs(
+        &self,
+        study: StudyId,
+    ) -> Result<Option<((String, String), (String, String))>, StoreError> {
+        match self {
+            AnyStore::Sqlite(s) => s.study_specs(study).await,
+            AnyStore::Postgres(p) => p.study_specs(study).await,
+        }
+    }
+
+    /// Trial number `number` of `study`.
+    pub async fn trial_by_number(&self, study: StudyId, number: i64) -> Result<Option<TrialRef>, StoreError> {
+        match self {
+            AnyStore::Sqlite(s) => s.trial_by_number(study, number).await,
+            AnyStore::Postgres(p) => p.trial_by_number(study, number).await,
+        }
+    }
+
+    /// The events of one trial, in time order.
+    pub async fn events(&self, trial: TrialRef) -> Result<Vec<Event>, StoreError> {
+        match self {
+            AnyStore::Sqlite(s) => s.events(trial).await,
+            AnyStore::Postgres(p) => p.events(trial).await,
+        }
+    }
+}
+
+/// Calls the same method on whichever backend an [`AnyStore`] holds.
+macro_rules! either {
+    ($self:ident, $s:ident => $call:expr) => {
+        match $self {
+            AnyStore::Sqlite($s) => $call.await,
+            AnyStore::Postgres($s) => $call.await,
+        }
+    };
+}
+
+impl TrialStore for AnyStore {
+    async fn get_or_create_study(&self, study: &NewStudy) -> Result<StudyId, StoreError> {
+        either!(self, s => s.get_or_create_study(study))
+    }
+    async fn find_study(&self, name: &str) -> Result<Option<StudyId>, StoreError> {
+        either!(self, s => s.find_study(name))
+    }
+    async fn start_trial(&self, study: StudyId, trial: &NewTrial) -> Result<TrialRef, StoreError> {
+        either!(self, s => s.start_trial(study, trial))
+    }
+    async fn claim_trial(&self, study: StudyId, number: i64, trial: &NewTrial) -> Result<Option<TrialRef>, StoreError> {
+        either!(self, s => s.claim_trial(study, number, trial))
+    }
+    async fn heartbeat(&self, trial: TrialRef) -> Result<(), StoreError> {
+        either!(self, s => s.heartbeat(trial))
+    }
+    async fn append_telemetry(&self, trial: TrialRef, rows: &[TelemetryRow]) -> Result<(), StoreError> {
+        either!(self, s => s.append_telemetry(trial, rows))
+    }
+    async fn finish_trial(&self, trial: TrialRef, outcome: &TrialOutcome) -> Result<(), StoreError> {
+        either!(self, s => s.finish_trial(trial, outcome))
+    }
+    async fn abort_stale_trials(
+        &self,
+        study: StudyId,
+        silent_for: Option<std::time::Duration>,
+    ) -> Result<Vec<i64>, StoreError> {
+        either!(self, s => s.abort_stale_trials(study, silent_for))
+    }
+    async fn trials(&self, study: StudyId) -> Result<Vec<TrialRecord>, StoreError> {
+        either!(self, s => s.trials(study))
+    }
+    async fn record_recommendation(&self, study: StudyId, rec: &Recommendation) -> Result<(), StoreError> {
+        either!(self, s => s.record_recommendation(study, rec))
+    }
+    async fn recommendation(&self, study: StudyId) -> Result<Option<Recommendation>, StoreError> {
+        either!(self, s => s.recommendation(study))
+    }
+}
 
 /// Errors of the trial store.
 #[derive(Debug, thiserror::Error)]

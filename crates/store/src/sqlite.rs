@@ -5,7 +5,6 @@
 //! one writer connection, and every write transaction opened with `BEGIN IMMEDIATE` so it takes
 //! the write lock before it reads (a deferred read-then-write would fail with SQLITE_BUSY).
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use std::time::Duration;
@@ -61,13 +60,13 @@ pub(crate) fn now_text() -> String {
     chrono::Utc::now().format("%Y-%m-%d %H:%M:%S%.6f").to_string()
 }
 
-fn distribution_json(p: &ParamValue) -> String {
+pub(crate) fn distribution_json(p: &ParamValue) -> String {
     // The exact form optuna writes for a FloatDistribution.
     serde_json::json!({"name": "FloatDistribution", "attributes": {"step": null, "low": p.low, "high": p.high, "log": false}})
         .to_string()
 }
 
-fn value_type(v: f64) -> &'static str {
+pub(crate) fn value_type(v: f64) -> &'static str {
     if v == f64::INFINITY {
         "INF_POS"
     } else if v == f64::NEG_INFINITY {
@@ -456,11 +455,7 @@ impl TrialStore for SqliteStore {
         let mut tx = self.write_tx().await?;
         let stale = stale_trials(&mut *tx, study, cutoff.as_deref()).await?;
         let now = now_text();
-        let why = match silent_for {
-            None => "found RUNNING when the campaign resumed".to_string(),
-            Some(g) => format!("its heartbeat stopped: none for over {:.1} s", g.as_secs_f64()),
-        };
-        let detail = serde_json::json!({ "reason": why }).to_string();
+        let detail = super::rows::abort_detail(silent_for);
         for (trial_id, _) in &stale {
             sqlx::query("UPDATE trials SET state = 'FAIL', datetime_complete = ? WHERE trial_id = ?")
                 .bind(&now)
@@ -511,8 +506,7 @@ impl TrialStore for SqliteStore {
         .fetch_optional(&self.pool)
         .await?;
         row.map(|r| {
-            let params: BTreeMap<String, f64> = serde_json::from_str(r.get::<&str, _>(2))
-                .map_err(|e| StoreError::Invalid(format!("a recommendation's params: {e}")))?;
+            let params = super::rows::recommendation_params(r.get::<&str, _>(2))?;
             Ok(Recommendation {
                 trials_used: r.get(0),
                 method: r.get(1),
@@ -548,47 +542,29 @@ impl TrialStore for SqliteStore {
         .bind(study.0)
         .fetch_all(&self.pool)
         .await?;
-        let mut by_trial: BTreeMap<i64, BTreeMap<String, f64>> = BTreeMap::new();
-        for p in params {
-            by_trial.entry(p.get(0)).or_default().insert(p.get(1), p.get(2));
-        }
-        let mut attrs_by_trial: BTreeMap<i64, BTreeMap<String, serde_json::Value>> = BTreeMap::new();
-        for a in attrs {
-            let v = serde_json::from_str(a.get::<&str, _>(2)).unwrap_or(serde_json::Value::Null);
-            attrs_by_trial.entry(a.get(0)).or_default().insert(a.get(1), v);
-        }
-        let mut out = Vec::with_capacity(rows.len());
-        for r in rows {
-            let trial_id: i64 = r.get(0);
-            let state_text: String = r.get(2);
-            let state = TrialState::parse(&state_text)
-                .ok_or_else(|| StoreError::Invalid(format!("trial {trial_id} has unknown state {state_text}")))?;
-            let value: Option<f64> = match (r.get::<Option<f64>, _>(3), r.get::<Option<String>, _>(4).as_deref()) {
-                (_, Some("INF_POS")) => Some(f64::INFINITY),
-                (_, Some("INF_NEG")) => Some(f64::NEG_INFINITY),
-                (v, _) => v,
-            };
-            out.push(TrialRecord {
-                trial_id,
+        let rows = rows
+            .into_iter()
+            .map(|r| super::rows::TrialRow {
+                trial_id: r.get(0),
                 number: r.get(1),
-                state,
-                params: by_trial.remove(&trial_id).unwrap_or_default(),
-                value,
+                state: r.get(2),
+                value: r.get(3),
+                value_type: r.get(4),
                 mode: r.get(5),
-                success: r.get::<Option<bool>, _>(6),
+                success: r.get(6),
                 completion_time_s: r.get(7),
                 failure_reason: r.get(8),
                 variant: r.get(9),
                 task_name: r.get(10),
                 seed: r.get(11),
-                system_attrs: attrs_by_trial.remove(&trial_id).unwrap_or_default(),
-            });
-        }
-        Ok(out)
+            })
+            .collect();
+        let params = params.into_iter().map(|p| (p.get(0), p.get(1), p.get(2))).collect();
+        let attrs = attrs.into_iter().map(|a| (a.get(0), a.get(1), a.get(2))).collect();
+        super::rows::assemble(rows, params, attrs)
     }
 }
 
-/// Appends rows after the trial's existing telemetry, numbering steps on.
 /// The study's RUNNING trials (number order) whose last heartbeat is before `cutoff` (Optuna's
 /// DATETIME text, which sorts as time), or every one with no cut-off.
 async fn stale_trials<'e, E: sqlx::Executor<'e, Database = Sqlite>>(
@@ -607,6 +583,7 @@ async fn stale_trials<'e, E: sqlx::Executor<'e, Database = Sqlite>>(
     .await
 }
 
+/// Appends rows after the trial's existing telemetry, numbering steps on.
 async fn insert_telemetry(
     tx: &mut Transaction<'static, Sqlite>,
     trial: TrialRef,
