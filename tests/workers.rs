@@ -261,19 +261,54 @@ fn two_workers_share_a_postgres_study_one_killed_and_optuna_reads_and_asks_it() 
     assert!(stdout.contains(&format!("asked {}", t.len())), "{stdout}");
 }
 
+/// Two workers in one process on a PostgreSQL study named by the experiment's own `store:`, then
+/// `aquabot sql` (read-only) and `ask`/`tell` on the same database.
 #[test]
-fn two_workers_in_one_process_on_postgres_meet_the_budget_and_replay() {
+fn two_workers_in_one_process_on_postgres_then_sql_and_ask_tell_on_it() {
     let server = PgServer::start();
     let url = server.database("threads");
-    let out = aquabot()
-        .arg("run")
-        .arg(repo().join(EXPERIMENT))
-        .args(["--episodes", "20", "--confirm", "0", "--workers", "2", "--db", &url])
-        .output()
-        .unwrap();
+    // The experiment as a user writes it for a shared study: the store is the database's URL.
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(repo().join(EXPERIMENT)).unwrap();
+    let task = repo().join("tasks/grasping.yaml");
+    let text = text
+        .replace("task: ../tasks/grasping.yaml", &format!("task: {}", task.display()))
+        .replace("store: ../runs/aquabot.db", &format!("store: {url}"));
+    let exp = dir.path().join("shared.yaml");
+    std::fs::write(&exp, text).unwrap();
+    let out =
+        aquabot().arg("run").arg(&exp).args(["--episodes", "20", "--confirm", "0", "--workers", "2"]).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let t = trials(Path::new(&url)).expect("the study exists");
     assert_budget_met(&t, 20);
     assert_eq!(t.iter().map(worker_of).collect::<BTreeSet<_>>().len(), 2);
     assert_replayable(&t, 20);
+
+    // Read-only SQL: the views answer, a write is refused (exit 2) and changes nothing.
+    let sql = |q: &str| aquabot().args(["sql", "--csv", "--db", &url, q]).output().unwrap();
+    let out = sql("SELECT study, complete, running FROM campaign_progress");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains(&format!("{STUDY},20,0")), "{:?}", out);
+    let out = sql("DELETE FROM aquabot_telemetry");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("read-only"), "{:?}", out);
+    let out = sql("SELECT COUNT(*) FROM aquabot_telemetry WHERE trial_id > 0");
+    assert!(!String::from_utf8_lossy(&out.stdout).contains("\n0\n"), "the write went through: {out:?}");
+
+    // A person with a stopwatch on the same database.
+    let ask = aquabot()
+        .args(["ask", "--db", &url, "--study", "by-hand", "--json", "--experiment"])
+        .arg(&exp)
+        .output()
+        .unwrap();
+    assert!(ask.status.success(), "{}", String::from_utf8_lossy(&ask.stderr));
+    let asked: serde_json::Value = serde_json::from_slice(&ask.stdout).unwrap();
+    assert_eq!(asked["trial"], 0);
+    let tell = aquabot()
+        .args(["tell", "--db", &url, "--study", "by-hand", "--trial", "0", "--value", "7.5"])
+        .output()
+        .unwrap();
+    assert!(tell.status.success(), "{}", String::from_utf8_lossy(&tell.stderr));
+    let out = sql("SELECT state, value FROM trial_summary WHERE study = 'by-hand'");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("COMPLETE,7.5"), "{out:?}");
 }

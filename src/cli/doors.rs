@@ -195,7 +195,8 @@ pub(crate) fn check(command: &Command) -> Result<(), CliError> {
 fn check_door(d: &Door) -> Result<(), String> {
     let path = d.path.as_path();
     // A PostgreSQL database named by URL is no file: its server says what is wrong with it.
-    if matches!(d.want, Want::Store { .. }) && path.to_str().is_some_and(aquabot_store::postgres::is_url) {
+    if matches!(d.want, Want::Store { .. } | Want::Sqlite) && path.to_str().is_some_and(aquabot_store::postgres::is_url)
+    {
         return Ok(());
     }
     match d.want {

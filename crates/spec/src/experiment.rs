@@ -36,7 +36,8 @@ pub struct ExperimentSpec {
     pub episodes: u32,
     #[serde(default)]
     pub seed: u64,
-    /// The SQLite store, relative to this file's folder (`aquabot run --db` overrides it).
+    /// The store: an SQLite file relative to this file's folder, or a PostgreSQL database as
+    /// `postgres://user@host:port/db` (`aquabot run --db` overrides it).
     #[serde(default = "store")]
     pub store: PathBuf,
     /// Replaces the task's policy for the whole campaign.

@@ -128,8 +128,14 @@ impl LoadedExperiment {
             .max_by_key(|n| n.lib)
     }
     /// The store path the experiment names, resolved against its folder.
+    /// The store the experiment names: its SQLite file resolved against the experiment's folder,
+    /// or a PostgreSQL URL (`postgres://...`) as written.
     pub fn store_path(&self) -> PathBuf {
-        self.experiment.resolve(&self.experiment.spec.store)
+        let store = &self.experiment.spec.store;
+        match store.to_str() {
+            Some(url) if url.starts_with("postgres://") || url.starts_with("postgresql://") => store.clone(),
+            _ => self.experiment.resolve(store),
+        }
     }
     /// The search space: the experiment's parameters, or [0.5, 3] on the task's speed dimensions.
     pub fn parameter_space(&self) -> Vec<Parameter> {

@@ -20,8 +20,11 @@ pub struct QueryResult {
     pub rows: Vec<Vec<Option<String>>>,
 }
 
-/// Runs one statement read-only against the store at `path`.
+/// Runs one statement read-only against the store at `path` (a file, or a PostgreSQL URL).
 pub async fn run_read_only(path: &Path, sql: &str) -> Result<QueryResult, StoreError> {
+    if let Some(url) = path.to_str().filter(|p| super::postgres::is_url(p)) {
+        return run_read_only_pg(url, sql).await;
+    }
     super::sqlite::require_file(path)?;
     // The user's own statement, however long it takes, is no warning: sqlx's slow-statement
     // log (stderr, after 1 s) is off.
@@ -45,6 +48,66 @@ pub async fn run_read_only(path: &Path, sql: &str) -> Result<QueryResult, StoreE
     let columns: Vec<String> =
         rows.first().map(|r| r.columns().iter().map(|c| c.name().to_string()).collect()).unwrap_or_default();
     let rows = rows.iter().map(row_text).collect();
+    Ok(QueryResult { columns, rows })
+}
+
+/// One statement in a READ ONLY transaction on PostgreSQL, rolled back. Each row comes back
+/// as PostgreSQL's own JSON of it (`row_to_json`), so every column type (enums, NUMERIC,
+/// TIMESTAMP) reads as text; the column order is the statement's, as the server describes it.
+async fn run_read_only_pg(url: &str, sql: &str) -> Result<QueryResult, StoreError> {
+    use sqlx::postgres::PgConnectOptions;
+    use sqlx::Executor;
+    let name = url.split('@').next_back().unwrap_or(url).to_string();
+    let opts: PgConnectOptions = url.parse().map_err(|source| StoreError::Open { path: name.clone(), source })?;
+    let mut conn = opts
+        .disable_statement_logging()
+        .connect()
+        .await
+        .map_err(|source| StoreError::Open { path: name.clone(), source })?;
+    let statement = sql.trim().trim_end_matches(';').to_string();
+    let result = async {
+        conn.execute("BEGIN READ ONLY").await?;
+        let columns: Vec<String> = conn
+            .describe(sqlx::SqlSafeStr::into_sql_str(sqlx::AssertSqlSafe(statement.clone())))
+            .await?
+            .columns()
+            .iter()
+            .map(|c| c.name().to_string())
+            .collect();
+        if columns.is_empty() {
+            // No rows to show (a SET, or a write, which the transaction refuses).
+            conn.execute(sqlx::AssertSqlSafe(statement.clone())).await?;
+            return Ok((columns, Vec::new()));
+        }
+        // A CTE holds a query or a write's RETURNING alike (the transaction refuses the write).
+        let wrapped = format!("WITH q AS ({statement}) SELECT row_to_json(q)::text FROM q");
+        let rows: Vec<String> = sqlx::query_scalar(sqlx::AssertSqlSafe(wrapped)).fetch_all(&mut conn).await?;
+        Ok::<_, sqlx::Error>((columns, rows))
+    }
+    .await;
+    let _ = conn.execute("ROLLBACK").await;
+    let _ = conn.close().await;
+    let (columns, rows) = result.map_err(|e| match &e {
+        sqlx::Error::Database(db) if db.code().as_deref() == Some("25006") => StoreError::Invalid(format!(
+            "`aquabot sql` is read-only and refused a statement that writes ({}); the database is unchanged",
+            db.message()
+        )),
+        _ => StoreError::Sql(e),
+    })?;
+    let rows = rows
+        .iter()
+        .map(|json| {
+            let row: serde_json::Map<String, serde_json::Value> = serde_json::from_str(json).unwrap_or_default();
+            columns
+                .iter()
+                .map(|c| match row.get(c) {
+                    None | Some(serde_json::Value::Null) => None,
+                    Some(serde_json::Value::String(s)) => Some(s.clone()),
+                    Some(v) => Some(v.to_string()),
+                })
+                .collect()
+        })
+        .collect();
     Ok(QueryResult { columns, rows })
 }
 
