@@ -262,9 +262,9 @@ fn two_workers_share_a_postgres_study_one_killed_and_optuna_reads_and_asks_it() 
 }
 
 /// Two workers in one process on a PostgreSQL study named by the experiment's own `store:`, then
-/// `aquabot sql` (read-only) and `ask`/`tell` on the same database.
+/// `aquabot sql` (read-only), `report` and `ask`/`tell` on the same database.
 #[test]
-fn two_workers_in_one_process_on_postgres_then_sql_and_ask_tell_on_it() {
+fn two_workers_in_one_process_on_postgres_then_sql_report_and_ask_tell_on_it() {
     let server = PgServer::start();
     let url = server.database("threads");
     // The experiment as a user writes it for a shared study: the store is the database's URL.
@@ -294,6 +294,13 @@ fn two_workers_in_one_process_on_postgres_then_sql_and_ask_tell_on_it() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("read-only"), "{:?}", out);
     let out = sql("SELECT COUNT(*) FROM aquabot_telemetry WHERE trial_id > 0");
     assert!(!String::from_utf8_lossy(&out.stdout).contains("\n0\n"), "the write went through: {out:?}");
+
+    // The report reads the database as it reads a file.
+    let out_dir = dir.path().join("report");
+    let report = aquabot().args(["report", "--db", &url, "--out"]).arg(&out_dir).output().unwrap();
+    assert!(report.status.success(), "{}", String::from_utf8_lossy(&report.stderr));
+    let md = std::fs::read_to_string(out_dir.join("report.md")).unwrap();
+    assert!(md.contains(STUDY) && md.contains("| 20 "), "{md}");
 
     // A person with a stopwatch on the same database.
     let ask = aquabot()

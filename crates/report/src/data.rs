@@ -8,7 +8,7 @@ use super::{mean_std, ReportError};
 use aquabot_spec::task::Policy;
 use aquabot_spec::{ExperimentSpec, TaskSpec};
 use aquabot_store::query::{studies, trial_extras};
-use aquabot_store::{confirm, Recommendation, SqliteStore, TrialRecord, TrialState, TrialStore};
+use aquabot_store::{confirm, AnyStore, Recommendation, TrialRecord, TrialState, TrialStore};
 
 /// One trial with what reports need beyond the optimiser's view of it.
 #[derive(Clone, Debug, PartialEq)]
@@ -166,7 +166,7 @@ impl Report {
 /// Reads every study of the store at `db`, opened read-only. Errors: a missing file, a file
 /// that is not an AquaBot store, a store with no study.
 pub async fn load(db: &Path) -> Result<Report, ReportError> {
-    let store = SqliteStore::open_read_only(db).await?;
+    let store = AnyStore::open_read_only(db).await?;
     let result = read_all(&store).await;
     store.close().await;
     let studies = result?;
@@ -176,7 +176,7 @@ pub async fn load(db: &Path) -> Result<Report, ReportError> {
     Ok(Report { db: db.to_path_buf(), studies })
 }
 
-async fn read_all(store: &SqliteStore) -> Result<Vec<StudyData>, ReportError> {
+async fn read_all(store: &AnyStore) -> Result<Vec<StudyData>, ReportError> {
     let mut out = Vec::new();
     for info in studies(store).await? {
         let records = store.trials(info.id).await?;

@@ -146,7 +146,14 @@ pub struct StudyInfo {
 
 /// Every study of the store, in creation order; an error naming the file if it is not an
 /// AquaBot store (an empty file, another SQLite database).
-pub async fn studies(store: &SqliteStore) -> Result<Vec<StudyInfo>, StoreError> {
+pub async fn studies(store: &super::AnyStore) -> Result<Vec<StudyInfo>, StoreError> {
+    match store {
+        super::AnyStore::Sqlite(s) => sqlite_studies(s).await,
+        super::AnyStore::Postgres(p) => p.studies().await,
+    }
+}
+
+async fn sqlite_studies(store: &SqliteStore) -> Result<Vec<StudyInfo>, StoreError> {
     let tables: i64 = sqlx::query_scalar(
         "SELECT COUNT(*) FROM sqlite_master WHERE type = 'table'
          AND name IN ('studies', 'trials', 'aquabot_studies', 'aquabot_trials', 'aquabot_events')",
@@ -179,7 +186,14 @@ pub struct TrialExtras {
 }
 
 /// [`TrialExtras`] of every trial of `study`, by trial_id.
-pub async fn trial_extras(store: &SqliteStore, study: StudyId) -> Result<BTreeMap<i64, TrialExtras>, StoreError> {
+pub async fn trial_extras(store: &super::AnyStore, study: StudyId) -> Result<BTreeMap<i64, TrialExtras>, StoreError> {
+    match store {
+        super::AnyStore::Sqlite(s) => sqlite_trial_extras(s, study).await,
+        super::AnyStore::Postgres(p) => p.trial_extras(study).await,
+    }
+}
+
+async fn sqlite_trial_extras(store: &SqliteStore, study: StudyId) -> Result<BTreeMap<i64, TrialExtras>, StoreError> {
     let mut out: BTreeMap<i64, TrialExtras> = BTreeMap::new();
     let policies = sqlx::query(
         "SELECT a.trial_id, a.policy_kind FROM aquabot_trials a JOIN trials t ON t.trial_id = a.trial_id
