@@ -62,13 +62,13 @@ fn assert_replayable(t: &[TrialRecord], budget: u64) {
 }
 
 #[test]
-fn two_workers_in_one_process_meet_the_budget_exactly_and_every_suggestion_replays() {
+fn three_workers_in_one_process_meet_the_budget_exactly_and_every_suggestion_replays() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("w.db");
     let out = aquabot()
         .arg("run")
         .arg(repo().join(EXPERIMENT))
-        .args(["--episodes", "24", "--confirm", "0", "--workers", "2", "--db"])
+        .args(["--episodes", "24", "--confirm", "0", "--workers", "3", "--db"])
         .arg(&db)
         .output()
         .unwrap();
@@ -76,8 +76,8 @@ fn two_workers_in_one_process_meet_the_budget_exactly_and_every_suggestion_repla
     let t = trials(&db).expect("the study exists");
     assert_budget_met(&t, 24);
     let workers: BTreeSet<String> = t.iter().map(worker_of).collect();
-    assert_eq!(workers.len(), 2, "trials were not shared by two workers: {workers:?}");
-    // The workers ran side by side: most trials were chosen while the other's was RUNNING.
+    assert_eq!(workers.len(), 3, "trials were not shared by three workers: {workers:?}");
+    // The workers ran side by side: most trials were chosen while another's was RUNNING.
     let pending = t.iter().filter(|t| t.system_attrs.contains_key("aquabot:pending")).count();
     assert!(pending >= 12, "only {pending} of 24 trials were chosen with another pending");
     assert_replayable(&t, 24);
@@ -261,10 +261,10 @@ fn two_workers_share_a_postgres_study_one_killed_and_optuna_reads_and_asks_it() 
     assert!(stdout.contains(&format!("asked {}", t.len())), "{stdout}");
 }
 
-/// Two workers in one process on a PostgreSQL study named by the experiment's own `store:`, then
-/// `aquabot sql` (read-only), `report` and `ask`/`tell` on the same database.
+/// Three workers in one process on a PostgreSQL study named by the experiment's own `store:`,
+/// then `aquabot sql` (read-only), `report` and `ask`/`tell` on the same database.
 #[test]
-fn two_workers_in_one_process_on_postgres_then_sql_report_and_ask_tell_on_it() {
+fn three_workers_in_one_process_on_postgres_then_sql_report_and_ask_tell_on_it() {
     let server = PgServer::start();
     let url = server.database("threads");
     // The experiment as a user writes it for a shared study: the store is the database's URL.
@@ -277,11 +277,11 @@ fn two_workers_in_one_process_on_postgres_then_sql_report_and_ask_tell_on_it() {
     let exp = dir.path().join("shared.yaml");
     std::fs::write(&exp, text).unwrap();
     let out =
-        aquabot().arg("run").arg(&exp).args(["--episodes", "20", "--confirm", "0", "--workers", "2"]).output().unwrap();
+        aquabot().arg("run").arg(&exp).args(["--episodes", "20", "--confirm", "0", "--workers", "3"]).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let t = trials(Path::new(&url)).expect("the study exists");
     assert_budget_met(&t, 20);
-    assert_eq!(t.iter().map(worker_of).collect::<BTreeSet<_>>().len(), 2);
+    assert_eq!(t.iter().map(worker_of).collect::<BTreeSet<_>>().len(), 3);
     assert_replayable(&t, 20);
 
     // Read-only SQL: the views answer, a write is refused (exit 2) and changes nothing.
