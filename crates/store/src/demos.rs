@@ -9,8 +9,6 @@ use sqlx::Row;
 use super::sqlite::now_text;
 use super::StoreError;
 
-static DEMO_MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations/demos");
-
 /// One recorded frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DemoFrame {
@@ -77,7 +75,7 @@ pub struct DemoStore {
 impl DemoStore {
     /// The newest schema migration this build knows.
     pub fn known_migration() -> i64 {
-        DEMO_MIGRATOR.iter().map(|m| m.version).max().unwrap_or(0)
+        super::migrators::newest(&super::migrators::DATASET)
     }
 
     pub async fn open(path: &Path, create: bool) -> Result<Self, StoreError> {
@@ -94,7 +92,7 @@ impl DemoStore {
         }
         super::file_kind::expect(path, super::Holds::Dataset).await?;
         let pool = super::sqlite::writer_pool(path, create).await?;
-        DEMO_MIGRATOR
+        super::migrators::DATASET
             .run(&pool)
             .await
             .map_err(|source| StoreError::Migrate { path: path.display().to_string(), source })?;

@@ -74,9 +74,10 @@ impl FileKind {
         if self.holds != want && self.holds != Holds::Nothing {
             return Some(Mismatch::Kind { holds: self.holds, want });
         }
+        use super::migrators::{newest, DATASET, TRIAL_STORE};
         let known = match want {
-            Holds::Dataset => super::demos::DemoStore::known_migration(),
-            _ => super::SqliteStore::known_migration(),
+            Holds::Dataset => newest(&DATASET),
+            _ => newest(&TRIAL_STORE),
         };
         self.newest_migration.filter(|v| *v > known).map(|version| Mismatch::Newer { version, known })
     }

@@ -8,6 +8,7 @@
 
 pub mod demos;
 pub mod file_kind;
+mod migrators;
 pub mod postgres;
 pub mod query;
 mod rows;

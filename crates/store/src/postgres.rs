@@ -12,7 +12,6 @@
 //! as Optuna's naive TIMESTAMP columns hold it), so workers whose clocks
 //! disagree still agree on which trials are stale.
 
-use std::collections::BTreeMap;
 use std::time::Duration;
 
 use sqlx::postgres::{PgConnectOptions, PgPool, PgPoolOptions};
@@ -23,8 +22,6 @@ use super::{
     Event, NewStudy, NewTrial, Recommendation, SpecText, StoreError, StudyId, TelemetryRow, TrialOutcome, TrialRecord,
     TrialRef, TrialState, TrialStore,
 };
-
-static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations/postgres");
 
 /// A trial store in a PostgreSQL database.
 #[derive(Clone, Debug)]
@@ -51,7 +48,10 @@ impl PgStore {
             .connect_with(opts)
             .await
             .map_err(|source| StoreError::Open { path: name.clone(), source })?;
-        MIGRATOR.run(&pool).await.map_err(|source| StoreError::Migrate { path: name.clone(), source })?;
+        super::migrators::POSTGRES
+            .run(&pool)
+            .await
+            .map_err(|source| StoreError::Migrate { path: name.clone(), source })?;
         Ok(PgStore { pool, name })
     }
 
@@ -73,61 +73,8 @@ impl PgStore {
         Ok(PgStore { pool, name })
     }
 
-    /// Every study, in creation order (a report's list); an error if AquaBot's tables are missing.
-    pub async fn studies(&self) -> Result<Vec<super::query::StudyInfo>, StoreError> {
-        let tables: i64 = sqlx::query_scalar(
-            "SELECT COUNT(*) FROM information_schema.tables WHERE table_schema = current_schema()
-             AND table_name IN ('studies', 'trials', 'aquabot_studies', 'aquabot_trials', 'aquabot_events')",
-        )
-        .fetch_one(&self.pool)
-        .await?;
-        if tables < 5 {
-            return Err(StoreError::Invalid(format!(
-                "`{}` is not an AquaBot store: it lacks the studies/trials/aquabot_* tables",
-                self.name
-            )));
-        }
-        let rows = sqlx::query(
-            "SELECT s.study_id, s.study_name, a.kind FROM studies s
-             LEFT JOIN aquabot_studies a ON a.study_id = s.study_id ORDER BY s.study_id",
-        )
-        .fetch_all(&self.pool)
-        .await?;
-        Ok(rows
-            .iter()
-            .map(|r| super::query::StudyInfo { id: StudyId(r.get::<i32, _>(0).into()), name: r.get(1), kind: r.get(2) })
-            .collect())
-    }
-
-    /// What a report needs of each trial of `study` beyond its record, by trial_id.
-    pub async fn trial_extras(&self, study: StudyId) -> Result<BTreeMap<i64, super::query::TrialExtras>, StoreError> {
-        let mut out: BTreeMap<i64, super::query::TrialExtras> = BTreeMap::new();
-        let policies = sqlx::query(
-            "SELECT a.trial_id, a.policy_kind FROM aquabot_trials a JOIN trials t ON t.trial_id = a.trial_id
-             WHERE t.study_id = $1",
-        )
-        .bind(study.0 as i32)
-        .fetch_all(&self.pool)
-        .await?;
-        for r in policies {
-            out.entry(r.get::<i32, _>(0).into()).or_default().policy_kind = r.get(1);
-        }
-        let kinds = sqlx::query(
-            "SELECT DISTINCT e.trial_id, o.value->>'kind' AS object_kind
-             FROM aquabot_events e JOIN trials t ON t.trial_id = e.trial_id,
-             jsonb_array_elements(CASE WHEN jsonb_typeof(e.detail::jsonb -> 'objects') = 'array'
-                                       THEN e.detail::jsonb -> 'objects' ELSE '[]'::jsonb END) o
-             WHERE t.study_id = $1 AND e.kind = $2 AND o.value->>'kind' IS NOT NULL
-             ORDER BY 1, 2",
-        )
-        .bind(study.0 as i32)
-        .bind(super::EventKind::Scene.as_str())
-        .fetch_all(&self.pool)
-        .await?;
-        for r in kinds {
-            out.entry(r.get::<i32, _>(0).into()).or_default().object_kinds.push(r.get(1));
-        }
-        Ok(out)
+    pub(crate) fn pool(&self) -> &PgPool {
+        &self.pool
     }
 
     /// The database, named without its password.

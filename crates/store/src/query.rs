@@ -11,7 +11,7 @@ use std::path::Path;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteRow};
 use sqlx::{Column, ConnectOptions, Connection, Row, TypeInfo, ValueRef};
 
-use super::{SqliteStore, StoreError, StudyId};
+use super::{PgStore, SqliteStore, StoreError, StudyId};
 
 /// The result of a query: column names and rows of display text (NULL as an empty cell).
 #[derive(Clone, Debug, PartialEq)]
@@ -149,7 +149,7 @@ pub struct StudyInfo {
 pub async fn studies(store: &super::AnyStore) -> Result<Vec<StudyInfo>, StoreError> {
     match store {
         super::AnyStore::Sqlite(s) => sqlite_studies(s).await,
-        super::AnyStore::Postgres(p) => p.studies().await,
+        super::AnyStore::Postgres(p) => pg_studies(p).await,
     }
 }
 
@@ -189,7 +189,7 @@ pub struct TrialExtras {
 pub async fn trial_extras(store: &super::AnyStore, study: StudyId) -> Result<BTreeMap<i64, TrialExtras>, StoreError> {
     match store {
         super::AnyStore::Sqlite(s) => sqlite_trial_extras(s, study).await,
-        super::AnyStore::Postgres(p) => p.trial_extras(study).await,
+        super::AnyStore::Postgres(p) => pg_trial_extras(p, study).await,
     }
 }
 
@@ -217,6 +217,63 @@ async fn sqlite_trial_extras(store: &SqliteStore, study: StudyId) -> Result<BTre
     .await?;
     for r in kinds {
         out.entry(r.get(0)).or_default().object_kinds.push(r.get(1));
+    }
+    Ok(out)
+}
+
+/// Every study, in creation order (a report's list); an error if AquaBot's tables are missing.
+async fn pg_studies(store: &PgStore) -> Result<Vec<StudyInfo>, StoreError> {
+    let tables: i64 = sqlx::query_scalar(
+        "SELECT COUNT(*) FROM information_schema.tables WHERE table_schema = current_schema()
+         AND table_name IN ('studies', 'trials', 'aquabot_studies', 'aquabot_trials', 'aquabot_events')",
+    )
+    .fetch_one(store.pool())
+    .await?;
+    if tables < 5 {
+        return Err(StoreError::Invalid(format!(
+            "`{}` is not an AquaBot store: it lacks the studies/trials/aquabot_* tables",
+            store.name()
+        )));
+    }
+    let rows = sqlx::query(
+        "SELECT s.study_id, s.study_name, a.kind FROM studies s
+         LEFT JOIN aquabot_studies a ON a.study_id = s.study_id ORDER BY s.study_id",
+    )
+    .fetch_all(store.pool())
+    .await?;
+    Ok(rows
+        .iter()
+        .map(|r| StudyInfo { id: StudyId(r.get::<i32, _>(0).into()), name: r.get(1), kind: r.get(2) })
+        .collect())
+}
+
+/// What a report needs of each trial of `study` beyond its record, by trial_id.
+async fn pg_trial_extras(store: &PgStore, study: StudyId) -> Result<BTreeMap<i64, TrialExtras>, StoreError> {
+    let mut out: BTreeMap<i64, TrialExtras> = BTreeMap::new();
+    let policies = sqlx::query(
+        "SELECT a.trial_id, a.policy_kind FROM aquabot_trials a JOIN trials t ON t.trial_id = a.trial_id
+         WHERE t.study_id = $1",
+    )
+    .bind(study.0 as i32)
+    .fetch_all(store.pool())
+    .await?;
+    for r in policies {
+        out.entry(r.get::<i32, _>(0).into()).or_default().policy_kind = r.get(1);
+    }
+    let kinds = sqlx::query(
+        "SELECT DISTINCT e.trial_id, o.value->>'kind' AS object_kind
+         FROM aquabot_events e JOIN trials t ON t.trial_id = e.trial_id,
+         jsonb_array_elements(CASE WHEN jsonb_typeof(e.detail::jsonb -> 'objects') = 'array'
+                                   THEN e.detail::jsonb -> 'objects' ELSE '[]'::jsonb END) o
+         WHERE t.study_id = $1 AND e.kind = $2 AND o.value->>'kind' IS NOT NULL
+         ORDER BY 1, 2",
+    )
+    .bind(study.0 as i32)
+    .bind(crate::EventKind::Scene.as_str())
+    .fetch_all(store.pool())
+    .await?;
+    for r in kinds {
+        out.entry(r.get::<i32, _>(0).into()).or_default().object_kinds.push(r.get(1));
     }
     Ok(out)
 }

@@ -17,8 +17,6 @@ use super::{
     TrialRecord, TrialRef, TrialState, TrialStore,
 };
 
-static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations");
-
 /// A trial store in one SQLite file.
 #[derive(Clone, Debug)]
 pub struct SqliteStore {
@@ -118,7 +116,7 @@ impl SqliteStore {
 
     /// The newest schema migration this build knows.
     pub fn known_migration() -> i64 {
-        MIGRATOR.iter().map(|m| m.version).max().unwrap_or(0)
+        super::migrators::newest(&super::migrators::TRIAL_STORE)
     }
 
     async fn connect(path: &Path, create: bool) -> Result<Self, StoreError> {
@@ -127,7 +125,7 @@ impl SqliteStore {
         // Workers started together may migrate a new store at once: SQLite's migrator takes no
         // lock, so the one that finds a migration applied under it reads the list again.
         let mut tries = 0;
-        while let Err(source) = MIGRATOR.run(&pool).await {
+        while let Err(source) = super::migrators::TRIAL_STORE.run(&pool).await {
             tries += 1;
             if tries == 5 {
                 return Err(StoreError::Migrate { path: path.display().to_string(), source });
