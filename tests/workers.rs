@@ -21,7 +21,7 @@ const STUDY: &str = "grasping_self_learning_expert";
 /// file read-only, or a PostgreSQL database by URL.
 fn trials(db: &Path) -> Option<Vec<TrialRecord>> {
     rt().block_on(async {
-        let store = match db.to_str().filter(|d| aquabot_store::postgres::is_url(d)) {
+        let store = match aquabot_store::postgres::url_of(db) {
             Some(url) => AnyStore::Postgres(PgStore::open(url).await.ok()?),
             None => AnyStore::Sqlite(SqliteStore::open_read_only(db).await.ok()?),
         };

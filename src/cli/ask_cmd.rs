@@ -25,7 +25,7 @@ async fn ask_inner(args: &AskArgs) -> Result<String, CliError> {
     use aquabot_optim::study::{build_optimizer, param_values, spec_text, trial_attrs};
     use aquabot_store::{NewStudy, NewTrial, TrialStore};
     let fail = CliError::failed;
-    let exists = args.db.is_file() || args.db.to_str().is_some_and(aquabot_store::postgres::is_url);
+    let exists = args.db.is_file() || aquabot_store::postgres::url_of(&args.db).is_some();
     if !exists && args.experiment.is_none() {
         return Err(CliError::bad(format!(
             "{} does not exist: create the study with --experiment FILE",

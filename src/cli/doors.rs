@@ -195,8 +195,7 @@ pub(crate) fn check(command: &Command) -> Result<(), CliError> {
 fn check_door(d: &Door) -> Result<(), String> {
     let path = d.path.as_path();
     // A PostgreSQL database named by URL is no file: its server says what is wrong with it.
-    if matches!(d.want, Want::Store { .. } | Want::Sqlite) && path.to_str().is_some_and(aquabot_store::postgres::is_url)
-    {
+    if matches!(d.want, Want::Store { .. } | Want::Sqlite) && aquabot_store::postgres::url_of(path).is_some() {
         return Ok(());
     }
     match d.want {

@@ -32,7 +32,7 @@ pub enum AnyStore {
 impl AnyStore {
     /// Opens (an SQLite file: creating) the store `arg` names and applies its migrations.
     pub async fn open(arg: &std::path::Path) -> Result<Self, StoreError> {
-        match arg.to_str().filter(|a| postgres::is_url(a)) {
+        match postgres::url_of(arg) {
             Some(url) => Ok(AnyStore::Postgres(PgStore::open(url).await?)),
             None => Ok(AnyStore::Sqlite(SqliteStore::open(arg).await?)),
         }
@@ -41,7 +41,7 @@ impl AnyStore {
     /// Opens the store `arg` names for reading only (a report): an SQLite file read-only, a
     /// PostgreSQL database in read-only transactions, neither migrated.
     pub async fn open_read_only(arg: &std::path::Path) -> Result<Self, StoreError> {
-        match arg.to_str().filter(|a| postgres::is_url(a)) {
+        match postgres::url_of(arg) {
             Some(url) => Ok(AnyStore::Postgres(PgStore::open_read_only(url).await?)),
             None => Ok(AnyStore::Sqlite(SqliteStore::open_read_only(arg).await?)),
         }
@@ -49,7 +49,7 @@ impl AnyStore {
 
     /// Opens the store `arg` names, which must exist already (an SQLite file is not created).
     pub async fn open_existing(arg: &std::path::Path) -> Result<Self, StoreError> {
-        match arg.to_str().filter(|a| postgres::is_url(a)) {
+        match postgres::url_of(arg) {
             Some(url) => Ok(AnyStore::Postgres(PgStore::open(url).await?)),
             None => Ok(AnyStore::Sqlite(SqliteStore::open_existing(arg).await?)),
         }

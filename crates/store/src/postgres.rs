@@ -31,9 +31,9 @@ pub struct PgStore {
     name: String,
 }
 
-/// Whether a `--db` argument names a PostgreSQL database rather than an SQLite file.
-pub fn is_url(arg: &str) -> bool {
-    arg.starts_with("postgres://") || arg.starts_with("postgresql://")
+/// The PostgreSQL URL a `--db` argument is, if it is one rather than an SQLite file's path.
+pub fn url_of(arg: &std::path::Path) -> Option<&str> {
+    arg.to_str().filter(|a| a.starts_with("postgres://") || a.starts_with("postgresql://"))
 }
 
 impl PgStore {
@@ -232,7 +232,7 @@ impl PgStore {
 }
 
 /// `url` with its password replaced by `***`.
-fn redact(url: &str) -> String {
+pub(crate) fn redact(url: &str) -> String {
     match (url.find("://"), url.rfind('@')) {
         (Some(scheme), Some(at)) if at > scheme => {
             let creds = &url[scheme + 3..at];

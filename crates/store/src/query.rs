@@ -22,7 +22,7 @@ pub struct QueryResult {
 
 /// Runs one statement read-only against the store at `path` (a file, or a PostgreSQL URL).
 pub async fn run_read_only(path: &Path, sql: &str) -> Result<QueryResult, StoreError> {
-    if let Some(url) = path.to_str().filter(|p| super::postgres::is_url(p)) {
+    if let Some(url) = super::postgres::url_of(path) {
         return run_read_only_pg(url, sql).await;
     }
     super::sqlite::require_file(path)?;
@@ -57,7 +57,7 @@ pub async fn run_read_only(path: &Path, sql: &str) -> Result<QueryResult, StoreE
 async fn run_read_only_pg(url: &str, sql: &str) -> Result<QueryResult, StoreError> {
     use sqlx::postgres::PgConnectOptions;
     use sqlx::Executor;
-    let name = url.split('@').next_back().unwrap_or(url).to_string();
+    let name = super::postgres::redact(url);
     let opts: PgConnectOptions = url.parse().map_err(|source| StoreError::Open { path: name.clone(), source })?;
     let mut conn = opts
         .disable_statement_logging()

@@ -438,7 +438,14 @@ where
         gave_up: AtomicBool::new(false),
         asking: tokio::sync::Mutex::new(()),
     };
-    let mut interrupted = campaign.run_workers(&Phase::Learn, progress).await?;
+    // Each worker's robot and clock, built once: a vehicle is not connected again to confirm.
+    let mut seats = (0..opts.workers.max(1))
+        .map(|_| {
+            // Simulated time for the simulator; a real vehicle moves on the wall clock.
+            Ok(Seat { robot: robots.build()?, clock: RobotClock::for_robots(robots.time_base(), opts.pace) })
+        })
+        .collect::<Result<Vec<_>, EngineError>>()?;
+    let mut interrupted = campaign.run_workers(&Phase::Learn, &mut seats, progress).await?;
 
     // Self-learning ends with what to run now, and (when asked) its confirmation against base.
     let mut recommendation = None;
@@ -448,7 +455,8 @@ where
         let pairs = opts.confirm.or(e.confirm.as_ref().map(|c| c.episodes)).unwrap_or(0);
         if let (Some(rec), true) = (&recommendation, pairs > 0) {
             progress.note(&format!("confirming the recommendation: {pairs} episodes at it and {pairs} at base speed"));
-            interrupted = campaign.run_workers(&Phase::Confirm { rec: rec.clone(), pairs }, progress).await?;
+            let phase = Phase::Confirm { rec: rec.clone(), pairs };
+            interrupted = campaign.run_workers(&phase, &mut seats, progress).await?;
         }
     }
     let history = store.trials(study).await?;
@@ -574,6 +582,12 @@ fn worker_name(k: u32) -> String {
 /// How often a worker with nothing to start looks at the study again.
 const WAIT_POLL: std::time::Duration = std::time::Duration::from_millis(200);
 
+/// What one worker runs its episodes on, for the whole campaign.
+struct Seat {
+    robot: Box<dyn aquabot_robot::Robot>,
+    clock: RobotClock,
+}
+
 /// A campaign as its workers share it: what every trial is recorded and run with.
 struct Campaign<'a, S> {
     store: &'a S,
@@ -619,13 +633,17 @@ impl Progress for Forward {
 }
 
 impl<S: TrialStore + Clone + 'static> Campaign<'_, S> {
-    /// Runs `phase` on `opts.workers` workers: one on this task, or each on a thread of its own
-    /// (so episodes run side by side on the cores) in this runtime. Returns whether it was
+    /// Runs `phase` on a worker per seat: one on this task, or each on a thread of its own (so
+    /// episodes run side by side on the cores) in this runtime. Returns whether it was
     /// interrupted; the first worker's error, once every worker has stopped.
-    async fn run_workers(&self, phase: &Phase, progress: &mut dyn Progress) -> Result<bool, EngineError> {
-        let n = self.opts.workers.max(1);
-        if n == 1 {
-            return self.worker(0, phase, progress).await;
+    async fn run_workers(
+        &self,
+        phase: &Phase,
+        seats: &mut [Seat],
+        progress: &mut dyn Progress,
+    ) -> Result<bool, EngineError> {
+        if let [seat] = seats {
+            return self.worker(0, phase, seat, progress).await;
         }
         let handle = tokio::runtime::Handle::current();
         if handle.runtime_flavor() != tokio::runtime::RuntimeFlavor::MultiThread {
@@ -635,11 +653,11 @@ impl<S: TrialStore + Clone + 'static> Campaign<'_, S> {
             std::thread::scope(|scope| {
                 let (tx, rx) = std::sync::mpsc::channel();
                 let mut workers = Vec::new();
-                for k in 0..n {
+                for (k, seat) in (0u32..).zip(seats.iter_mut()) {
                     let (tx, handle) = (tx.clone(), handle.clone());
                     let worker =
                         std::thread::Builder::new().name(format!("worker-{k}")).spawn_scoped(scope, move || {
-                            let r = handle.block_on(self.worker(k, phase, &mut Forward(tx)));
+                            let r = handle.block_on(self.worker(k, phase, seat, &mut Forward(tx)));
                             if r.is_err() {
                                 self.gave_up.store(true, Ordering::Relaxed);
                             }
@@ -680,16 +698,20 @@ impl<S: TrialStore + Clone + 'static> Campaign<'_, S> {
     /// One worker: looks at the study, claims the next trial it needs (if no other worker has
     /// started one since it looked), runs it, until the phase is over. Trials whose worker
     /// stopped beating are marked FAIL/aborted on the way. Returns whether it was interrupted.
-    async fn worker(&self, k: u32, phase: &Phase, progress: &mut dyn Progress) -> Result<bool, EngineError> {
+    async fn worker(
+        &self,
+        k: u32,
+        phase: &Phase,
+        seat: &mut Seat,
+        progress: &mut dyn Progress,
+    ) -> Result<bool, EngineError> {
         let me = serde_json::json!(worker_name(k));
         let mut optimizer = build_optimizer(self.exp, self.seed, self.budget, self.opts.optimizer, self.opts.variant);
         let mut grid = GridSearch {
             points: self.arms.iter().map(|a| (a.label.clone().unwrap_or_default(), a.params.clone())).collect(),
             per_point: self.per_setting,
         };
-        let mut robot = self.robots.build()?;
-        // Simulated time for the simulator; a real vehicle moves on the wall clock.
-        let mut clock = RobotClock::for_robots(self.robots.time_base(), self.opts.pace);
+        let Seat { robot, clock } = seat;
         let mut consecutive_failures = 0;
         loop {
             if self.stop.load(Ordering::Relaxed) {
@@ -733,7 +755,7 @@ impl<S: TrialStore + Clone + 'static> Campaign<'_, S> {
             // Another worker started a trial since this one looked: look again.
             let Some(trial) = self.store.claim_trial(self.study, job.number, &new).await? else { continue };
             drop(asking);
-            let outcome = self.run(trial, &job, &setting, robot.as_mut(), &mut clock, progress).await?;
+            let outcome = self.run(trial, &job, &setting, robot.as_mut(), clock, progress).await?;
             if outcome.0 == Outcome::Interrupted {
                 return Ok(true);
             }
