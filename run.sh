@@ -27,9 +27,13 @@ fi
 #  6. trash sorting: the object classifier from frames of held objects, the grasp policy by the
 #     same pipeline, the expert and BC per category (Table II);
 #  7. the action-horizon ablation on a policy trained to predict 8 actions (Table IV);
+#     the other decoders (Diffusion Policy, ACT) and an MLP beside them, trained the paper's way
+#     on the grasping demonstrations alone (Table I's rows, Table IV's DP column), and a
+#     diffusion grasp policy for sorting (Table II);
 #  8. `aquabot report`: every table and figure into runs/report;
-#  9. rescue retrieval by the same pipeline (Table III) and the learned grasping speed carried
-#     over to sorting and rescue (Table V), then the report again.
+#  9. rescue retrieval by the same pipeline, and a diffusion policy on its dataset (Table III),
+#     and the learned grasping speed carried over to sorting and rescue (Table V), then the
+#     report again.
 # Rerunning resumes each campaign; a campaign whose budget is met only prints its summary.
 
 # bc_pipeline TASK NAME STAGE_TIMEOUT ROUNDS...: demos, training, then DAgger rounds, each
@@ -100,11 +104,39 @@ if [ ! -f runs/checkpoints/grasping_ah8.safetensors ]; then
   mv runs/checkpoints/grasping_ah8.partial.safetensors runs/checkpoints/grasping_ah8.safetensors
 fi
 "$AQUABOT" run experiments/action_horizon_ablation.yaml
+
+# train_decoder TASK NAME TRAIN-ARGS...: a checkpoint of another decoder on the task's dataset
+# (runs/demos/TASK.db), into runs/checkpoints/NAME.safetensors, skipped when that exists.
+train_decoder() {
+  local task=$1 name=$2
+  shift 2
+  local out=runs/checkpoints/$name.safetensors partial=runs/checkpoints/$name.partial.safetensors
+  [ -f "$out" ] && return 0
+  "$AQUABOT" train --task "tasks/$task.yaml" --dataset "runs/demos/$task.db" "$@" --out "$partial"
+  mv "$partial" "$out"
+}
+# Table I's decoders, each on the 100 demonstrations alone (no DAgger), 4 epochs (a DAgger round's
+# budget; the diffusion U-Net makes an epoch cost 2.7x the MLP's), seed 0: Diffusion Policy
+# predicts 16 steps (the original's) and executes 8, ACT a 2 s chunk of 20.
+demos_only=(--demonstrations-only --epochs 4)
+train_decoder grasping grasping_demos_mlp "${demos_only[@]}" --decoder mlp
+train_decoder grasping grasping_demos_diffusion "${demos_only[@]}" --decoder diffusion --action-horizon 16
+train_decoder grasping grasping_demos_act "${demos_only[@]}" --decoder act --action-horizon 20
+train_decoder grasping grasping_demos_diffusion_continuous "${demos_only[@]}" --decoder diffusion \
+  --action-horizon 16 --gripper continuous
+"$AQUABOT" run experiments/decoder_comparison.yaml
+"$AQUABOT" run experiments/decoder_gripper.yaml
+"$AQUABOT" run experiments/action_horizon_ablation_dp.yaml
+# Table II's diffusion grasp, on the dataset sorting's pipeline grew (DAgger labels included).
+train_decoder trash_sorting trash_sorting_diffusion --decoder diffusion --action-horizon 16
+"$AQUABOT" run experiments/sorting_evaluation_dp.yaml
 "$AQUABOT" report --db runs/aquabot.db --out runs/report
 
 # Rescue retrieval: its drag alone takes the expert about 30 s, so DAgger stages run 45 s; its
 # episodes are long (~450 samples each), so fewer DAgger episodes and epochs.
 bc_pipeline tasks/rescue_retrieval.yaml rescue_retrieval 45 30:2
 "$AQUABOT" run experiments/rescue_evaluation.yaml
+train_decoder rescue_retrieval rescue_retrieval_diffusion --decoder diffusion --action-horizon 16
+"$AQUABOT" run experiments/rescue_evaluation_dp.yaml
 "$AQUABOT" run experiments/speed_transfer.yaml
 "$AQUABOT" report --db runs/aquabot.db --out runs/report

@@ -8,19 +8,24 @@ mod common;
 use aquabot_store::demos::DemoStore;
 use common::*;
 
+/// `aquabot demos collect` of `episodes` expert demonstrations of `task` from `seed` into `db`.
+fn collect(task: &std::path::Path, episodes: u32, seed: u64, db: &std::path::Path) {
+    let out = aquabot()
+        .args(["demos", "collect", "--task"])
+        .arg(task)
+        .args(["--episodes", &episodes.to_string(), "--seed", &seed.to_string(), "--out"])
+        .arg(db)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
 #[test]
 fn collected_demos_have_frames_and_actions_at_their_rates_and_replay_closely() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("d.db");
     let task = repo().join("tasks/grasping.yaml");
-    let out = aquabot()
-        .args(["demos", "collect", "--task"])
-        .arg(&task)
-        .args(["--episodes", "3", "--seed", "5", "--out"])
-        .arg(&db)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    collect(&task, 3, 5, &db);
     let (episodes, frames, steps) = rt().block_on(async {
         let store = DemoStore::open(&db, false).await.unwrap();
         let eps = store.episodes().await.unwrap();
@@ -86,14 +91,7 @@ fn a_policy_trained_on_demos_runs_in_episodes_and_campaigns() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("d.db");
     let task = repo().join("tasks/grasping.yaml");
-    let out = aquabot()
-        .args(["demos", "collect", "--task"])
-        .arg(&task)
-        .args(["--episodes", "3", "--seed", "9", "--out"])
-        .arg(&db)
-        .output()
-        .unwrap();
-    assert!(out.status.success());
+    collect(&task, 3, 9, &db);
     let ckpt = dir.path().join("grasping.safetensors");
     let out = aquabot()
         .args(["train", "--task"])
@@ -422,4 +420,78 @@ fn randomised_demonstrations_draw_their_world_per_episode_and_say_so() {
     assert!(success && dev < 0.15, "replay: success {success}, drifted {dev:.3} m from the recording");
     drawn.dedup();
     assert_eq!(drawn.len(), episodes.len(), "each episode draws its own world: {drawn:?}");
+}
+
+#[test]
+fn diffusion_and_act_policies_train_run_and_are_recorded_as_their_decoder() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("d.db");
+    let task = repo().join("tasks/grasping.yaml");
+    collect(&task, 3, 9, &db);
+    let train = |decoder: &str, horizon: &str, out: &str| {
+        aquabot()
+            .args(["train", "--task"])
+            .arg(&task)
+            .arg("--dataset")
+            .arg(&db)
+            .arg("--out")
+            .arg(dir.path().join(out))
+            .args(["--decoder", decoder, "--action-horizon", horizon])
+            .args(["--epochs", "1", "--max-steps-per-epoch", "2"])
+            .output()
+            .unwrap()
+    };
+    // A diffusion U-Net halves the time axis twice: its horizon must divide by 4.
+    let bad = train("diffusion", "6", "bad.safetensors");
+    let err = String::from_utf8_lossy(&bad.stderr).to_string();
+    assert_eq!(bad.status.code(), Some(2), "{err}");
+    assert!(err.contains("training.action_horizon") && err.contains("multiple of 4"), "{err}");
+    assert!(!dir.path().join("bad.safetensors").exists());
+    for (decoder, horizon, file) in [("diffusion", "16", "dp.safetensors"), ("act", "8", "act.safetensors")] {
+        let out = train(decoder, horizon, file);
+        assert!(out.status.success(), "{decoder}: {}", String::from_utf8_lossy(&out.stderr));
+        let net = aquabot_bc::bc::BcNet::load(&dir.path().join(file), tch::Device::Cpu).unwrap();
+        assert_eq!(net.config.decoder.name(), decoder);
+        assert_eq!(net.config.action_horizon.to_string(), horizon);
+    }
+    // One episode each: diffusion executing 8 of its 16, ACT temporally ensembled.
+    std::fs::write(
+        dir.path().join("eval.yaml"),
+        format!(
+            "name: decoders_test\nkind: evaluate\ntask: {}\nepisodes: 1\nseed: 4\nstore: e.db\nvariants:\n\
+             \x20 - {{name: dp, policy: {{kind: bc, checkpoint: dp.safetensors, action_horizon: 8, diffusion_steps: 4}}}}\n\
+             \x20 - {{name: act, policy: {{kind: bc, checkpoint: act.safetensors, temporal_ensemble: 0.01}}}}\n",
+            task.display()
+        ),
+    )
+    .unwrap();
+    let out = aquabot().arg("run").arg(dir.path().join("eval.yaml")).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let rows = rt().block_on(async {
+        aquabot_store::query::run_read_only(
+            &dir.path().join("e.db"),
+            "SELECT a.variant, s.value_json FROM aquabot_trials a JOIN trial_system_attributes s \
+             ON s.trial_id = a.trial_id AND s.key = 'aquabot:decoder' ORDER BY a.variant",
+        )
+        .await
+        .unwrap()
+        .rows
+    });
+    let got: Vec<(String, String)> =
+        rows.into_iter().map(|r| (r[0].clone().unwrap_or_default(), r[1].clone().unwrap_or_default())).collect();
+    assert_eq!(got, [("act".into(), "\"act\"".into()), ("dp".into(), "\"diffusion\"".into())]);
+}
+
+#[test]
+fn bench_train_reports_each_decoders_throughput_beside_a_reference() {
+    let out = aquabot().args(["bench", "train", "--steps", "1", "--batch", "8", "--json"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["reference_gflops"].as_f64().is_some_and(|g| g > 0.0), "{v}");
+    for d in ["mlp", "diffusion", "act"] {
+        let r = &v["decoders"][d];
+        assert!(r["samples_per_s"].as_f64().is_some_and(|s| s > 0.0), "{d}: {r}");
+        assert!(r["images_per_s"].as_f64() > r["samples_per_s"].as_f64(), "{d}: two cameras a sample: {r}");
+    }
+    assert_eq!(v["decoders"]["diffusion"]["action_horizon"], 16);
 }

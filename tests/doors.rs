@@ -119,6 +119,7 @@ const ROWS: &[Row] = &[
     row("bench localisation", "bench localisation --fixes 1 --task @", "--task", Kind::Task),
     row("bench mavlink", "bench mavlink --seconds 1 --task @", "--task", Kind::Task),
     row("bench engine", "bench engine --episodes 1 --task @", "--task", Kind::Task),
+    row("bench train", "bench train --steps 1 --task @", "--task", Kind::Task),
     row("bench workers", "bench workers --episodes 1 --experiment @", "--experiment", Kind::Experiment),
     row(
         "bench self-learning",

@@ -151,7 +151,8 @@ pub(crate) fn doors(command: &Command) -> Vec<Door> {
             BenchCommand::Sim { task: t, .. }
             | BenchCommand::Localisation { task: t, .. }
             | BenchCommand::Mavlink { task: t, .. }
-            | BenchCommand::Engine { task: t, .. } => d.push(Some(door("--task", t, task))),
+            | BenchCommand::Engine { task: t, .. }
+            | BenchCommand::Train { task: t, .. } => d.push(Some(door("--task", t, task))),
             BenchCommand::Workers { experiment: e, .. } => d.push(Some(door("--experiment", e, experiment))),
             BenchCommand::SelfLearning { experiment: e, db, .. } => {
                 d.push(Some(door("--experiment", e, experiment)));

@@ -473,12 +473,29 @@ pub(crate) enum BenchCommand {
         db: Option<PathBuf>,
     },
     /// One BC inference step at the paper's size (two cameras at 224, ResNet-18 trunk, obs
-    /// horizon 2) and at the CPU default (keys paper_step_ms, default_step_ms).
+    /// horizon 2) and at the CPU default (keys paper_step_ms, default_step_ms), and with the
+    /// diffusion and ACT decoders (diffusion_step_ms, act_step_ms, and their paper_ sizes).
     Policy {
         #[arg(long)]
         json: bool,
         #[arg(long, default_value_t = 30)]
         steps: usize,
+    },
+    /// BC training throughput at the grasping task's CPU default, per decoder: samples and
+    /// camera frames per second of forward, backward and update, the batch's making apart, and
+    /// a 512x512 matrix product's GFLOP/s from the same run to read them against (keys
+    /// reference_gflops, and per decoder samples_per_s, images_per_s, step_ms, data_ms).
+    Train {
+        #[arg(long)]
+        json: bool,
+        /// Timed optimiser steps per decoder.
+        #[arg(long, default_value_t = 10)]
+        steps: usize,
+        #[arg(long, default_value_t = 32)]
+        batch: usize,
+        /// The task whose `training` network is measured.
+        #[arg(long, default_value = "tasks/grasping.yaml")]
+        task: PathBuf,
     },
     /// Pool-camera localisation on sim renders of both pool cameras over a trajectory: position
     /// RMSE against ground truth and time per fix on one core (keys rmse_m, fix_ms).
@@ -789,6 +806,16 @@ pub struct TrainArgs {
     /// Overrides the task's `training.action_horizon`.
     #[arg(long)]
     pub action_horizon: Option<u32>,
+    /// Overrides the task's `training.decoder` (its `diffusion` or `act` settings apply).
+    #[arg(long, value_parser = ["mlp", "diffusion", "act"])]
+    pub decoder: Option<String>,
+    /// Overrides the task's `training.gripper`: `buttons` (logits) or `continuous` (the paper's).
+    #[arg(long, value_parser = ["buttons", "continuous"])]
+    pub gripper: Option<String>,
+    /// Train on the dataset's demonstrations alone, leaving its DAgger episodes out (BC the
+    /// paper's way).
+    #[arg(long)]
+    pub demonstrations_only: bool,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Cap the optimiser steps per epoch (quick runs).

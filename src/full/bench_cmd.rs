@@ -94,7 +94,8 @@ pub fn bench_optimisers(trials: i64, seeds: u64, methods: Option<String>, json: 
 
 pub fn bench_policy(steps: usize, json: bool) -> CliResult {
     use aquabot_bc::bc::{cpu_has_bf16, prefers_bf16, BcConfig};
-    use aquabot_bench::policy::step_ms as bench_step_ms;
+    use aquabot_bench::policy::{step_ms as bench_step_ms, with_decoder};
+    use aquabot_spec::task::Decoder;
     // Each size as the `bc` policy runs it here (bf16 encoders where that is faster), and fp32.
     let (paper_cfg, default_cfg) = (BcConfig::paper(), BcConfig::cpu());
     let paper_fp32 = bench_step_ms(paper_cfg.clone(), steps, false);
@@ -107,6 +108,14 @@ pub fn bench_policy(steps: usize, json: bool) -> CliResult {
     };
     let (paper, paper_precision) = pick(&paper_cfg, paper_fp32, paper_bf16);
     let (default, default_precision) = pick(&default_cfg, default_fp32, default_bf16);
+    // The other decoders as the policy runs them (the encoders' precision picked the same way).
+    let as_run = |cfg: BcConfig, n: usize| bench_step_ms(cfg.clone(), n, prefers_bf16(&cfg));
+    // The paper-size diffusion policy takes seconds a step on two cores: fewer steps of it.
+    let diffusion = as_run(with_decoder(default_cfg.clone(), Decoder::Diffusion, false), steps);
+    let diffusion_paper = as_run(with_decoder(paper_cfg.clone(), Decoder::Diffusion, true), steps.clamp(1, 5));
+    let act = as_run(with_decoder(default_cfg.clone(), Decoder::Act, false), steps);
+    let act_paper = as_run(with_decoder(paper_cfg.clone(), Decoder::Act, true), steps);
+    let ddim = aquabot_spec::task::DiffusionSettings::default().inference_steps;
     if json {
         println!(
             "{}",
@@ -119,6 +128,13 @@ pub fn bench_policy(steps: usize, json: bool) -> CliResult {
                 "default_bf16_step_ms": default_bf16,
                 "paper_precision": paper_precision,
                 "default_precision": default_precision,
+                "diffusion_step_ms": diffusion,
+                "paper_diffusion_step_ms": diffusion_paper,
+                "diffusion_ddim_steps": ddim,
+                "diffusion_horizon": aquabot_bench::policy::DIFFUSION_HORIZON,
+                "act_step_ms": act,
+                "paper_act_step_ms": act_paper,
+                "act_chunk": aquabot_bench::policy::ACT_CHUNK,
                 "threads": tch::get_num_threads(),
             })
         );
@@ -132,11 +148,101 @@ pub fn bench_policy(steps: usize, json: bool) -> CliResult {
         t.add_row([paper_name, "bf16".into(), ms(paper_bf16), "<= 30 ms".into()]);
         t.add_row([default_name.clone(), "fp32".into(), ms(Some(default_fp32)), String::new()]);
         t.add_row([default_name, "bf16".into(), ms(default_bf16), String::new()]);
+        let h = aquabot_bench::policy::DIFFUSION_HORIZON;
+        t.add_row([
+            format!("CPU default, diffusion (horizon {h}, {ddim} DDIM steps)"),
+            "as run".into(),
+            ms(Some(diffusion)),
+            String::new(),
+        ]);
+        t.add_row([
+            format!("paper trunk, diffusion at the original's U-Net ({ddim} DDIM steps)"),
+            "as run".into(),
+            ms(Some(diffusion_paper)),
+            String::new(),
+        ]);
+        let c = aquabot_bench::policy::ACT_CHUNK;
+        t.add_row([format!("CPU default, ACT (chunk {c})"), "as run".into(), ms(Some(act)), String::new()]);
+        t.add_row([
+            format!("paper trunk, ACT at the original's transformer (chunk {c})"),
+            "as run".into(),
+            ms(Some(act_paper)),
+            String::new(),
+        ]);
         println!("{t}");
         println!(
             "(one 10 Hz step: the newest frame per camera encoded, the earlier one from the cache; CPU, {} threads. \
              The bc policy runs the paper size in {paper_precision} ({paper:.1} ms) and the CPU default in \
              {default_precision} ({default:.1} ms) here; bf16 is measured only where the CPU computes it natively)",
+            tch::get_num_threads()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn bench_train(task: &Path, steps: usize, batch: usize, json: bool) -> CliResult {
+    use aquabot_bc::bc_train::TrainConfig;
+    use aquabot_spec::task::Decoder;
+    let task = aquabot_spec::load_task(task).map_err(|e| CliError::BadInput(e.to_string()))?;
+    let settings = &task.spec.training;
+    let base = TrainConfig::from_spec(settings, 0).net;
+    let reference_before = aquabot_bench::train::reference_gflops();
+    let mut rows = Vec::new();
+    for d in [Decoder::Mlp, Decoder::Diffusion, Decoder::Act] {
+        let r = aquabot_bench::train::throughput(&base, d, batch, settings.window as usize, steps)
+            .map_err(CliError::failed)?;
+        rows.push(r);
+    }
+    // The host's speed before and after, so a figure taken while it changed shows it.
+    let reference_after = aquabot_bench::train::reference_gflops();
+    if json {
+        let per: serde_json::Map<String, serde_json::Value> =
+            rows.iter().map(|r| (r.decoder.to_string(), serde_json::to_value(r).unwrap_or_default())).collect();
+        println!(
+            "{}",
+            serde_json::json!({
+                "reference_gflops": reference_before,
+                "reference_gflops_after": reference_after,
+                "batch": batch,
+                "window": settings.window,
+                "image": base.image,
+                "encoder_width": base.width,
+                "threads": tch::get_num_threads(),
+                "samples_per_s": rows.first().map(|r| r.samples_per_s),
+                "decoders": per,
+            })
+        );
+    } else {
+        let mut t = comfy_table::Table::new();
+        t.set_header([
+            "decoder",
+            "chunk",
+            "samples/s",
+            "frames/s",
+            "with data (samples/s)",
+            "step (ms)",
+            "batch making (ms)",
+        ]);
+        for r in &rows {
+            t.add_row([
+                r.decoder.to_string(),
+                r.action_horizon.to_string(),
+                format!("{:.1}", r.samples_per_s),
+                format!("{:.1}", r.images_per_s),
+                format!("{:.1}", r.samples_per_s_with_data),
+                format!("{:.1}", r.step_ms),
+                format!("{:.1}", r.data_ms),
+            ]);
+        }
+        println!("{t}");
+        println!(
+            "({}: trunk width {} at {}x{}, batch {batch} in clips of {}, median of {steps} steps; CPU, {} threads; \
+             reference 512x512 matrix product {reference_before:.1} GFLOP/s before, {reference_after:.1} after)",
+            task.path.display(),
+            base.width,
+            base.image,
+            base.image,
+            settings.window,
             tch::get_num_threads()
         );
     }

@@ -20,6 +20,21 @@ pub fn train(args: TrainArgs) -> CliResult {
     settings.batch = args.batch.unwrap_or(settings.batch);
     settings.lr = args.lr.unwrap_or(settings.lr);
     settings.action_horizon = args.action_horizon.unwrap_or(settings.action_horizon);
+    use aquabot_spec::task::{Decoder, GripperOutput};
+    match args.decoder.as_deref() {
+        Some("mlp") => settings.decoder = Decoder::Mlp,
+        Some("diffusion") => settings.decoder = Decoder::Diffusion,
+        Some("act") => settings.decoder = Decoder::Act,
+        _ => {}
+    }
+    match args.gripper.as_deref() {
+        Some("buttons") => settings.gripper = GripperOutput::Buttons,
+        Some("continuous") => settings.gripper = GripperOutput::Continuous,
+        _ => {}
+    }
+    // The overridden settings are checked as the task's own are (a diffusion decoder's horizon).
+    aquabot_spec::check_training(&task, &settings)
+        .map_err(|e| CliError::BadInput(format!("{e} (with the command line's overrides)")))?;
     let mut cfg = TrainConfig::from_spec(&settings, args.seed);
     cfg.max_steps_per_epoch = args.max_steps_per_epoch;
     cfg.init = args.init.clone();
@@ -33,7 +48,9 @@ pub fn train(args: TrainArgs) -> CliResult {
     // The stages the cloned policy drives: those without a policy of their own.
     let driven: Vec<usize> =
         task.spec.stages.iter().enumerate().filter(|(_, s)| s.policy.is_none()).map(|(i, _)| i).collect();
-    let ds = rt.block_on(load_dataset(&args.dataset, &cfg.net, Some(&driven))).map_err(CliError::bad)?;
+    let ds = rt
+        .block_on(load_dataset(&args.dataset, &cfg.net, Some(&driven), args.demonstrations_only))
+        .map_err(CliError::bad)?;
     println!(
         "{}: {} episodes, {} samples, decoded in {:.1} s",
         args.dataset.display(),

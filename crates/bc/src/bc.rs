@@ -15,7 +15,10 @@ use std::path::Path;
 
 use tch::nn::{self, OptimizerConfig};
 
-use aquabot_spec::task::{BcLoss, ProprioSignal};
+use aquabot_spec::task::{ActSettings, BcLoss, Decoder, DiffusionSettings, ProprioSignal};
+
+use crate::act::ActHead;
+use crate::diffusion::DiffusionHead;
 use tch::{Device, Kind, Tensor};
 
 #[derive(Debug, thiserror::Error)]
@@ -56,6 +59,16 @@ pub struct BcConfig {
     /// dataset's statistics); empty in the paper.
     #[serde(default)]
     pub proprio: Vec<ProprioSignal>,
+    /// What maps the observation features to the action chunk (checkpoints from before decoders
+    /// were selectable are MLPs).
+    #[serde(default)]
+    pub decoder: Decoder,
+    /// The diffusion decoder's shape and schedule (read with `decoder: diffusion`).
+    #[serde(default)]
+    pub diffusion: DiffusionSettings,
+    /// The ACT decoder's shape (read with `decoder: act`).
+    #[serde(default)]
+    pub act: ActSettings,
 }
 
 impl BcConfig {
@@ -72,6 +85,9 @@ impl BcConfig {
             binary: vec![6, 7],
             loss: BcLoss::Mse,
             proprio: Vec::new(),
+            decoder: Decoder::Mlp,
+            diffusion: DiffusionSettings::default(),
+            act: ActSettings::default(),
         }
     }
     /// The CPU default: a quarter-width trunk at 96x96.
@@ -85,6 +101,57 @@ impl BcConfig {
         // Spatial softmax over the third stage's channels: (x, y) per channel.
         2 * 4 * self.width
     }
+    /// The size of one observation's features: keypoints per camera and frame, then the
+    /// proprioception.
+    fn observation_size(&self) -> i64 {
+        self.cameras * self.obs_horizon * self.features_per_image() + self.proprio.len() as i64
+    }
+}
+
+/// The decoder and its weights.
+enum Head {
+    Mlp(nn::Sequential),
+    Diffusion(Box<DiffusionHead>),
+    Act(Box<ActHead>),
+}
+
+impl Head {
+    fn new(root: &nn::Path, c: &BcConfig) -> Self {
+        let inp = c.observation_size();
+        let (cont, bin) = (c.continuous().len() as i64, c.binary.len() as i64);
+        match c.decoder {
+            Decoder::Mlp => {
+                let m = root / "mlp";
+                Head::Mlp(
+                    nn::seq()
+                        .add(nn::linear(&m / "l0", inp, c.hidden, Default::default()))
+                        .add_fn(|x| x.leaky_relu())
+                        .add(nn::linear(&m / "l1", c.hidden, c.hidden, Default::default()))
+                        .add_fn(|x| x.leaky_relu())
+                        .add(nn::linear(&m / "l2", c.hidden, c.action_dim * c.action_horizon, Default::default())),
+                )
+            }
+            Decoder::Diffusion => Head::Diffusion(Box::new(DiffusionHead::new(
+                &(root / "diffusion"),
+                inp,
+                c.action_horizon,
+                cont,
+                bin,
+                &c.diffusion,
+            ))),
+            Decoder::Act => {
+                let tokens = (c.cameras * c.obs_horizon, c.features_per_image(), c.proprio.len() as i64);
+                Head::Act(Box::new(ActHead::new(&(root / "act"), tokens, c.action_horizon, c.action_dim, &c.act)))
+            }
+        }
+    }
+}
+
+/// What a decoder gives for a batch of observations: the continuous components (normalised)
+/// and the buttons' logits, each [N, action_horizon, k].
+struct Outputs {
+    continuous: Tensor,
+    logits: Option<Tensor>,
 }
 
 fn conv_bn(p: &nn::Path, cin: i64, cout: i64, k: i64, stride: i64) -> (nn::Conv2D, nn::BatchNorm) {
@@ -166,7 +233,7 @@ pub struct BcNet {
     pub config: BcConfig,
     pub vs: nn::VarStore,
     encoders: Vec<Encoder>,
-    mlp: nn::Sequential,
+    head: Head,
     /// Per action component, for normalisation.
     action_mean: Tensor,
     action_std: Tensor,
@@ -209,15 +276,7 @@ impl BcNet {
         let encoders =
             (0..config.cameras).map(|i| Encoder::new(&(&root / format!("encoder{i}")), config.width)).collect();
         let proprio = config.proprio.len() as i64;
-        let inp = config.cameras * config.obs_horizon * config.features_per_image() + proprio;
-        let out = config.action_dim * config.action_horizon;
-        let m = &root / "mlp";
-        let mlp = nn::seq()
-            .add(nn::linear(&m / "l0", inp, config.hidden, Default::default()))
-            .add_fn(|x| x.leaky_relu())
-            .add(nn::linear(&m / "l1", config.hidden, config.hidden, Default::default()))
-            .add_fn(|x| x.leaky_relu())
-            .add(nn::linear(&m / "l2", config.hidden, out, Default::default()));
+        let head = Head::new(&root, &config);
         let action_mean = root.zeros_no_train("action_mean", &[config.action_dim]);
         let action_std = root.ones_no_train("action_std", &[config.action_dim]);
         let proprio_stats = (proprio > 0)
@@ -226,7 +285,7 @@ impl BcNet {
             config,
             vs,
             encoders,
-            mlp,
+            head,
             action_mean,
             action_std,
             proprio_stats,
@@ -287,13 +346,13 @@ impl BcNet {
         Some((raw - m.view(view.as_slice())) / s.view(view.as_slice()))
     }
 
-    /// Runs the network over windows of consecutive frames. images: per camera,
+    /// The observation features of windows of consecutive frames. images: per camera,
     /// [B, T, 3, H, W] in [0, 1] with T = L + obs_horizon - 1; each frame is encoded once and
     /// the L observation windows share them. proprio: [B, L, P] in the robot's units, the
     /// reading at each window's newest frame (ignored without configured proprioception).
-    /// Returns raw outputs [B, L, action_horizon, action_dim]: normalised actions for the
-    /// regressed components, logits for the buttons.
-    pub fn forward_windows(&self, images: &[Tensor], proprio: Option<&Tensor>, train: bool) -> Tensor {
+    /// Returns [B, L, D]: per camera the keypoints of the window's frames (oldest first), then
+    /// the normalised proprioception.
+    pub fn features(&self, images: &[Tensor], proprio: Option<&Tensor>, train: bool) -> Tensor {
         let c = &self.config;
         let h = c.obs_horizon;
         let feats: Vec<Tensor> = images
@@ -311,52 +370,126 @@ impl BcNet {
         if let Some(p) = self.proprio_input(proprio, &[b, l]) {
             z = Tensor::cat(&[z, p], 2);
         }
-        z.apply_t(&self.mlp, train).view([b, l, c.action_horizon, c.action_dim])
+        z
     }
 
-    /// Raw outputs to actions in the robot's units: regressed components de-normalised, buttons
-    /// pressed (1) when their probability exceeds one half.
-    fn decode(&self, raw: &Tensor) -> Tensor {
-        let shape = [1i64; 1].repeat(raw.dim() - 1).into_iter().chain([-1]).collect::<Vec<_>>();
-        let mut out = raw * self.action_std.view(shape.as_slice()) + self.action_mean.view(shape.as_slice());
-        if !self.config.binary.is_empty() {
-            let idx = Tensor::from_slice(&self.config.binary).to_device(raw.device());
-            let pressed = raw.index_select(-1, &idx).gt(0.0).to_kind(Kind::Float);
-            out = out.index_copy(-1, &idx, &pressed);
+    fn index(&self, components: &[i64], dev: Device) -> Tensor {
+        Tensor::from_slice(components).to_device(dev)
+    }
+
+    /// The decoder's outputs for observations [N, D] at inference; `seed` draws a diffusion
+    /// decoder's noise, `steps` overrides its DDIM steps.
+    fn infer(&self, z: &Tensor, seed: u64, steps: Option<usize>) -> Outputs {
+        let c = &self.config;
+        let n = z.size()[0];
+        let raw_split = |raw: Tensor| {
+            let raw = raw.view([n, c.action_horizon, c.action_dim]);
+            Outputs {
+                continuous: raw.index_select(-1, &self.index(&c.continuous(), raw.device())),
+                logits: (!c.binary.is_empty()).then(|| raw.index_select(-1, &self.index(&c.binary, raw.device()))),
+            }
+        };
+        match &self.head {
+            Head::Mlp(mlp) => raw_split(z.apply_t(mlp, false)),
+            Head::Act(act) => raw_split(act.infer(z)),
+            Head::Diffusion(d) => {
+                let (continuous, logits) = d.sample(z, seed, steps);
+                Outputs { continuous, logits }
+            }
+        }
+    }
+
+    /// Outputs to actions in the robot's units [N, action_horizon, action_dim]: regressed
+    /// components de-normalised, buttons pressed (1) when their probability exceeds one half.
+    fn assemble(&self, o: &Outputs) -> Tensor {
+        let c = &self.config;
+        let dev = o.continuous.device();
+        let cont = self.index(&c.continuous(), dev);
+        let (n, t) = (o.continuous.size()[0], o.continuous.size()[1]);
+        let mean = self.action_mean.index_select(0, &cont).view([1, 1, -1]);
+        let std = self.action_std.index_select(0, &cont).view([1, 1, -1]);
+        let out = Tensor::zeros([n, t, c.action_dim], (Kind::Float, dev));
+        let mut out = out.index_copy(-1, &cont, &(&o.continuous * std + mean));
+        if let Some(l) = &o.logits {
+            out = out.index_copy(-1, &self.index(&c.binary, dev), &l.gt(0.0).to_kind(Kind::Float));
         }
         out
     }
 
-    /// Actions in the robot's units for windows of frames (see [`BcNet::forward_windows`]):
-    /// [B, L, action_horizon, action_dim].
+    /// Actions in the robot's units for windows of frames (see [`BcNet::features`]):
+    /// [B, L, action_horizon, action_dim]. A diffusion decoder starts from the noise of seed 0.
     pub fn act(&self, images: &[Tensor], proprio: Option<&Tensor>) -> Tensor {
-        tch::no_grad(|| self.decode(&self.forward_windows(images, proprio, false)))
+        self.act_seeded(images, proprio, 0)
     }
 
-    /// MSE (or L1) on the normalised regressed components plus binary cross-entropy on the buttons.
-    /// targets: [B, L, action_horizon, action_dim] in the robot's units.
+    /// As [`BcNet::act`], a diffusion decoder's noise drawn with `seed` (window after window, as
+    /// one [`BcNet::step`] per window with the same seed would draw it).
+    pub fn act_seeded(&self, images: &[Tensor], proprio: Option<&Tensor>, seed: u64) -> Tensor {
+        tch::no_grad(|| {
+            let z = self.features(images, proprio, false);
+            let (b, l, d) = z.size3().unwrap_or((1, 1, 1));
+            let c = &self.config;
+            let z = z.view([b * l, d]);
+            let actions = match self.head {
+                // Each window's noise from the seed, as a step draws it.
+                Head::Diffusion(_) => Tensor::cat(
+                    &(0..b * l).map(|i| self.assemble(&self.infer(&z.narrow(0, i, 1), seed, None))).collect::<Vec<_>>(),
+                    0,
+                ),
+                _ => self.assemble(&self.infer(&z, seed, None)),
+            };
+            actions.view([b, l, c.action_horizon, c.action_dim])
+        })
+    }
+
+    /// The training loss. targets: [B, L, action_horizon, action_dim] in the robot's units.
+    /// MLP and ACT: MSE (or L1) on the normalised regressed components plus binary cross-entropy
+    /// on the buttons (ACT adds its KL term); diffusion: the DDPM noise-prediction loss plus the
+    /// buttons' cross-entropy.
     pub fn loss(&self, images: &[Tensor], proprio: Option<&Tensor>, targets: &Tensor, train: bool) -> Tensor {
-        let raw = self.forward_windows(images, proprio, train);
-        let dev = raw.device();
-        let cont = Tensor::from_slice(&self.config.continuous()).to_device(dev);
-        let norm = (targets - self.action_mean.view([1, 1, 1, -1])) / self.action_std.view([1, 1, 1, -1]);
-        let (pred, goal) = (raw.index_select(-1, &cont), norm.index_select(-1, &cont));
-        let regression = match self.config.loss {
-            BcLoss::Mse => pred.mse_loss(&goal, tch::Reduction::Mean),
-            BcLoss::L1 => pred.l1_loss(&goal, tch::Reduction::Mean),
+        let c = &self.config;
+        let z = self.features(images, proprio, train);
+        let (b, l, d) = z.size3().unwrap_or((1, 1, 1));
+        let z = z.view([b * l, d]);
+        let targets = targets.view([b * l, c.action_horizon, c.action_dim]);
+        let dev = z.device();
+        let (cont, bin) = (self.index(&c.continuous(), dev), self.index(&c.binary, dev));
+        let norm = (&targets - self.action_mean.view([1, 1, -1])) / self.action_std.view([1, 1, -1]);
+        let goal = norm.index_select(-1, &cont);
+        let pressed = (!c.binary.is_empty()).then(|| targets.index_select(-1, &bin).gt(0.5).to_kind(Kind::Float));
+        let regression_and_buttons = |raw: &Tensor| {
+            let raw = raw.view([b * l, c.action_horizon, c.action_dim]);
+            let pred = raw.index_select(-1, &cont);
+            let regression = match c.loss {
+                BcLoss::Mse => pred.mse_loss(&goal, tch::Reduction::Mean),
+                BcLoss::L1 => pred.l1_loss(&goal, tch::Reduction::Mean),
+            };
+            match &pressed {
+                Some(p) => {
+                    regression
+                        + raw.index_select(-1, &bin).binary_cross_entropy_with_logits::<Tensor>(
+                            p,
+                            None,
+                            None,
+                            tch::Reduction::Mean,
+                        )
+                }
+                None => regression,
+            }
         };
-        if self.config.binary.is_empty() {
-            return regression;
+        match &self.head {
+            Head::Mlp(mlp) => regression_and_buttons(&z.apply_t(mlp, train)),
+            Head::Act(act) => {
+                // The CVAE reads the whole chunk, buttons as 0 and 1, the rest normalised.
+                let chunk = match &pressed {
+                    Some(p) => norm.index_copy(-1, &bin, p),
+                    None => norm.shallow_clone(),
+                };
+                let (raw, kl) = act.forward_train(&z, &chunk, train);
+                regression_and_buttons(&raw) + kl * act.kl_weight()
+            }
+            Head::Diffusion(diffusion) => diffusion.loss(&z, &goal, pressed.as_ref()),
         }
-        let bin = Tensor::from_slice(&self.config.binary).to_device(dev);
-        let pressed = targets.index_select(-1, &bin).gt(0.5).to_kind(Kind::Float);
-        let bce = raw.index_select(-1, &bin).binary_cross_entropy_with_logits::<Tensor>(
-            &pressed,
-            None,
-            None,
-            tch::Reduction::Mean,
-        );
-        regression + bce
     }
 
     /// Writes weights, statistics and the config (as a JSON byte tensor) to a safetensors file.
@@ -437,8 +570,17 @@ impl BcNet {
 
     /// One 10 Hz inference step with the observation horizon served from a feature cache: only
     /// the newest frame of each camera is encoded; earlier frames' features are reused.
-    /// proprio: the newest reading of the configured signals, in the robot's units.
-    pub fn step(&self, cache: &mut FeatureCache, newest: &[Tensor], proprio: Option<&Tensor>) -> Tensor {
+    /// proprio: the newest reading of the configured signals, in the robot's units. Returns the
+    /// chunk [1, action_horizon, action_dim]; a diffusion decoder draws its noise with `seed`
+    /// and samples in `steps` DDIM steps (default: its training's).
+    pub fn step(
+        &self,
+        cache: &mut FeatureCache,
+        newest: &[Tensor],
+        proprio: Option<&Tensor>,
+        seed: u64,
+        steps: Option<usize>,
+    ) -> Tensor {
         let feats = self.encode_step(newest);
         cache.push(feats, self.config.obs_horizon as usize);
         tch::no_grad(|| {
@@ -449,8 +591,16 @@ impl BcNet {
             if let Some(p) = self.proprio_input(proprio, &[1]) {
                 z = Tensor::cat(&[z, p], 1);
             }
-            self.decode(&z.apply_t(&self.mlp, false).view([1, self.config.action_horizon, self.config.action_dim]))
+            self.assemble(&self.infer(&z, seed, steps))
         })
+    }
+
+    /// A diffusion decoder's DDIM steps at inference by default (None for the other decoders).
+    pub fn diffusion_steps(&self) -> Option<usize> {
+        match &self.head {
+            Head::Diffusion(d) => Some(d.inference_steps),
+            _ => None,
+        }
     }
 }
 
@@ -513,65 +663,142 @@ mod tests {
         (imgs, proprio, target)
     }
 
-    #[test]
-    fn training_lowers_the_loss_and_a_saved_checkpoint_acts_the_same() {
-        let cfg = BcConfig {
+    /// A small network with every input kind: two cameras, observation horizon 2, a 4-step
+    /// chunk, buttons, two proprioceptive signals.
+    fn small(decoder: Decoder) -> BcConfig {
+        BcConfig {
             width: 8,
             image: 32,
             cameras: 2,
             obs_horizon: 2,
-            action_horizon: 2,
+            action_horizon: 4,
             hidden: 64,
             action_dim: 8,
             binary: vec![6, 7],
             loss: BcLoss::Mse,
             proprio: vec![ProprioSignal::Depth, ProprioSignal::GripperOpening],
-        };
+            decoder,
+            diffusion: DiffusionSettings { down_dims: vec![64, 128, 256], step_embed: 32, ..Default::default() },
+            act: ActSettings { dim: 32, heads: 4, feedforward: 64, dropout: 0.0, ..Default::default() },
+        }
+    }
+
+    /// The loss (a diffusion decoder's at the same noise draws) on a fixed batch.
+    fn fixed_loss(net: &BcNet, imgs: &[Tensor], p: Option<&Tensor>, target: &Tensor) -> f64 {
+        tch::manual_seed(11);
+        tch::no_grad(|| net.loss(imgs, p, target, false).double_value(&[]))
+    }
+
+    /// How far the acted continuous components are from the targets: the mean absolute error or,
+    /// for the diffusion decoder, the mean spread of each chunk's components. Every target chunk
+    /// has all its components equal, so a sample that lands on the data has no spread; DDIM from
+    /// an untrained U-Net gives about 1.7 here. (On 16 samples the U-Net first learns where
+    /// the data lies and only much later, past what a unit test can wait for, which of the 16 an
+    /// observation asks for: 600 steps here still drew one chunk for every observation.)
+    fn action_error(net: &BcNet, imgs: &[Tensor], p: Option<&Tensor>, target: &Tensor) -> f64 {
+        let a = net.act_seeded(imgs, p, 3).narrow(-1, 0, 6);
+        match net.config.decoder {
+            Decoder::Diffusion => {
+                let (b, l) = (a.size()[0], a.size()[1]);
+                a.reshape([b * l, -1]).std_dim([1i64].as_slice(), false, false).mean(Kind::Float).double_value(&[])
+            }
+            _ => (a - target.narrow(-1, 0, 6)).abs().mean(Kind::Float).double_value(&[]),
+        }
+    }
+
+    /// Trains `cfg` on a batch whose actions its inputs determine and checks what every decoder
+    /// must do: the loss falls, the acted actions come closer to the targets, a saved checkpoint
+    /// acts the same (a diffusion decoder from the same noise seed), the statistics travel with
+    /// it, proprioception matters, the cached 10 Hz step equals the batch forward, and buttons
+    /// are pressed or not.
+    fn decoder_learns_and_reloads(cfg: BcConfig, steps: usize) {
         let mut net = BcNet::new(cfg, Device::Cpu);
         net.set_action_stats(&[0.1; 8], &[0.5; 8]);
         net.set_proprio_stats(&[1.0, 1.0], &[0.6, 0.6]);
         let mut opt = net.optimizer(1e-3).unwrap();
         let (imgs, proprio, target) = batch(&net, 16, 1);
         let p = Some(&proprio);
-        let first = net.loss(&imgs, p, &target, false).double_value(&[]);
-        for _ in 0..60 {
+        let first = fixed_loss(&net, &imgs, p, &target);
+        let first_error = action_error(&net, &imgs, p, &target);
+        tch::manual_seed(2);
+        for _ in 0..steps {
             let loss = net.loss(&imgs, p, &target, true);
             opt.backward_step(&loss);
         }
-        let last = net.loss(&imgs, p, &target, false).double_value(&[]);
+        let last = fixed_loss(&net, &imgs, p, &target);
         assert!(last < 0.5 * first, "loss {first} -> {last}");
+        let last_error = action_error(&net, &imgs, p, &target);
+        assert!(last_error < 0.5 * first_error, "action error {first_error} -> {last_error}");
 
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("bc.safetensors");
         net.save(&path).unwrap();
         let back = BcNet::load(&path, Device::Cpu).unwrap();
         assert_eq!(back.config, net.config);
-        let a = net.act(&imgs, p);
-        let b = back.act(&imgs, p);
-        let diff = (a - b).abs().max().double_value(&[]);
+        let a = net.act_seeded(&imgs, p, 5);
+        let b = back.act_seeded(&imgs, p, 5);
+        let diff = (&a - &b).abs().max().double_value(&[]);
         assert!(diff < 1e-6, "reloaded actions differ by {diff}");
         // The statistics were loaded, not re-initialised, and stayed fixed during training.
         assert!((back.action_mean.double_value(&[0]) - 0.1).abs() < 1e-6);
         let (_, pstd) = back.proprio_stats.as_ref().expect("proprioception statistics reloaded");
         assert!((pstd.double_value(&[1]) - 0.6).abs() < 1e-6);
         // The proprioceptive input matters: another reading gives other actions.
-        let other = back.act(&imgs, Some(&(&proprio + 1.0)));
-        assert!((back.act(&imgs, p) - other).abs().max().double_value(&[]) > 1e-3);
-        // Inference from the feature cache gives the batch forward's first action.
+        let other = back.act_seeded(&imgs, Some(&(&proprio + 1.0)), 5);
+        assert!((&b - other).abs().max().double_value(&[]) > 1e-3);
+        // Inference from the feature cache gives the batch forward's first window.
         let mut cache = FeatureCache::default();
         let newest: Vec<Tensor> = imgs.iter().map(|x| x.get(0).get(0).unsqueeze(0)).collect();
         let previous: Vec<Tensor> = imgs.iter().map(|x| x.get(0).get(1).unsqueeze(0)).collect();
         let reading = proprio.get(0);
-        let _ = back.step(&mut cache, &newest, Some(&reading));
-        let stepped = back.step(&mut cache, &previous, Some(&reading));
-        let batch_first = back.act(&imgs, p).get(0);
-        let d = (stepped - batch_first).abs().max().double_value(&[]);
+        let _ = back.step(&mut cache, &newest, Some(&reading), 5, None);
+        let stepped = back.step(&mut cache, &previous, Some(&reading), 5, None);
+        assert_eq!(stepped.size(), vec![1, 4, 8]);
+        let d = (stepped - b.get(0)).abs().max().double_value(&[]);
         assert!(d < 1e-4, "cached step differs from the batch forward by {d}");
         // Buttons come out pressed or not, never in between.
-        let a = back.act(&imgs, p);
-        let buttons = a.narrow(-1, 6, 2);
+        let buttons = b.narrow(-1, 6, 2);
         let ok = buttons.eq(0.0).logical_or(&buttons.eq(1.0)).all().int64_value(&[]);
         assert_eq!(ok, 1, "button outputs must be 0 or 1");
+    }
+
+    #[test]
+    fn the_mlp_learns_and_a_saved_checkpoint_acts_the_same() {
+        decoder_learns_and_reloads(small(Decoder::Mlp), 60);
+    }
+
+    #[test]
+    fn the_diffusion_decoder_learns_and_a_saved_checkpoint_samples_the_same() {
+        decoder_learns_and_reloads(small(Decoder::Diffusion), 200);
+    }
+
+    #[test]
+    fn the_act_decoder_learns_and_a_saved_checkpoint_acts_the_same() {
+        decoder_learns_and_reloads(small(Decoder::Act), 100);
+    }
+
+    #[test]
+    fn a_diffusion_decoder_draws_other_actions_from_other_seeds_and_the_same_from_one() {
+        let net = BcNet::new(small(Decoder::Diffusion), Device::Cpu);
+        let (imgs, proprio, _) = batch(&net, 2, 4);
+        let p = Some(&proprio);
+        let a = net.act_seeded(&imgs, p, 1);
+        assert_eq!((&a - net.act_seeded(&imgs, p, 1)).abs().max().double_value(&[]), 0.0);
+        assert!((&a - net.act_seeded(&imgs, p, 2)).abs().max().double_value(&[]) > 1e-3);
+    }
+
+    #[test]
+    fn a_continuous_gripper_is_regressed_not_pressed() {
+        for decoder in [Decoder::Mlp, Decoder::Diffusion, Decoder::Act] {
+            let net = BcNet::new(BcConfig { binary: Vec::new(), ..small(decoder) }, Device::Cpu);
+            let (imgs, proprio, target) = batch(&net, 2, 6);
+            let a = net.act_seeded(&imgs, Some(&proprio), 1);
+            assert_eq!(a.size(), vec![2, 1, 4, 8]);
+            let g = a.narrow(-1, 6, 2);
+            let between = g.ne(0.0).logical_and(&g.ne(1.0)).any().int64_value(&[]);
+            assert_eq!(between, 1, "{decoder:?}: the gripper is a number, not a button");
+            assert!(net.loss(&imgs, Some(&proprio), &target, true).double_value(&[]).is_finite());
+        }
     }
 
     #[test]
@@ -581,11 +808,11 @@ mod tests {
         tch::manual_seed(5);
         let frames: Vec<Tensor> = (0..2).map(|_| Tensor::rand([1, 3, 32, 32], (Kind::Float, Device::Cpu))).collect();
         let feats32 = net.encode_step(&frames);
-        let a32 = net.step(&mut FeatureCache::default(), &frames, None);
+        let a32 = net.step(&mut FeatureCache::default(), &frames, None, 0, None);
         net.bf16_encoders();
         let feats16 = net.encode_step(&frames);
         assert_eq!(feats16[0].kind(), Kind::Float, "keypoints come out in fp32");
-        let a16 = net.step(&mut FeatureCache::default(), &frames, None);
+        let a16 = net.step(&mut FeatureCache::default(), &frames, None, 0, None);
         let df = (&feats32[0] - &feats16[0]).abs().max().double_value(&[]);
         let da = (&a32 - &a16).abs().max().double_value(&[]);
         let scale = a32.abs().max().double_value(&[]).max(1e-3);

@@ -45,6 +45,13 @@ impl TrainConfig {
             action_horizon: t.action_horizon as i64,
             loss: t.loss,
             proprio: t.proprioception.clone(),
+            decoder: t.decoder,
+            diffusion: t.diffusion.clone(),
+            act: t.act.clone(),
+            binary: match t.gripper {
+                aquabot_spec::task::GripperOutput::Buttons => BcConfig::paper().binary,
+                aquabot_spec::task::GripperOutput::Continuous => Vec::new(),
+            },
             ..BcConfig::paper()
         };
         TrainConfig {
@@ -92,6 +99,82 @@ impl Dataset {
     }
 }
 
+impl Dataset {
+    /// `episodes` episodes of `len` frames of uniform noise per camera with random actions: what
+    /// a training step costs does not depend on what the frames show (`aquabot bench train`).
+    pub fn synthetic(cfg: &BcConfig, episodes: usize, len: i64, seed: u64) -> Dataset {
+        tch::manual_seed(seed as i64);
+        let p = cfg.proprio.len() as i64;
+        let episodes = (0..episodes)
+            .map(|_| Episode {
+                frames: (0..cfg.cameras)
+                    .map(|_| Tensor::randint(256, [len, 3, cfg.image, cfg.image], (Kind::Uint8, tch::Device::Cpu)))
+                    .collect(),
+                targets: Tensor::rand([len, cfg.action_horizon, 8], (Kind::Float, tch::Device::Cpu)),
+                proprio: Tensor::rand([len, p], (Kind::Float, tch::Device::Cpu)),
+                len,
+            })
+            .collect();
+        Dataset {
+            episodes,
+            mean: vec![0.5; 8],
+            std: vec![0.3; 8],
+            proprio_mean: vec![0.5; p as usize],
+            proprio_std: vec![0.3; p as usize],
+            path: std::path::PathBuf::from("(synthetic)"),
+            sha256: String::new(),
+        }
+    }
+}
+
+/// What one training step costs, split as `aquabot bench train` reports it (seconds, one entry
+/// per step).
+#[derive(Clone, Debug, Default)]
+pub struct StepTimes {
+    /// Building the batch: indexing the decoded frames, casting, augmenting.
+    pub data_s: Vec<f64>,
+    /// Forward, backward and the optimiser's update.
+    pub step_s: Vec<f64>,
+    /// Samples per batch and frames the encoders ran per batch.
+    pub samples: usize,
+    pub images: usize,
+}
+
+/// Runs `steps` training steps of `cfg` on `ds` (after `warmup` untimed ones) exactly as
+/// [`train`] does, timing the batch's making apart from the forward, backward and update.
+pub fn time_steps(ds: &Dataset, cfg: &TrainConfig, warmup: usize, steps: usize) -> Result<StepTimes, BcError> {
+    tch::manual_seed(cfg.seed as i64);
+    let mut rng = Rng::new(cfg.seed);
+    let device = BcNet::default_device();
+    let mut net = BcNet::new(cfg.net.clone(), device);
+    net.set_action_stats(&ds.mean, &ds.std);
+    net.set_proprio_stats(&ds.proprio_mean, &ds.proprio_std);
+    let mut opt = net.optimizer(cfg.lr)?;
+    let window = cfg.window.max(1) as i64;
+    let clips_per_batch = (cfg.batch / window as usize).max(1);
+    let all = clips(ds, 0..ds.episodes.len(), window, 0);
+    let mut times = StepTimes {
+        samples: clips_per_batch * window as usize,
+        images: clips_per_batch * (window + cfg.net.obs_horizon - 1) as usize * cfg.net.cameras as usize,
+        ..Default::default()
+    };
+    for k in 0..warmup + steps {
+        let chunk: Vec<(usize, i64)> = (0..clips_per_batch).map(|_| all[rng.below(all.len())]).collect();
+        let t = std::time::Instant::now();
+        let b = batch(ds, &chunk, &cfg.net, window, true, &mut rng).into_device(device);
+        let data = t.elapsed().as_secs_f64();
+        let t = std::time::Instant::now();
+        let loss = b.loss(&net, true);
+        opt.backward_step(&loss);
+        std::hint::black_box(loss.double_value(&[]));
+        if k >= warmup {
+            times.data_s.push(data);
+            times.step_s.push(t.elapsed().as_secs_f64());
+        }
+    }
+    Ok(times)
+}
+
 /// Mean and standard deviation (at least `floor`) of each component of `rows`.
 fn stats(rows: &[Vec<f64>], dim: usize, floor: f64) -> (Vec<f32>, Vec<f32>) {
     let n = rows.len().max(1) as f64;
@@ -103,12 +186,21 @@ fn stats(rows: &[Vec<f64>], dim: usize, floor: f64) -> (Vec<f32>, Vec<f32>) {
 
 pub const CAMERAS: [&str; 2] = ["top", "front"];
 
-/// Loads and decodes a dataset for `cfg`; episodes that lack a camera's frames are skipped.
+/// Loads and decodes a dataset for `cfg`; episodes that lack a camera's frames are skipped, and
+/// with `demonstrations_only` the DAgger episodes (source `dagger:...`), for BC the paper's way.
 /// With `stages`, only the frames of those stages are samples (the stages the cloned policy
 /// drives; in trash sorting the grasp, not the navigation and release that follow it).
-pub async fn load_dataset(path: &Path, cfg: &BcConfig, stages: Option<&[usize]>) -> Result<Dataset, BcError> {
+pub async fn load_dataset(
+    path: &Path,
+    cfg: &BcConfig,
+    stages: Option<&[usize]>,
+    demonstrations_only: bool,
+) -> Result<Dataset, BcError> {
     let store = DemoStore::open(path, false).await.map_err(|e| BcError::Dataset(e.to_string()))?;
-    let headers = store.episodes().await.map_err(|e| BcError::Dataset(e.to_string()))?;
+    let mut headers = store.episodes().await.map_err(|e| BcError::Dataset(e.to_string()))?;
+    if demonstrations_only {
+        headers.retain(|h| !h.source.starts_with("dagger:"));
+    }
     let mut episodes = Vec::new();
     let mut all_actions: Vec<Vec<f64>> = Vec::new();
     let mut all_proprio: Vec<Vec<f64>> = Vec::new();

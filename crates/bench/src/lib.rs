@@ -8,7 +8,8 @@
 //! - [`surrogate`]: one step of each surrogate variant at 120 trials;
 //! - [`optimisers`]: every optimiser and Optuna's samplers on synthetic campaigns where fast
 //!   settings fail;
-//! - [`policy`]: one BC inference step (libtorch);
+//! - [`policy`]: one BC inference step per decoder (libtorch);
+//! - [`train`]: BC training throughput per decoder, against a reference matrix product;
 //! - [`workers`]: episodes per second of a campaign with one worker and with N.
 //!
 //! Benchmarks time; tests assert behaviour. Nothing here is run by the test suite except to check
@@ -21,6 +22,7 @@ pub mod optimisers;
 pub mod policy;
 pub mod sim;
 pub mod surrogate;
+pub mod train;
 pub mod workers;
 
 use aquabot_perception::PerceptionError;

@@ -25,8 +25,14 @@ impl aquabot_engine::native::Learned for Kinds {
         scene: &task::Scene,
     ) -> Result<Box<dyn Policy>, PolicyError> {
         Ok(match spec {
-            task::Policy::Bc { action_horizon, control_hz, .. } => {
-                Box::new(bc_policy::BcPolicy::load(checkpoint, *action_horizon, *control_hz)?)
+            task::Policy::Bc { action_horizon, control_hz, diffusion_steps, temporal_ensemble, .. } => {
+                let how = bc_policy::Inference {
+                    action_horizon: *action_horizon,
+                    control_hz: *control_hz,
+                    diffusion_steps: *diffusion_steps,
+                    temporal_ensemble: *temporal_ensemble,
+                };
+                Box::new(bc_policy::BcPolicy::load(checkpoint, how)?)
             }
             task::Policy::Classifier { frames, .. } => {
                 Box::new(classifier_policy::ClassifierPolicy::load(checkpoint, *frames, scene)?)

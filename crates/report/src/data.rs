@@ -15,6 +15,8 @@ use aquabot_store::{confirm, AnyStore, Recommendation, TrialRecord, TrialState, 
 pub struct Trial {
     pub record: TrialRecord,
     pub policy_kind: Option<String>,
+    /// A `bc` policy's decoder, from its checkpoint (`mlp`, `diffusion`, `act`).
+    pub decoder: Option<String>,
     /// Kinds of the objects in the episode's scene (the `scene` event), sorted.
     pub object_kinds: Vec<String>,
 }
@@ -112,9 +114,17 @@ impl StudyData {
         out
     }
 
-    /// The distinct policy kinds the trials of `arm` ran, joined with `+`.
+    /// The distinct policy kinds the trials of `arm` ran, each with its decoder where the
+    /// trial recorded one (`bc (diffusion)`), joined with `+`.
     pub fn policies(arm: &Arm) -> String {
-        let mut kinds: Vec<&str> = arm.trials.iter().filter_map(|t| t.policy_kind.as_deref()).collect();
+        let mut kinds: Vec<String> = arm
+            .trials
+            .iter()
+            .filter_map(|t| {
+                let kind = t.policy_kind.as_deref()?;
+                Some(t.decoder.as_ref().map_or(kind.to_string(), |d| format!("{kind} ({d})")))
+            })
+            .collect();
         kinds.sort_unstable();
         kinds.dedup();
         kinds.join("+")
@@ -185,7 +195,7 @@ async fn read_all(store: &AnyStore) -> Result<Vec<StudyData>, ReportError> {
             .into_iter()
             .map(|record| {
                 let x = extras.remove(&record.trial_id).unwrap_or_default();
-                Trial { record, policy_kind: x.policy_kind, object_kinds: x.object_kinds }
+                Trial { record, policy_kind: x.policy_kind, decoder: x.decoder, object_kinds: x.object_kinds }
             })
             .collect();
         let (experiment, task) = match store.study_specs(info.id).await? {

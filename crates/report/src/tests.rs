@@ -43,6 +43,19 @@ use End::*;
 
 /// One trial: its task, variant, outcome and the object kinds of its scene event.
 async fn trial(store: &SqliteStore, id: StudyId, task: &str, variant: Option<&str>, end: End, kinds: &[&str]) {
+    trial_with(store, id, task, variant, end, kinds, None).await
+}
+
+/// As [`trial`], with the decoder its `bc` checkpoint recorded (`aquabot:decoder`).
+async fn trial_with(
+    store: &SqliteStore,
+    id: StudyId,
+    task: &str,
+    variant: Option<&str>,
+    end: End,
+    kinds: &[&str],
+    decoder: Option<&str>,
+) {
     let params = ["surge", "sway", "heave", "yaw", "pitch"]
         .map(|a| ParamValue { name: a.into(), value: 1.0, low: 0.5, high: 3.0 })
         .to_vec();
@@ -57,7 +70,10 @@ async fn trial(store: &SqliteStore, id: StudyId, task: &str, variant: Option<&st
         checkpoint_sha256: None,
         variant: variant.map(String::from),
         localisation: None,
-        system_attrs: BTreeMap::new(),
+        system_attrs: decoder
+            .map(|d| (aquabot_store::query::DECODER_ATTR.to_string(), serde_json::json!(d)))
+            .into_iter()
+            .collect(),
     };
     let t = store.start_trial(id, &new).await.unwrap();
     let objects: Vec<_> =
@@ -165,6 +181,46 @@ fn bc_variants_with_different_action_horizons_make_table4_not_table1_nor_a_refer
     // A curve of any study on grasping gets the single-setting study as its one reference line.
     let refs = figures::references(&report, &report.studies[1]);
     assert_eq!(refs, [Reference { label: "base (bc), base speed".into(), mean: 12.0, std: 0.0 }]);
+}
+
+#[test]
+fn each_decoder_is_its_own_policy_in_tables_one_and_four() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("d.db");
+    let bc = |c: &str, h: u32| format!("{{kind: bc, checkpoint: ../runs/{c}.safetensors, action_horizon: {h}}}");
+    let decoders = format!(
+        "name: decoders\nkind: evaluate\ntask: ../tasks/grasping.yaml\nepisodes: 1\nvariants:\n  - {{name: mlp, policy: {}}}\n  - {{name: dp, policy: {}}}\n",
+        bc("m", 1),
+        bc("d", 1)
+    );
+    let ablation = format!(
+        "name: ah\nkind: evaluate\ntask: ../tasks/grasping.yaml\nepisodes: 1\nvariants:\n  - {{name: mlp_ah1, policy: {}}}\n  - {{name: dp_ah8, policy: {}}}\n",
+        bc("m8", 1),
+        bc("d16", 8)
+    );
+    rt().block_on(async {
+        let store = SqliteStore::open(&db).await.unwrap();
+        let id = study(&store, "decoders", &decoders, ("tasks/grasping.yaml", GRASPING)).await;
+        trial_with(&store, id, "grasping", Some("mlp"), Success(10.0), &[], Some("mlp")).await;
+        trial_with(&store, id, "grasping", Some("dp"), Timeout, &[], Some("diffusion")).await;
+        let id = study(&store, "ah", &ablation, ("tasks/grasping.yaml", GRASPING)).await;
+        trial_with(&store, id, "grasping", Some("mlp_ah1"), Success(12.0), &[], Some("mlp")).await;
+        trial_with(&store, id, "grasping", Some("dp_ah8"), Success(20.0), &[], Some("diffusion, continuous gripper"))
+            .await;
+        store.close().await;
+    });
+    let report = load_all(&db);
+    let t = table1(&report.select(&["decoders".to_string()]).unwrap()).expect("Table I");
+    assert_eq!(
+        t.rows,
+        [
+            ["decoders", "mlp", "grasping", "bc (mlp)", "1/1", "10.00", "0.00"],
+            ["decoders", "dp", "grasping", "bc (diffusion)", "0/1", "-", "-"],
+        ]
+    );
+    let t = table4(&report.select(&["ah".to_string()]).unwrap()).expect("Table IV");
+    assert_eq!(t.rows[0][4], "bc (mlp)");
+    assert_eq!(t.rows[1][2..5], ["8", "grasping", "bc (diffusion, continuous gripper)"]);
 }
 
 #[test]

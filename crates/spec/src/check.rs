@@ -8,7 +8,8 @@ use super::common::{Axis, Region, Vec3};
 use super::disturbance::Disturbance;
 use super::experiment::{EpsilonSchedule, ExperimentKind, ExperimentSpec};
 use super::task::{
-    CameraName, Detector, OpeningSource, Policy, ResetStep, Shape, Skill, Spawn, TaskSpec, ZoneKind, BIN_FOR_CLASS,
+    CameraName, Decoder, Detector, OpeningSource, Policy, ResetStep, Shape, Skill, Spawn, TaskSpec, Training, ZoneKind,
+    BIN_FOR_CLASS,
 };
 use super::yaml::{self, Node};
 use super::{SpecError, SpecErrors};
@@ -296,7 +297,7 @@ fn stages(c: &mut Checker, t: &TaskSpec, names: &TaskNames) {
 }
 
 /// Behaviour cloning's settings.
-fn training(c: &mut Checker, tr: &super::task::Training) {
+pub fn training(c: &mut Checker, tr: &super::task::Training) {
     c.at_least("training.demos", tr.demos, 2);
     if let Some(n) = tr.demo_action_noise {
         c.non_negative("training.demo_action_noise", n);
@@ -318,6 +319,7 @@ fn training(c: &mut Checker, tr: &super::task::Training) {
     c.at_least("training.window", tr.window, 1);
     c.positive("training.lr", tr.lr);
     c.unique(|i| format!("training.proprioception[{i}]"), tr.proprioception.iter().map(|k| k.name()));
+    decoder_settings(c, tr);
     for (d, r) in &tr.randomise {
         let p = format!("training.randomise.{d}");
         c.range2(&p, *r);
@@ -325,6 +327,62 @@ fn training(c: &mut Checker, tr: &super::task::Training) {
     }
     if !(tr.validation > 0.0 && tr.validation < 1.0) {
         c.error("training.validation", format!("must be a fraction in (0, 1), got {}", tr.validation));
+    }
+}
+
+/// The diffusion and ACT settings, checked whichever decoder is picked (a typo in a block the
+/// task does not use yet should not wait for the day it does).
+fn decoder_settings(c: &mut Checker, tr: &Training) {
+    let d = &tr.diffusion;
+    if d.down_dims.is_empty() {
+        c.error("training.diffusion.down_dims", "list at least one level's channels");
+    }
+    for (i, ch) in d.down_dims.iter().enumerate() {
+        // GroupNorm's 8 groups must divide each level's channels.
+        if *ch < 8 || !ch.is_multiple_of(8) {
+            c.error(&format!("training.diffusion.down_dims[{i}]"), format!("must be a multiple of 8, got {ch}"));
+        }
+    }
+    if d.kernel.is_multiple_of(2) {
+        c.error("training.diffusion.kernel", format!("must be odd (the time axis keeps its length), got {}", d.kernel));
+    }
+    c.at_least("training.diffusion.step_embed", d.step_embed, 2);
+    c.at_least("training.diffusion.train_steps", d.train_steps, 2);
+    c.at_least("training.diffusion.inference_steps", d.inference_steps, 1);
+    if d.inference_steps > d.train_steps {
+        c.error(
+            "training.diffusion.inference_steps",
+            format!("must not exceed train_steps ({}), got {}", d.train_steps, d.inference_steps),
+        );
+    }
+    if tr.decoder == Decoder::Diffusion {
+        // Each level after the first halves the time axis: the horizon must divide down.
+        let halvings = d.down_dims.len().saturating_sub(1) as u32;
+        let step = 1u32 << halvings.min(16);
+        if !tr.action_horizon.is_multiple_of(step) {
+            c.error(
+                "training.action_horizon",
+                format!(
+                    "a diffusion decoder with {} levels needs a multiple of {step}, got {}",
+                    d.down_dims.len(),
+                    tr.action_horizon
+                ),
+            );
+        }
+    }
+    let a = &tr.act;
+    c.at_least("training.act.dim", a.dim, 2);
+    c.at_least("training.act.heads", a.heads, 1);
+    if a.heads > 0 && !a.dim.is_multiple_of(a.heads) {
+        c.error("training.act.heads", format!("must divide dim ({}), got {}", a.dim, a.heads));
+    }
+    c.at_least("training.act.feedforward", a.feedforward, 1);
+    c.at_least("training.act.encoder_layers", a.encoder_layers, 1);
+    c.at_least("training.act.decoder_layers", a.decoder_layers, 1);
+    c.at_least("training.act.latent", a.latent, 1);
+    c.non_negative("training.act.kl_weight", a.kl_weight);
+    if !(0.0..1.0).contains(&a.dropout) {
+        c.error("training.act.dropout", format!("must be in [0, 1), got {}", a.dropout));
     }
 }
 
@@ -402,7 +460,21 @@ fn policy(c: &mut Checker, p: &str, pol: &Policy, names: &TaskNames) {
             c.non_negative(&format!("{p}.action_noise"), *action_noise);
             control_rate(c, &format!("{p}.control_hz"), *control_hz);
         }
-        Policy::Bc { checkpoint, cameras, obs_horizon, action_horizon, control_hz } => {
+        Policy::Bc {
+            checkpoint,
+            cameras,
+            obs_horizon,
+            action_horizon,
+            control_hz,
+            diffusion_steps,
+            temporal_ensemble,
+        } => {
+            if let Some(n) = diffusion_steps {
+                c.at_least(&format!("{p}.diffusion_steps"), *n, 1);
+            }
+            if let Some(k) = temporal_ensemble {
+                c.non_negative(&format!("{p}.temporal_ensemble"), *k);
+            }
             if checkpoint.as_os_str().is_empty() {
                 c.error(&format!("{p}.checkpoint"), "must name a checkpoint file");
             }

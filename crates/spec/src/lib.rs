@@ -301,6 +301,15 @@ pub fn task_from_text(path: &Path, text: String) -> Result<Loaded<TaskSpec>, Spe
     Ok(Loaded { spec, path: path.to_path_buf(), sha256: sha256_hex(&text), text })
 }
 
+/// Checks `training` (a task's settings with a command's overrides) as the task file's own
+/// `training` section is checked; errors point into that file's section.
+pub fn check_training(task: &Loaded<TaskSpec>, training: &task::Training) -> Result<(), SpecErrors> {
+    let (_, root): (TaskSpec, _) = parse_typed(&task.path, &task.text)?;
+    let mut c = check::Checker::new(&task.path, &root);
+    check::training(&mut c, training);
+    c.finish()
+}
+
 /// Loads and checks an experiment file and every task it references.
 pub fn load_experiment(path: &Path) -> Result<LoadedExperiment, SpecErrors> {
     let text = read(path)?;

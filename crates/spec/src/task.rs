@@ -303,6 +303,15 @@ pub enum Policy {
         action_horizon: u32,
         #[serde(default = "control_hz")]
         control_hz: f64,
+        /// A diffusion checkpoint's DDIM steps at inference (default: its training's
+        /// `diffusion.inference_steps`).
+        #[serde(default)]
+        diffusion_steps: Option<u32>,
+        /// ACT's temporal ensembling: query the policy at every control step and execute the
+        /// average of every chunk's prediction for that step, weighted exp(-k i) with i = 0 the
+        /// oldest (the original: k = 0.01). Unset: execute `action_horizon` steps of each chunk.
+        #[serde(default)]
+        temporal_ensemble: Option<f64>,
     },
     /// PID navigation on the localisation pose to a zone, holding what the gripper holds.
     Navigate {
@@ -899,6 +908,20 @@ pub struct Training {
     /// what it drew.
     #[serde(default)]
     pub randomise: BTreeMap<Disturbance, Range2>,
+    /// What turns the encoded observations into actions: the paper's MLP, Diffusion Policy
+    /// (Chi et al. 2023) or ACT (Zhao et al. 2023), all on the same trunk.
+    #[serde(default)]
+    pub decoder: Decoder,
+    /// How the gripper's open and close components are learned: as buttons (logits, pressed when
+    /// p > 0.5) or, the paper's way, as two more continuous components.
+    #[serde(default)]
+    pub gripper: GripperOutput,
+    /// The diffusion decoder's settings (used with `decoder: diffusion`).
+    #[serde(default)]
+    pub diffusion: DiffusionSettings,
+    /// The ACT decoder's settings (used with `decoder: act`).
+    #[serde(default)]
+    pub act: ActSettings,
 }
 
 impl Default for Training {
@@ -919,6 +942,170 @@ impl Default for Training {
             validation: training::validation(),
             proprioception: Vec::new(),
             randomise: BTreeMap::new(),
+            decoder: Decoder::default(),
+            gripper: GripperOutput::default(),
+            diffusion: DiffusionSettings::default(),
+            act: ActSettings::default(),
+        }
+    }
+}
+
+/// The BC policy's decoder: what maps the trunk's keypoints (over the observation horizon) to the
+/// next `action_horizon` actions.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Decoder {
+    /// A 3-layer MLP (hidden 64, LeakyReLU): the paper's choice.
+    #[default]
+    Mlp,
+    /// Diffusion Policy: a 1-D temporal U-Net over the action sequence, FiLM-conditioned on the
+    /// observation, trained as DDPM (epsilon prediction, squared-cosine schedule) and sampled by
+    /// DDIM.
+    Diffusion,
+    /// ACT: a transformer encoder-decoder predicting the action chunk, a CVAE latent while
+    /// training and the zero latent at inference.
+    Act,
+}
+
+impl Decoder {
+    pub fn name(self) -> &'static str {
+        match self {
+            Decoder::Mlp => "mlp",
+            Decoder::Diffusion => "diffusion",
+            Decoder::Act => "act",
+        }
+    }
+}
+
+/// How the gripper's two components (open, close) are learned.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum GripperOutput {
+    /// Buttons on the operator's pad: logits with binary cross-entropy, pressed when p > 0.5.
+    #[default]
+    Buttons,
+    /// Two more continuous components, regressed (or diffused) like the others: the paper's way.
+    Continuous,
+}
+
+/// Diffusion Policy's settings. The defaults are a CPU size; the original's image policy uses
+/// `down_dims: [512, 1024, 2048]`, `step_embed: 128` (facts.md).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct DiffusionSettings {
+    /// Channels of the U-Net's levels; each level after the first halves the time axis.
+    #[serde(default = "DiffusionSettings::down_dims")]
+    pub down_dims: Vec<u32>,
+    /// Temporal convolution kernel (the original: 5).
+    #[serde(default = "DiffusionSettings::kernel")]
+    pub kernel: u32,
+    /// Size of the diffusion step's sinusoidal embedding.
+    #[serde(default = "DiffusionSettings::step_embed")]
+    pub step_embed: u32,
+    /// DDPM noise levels in training (the original: 100).
+    #[serde(default = "DiffusionSettings::train_steps")]
+    pub train_steps: u32,
+    /// DDIM steps at inference (the original: 8-16 on real robots); a `bc` policy may override it.
+    #[serde(default = "DiffusionSettings::inference_steps")]
+    pub inference_steps: u32,
+}
+
+impl DiffusionSettings {
+    fn down_dims() -> Vec<u32> {
+        vec![64, 128, 256]
+    }
+    fn kernel() -> u32 {
+        5
+    }
+    fn step_embed() -> u32 {
+        64
+    }
+    fn train_steps() -> u32 {
+        100
+    }
+    fn inference_steps() -> u32 {
+        10
+    }
+}
+
+impl Default for DiffusionSettings {
+    fn default() -> Self {
+        DiffusionSettings {
+            down_dims: Self::down_dims(),
+            kernel: Self::kernel(),
+            step_embed: Self::step_embed(),
+            train_steps: Self::train_steps(),
+            inference_steps: Self::inference_steps(),
+        }
+    }
+}
+
+/// ACT's settings. The defaults are a CPU size; the original: `dim: 512`, `heads: 8`,
+/// `feedforward: 3200`, 4 encoder and 7 decoder layers (LeRobot uses 1), latent 32, KL weight 10
+/// (facts.md).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ActSettings {
+    /// The transformer's model width.
+    #[serde(default = "ActSettings::dim")]
+    pub dim: u32,
+    #[serde(default = "ActSettings::heads")]
+    pub heads: u32,
+    /// Width of each layer's feed-forward part.
+    #[serde(default = "ActSettings::feedforward")]
+    pub feedforward: u32,
+    #[serde(default = "ActSettings::encoder_layers")]
+    pub encoder_layers: u32,
+    #[serde(default = "ActSettings::decoder_layers")]
+    pub decoder_layers: u32,
+    /// Size of the CVAE's style latent (the original: 32).
+    #[serde(default = "ActSettings::latent")]
+    pub latent: u32,
+    /// Weight of the KL term (the original: 10).
+    #[serde(default = "ActSettings::kl_weight")]
+    pub kl_weight: f64,
+    #[serde(default = "ActSettings::dropout")]
+    pub dropout: f64,
+}
+
+impl ActSettings {
+    fn dim() -> u32 {
+        128
+    }
+    fn heads() -> u32 {
+        4
+    }
+    fn feedforward() -> u32 {
+        512
+    }
+    fn encoder_layers() -> u32 {
+        2
+    }
+    fn decoder_layers() -> u32 {
+        1
+    }
+    fn latent() -> u32 {
+        32
+    }
+    fn kl_weight() -> f64 {
+        10.0
+    }
+    fn dropout() -> f64 {
+        0.1
+    }
+}
+
+impl Default for ActSettings {
+    fn default() -> Self {
+        ActSettings {
+            dim: Self::dim(),
+            heads: Self::heads(),
+            feedforward: Self::feedforward(),
+            encoder_layers: Self::encoder_layers(),
+            decoder_layers: Self::decoder_layers(),
+            latent: Self::latent(),
+            kl_weight: Self::kl_weight(),
+            dropout: Self::dropout(),
         }
     }
 }

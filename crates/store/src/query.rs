@@ -175,14 +175,25 @@ async fn sqlite_studies(store: &SqliteStore) -> Result<Vec<StudyInfo>, StoreErro
     Ok(rows.iter().map(|r| StudyInfo { id: StudyId(r.get(0)), name: r.get(1), kind: r.get(2) }).collect())
 }
 
+/// The trial system attribute naming a `bc` policy's decoder (`mlp`, `diffusion`, `act`, read
+/// from its checkpoint when the trial was claimed).
+pub const DECODER_ATTR: &str = "aquabot:decoder";
+
 /// What reports need of a trial beyond [`super::TrialRecord`].
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct TrialExtras {
     /// The policy kind that acted (`scripted_expert`, `bc`, ...).
     pub policy_kind: Option<String>,
+    /// A `bc` policy's decoder ([`DECODER_ATTR`]).
+    pub decoder: Option<String>,
     /// The distinct `kind`s of the objects its `scene` events list (detail
     /// `{"objects": [{"name": .., "kind": ..}, ..]}`), sorted; empty without such events.
     pub object_kinds: Vec<String>,
+}
+
+/// A JSON-encoded string attribute's text.
+fn json_string(value: String) -> Option<String> {
+    serde_json::from_str::<String>(&value).ok()
 }
 
 /// [`TrialExtras`] of every trial of `study`, by trial_id.
@@ -204,6 +215,17 @@ async fn sqlite_trial_extras(store: &SqliteStore, study: StudyId) -> Result<BTre
     .await?;
     for r in policies {
         out.entry(r.get(0)).or_default().policy_kind = r.get(1);
+    }
+    let decoders = sqlx::query(
+        "SELECT a.trial_id, a.value_json FROM trial_system_attributes a JOIN trials t ON t.trial_id = a.trial_id
+         WHERE t.study_id = ? AND a.key = ?",
+    )
+    .bind(study.0)
+    .bind(DECODER_ATTR)
+    .fetch_all(store.pool())
+    .await?;
+    for r in decoders {
+        out.entry(r.get(0)).or_default().decoder = json_string(r.get(1));
     }
     let kinds = sqlx::query(
         "SELECT DISTINCT e.trial_id, json_extract(o.value, '$.kind') AS object_kind
@@ -259,6 +281,17 @@ async fn pg_trial_extras(store: &PgStore, study: StudyId) -> Result<BTreeMap<i64
     .await?;
     for r in policies {
         out.entry(r.get::<i32, _>(0).into()).or_default().policy_kind = r.get(1);
+    }
+    let decoders = sqlx::query(
+        "SELECT a.trial_id, a.value_json FROM trial_system_attributes a JOIN trials t ON t.trial_id = a.trial_id
+         WHERE t.study_id = $1 AND a.key = $2",
+    )
+    .bind(study.0 as i32)
+    .bind(DECODER_ATTR)
+    .fetch_all(store.pool())
+    .await?;
+    for r in decoders {
+        out.entry(r.get::<i32, _>(0).into()).or_default().decoder = json_string(r.get(1));
     }
     let kinds = sqlx::query(
         "SELECT DISTINCT e.trial_id, o.value->>'kind' AS object_kind

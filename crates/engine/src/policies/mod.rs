@@ -5,6 +5,7 @@
 //! `classifier`) run on libtorch and live in `crates/learned`, reached through
 //! [`crate::native`].
 
+pub mod checkpoint;
 pub mod expert;
 pub mod grasp_at;
 pub mod navigate;

@@ -852,7 +852,13 @@ impl<S: TrialStore + Clone + 'static> Campaign<'_, S> {
             checkpoint_sha256: setting.checkpoint_sha256.clone(),
             variant: job.arm.label.clone(),
             localisation: Some(self.robots.localisation().name().to_string()),
-            system_attrs: trial_attrs(&job.attrs, job.mode),
+            system_attrs: {
+                let mut attrs = trial_attrs(&job.attrs, job.mode);
+                if let Some(d) = &setting.decoder {
+                    attrs.insert(aquabot_store::query::DECODER_ATTR.to_string(), serde_json::json!(d));
+                }
+                attrs
+            },
         }
     }
 
@@ -943,6 +949,8 @@ struct Setting<'e> {
     policy_kind: String,
     /// The checkpoint's SHA-256, recorded with the trial.
     checkpoint_sha256: Option<String>,
+    /// A `bc` checkpoint's decoder (`aquabot:decoder`, read by the report's tables).
+    decoder: Option<String>,
 }
 
 impl<'e> Setting<'e> {
@@ -960,13 +968,14 @@ impl<'e> Setting<'e> {
             (None, _) => None,
         };
         let spec = policy.unwrap_or(&task.spec.policy);
-        let checkpoint_sha256 = match spec {
+        let (checkpoint_sha256, decoder) = match spec {
             aquabot_spec::task::Policy::Bc { checkpoint, .. } => {
-                aquabot_spec::sha256_file(&task.resolve(checkpoint)).ok()
+                let path = task.resolve(checkpoint);
+                (aquabot_spec::sha256_file(&path).ok(), crate::policies::checkpoint::bc_decoder(&path))
             }
-            _ => None,
+            _ => (None, None),
         };
-        Setting { task: filtered, policy, policy_kind: spec.kind().to_string(), checkpoint_sha256 }
+        Setting { task: filtered, policy, policy_kind: spec.kind().to_string(), checkpoint_sha256, decoder }
     }
 }
 

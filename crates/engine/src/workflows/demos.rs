@@ -292,6 +292,8 @@ fn dagger_driver(
         obs_horizon: 2,
         action_horizon: 1,
         control_hz: 10.0,
+        diffusion_steps: None,
+        temporal_ensemble: None,
     };
     crate::policies::build(&driver_spec, Path::new("."), &spec.scene)?;
     for p in std::iter::once(&spec.policy).chain(spec.stages.iter().filter_map(|s| s.policy.as_ref())) {
