@@ -7,6 +7,36 @@ cd "$(dirname "$0")"
 source scripts/bootstrap.sh
 cargo build --release --quiet
 AQUABOT=target/release/aquabot
+
+# step K N WHAT: says which of the job's N steps starts, and how long the job has run.
+job_started=$SECONDS
+step() {
+  local elapsed=$((SECONDS - job_started))
+  printf '\n[run.sh] step %s of %s (%dm%02ds in): %s\n' "$1" "$2" $((elapsed / 60)) $((elapsed % 60)) "$3"
+}
+
+# `./run.sh quick`: the whole loop on grasping alone, in minutes, into runs/quick (its own store):
+# self-learning over the expert (40 trials), 10 demonstrations, a 2-epoch BC policy, its
+# evaluation on 5 episodes and the report. A first look, not the paper's figures.
+if [ "${1:-}" = quick ]; then
+  mkdir -p runs/quick
+  step 1 5 "self-learning over the scripted expert, 40 trials (experiments/quick_self_learning.yaml)"
+  "$AQUABOT" run experiments/quick_self_learning.yaml
+  step 2 5 "10 demonstrations of the expert (runs/quick/grasping.db)"
+  "$AQUABOT" demos collect --task tasks/grasping.yaml --episodes 10 --out runs/quick/grasping.db
+  step 3 5 "behaviour cloning, 2 epochs (runs/quick/grasping.safetensors)"
+  if [ ! -f runs/quick/grasping.safetensors ]; then
+    "$AQUABOT" train --task tasks/grasping.yaml --dataset runs/quick/grasping.db --epochs 2 \
+      --out runs/quick/grasping.partial.safetensors
+    mv runs/quick/grasping.partial.safetensors runs/quick/grasping.safetensors
+  fi
+  step 4 5 "the BC policy at base speed, 5 episodes (experiments/quick_bc_evaluation.yaml)"
+  "$AQUABOT" run experiments/quick_bc_evaluation.yaml
+  step 5 5 "the report (runs/quick/report)"
+  "$AQUABOT" report --db runs/quick/aquabot.db --out runs/quick/report
+  step done 5 "runs/quick/report; ./run.sh alone runs the whole paper"
+  exit 0
+fi
 if [ $# -gt 0 ]; then
   exec "$AQUABOT" "$@"
 fi
@@ -79,13 +109,20 @@ bc_pipeline() {
   cp "$prev" "$ckpt"
 }
 
+step 1 9 "validate every shipped spec"
 "$AQUABOT" validate tasks/*.yaml experiments/*.yaml rigs/*.yaml
+step 2 9 "self-learning over the scripted expert (Fig. 5's expert campaign)"
 "$AQUABOT" run experiments/grasping_self_learning_expert.yaml
+step 3 9 "behaviour cloning of grasping: demonstrations, training, three DAgger rounds"
 bc_pipeline tasks/grasping.yaml grasping 25 60:4 60:4@0.5-3 60:4@0.5-3
+step 4 9 "the BC policy's evaluation (Table I) and its self-learning campaign (Fig. 5)"
 "$AQUABOT" run experiments/bc_evaluation.yaml
 "$AQUABOT" run experiments/grasping_expert_baseline.yaml
 "$AQUABOT" run experiments/grasping_self_learning.yaml
+step 5 9 "efficiency vs motor speed (Fig. 6)"
 "$AQUABOT" run experiments/speed_sweep.yaml
+
+step 6 9 "trash sorting: the classifier, the grasp policy, the evaluations (Table II)"
 
 if [ ! -f runs/checkpoints/trash_classifier.safetensors ]; then
   [ -d runs/classifier/trash_sorting ] || "$AQUABOT" classifier collect --task tasks/trash_sorting.yaml \
@@ -98,6 +135,7 @@ bc_pipeline tasks/trash_sorting.yaml trash_sorting 25 60:4 60:3 60:2 60:2:toy,ro
 "$AQUABOT" run experiments/sorting_expert_baseline.yaml
 "$AQUABOT" run experiments/sorting_evaluation.yaml
 
+step 7 9 "the action-horizon ablation (Table IV) and the other decoders (Tables I, II, IV)"
 if [ ! -f runs/checkpoints/grasping_ah8.safetensors ]; then
   "$AQUABOT" train --task tasks/grasping.yaml --dataset runs/demos/grasping.db --action-horizon 8 --epochs 6 \
     --out runs/checkpoints/grasping_ah8.partial.safetensors
@@ -130,13 +168,16 @@ train_decoder grasping grasping_demos_diffusion_continuous "${demos_only[@]}" --
 # Table II's diffusion grasp, on the dataset sorting's pipeline grew (DAgger labels included).
 train_decoder trash_sorting trash_sorting_diffusion --decoder diffusion --action-horizon 16
 "$AQUABOT" run experiments/sorting_evaluation_dp.yaml
+step 8 9 "the report (runs/report)"
 "$AQUABOT" report --db runs/aquabot.db --out runs/report
 
 # Rescue retrieval: its drag alone takes the expert about 30 s, so DAgger stages run 45 s; its
 # episodes are long (~450 samples each), so fewer DAgger episodes and epochs.
+step 9 9 "rescue retrieval (Table III), the speed transfer (Table V), the report again"
 bc_pipeline tasks/rescue_retrieval.yaml rescue_retrieval 45 30:2
 "$AQUABOT" run experiments/rescue_evaluation.yaml
 train_decoder rescue_retrieval rescue_retrieval_diffusion --decoder diffusion --action-horizon 16
 "$AQUABOT" run experiments/rescue_evaluation_dp.yaml
 "$AQUABOT" run experiments/speed_transfer.yaml
 "$AQUABOT" report --db runs/aquabot.db --out runs/report
+step done 9 "every table and figure in runs/report"

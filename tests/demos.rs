@@ -107,6 +107,8 @@ fn a_policy_trained_on_demos_runs_in_episodes_and_campaigns() {
     let text = String::from_utf8_lossy(&out.stdout).to_string();
     assert!(text.contains("best validation loss"), "{text}");
     assert!(ckpt.is_file());
+    let (decoded, cached) = frame_counts(&text);
+    assert!(decoded > 0 && cached == 0, "a first training decodes every frame: {text}");
     // The checkpoint names the dataset it was trained on.
     let net = aquabot_bc::bc::BcNet::load(&ckpt, tch::Device::Cpu).unwrap();
     let p = net.provenance.expect("provenance saved with the weights");
@@ -245,6 +247,11 @@ fn a_policy_trained_on_demos_runs_in_episodes_and_campaigns() {
     assert!(out.status.success() && again.is_file(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8_lossy(&out.stdout).to_string();
     assert!(text.contains("6 episodes"), "{text}");
+    // The three demonstrations' frames are read back from the first training's frame cache;
+    // only the DAgger episodes' are decoded.
+    let (decoded, cached) = frame_counts(&text);
+    assert!(decoded > 0 && cached > 0, "{text}");
+    assert!(dir.path().join("d.db.frames").is_dir());
     // A checkpoint of another network size is refused, naming it.
     std::fs::remove_file(&again).unwrap();
     let out = train_again(&["--paper-size"]);
@@ -254,6 +261,16 @@ fn a_policy_trained_on_demos_runs_in_episodes_and_campaigns() {
         "{err}"
     );
     assert!(!again.exists(), "nothing is written when the start checkpoint does not fit");
+}
+
+/// The frames `aquabot train` says it decoded and read from the frame cache.
+fn frame_counts(text: &str) -> (usize, usize) {
+    let line = text.lines().find(|l| l.contains("frames decoded")).unwrap_or_else(|| panic!("no load line: {text}"));
+    let number_before = |what: &str| -> usize {
+        let head = &line[..line.find(what).unwrap()];
+        head.split([' ', ';', ',']).rfind(|w| !w.is_empty()).unwrap().parse().unwrap()
+    };
+    (number_before(" frames decoded"), number_before(" read from the frame cache"))
 }
 
 /// Mean absolute step-to-step change of the motion commands: the demonstrator's hand jitter.

@@ -816,6 +816,10 @@ pub struct TrainArgs {
     /// paper's way).
     #[arg(long)]
     pub demonstrations_only: bool,
+    /// Decode every frame again instead of reading the decoded frames kept beside the dataset
+    /// (`DATASET.frames/`, written by the first training at each image size).
+    #[arg(long)]
+    pub no_frame_cache: bool,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Cap the optimiser steps per epoch (quick runs).

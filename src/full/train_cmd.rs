@@ -9,7 +9,7 @@ use crate::cli::TrainArgs;
 
 /// Trains BC on a dataset; prints per-epoch train and validation losses; keeps the best.
 pub fn train(args: TrainArgs) -> CliResult {
-    use aquabot_bc::bc_train::{load_dataset, train, TrainConfig};
+    use aquabot_bc::bc_train::{load_dataset, train, LoadOptions, TrainConfig};
     let task = aquabot_spec::load_task(&args.task).map_err(|e| CliError::BadInput(e.to_string()))?;
     let mut settings = task.spec.training.clone();
     if args.paper_size {
@@ -48,16 +48,24 @@ pub fn train(args: TrainArgs) -> CliResult {
     // The stages the cloned policy drives: those without a policy of their own.
     let driven: Vec<usize> =
         task.spec.stages.iter().enumerate().filter(|(_, s)| s.policy.is_none()).map(|(i, _)| i).collect();
-    let ds = rt
-        .block_on(load_dataset(&args.dataset, &cfg.net, Some(&driven), args.demonstrations_only))
-        .map_err(CliError::bad)?;
+    let opts = LoadOptions {
+        stages: Some(&driven),
+        demonstrations_only: args.demonstrations_only,
+        frame_cache: !args.no_frame_cache,
+    };
+    let ds = rt.block_on(load_dataset(&args.dataset, &cfg.net, &opts)).map_err(CliError::bad)?;
     println!(
-        "{}: {} episodes, {} samples, decoded in {:.1} s",
+        "{}: {} episodes, {} samples; {} frames decoded, {} read from the frame cache, in {:.1} s",
         args.dataset.display(),
         ds.episodes(),
         ds.samples(),
+        ds.load.decoded,
+        ds.load.cached,
         loading.elapsed().as_secs_f64()
     );
+    if let Some(e) = &ds.load.cache_error {
+        eprintln!("warning: decoded frames not kept ({e}); training goes on");
+    }
     let bar = indicatif::ProgressBar::new(cfg.epochs as u64);
     let started = std::time::Instant::now();
     let result = train(&ds, &cfg, &out, |r| {

@@ -4,7 +4,8 @@
 //! camera (the first frame repeated at the start) and the next `action_horizon` actions at 10 Hz
 //! spacing. A batch is made of clips of `window` consecutive samples, so the frames that
 //! neighbouring samples share go through the encoder once (with obs horizon 2 and window 4, 1.25
-//! encoder passes per sample instead of 2). Frames are decoded once into u8 tensors; clips are
+//! encoder passes per sample instead of 2). Frames are decoded once into u8 tensors (and kept
+//! beside the dataset, [`FrameCache`], so the next training reads them back); clips are
 //! cast, randomly shifted (a random crop with 4 px padding) and colour-jittered on the fly.
 //! Episodes are split into training and held-out validation episodes; the learning rate follows a
 //! cosine schedule after a short warm-up; the checkpoint with the best validation loss is kept.
@@ -14,6 +15,7 @@ use std::path::Path;
 use tch::{Kind, Tensor};
 
 use super::bc::{image_input, BcConfig, BcError, BcNet};
+use super::frame_cache::FrameCache;
 use aquabot_store::demos::DemoStore;
 use aquabot_types::rng::Rng;
 
@@ -87,6 +89,8 @@ pub struct Dataset {
     /// The dataset file and the SHA-256 of its bytes when it was loaded.
     pub path: std::path::PathBuf,
     pub sha256: String,
+    /// Frames decoded and read from the cache while loading.
+    pub load: LoadReport,
 }
 
 impl Dataset {
@@ -123,6 +127,7 @@ impl Dataset {
             proprio_std: vec![0.3; p as usize],
             path: std::path::PathBuf::from("(synthetic)"),
             sha256: String::new(),
+            load: LoadReport::default(),
         }
     }
 }
@@ -186,21 +191,37 @@ fn stats(rows: &[Vec<f64>], dim: usize, floor: f64) -> (Vec<f32>, Vec<f32>) {
 
 pub const CAMERAS: [&str; 2] = ["top", "front"];
 
-/// Loads and decodes a dataset for `cfg`; episodes that lack a camera's frames are skipped, and
-/// with `demonstrations_only` the DAgger episodes (source `dagger:...`), for BC the paper's way.
-/// With `stages`, only the frames of those stages are samples (the stages the cloned policy
-/// drives; in trash sorting the grasp, not the navigation and release that follow it).
-pub async fn load_dataset(
-    path: &Path,
-    cfg: &BcConfig,
-    stages: Option<&[usize]>,
-    demonstrations_only: bool,
-) -> Result<Dataset, BcError> {
+/// How `load_dataset` reads a dataset.
+#[derive(Clone, Debug, Default)]
+pub struct LoadOptions<'a> {
+    /// Only the frames of these stages are samples (the stages the cloned policy drives; in
+    /// trash sorting the grasp, not the navigation and release that follow it).
+    pub stages: Option<&'a [usize]>,
+    /// Leave the DAgger episodes (source `dagger:...`) out, for BC the paper's way.
+    pub demonstrations_only: bool,
+    /// Keep decoded frames beside the dataset and read them back instead of decoding
+    /// ([`FrameCache`]).
+    pub frame_cache: bool,
+}
+
+/// What loading a dataset cost: frames decoded from JPEG and frames read from the cache.
+#[derive(Clone, Debug, Default)]
+pub struct LoadReport {
+    pub decoded: usize,
+    pub cached: usize,
+    /// The first failure to keep decoded frames (a full or read-only disk): training goes on.
+    pub cache_error: Option<String>,
+}
+
+/// Loads and decodes a dataset for `cfg`; episodes that lack a camera's frames are skipped.
+pub async fn load_dataset(path: &Path, cfg: &BcConfig, opts: &LoadOptions<'_>) -> Result<Dataset, BcError> {
     let store = DemoStore::open(path, false).await.map_err(|e| BcError::Dataset(e.to_string()))?;
     let mut headers = store.episodes().await.map_err(|e| BcError::Dataset(e.to_string()))?;
-    if demonstrations_only {
+    if opts.demonstrations_only {
         headers.retain(|h| !h.source.starts_with("dagger:"));
     }
+    let cache = if opts.frame_cache { FrameCache::beside(path) } else { FrameCache::disabled() };
+    let mut report = LoadReport::default();
     let mut episodes = Vec::new();
     let mut all_actions: Vec<Vec<f64>> = Vec::new();
     let mut all_proprio: Vec<Vec<f64>> = Vec::new();
@@ -213,18 +234,10 @@ pub async fn load_dataset(
             if times.is_empty() {
                 times = frames.iter().map(|f| f.t_s).collect();
             }
-            let mut images = Vec::with_capacity(frames.len());
-            for f in &frames {
-                let (w, hgt, rgb) =
-                    aquabot_perception::decode_image(&f.jpeg).map_err(|e| BcError::Dataset(e.to_string()))?;
-                // Stored as bytes; frames of another size are resized to the policy's input.
-                let x = image_input(&rgb, w as i64, hgt as i64, cfg.image);
-                images.push((x * 255.0).round().clamp(0.0, 255.0).to_kind(Kind::Uint8));
-            }
-            if images.is_empty() {
+            if frames.is_empty() {
                 continue;
             }
-            per_cam.push(Tensor::cat(&images, 0));
+            per_cam.push(episode_frames(&frames, cfg.image, &cache, &mut report)?);
         }
         let mut len = per_cam.iter().map(|t| t.size()[0]).min().unwrap_or(0);
         if per_cam.len() != cfg.cameras as usize || len == 0 || steps.is_empty() {
@@ -233,7 +246,7 @@ pub async fn load_dataset(
         // Targets: the actions at each frame's time and the next ones at 10 Hz.
         // and the proprioception reported at the frame's time.
         let at = |t: f64| steps.iter().find(|s| s.t_s >= t - 1e-6).or(steps.last());
-        if let Some(keep) = stages {
+        if let Some(keep) = opts.stages {
             // The driven stages come first (they are the episode's opening stages): cut the
             // episode at the first frame of another stage.
             let first_other = (0..len as usize).find(|&i| at(times[i]).is_some_and(|s| !keep.contains(&s.stage)));
@@ -279,7 +292,68 @@ pub async fn load_dataset(
     }
     let (mean, std) = stats(&all_actions, 8, 1e-2);
     let (proprio_mean, proprio_std) = stats(&all_proprio, cfg.proprio.len(), 1e-3);
-    Ok(Dataset { episodes, mean, std, proprio_mean, proprio_std, path: path.to_path_buf(), sha256 })
+    Ok(Dataset { episodes, mean, std, proprio_mean, proprio_std, path: path.to_path_buf(), sha256, load: report })
+}
+
+/// One episode camera's frames as `[T, 3, size, size]` u8: read from the cache, or decoded (on
+/// every core) and kept there.
+fn episode_frames(
+    frames: &[aquabot_store::demos::DemoFrame],
+    size: i64,
+    cache: &FrameCache,
+    report: &mut LoadReport,
+) -> Result<Tensor, BcError> {
+    let key = FrameCache::key(frames.iter().map(|f| f.jpeg.as_slice()), size);
+    if let Some(t) = cache.load(&key, frames.len() as i64, size) {
+        report.cached += frames.len();
+        return Ok(t);
+    }
+    let decoded = decode_all(frames)?;
+    report.decoded += frames.len();
+    let t = if decoded.iter().all(|(w, h, _)| *w as i64 == size && *h as i64 == size) {
+        // Already the network's size (the simulator's cameras): the bytes as they are, HWC to CHW.
+        let bytes: Vec<u8> = decoded.into_iter().flat_map(|(_, _, rgb)| rgb).collect();
+        Tensor::from_slice(&bytes).view([frames.len() as i64, size, size, 3]).permute([0, 3, 1, 2]).contiguous()
+    } else {
+        // Frames of another size are resized to the policy's input, and stored as bytes.
+        let images: Vec<Tensor> = decoded
+            .iter()
+            .map(|(w, h, rgb)| {
+                let x = image_input(rgb, *w as i64, *h as i64, size);
+                (x * 255.0).round().clamp(0.0, 255.0).to_kind(Kind::Uint8)
+            })
+            .collect();
+        Tensor::cat(&images, 0)
+    };
+    if let Err(e) = cache.store(&key, &t) {
+        report.cache_error.get_or_insert_with(|| {
+            format!("{}: {e}", cache.dir().map(|d| d.display().to_string()).unwrap_or_default())
+        });
+    }
+    Ok(t)
+}
+
+/// Decodes JPEGs to (width, height, RGB bytes), split over the machine's cores.
+fn decode_all(frames: &[aquabot_store::demos::DemoFrame]) -> Result<Vec<(usize, usize, Vec<u8>)>, BcError> {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).clamp(1, 8);
+    let chunk = frames.len().div_ceil(threads).max(1);
+    std::thread::scope(|s| {
+        let parts: Vec<_> = frames
+            .chunks(chunk)
+            .map(|part| {
+                s.spawn(move || {
+                    part.iter()
+                        .map(|f| aquabot_perception::decode_image(&f.jpeg).map_err(|e| BcError::Dataset(e.to_string())))
+                        .collect::<Result<Vec<_>, _>>()
+                })
+            })
+            .collect();
+        let mut out = Vec::with_capacity(frames.len());
+        for p in parts {
+            out.extend(p.join().map_err(|_| BcError::Dataset("a decoding thread panicked".into()))??);
+        }
+        Ok(out)
+    })
 }
 
 /// One batch: per camera [B, window + obs_horizon - 1, 3, H, W] floats in [0, 1], the
@@ -467,4 +541,74 @@ fn cosine_lr(lr: f64, step: usize, warmup: usize, total: usize) -> f64 {
     }
     let p = (step - warmup) as f64 / (total - warmup).max(1) as f64;
     lr * (0.01 + 0.99 * 0.5 * (1.0 + (std::f64::consts::PI * p.min(1.0)).cos()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use aquabot_store::demos::DemoFrame;
+    use aquabot_types::robot::{CameraId, Frame};
+
+    /// JPEG frames of a gradient that moves from frame to frame, as a camera records them.
+    fn frames(n: usize, size: usize) -> Vec<DemoFrame> {
+        (0..n)
+            .map(|i| {
+                let rgb = (0..size * size * 3).map(|k| ((k / 3 + 7 * i + 40 * (k % 3)) % 256) as u8).collect();
+                let f =
+                    Frame { camera: CameraId::Top, width: size, height: size, rgb, captured_s: 0.0, available_s: 0.0 };
+                let jpeg = aquabot_perception::encode_jpeg(&f, 90).unwrap();
+                DemoFrame {
+                    camera: "top".into(),
+                    t_s: i as f64 * 0.1,
+                    captured_s: 0.0,
+                    width: size,
+                    height: size,
+                    jpeg,
+                }
+            })
+            .collect()
+    }
+
+    /// The frames as one decode-and-resize per frame gives them (how they were loaded before).
+    fn one_by_one(frames: &[DemoFrame], size: i64) -> Tensor {
+        let images: Vec<Tensor> = frames
+            .iter()
+            .map(|f| {
+                let (w, h, rgb) = aquabot_perception::decode_image(&f.jpeg).unwrap();
+                let x = image_input(&rgb, w as i64, h as i64, size);
+                (x * 255.0).round().clamp(0.0, 255.0).to_kind(Kind::Uint8)
+            })
+            .collect();
+        Tensor::cat(&images, 0)
+    }
+
+    #[test]
+    fn frames_are_decoded_once_and_read_back_identical() {
+        let dir = tempfile::tempdir().unwrap();
+        let cache = FrameCache::beside(&dir.path().join("demos.db"));
+        // At the network's size (the simulator's cameras) and resized (a real camera's).
+        for (shot, size) in [(24, 24), (40, 24)] {
+            let fs = frames(5, shot);
+            let want = one_by_one(&fs, size);
+            let mut report = LoadReport::default();
+            let first = episode_frames(&fs, size, &cache, &mut report).unwrap();
+            assert_eq!(first.size(), [5, 3, size, size]);
+            assert!(first.equal(&want), "decoded as one frame at a time decodes them ({shot} px)");
+            assert_eq!((report.decoded, report.cached), (5, 0));
+            let again = episode_frames(&fs, size, &cache, &mut report).unwrap();
+            assert!(again.equal(&want), "read back as decoded ({shot} px)");
+            assert_eq!((report.decoded, report.cached), (5, 5), "the second load decodes nothing");
+            // Another episode (a frame more) is decoded, not confused with the first.
+            let more = frames(6, shot);
+            assert_eq!(episode_frames(&more, size, &cache, &mut report).unwrap().size()[0], 6);
+            assert_eq!(report.decoded, 11);
+            assert!(report.cache_error.is_none());
+        }
+        // Without the cache every load decodes.
+        let mut report = LoadReport::default();
+        for _ in 0..2 {
+            assert_eq!(episode_frames(&frames(3, 24), 24, &FrameCache::disabled(), &mut report).unwrap().size()[0], 3);
+        }
+        assert_eq!((report.decoded, report.cached), (6, 0));
+    }
 }

@@ -40,7 +40,8 @@ pub struct ExperimentSpec {
     /// `postgres://user@host:port/db` (`aquabot run --db` overrides it).
     #[serde(default = "store")]
     pub store: PathBuf,
-    /// Replaces the task's policy for the whole campaign.
+    /// Replaces the task's policy for the whole campaign (its checkpoint resolved from this
+    /// file's folder).
     #[serde(default)]
     pub policy: Option<Policy>,
     /// The search space (self_learning, sweep). Default: the paper's, [0.5, 3] on the task's
@@ -253,7 +254,8 @@ pub enum Loss {
 #[serde(deny_unknown_fields)]
 pub struct Variant {
     pub name: String,
-    /// Default: the experiment's `policy`, else the task's.
+    /// Default: the experiment's `policy`, else the task's (a checkpoint is resolved from the
+    /// experiment's folder).
     #[serde(default)]
     pub policy: Option<Policy>,
     /// Keep only the objects of these categories in the scene (with `spawn: one_of`, each

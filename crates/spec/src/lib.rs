@@ -401,6 +401,16 @@ fn experiment_checked(path: &Path, text: String) -> Result<(Loaded<ExperimentSpe
     let mut c = check::Checker::new(path, &root);
     check::experiment_alone(&mut c, &experiment.spec);
     c.finish()?;
+    // The experiment's own policies name their checkpoints from the experiment's folder (a
+    // task's are resolved from the task's, by the engine).
+    let dir = experiment.dir().to_path_buf();
+    let resolve = |p: &Path| dir.join(p);
+    let mut experiment = experiment;
+    let e = &mut experiment.spec;
+    e.policy = e.policy.take().map(|p| p.with_paths_resolved(resolve));
+    for v in e.variants.iter_mut().flatten() {
+        v.policy = v.policy.take().map(|p| p.with_paths_resolved(resolve));
+    }
     Ok((experiment, root))
 }
 

@@ -443,6 +443,15 @@ impl TaskSpec {
 }
 
 impl Policy {
+    /// The same policy with its relative file paths (checkpoints) resolved by `resolve`: an
+    /// experiment's policies name files relative to the experiment's folder, not its task's.
+    pub fn with_paths_resolved(mut self, resolve: impl Fn(&std::path::Path) -> PathBuf) -> Policy {
+        if let Policy::Bc { checkpoint, .. } | Policy::Classifier { checkpoint, .. } = &mut self {
+            *checkpoint = resolve(checkpoint);
+        }
+        self
+    }
+
     /// Whether the kind is a trained network (`bc`, `classifier`), which runs on libtorch.
     pub fn is_learned(&self) -> bool {
         matches!(self, Policy::Bc { .. } | Policy::Classifier { .. })
