@@ -402,9 +402,10 @@ fn experiment_checked(path: &Path, text: String) -> Result<(Loaded<ExperimentSpe
     check::experiment_alone(&mut c, &experiment.spec);
     c.finish()?;
     // The experiment's own policies name their checkpoints from the experiment's folder (a
-    // task's are resolved from the task's, by the engine).
+    // task's are resolved from the task's, by the engine): made absolute here, so that the
+    // engine's resolving against the task's folder leaves them as they are.
     let dir = experiment.dir().to_path_buf();
-    let resolve = |p: &Path| dir.join(p);
+    let resolve = |p: &Path| std::path::absolute(dir.join(p)).unwrap_or_else(|_| dir.join(p));
     let mut experiment = experiment;
     let e = &mut experiment.spec;
     e.policy = e.policy.take().map(|p| p.with_paths_resolved(resolve));

@@ -59,3 +59,19 @@ fn parameter_space_defaults_to_the_paper() {
     assert!(space.iter().all(|p| p.low == 0.5 && p.high == 3.0));
     assert!(exp.store_path().ends_with("runs/aquabot.db"));
 }
+
+#[test]
+fn an_experiments_checkpoints_are_resolved_from_its_own_folder() {
+    // Loaded by a relative path, as `aquabot run experiments/X.yaml` does from the repository.
+    let exp = load_experiment(Path::new("../../experiments/decoder_comparison.yaml")).unwrap();
+    let task_dir = exp.task.dir().to_path_buf();
+    for v in exp.experiment.spec.variants.iter().flatten() {
+        let Some(task::Policy::Bc { checkpoint, .. }) = &v.policy else { panic!("{}: a bc policy", v.name) };
+        assert!(checkpoint.is_absolute(), "{}", checkpoint.display());
+        assert!(checkpoint.starts_with(std::path::absolute("../../experiments").unwrap()), "{}", checkpoint.display());
+        // Whatever the engine joins it to (the task's folder), it stays the same file.
+        assert_eq!(&task_dir.join(checkpoint), checkpoint);
+    }
+    // A task's own policy is left to the engine, from the task's folder.
+    let task::Policy::ScriptedExpert { .. } = &exp.task.spec.policy else { panic!("grasping's policy") };
+}
