@@ -153,10 +153,11 @@ train_decoder() {
   "$AQUABOT" train --task "tasks/$task.yaml" --dataset "runs/demos/$task.db" "$@" --out "$partial"
   mv "$partial" "$out"
 }
-# Table I's decoders, each on the 100 demonstrations alone (no DAgger), 4 epochs (a DAgger round's
-# budget; the diffusion U-Net makes an epoch cost 2.7x the MLP's), seed 0: Diffusion Policy
-# predicts 16 steps (the original's) and executes 8, ACT a 2 s chunk of 20.
-demos_only=(--demonstrations-only --epochs 4)
+# Table I's decoders, each on the 100 demonstrations alone (no DAgger: BC the paper's way) for
+# the task's 12 epochs (the MLP pipeline's round 0), seed 0; an epoch of the diffusion U-Net
+# costs 1.25x the MLP's, ACT's 1.07x. Diffusion Policy predicts 16 steps (the original's) and
+# executes 8, ACT a 2 s chunk of 20.
+demos_only=(--demonstrations-only)
 train_decoder grasping grasping_demos_mlp "${demos_only[@]}" --decoder mlp
 train_decoder grasping grasping_demos_diffusion "${demos_only[@]}" --decoder diffusion --action-horizon 16
 train_decoder grasping grasping_demos_act "${demos_only[@]}" --decoder act --action-horizon 20

@@ -1,6 +1,6 @@
 # yaml-language-server: $schema=../schema/experiment.schema.json
 # Table I's decoders: the MLP, Diffusion Policy and ACT, each trained the paper's way (on the 100
-# demonstrations alone, no DAgger) for the same 4 epochs, seed and trunk (run.sh: train --decoder),
+# demonstrations alone, no DAgger) for the task's 12 epochs, seed and trunk (run.sh: train --decoder),
 # at base speed on bc_evaluation's 20 seeds. Diffusion predicts 16 steps and executes 8 (the
 # original's), ACT a 2 s chunk of 20 (the original's 100 at 50 Hz), executed whole or, in
 # `act_ensembled`, temporally ensembled (queried every step, k = 0.01). All three press the

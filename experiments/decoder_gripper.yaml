@@ -1,7 +1,7 @@
 # yaml-language-server: $schema=../schema/experiment.schema.json
 # The paper's gripper (Table I's DP row): the diffusion policy of decoder_comparison trained with the
 # gripper as two more continuous components, diffused with the rest, instead of buttons
-# (run.sh: train --decoder diffusion --gripper continuous), on the same demonstrations, 4 epochs and
+# (run.sh: train --decoder diffusion --gripper continuous), on the same demonstrations, epochs and
 # seeds. The paper found the gripper to be where DP fails; this row says whether it is here.
 name: decoder_gripper
 description: Diffusion Policy with a continuous gripper, as in the paper, at base speed (Table I).
