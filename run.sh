@@ -7,18 +7,81 @@ cd "$(dirname "$0")"
 source scripts/bootstrap.sh
 cargo build --release --quiet
 AQUABOT=target/release/aquabot
+if [ $# -gt 0 ] && [ "$1" != quick ]; then
+  exec "$AQUABOT" "$@"
+fi
 
-# step K N WHAT: says which of the job's N steps starts, and how long the job has run.
+# step K N WHAT: says which of the job's N steps starts, how long the job has run and about how
+# long the rest will take (see eta_left below).
 job_started=$SECONDS
+step_started=$SECONDS
+current_step=
 step() {
-  local elapsed=$((SECONDS - job_started))
-  printf '\n[run.sh] step %s of %s (%dm%02ds in): %s\n' "$1" "$2" $((elapsed / 60)) $((elapsed % 60)) "$3"
+  local now=$SECONDS
+  if [ -n "$current_step" ]; then record_step "$current_step" $((now - step_started)); fi
+  current_step=$1
+  step_started=$now
+  local elapsed=$((now - job_started)) left=""
+  if [ "$1" != done ]; then left=$(eta_left "$1" "$2"); fi
+  printf '\n[run.sh] step %s of %s (%dm%02ds in%s): %s\n' "$1" "$2" $((elapsed / 60)) $((elapsed % 60)) "$left" "$3"
+}
+
+# How long each step takes, in seconds, on a quiet 2-core host whose 512x512 matrix product
+# (`aquabot bench host`) ran at REF GFLOP/s: `JOB STEP SECONDS REF` lines. The shipped ones
+# (scripts/run_times.tsv) were measured here; each step's own time on this machine, when it did
+# its work (not a resumed step that found it done), is kept in runs/run_times.tsv and used
+# instead. The time left is the remaining steps' seconds scaled by REF over the host's speed
+# now, then by how much slower or faster than estimated the finished steps ran.
+job=${1:-full}
+host_ref=$("$AQUABOT" bench host --json 2>/dev/null | sed -nE 's/.*"reference_gflops":([0-9.eE+-]+).*/\1/p')
+host_ref=${host_ref:-0}
+estimated_done=0
+actual_done=0
+step_estimate() {
+  local f line=""
+  for f in runs/run_times.tsv scripts/run_times.tsv; do
+    [ -f "$f" ] || continue
+    line=$(awk -v j="$job" -v s="$1" '$1 == j && $2 == s { l = $3 " " $4 } END { print l }' "$f")
+    [ -n "$line" ] && break
+  done
+  # Seconds scaled to this host's speed now (unscaled when either reference is unknown).
+  [ -n "$line" ] && awk -v l="$line" -v r="$host_ref" 'BEGIN { split(l, a, " "); print (r > 0 && a[2] > 0) ? a[1] * a[2] / r : a[1] }'
+  return 0
+}
+record_step() {
+  local estimate
+  estimate=$(step_estimate "$1")
+  if [ -n "$estimate" ]; then
+    estimated_done=$(awk -v a="$estimated_done" -v b="$estimate" 'BEGIN { print a + b }')
+    actual_done=$((actual_done + $2))
+  fi
+  # A step that took under a quarter of its estimate found its work done: keep the old figure.
+  if [ -z "$estimate" ] || awk -v t="$2" -v e="$estimate" 'BEGIN { exit !(t >= e / 4) }'; then
+    mkdir -p runs
+    printf '%s\t%s\t%s\t%s\n' "$job" "$1" "$2" "$host_ref" >> runs/run_times.tsv
+  fi
+}
+eta_left() {
+  local k total=0 e untimed=""
+  for ((k = $1; k <= $2; k++)); do
+    e=$(step_estimate "$k")
+    if [ -z "$e" ]; then
+      untimed="$untimed $k"
+    else
+      total=$(awk -v a="$total" -v b="$e" 'BEGIN { print a + b }')
+    fi
+  done
+  awk -v t="$total" -v a="$actual_done" -v e="$estimated_done" -v u="$untimed" 'BEGIN {
+    # Scaled by the finished steps once they add up to a minute of estimate.
+    if (e >= 60) t = t * a / e
+    printf ", about %dm%02ds left", int(t / 60), int(t) % 60
+    if (u != "") printf " and step%s never timed here", u }'
 }
 
 # `./run.sh quick`: the whole loop on grasping alone, in minutes, into runs/quick (its own store):
 # self-learning over the expert (40 trials), 10 demonstrations, a 2-epoch BC policy, its
 # evaluation on 5 episodes and the report. A first look, not the paper's figures.
-if [ "${1:-}" = quick ]; then
+if [ "$job" = quick ]; then
   mkdir -p runs/quick
   step 1 5 "self-learning over the scripted expert, 40 trials (experiments/quick_self_learning.yaml)"
   "$AQUABOT" run experiments/quick_self_learning.yaml
@@ -36,9 +99,6 @@ if [ "${1:-}" = quick ]; then
   "$AQUABOT" report --db runs/quick/aquabot.db --out runs/quick/report
   step done 5 "runs/quick/report; ./run.sh alone runs the whole paper"
   exit 0
-fi
-if [ $# -gt 0 ]; then
-  exec "$AQUABOT" "$@"
 fi
 # The main job, on the simulator, every result in runs/aquabot.db:
 #  1. validate every shipped spec;

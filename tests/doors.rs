@@ -131,7 +131,7 @@ const ROWS: &[Row] = &[
 ];
 
 /// Commands that take no path (their inputs are numbers and flags).
-const NO_PATHS: &[&str] = &["validate", "doctor", "bench surrogate", "bench optimisers", "bench policy"];
+const NO_PATHS: &[&str] = &["validate", "doctor", "bench surrogate", "bench optimisers", "bench policy", "bench host"];
 
 /// The bad paths for an argument of `kind`, as (what it is, fixture name).
 fn bad_inputs(kind: Kind) -> Vec<(&'static str, &'static str)> {

@@ -182,6 +182,19 @@ fn the_light_binary_runs_the_experts_episodes_and_campaigns_itself_and_hands_the
         "handed over (and, alone here, not found): {err}"
     );
     assert!(!dir.path().join("b.db").exists(), "nothing ran here");
+    // Demonstrations of a task whose stage runs a trained network (sorting's classifier) are
+    // aquabot-full's to collect too, though the expert drives.
+    let sorted = dir.path().join("sorting.db");
+    let out = std::process::Command::new(&lone)
+        .args(["demos", "collect", "--episodes", "1", "--task"])
+        .arg(repo().join("tasks/trash_sorting.yaml"))
+        .arg("--out")
+        .arg(&sorted)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("cannot start") && err.contains("aquabot-full"), "handed over: {err}");
+    assert!(!sorted.exists(), "nothing collected here");
     let camera = std::fs::read_to_string(&task)
         .unwrap()
         .replace("moving_above: 0.05}", "moving_above: 0.05, opening: front_camera}");

@@ -158,7 +158,10 @@ pub(crate) fn doors(command: &Command) -> Vec<Door> {
                 d.push(Some(door("--experiment", e, experiment)));
                 d.push(maybe("--db", db, Store { create: true }));
             }
-            BenchCommand::Surrogate { .. } | BenchCommand::Optimisers { .. } | BenchCommand::Policy { .. } => {}
+            BenchCommand::Surrogate { .. }
+            | BenchCommand::Optimisers { .. }
+            | BenchCommand::Policy { .. }
+            | BenchCommand::Host { .. } => {}
         },
     }
     d.into_iter().flatten().collect()

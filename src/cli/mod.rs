@@ -481,6 +481,12 @@ pub(crate) enum BenchCommand {
         #[arg(long, default_value_t = 30)]
         steps: usize,
     },
+    /// The host's speed now: a 512x512 fp32 matrix product through libtorch, GFLOP/s (key
+    /// reference_gflops), the figure `bench train` and run.sh's time estimates are read against.
+    Host {
+        #[arg(long)]
+        json: bool,
+    },
     /// BC training throughput at the grasping task's CPU default, per decoder: samples and
     /// camera frames per second of forward, backward and update, the batch's making apart, and
     /// a 512x512 matrix product's GFLOP/s from the same run to read them against (keys
@@ -600,6 +606,11 @@ impl Tier {
     fn of(command: &Command) -> Tier {
         match command {
             Command::Demos { command: DemosCommand::Collect { dagger: Some(_), .. } } => Tier::Full,
+            Command::Demos { command: DemosCommand::Collect { task, .. } } | Command::Teleop { task, .. }
+                if demonstrating_needs_libtorch(task) =>
+            {
+                Tier::Full
+            }
             Command::Demos { .. }
             | Command::Teleop { .. }
             | Command::Sim { .. }
@@ -616,6 +627,16 @@ impl Tier {
             Tier::Full => "aquabot-full",
         }
     }
+}
+
+/// Whether demonstrating the task at `path` runs a trained network: its demonstrator, or a stage's
+/// own policy (sorting's classifier), whoever drives the rest. A task that does not load is the
+/// command's to report, wherever it runs.
+fn demonstrating_needs_libtorch(path: &std::path::Path) -> bool {
+    aquabot_spec::load_task(path).is_ok_and(|t| {
+        t.spec.demonstrator().is_learned()
+            || t.spec.stages.iter().filter_map(|s| s.policy.as_ref()).any(|p| p.is_learned())
+    })
 }
 
 /// Replaces this process with the binary of `tier` beside it and the same arguments: same
@@ -820,6 +841,11 @@ pub struct TrainArgs {
     /// (`DATASET.frames/`, written by the first training at each image size).
     #[arg(long)]
     pub no_frame_cache: bool,
+    /// The encoders' arithmetic in training: `bf16` mixed precision (fp32 weights, bf16
+    /// convolutions), `fp32`, or `auto`: bf16 where the CPU computes it natively (AVX-512 BF16 or
+    /// AMX), else fp32.
+    #[arg(long, default_value = "auto", value_parser = ["auto", "fp32", "bf16"])]
+    pub precision: String,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Cap the optimiser steps per epoch (quick runs).

@@ -180,18 +180,37 @@ pub fn bench_policy(steps: usize, json: bool) -> CliResult {
     Ok(ExitCode::SUCCESS)
 }
 
+pub fn bench_host(json: bool) -> CliResult {
+    let gflops = aquabot_bench::train::reference_gflops();
+    if json {
+        println!("{}", serde_json::json!({ "reference_gflops": gflops, "threads": tch::get_num_threads() }));
+    } else {
+        println!("512x512 fp32 matrix product: {gflops:.1} GFLOP/s ({} threads)", tch::get_num_threads());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 pub fn bench_train(task: &Path, steps: usize, batch: usize, json: bool) -> CliResult {
     use aquabot_bc::bc_train::TrainConfig;
     use aquabot_spec::task::Decoder;
     let task = aquabot_spec::load_task(task).map_err(|e| CliError::BadInput(e.to_string()))?;
     let settings = &task.spec.training;
     let base = TrainConfig::from_spec(settings, 0).net;
+    // What `aquabot train` uses here, and for the MLP fp32 beside it where that differs, the two
+    // timed in alternating rounds.
+    let precision = aquabot_bc::bc::Precision::auto(aquabot_bc::bc::BcNet::default_device());
+    let fp32 = aquabot_bc::bc::Precision::Fp32;
     let reference_before = aquabot_bench::train::reference_gflops();
+    let window = settings.window as usize;
     let mut rows = Vec::new();
+    let mut mlp_fp32 = None;
     for d in [Decoder::Mlp, Decoder::Diffusion, Decoder::Act] {
-        let r = aquabot_bench::train::throughput(&base, d, batch, settings.window as usize, steps)
-            .map_err(CliError::failed)?;
-        rows.push(r);
+        let precisions = if d == Decoder::Mlp && precision != fp32 { vec![precision, fp32] } else { vec![precision] };
+        let mut r = aquabot_bench::train::throughput(&base, d, &precisions, batch, window, steps)
+            .map_err(CliError::failed)?
+            .into_iter();
+        rows.extend(r.next());
+        mlp_fp32 = mlp_fp32.or(r.next());
     }
     // The host's speed before and after, so a figure taken while it changed shows it.
     let reference_after = aquabot_bench::train::reference_gflops();
@@ -208,14 +227,17 @@ pub fn bench_train(task: &Path, steps: usize, batch: usize, json: bool) -> CliRe
                 "image": base.image,
                 "encoder_width": base.width,
                 "threads": tch::get_num_threads(),
+                "precision": precision.name(),
                 "samples_per_s": rows.first().map(|r| r.samples_per_s),
                 "decoders": per,
+                "mlp_fp32": mlp_fp32,
             })
         );
     } else {
         let mut t = comfy_table::Table::new();
         t.set_header([
             "decoder",
+            "precision",
             "chunk",
             "samples/s",
             "frames/s",
@@ -223,9 +245,10 @@ pub fn bench_train(task: &Path, steps: usize, batch: usize, json: bool) -> CliRe
             "step (ms)",
             "batch making (ms)",
         ]);
-        for r in &rows {
+        for r in rows.iter().chain(&mlp_fp32) {
             t.add_row([
                 r.decoder.to_string(),
+                r.precision.to_string(),
                 r.action_horizon.to_string(),
                 format!("{:.1}", r.samples_per_s),
                 format!("{:.1}", r.images_per_s),

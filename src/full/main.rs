@@ -56,6 +56,7 @@ fn run(command: cli::Command) -> CliResult {
         cli::Command::Bench { which: cli::BenchCommand::Policy { json, steps } } => {
             bench_cmd::bench_policy(steps, json)
         }
+        cli::Command::Bench { which: cli::BenchCommand::Host { json } } => bench_cmd::bench_host(json),
         cli::Command::Bench { which: cli::BenchCommand::Train { json, steps, batch, task } } => {
             bench_cmd::bench_train(&task, steps, batch, json)
         }

@@ -38,6 +38,11 @@ pub fn train(args: TrainArgs) -> CliResult {
     let mut cfg = TrainConfig::from_spec(&settings, args.seed);
     cfg.max_steps_per_epoch = args.max_steps_per_epoch;
     cfg.init = args.init.clone();
+    match args.precision.as_str() {
+        "fp32" => cfg.precision = aquabot_bc::bc::Precision::Fp32,
+        "bf16" => cfg.precision = aquabot_bc::bc::Precision::Bf16,
+        _ => {}
+    }
     let out =
         args.out.unwrap_or_else(|| PathBuf::from("runs/checkpoints").join(format!("{}.safetensors", task.spec.name)));
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -80,10 +85,11 @@ pub fn train(args: TrainArgs) -> CliResult {
         Ok(reports) => {
             let best = reports.iter().map(|r| r.validation_loss).fold(f64::INFINITY, f64::min);
             println!(
-                "{}: best validation loss {best:.4} after {} epochs in {:.1} s (task {})",
+                "{}: best validation loss {best:.4} after {} epochs in {:.1} s ({} encoders; task {})",
                 out.display(),
                 reports.len(),
                 started.elapsed().as_secs_f64(),
+                cfg.precision.name(),
                 task.spec.name
             );
             Ok(ExitCode::SUCCESS)

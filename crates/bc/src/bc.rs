@@ -154,29 +154,57 @@ struct Outputs {
     logits: Option<Tensor>,
 }
 
-fn conv_bn(p: &nn::Path, cin: i64, cout: i64, k: i64, stride: i64) -> (nn::Conv2D, nn::BatchNorm) {
-    let cfg = nn::ConvConfig { stride, padding: k / 2, bias: false, ..Default::default() };
-    (nn::conv2d(p / "conv", cin, cout, k, cfg), nn::batch_norm2d(p / "bn", cout, Default::default()))
+/// A convolution without bias and its batch norm. In a lower precision than the weights'
+/// (bf16 mixed-precision training), the kernel is cast for the convolution, so the gradient
+/// reaches the fp32 weights, and the batch norm keeps fp32 statistics.
+#[derive(Debug)]
+struct ConvBn {
+    conv: nn::Conv2D,
+    bn: nn::BatchNorm,
+    stride: i64,
+    padding: i64,
+}
+
+impl ConvBn {
+    fn new(p: &nn::Path, cin: i64, cout: i64, k: i64, stride: i64) -> Self {
+        let padding = k / 2;
+        let cfg = nn::ConvConfig { stride, padding, bias: false, ..Default::default() };
+        ConvBn {
+            conv: nn::conv2d(p / "conv", cin, cout, k, cfg),
+            bn: nn::batch_norm2d(p / "bn", cout, Default::default()),
+            stride,
+            padding,
+        }
+    }
+    fn forward(&self, x: &Tensor, train: bool) -> Tensor {
+        let y = if x.kind() == self.conv.ws.kind() {
+            x.apply(&self.conv)
+        } else {
+            let w = channels_last(&self.conv.ws.to_kind(x.kind()));
+            x.conv2d(&w, None::<Tensor>, [self.stride; 2], [self.padding; 2], [1, 1], 1)
+        };
+        y.apply_t(&self.bn, train)
+    }
 }
 
 /// A ResNet basic block.
 #[derive(Debug)]
 struct Block {
-    a: (nn::Conv2D, nn::BatchNorm),
-    b: (nn::Conv2D, nn::BatchNorm),
-    down: Option<(nn::Conv2D, nn::BatchNorm)>,
+    a: ConvBn,
+    b: ConvBn,
+    down: Option<ConvBn>,
 }
 
 impl Block {
     fn new(p: &nn::Path, cin: i64, cout: i64, stride: i64) -> Self {
-        let down = (stride != 1 || cin != cout).then(|| conv_bn(&(p / "down"), cin, cout, 1, stride));
-        Block { a: conv_bn(&(p / "a"), cin, cout, 3, stride), b: conv_bn(&(p / "b"), cout, cout, 3, 1), down }
+        let down = (stride != 1 || cin != cout).then(|| ConvBn::new(&(p / "down"), cin, cout, 1, stride));
+        Block { a: ConvBn::new(&(p / "a"), cin, cout, 3, stride), b: ConvBn::new(&(p / "b"), cout, cout, 3, 1), down }
     }
     fn forward(&self, x: &Tensor, train: bool) -> Tensor {
-        let y = x.apply(&self.a.0).apply_t(&self.a.1, train).relu();
-        let y = y.apply(&self.b.0).apply_t(&self.b.1, train);
+        let y = self.a.forward(x, train).relu();
+        let y = self.b.forward(&y, train);
         let skip = match &self.down {
-            Some((c, bn)) => x.apply(c).apply_t(bn, train),
+            Some(d) => d.forward(x, train),
             None => x.shallow_clone(),
         };
         (y + skip).relu()
@@ -186,26 +214,22 @@ impl Block {
 /// The trunk (ResNet-18 less its last stage) and the spatial-softmax head.
 #[derive(Debug)]
 struct Encoder {
-    stem: (nn::Conv2D, nn::BatchNorm),
+    stem: ConvBn,
     blocks: Vec<Block>,
 }
 
 impl Encoder {
     fn new(p: &nn::Path, w: i64) -> Self {
-        let stem = {
-            let cfg = nn::ConvConfig { stride: 2, padding: 3, bias: false, ..Default::default() };
-            (nn::conv2d(p / "stem" / "conv", 3, w, 7, cfg), nn::batch_norm2d(p / "stem" / "bn", w, Default::default()))
-        };
+        let stem = ConvBn::new(&(p / "stem"), 3, w, 7, 2);
         let plan = [(w, w, 1), (w, w, 1), (w, 2 * w, 2), (2 * w, 2 * w, 1), (2 * w, 4 * w, 2), (4 * w, 4 * w, 1)];
         let blocks =
             plan.iter().enumerate().map(|(i, &(a, b, s))| Block::new(&(p / format!("block{i}")), a, b, s)).collect();
         Encoder { stem, blocks }
     }
 
-    /// [N, 3, H, W] in [0, 1] -> [N, 2C] keypoints in [-1, 1].
+    /// [N, 3, H, W] in [0, 1] -> [N, 2C] keypoints in [-1, 1], computed in `x`'s precision.
     fn forward(&self, x: &Tensor, train: bool) -> Tensor {
-        let mut y =
-            x.apply(&self.stem.0).apply_t(&self.stem.1, train).relu().max_pool2d([3, 3], [2, 2], [1, 1], [1, 1], false);
+        let mut y = self.stem.forward(x, train).relu().max_pool2d([3, 3], [2, 2], [1, 1], [1, 1], false);
         for b in &self.blocks {
             y = b.forward(&y, train);
         }
@@ -241,6 +265,8 @@ pub struct BcNet {
     proprio_stats: Option<(Tensor, Tensor)>,
     /// The encoders' precision: fp32, or bf16 after [`BcNet::bf16_encoders`].
     encoder_kind: Kind,
+    /// The encoders' compute precision in training (see [`BcNet::set_training_precision`]).
+    train_kind: Kind,
     /// Where the weights came from (the dataset, its SHA-256, a start checkpoint), saved with
     /// them as JSON.
     pub provenance: Option<serde_json::Value>,
@@ -250,6 +276,32 @@ pub struct BcNet {
 /// convolutions want.
 fn channels_last(x: &Tensor) -> Tensor {
     x.permute([0, 2, 3, 1]).contiguous().permute([0, 3, 1, 2])
+}
+
+/// The encoders' arithmetic in training.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Precision {
+    Fp32,
+    /// bf16 mixed precision: fp32 weights and statistics, bf16 convolutions.
+    Bf16,
+}
+
+impl Precision {
+    /// bf16 on a CPU that computes it natively (AMX or AVX-512 BF16), else fp32 (on CUDA too).
+    pub fn auto(device: Device) -> Self {
+        if device == Device::Cpu && cpu_has_bf16() {
+            Precision::Bf16
+        } else {
+            Precision::Fp32
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Precision::Fp32 => "fp32",
+            Precision::Bf16 => "bf16",
+        }
+    }
 }
 
 /// Whether the `bc` policy should run `config`'s encoders in bf16 on this CPU: when the CPU
@@ -290,6 +342,7 @@ impl BcNet {
             action_std,
             proprio_stats,
             encoder_kind: Kind::Float,
+            train_kind: Kind::Float,
             provenance: None,
         }
     }
@@ -309,6 +362,17 @@ impl BcNet {
             }
         });
         self.encoder_kind = Kind::BFloat16;
+    }
+
+    /// The encoders' arithmetic in training steps (`train: true`, on channels-last frames):
+    /// fp32, or bf16 mixed precision, where the weights, their gradients, the optimiser and the
+    /// batch norms' statistics stay fp32 and the convolutions run in bf16. Evaluation
+    /// (`train: false`) stays in the weights' precision.
+    pub fn set_training_precision(&mut self, p: Precision) {
+        self.train_kind = match p {
+            Precision::Fp32 => Kind::Float,
+            Precision::Bf16 => Kind::BFloat16,
+        };
     }
 
     /// Device: CUDA when present, else CPU.
@@ -360,7 +424,15 @@ impl BcNet {
             .zip(&self.encoders)
             .map(|(x, enc)| {
                 let (b, t) = (x.size()[0], x.size()[1]);
-                let f = enc.forward(&x.view([b * t, 3, c.image, c.image]), train).view([b, t, -1]);
+                let x = x.view([b * t, 3, c.image, c.image]);
+                // Training steps run on channels-last frames (in fp32 too: 1.2-1.3x the
+                // samples per second of NCHW here, `aquabot bench train`).
+                let x = match (train, self.train_kind) {
+                    (true, Kind::BFloat16) => channels_last(&x.to_kind(Kind::BFloat16)),
+                    (true, _) => channels_last(&x),
+                    _ => x,
+                };
+                let f = enc.forward(&x, train).view([b, t, -1]);
                 // [B, T, F] -> windows [B, L, F, H] -> oldest frame first, [B, L, H * F].
                 f.unfold(1, h, 1).permute([0, 1, 3, 2]).reshape([b, t - h + 1, -1])
             })
@@ -819,6 +891,49 @@ mod tests {
         assert!(df < 0.05, "keypoints differ by {df}");
         assert!(da < 0.05 * scale + 1e-3, "actions differ by {da} (scale {scale})");
         assert!(df > 0.0, "the bf16 path really ran in bf16");
+    }
+
+    #[test]
+    fn bf16_mixed_precision_trains_as_fp32_does_and_keeps_fp32_weights() {
+        let cfg = small(Decoder::Mlp);
+        let fresh = || {
+            tch::manual_seed(8);
+            let mut net = BcNet::new(cfg.clone(), Device::Cpu);
+            net.set_action_stats(&[0.1; 8], &[0.5; 8]);
+            net.set_proprio_stats(&[1.0, 1.0], &[0.6, 0.6]);
+            net
+        };
+        let (mut fp32, mut mixed) = (fresh(), fresh());
+        mixed.set_training_precision(Precision::Bf16);
+        let (imgs, proprio, target) = batch(&fp32, 16, 1);
+        let p = Some(&proprio);
+        let first = fixed_loss(&fp32, &imgs, p, &target);
+        assert_eq!(first, fixed_loss(&mixed, &imgs, p, &target), "evaluation stays in fp32");
+        let train_loss = |net: &BcNet| {
+            tch::manual_seed(2);
+            tch::no_grad(|| net.loss(&imgs, p, &target, true).double_value(&[]))
+        };
+        let (l32, l16) = (train_loss(&fp32), train_loss(&mixed));
+        assert!(l32 != l16, "the mixed step really ran in bf16");
+        assert!((l32 - l16).abs() < 0.05 * l32, "first training losses {l32} (fp32) and {l16} (bf16)");
+        let mut last = Vec::new();
+        for net in [&mut fp32, &mut mixed] {
+            let mut opt = net.optimizer(1e-3).unwrap();
+            tch::manual_seed(2);
+            for _ in 0..60 {
+                let loss = net.loss(&imgs, p, &target, true);
+                opt.backward_step(&loss);
+            }
+            last.push(fixed_loss(net, &imgs, p, &target));
+        }
+        assert!(last[1] < 0.5 * first, "bf16 training: loss {first} -> {}", last[1]);
+        assert!(last[1] < 2.0 * last[0] + 0.01, "bf16 ends at {} against fp32's {}", last[1], last[0]);
+        for (name, v) in mixed.vs.variables() {
+            assert_eq!(v.kind(), Kind::Float, "{name} stays fp32");
+        }
+        // The encoders learnt too (the gradient reached the fp32 kernels through the casts).
+        let w = |net: &BcNet| net.vs.variables()["encoder0.stem.conv.weight"].shallow_clone();
+        assert!((w(&mixed) - w(&fresh())).abs().max().double_value(&[]) > 1e-4);
     }
 
     #[test]

@@ -14,7 +14,7 @@ use std::path::Path;
 
 use tch::{Kind, Tensor};
 
-use super::bc::{image_input, BcConfig, BcError, BcNet};
+use super::bc::{image_input, BcConfig, BcError, BcNet, Precision};
 use super::frame_cache::FrameCache;
 use aquabot_store::demos::DemoStore;
 use aquabot_types::rng::Rng;
@@ -35,6 +35,8 @@ pub struct TrainConfig {
     pub window: usize,
     /// Start from this checkpoint instead of fresh weights (its statistics are kept).
     pub init: Option<std::path::PathBuf>,
+    /// The encoders' arithmetic in training steps (validation is fp32).
+    pub precision: Precision,
 }
 
 impl TrainConfig {
@@ -66,6 +68,7 @@ impl TrainConfig {
             max_steps_per_epoch: None,
             window: t.window as usize,
             init: None,
+            precision: Precision::auto(BcNet::default_device()),
         }
     }
 }
@@ -154,6 +157,7 @@ pub fn time_steps(ds: &Dataset, cfg: &TrainConfig, warmup: usize, steps: usize) 
     let mut net = BcNet::new(cfg.net.clone(), device);
     net.set_action_stats(&ds.mean, &ds.std);
     net.set_proprio_stats(&ds.proprio_mean, &ds.proprio_std);
+    net.set_training_precision(cfg.precision);
     let mut opt = net.optimizer(cfg.lr)?;
     let window = cfg.window.max(1) as i64;
     let clips_per_batch = (cfg.batch / window as usize).max(1);
@@ -477,7 +481,9 @@ pub fn train(
         "init": cfg.init.as_ref().map(|p| p.display().to_string()),
         "seed": cfg.seed,
         "epochs": cfg.epochs,
+        "precision": cfg.precision.name(),
     }));
+    net.set_training_precision(cfg.precision);
     let mut opt = net.optimizer(cfg.lr)?;
     let window = cfg.window.max(1) as i64;
     let clips_per_batch = (cfg.batch / window as usize).max(1);

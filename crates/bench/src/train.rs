@@ -2,8 +2,8 @@
 //! CPU default, with the batch's making timed apart from forward, backward and update, and a
 //! reference figure from the same run so that figures from different hours compare.
 
-use aquabot_bc::bc::BcConfig;
-use aquabot_bc::bc_train::{time_steps, Dataset, TrainConfig};
+use aquabot_bc::bc::{BcConfig, Precision};
+use aquabot_bc::bc_train::{time_steps, Dataset, StepTimes, TrainConfig};
 use aquabot_spec::task::Decoder;
 use tch::{Device, Kind, Tensor};
 
@@ -13,6 +13,8 @@ use crate::BenchError;
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct TrainFigures {
     pub decoder: &'static str,
+    /// The encoders' arithmetic (`fp32`, or `bf16` mixed precision).
+    pub precision: &'static str,
     pub action_horizon: i64,
     /// Samples (one per 10 Hz frame and its action chunk) per second of forward, backward and
     /// update; the batch's making not counted.
@@ -48,17 +50,20 @@ pub fn reference_gflops() -> f64 {
 }
 
 /// The figures of `decoder` at the CPU default (`base`: the grasping task's network), at `batch`
-/// samples in clips of `window`, over `steps` timed steps after two untimed ones.
+/// samples in clips of `window`, with the encoders in each of `precisions`: `steps` timed steps
+/// each, taken in four alternating rounds (each after two untimed steps), so that a change of the
+/// host's speed falls on all of them alike.
 pub fn throughput(
     base: &BcConfig,
     decoder: Decoder,
+    precisions: &[Precision],
     batch: usize,
     window: usize,
     steps: usize,
-) -> Result<TrainFigures, BenchError> {
+) -> Result<Vec<TrainFigures>, BenchError> {
     let net = crate::policy::with_decoder(base.clone(), decoder, false);
     let ds = Dataset::synthetic(&net, 4, 120, 1);
-    let cfg = TrainConfig {
+    let cfg = |precision| TrainConfig {
         net: net.clone(),
         epochs: 1,
         batch,
@@ -68,16 +73,38 @@ pub fn throughput(
         max_steps_per_epoch: None,
         window,
         init: None,
+        precision,
     };
-    let t = time_steps(&ds, &cfg, 2, steps).map_err(|e| BenchError::Setup(e.to_string()))?;
-    let (step, data) = (median(&t.step_s), median(&t.data_s));
-    Ok(TrainFigures {
-        decoder: decoder.name(),
-        action_horizon: net.action_horizon,
-        samples_per_s: t.samples as f64 / step,
-        images_per_s: t.images as f64 / step,
-        samples_per_s_with_data: t.samples as f64 / (step + data),
-        step_ms: step * 1000.0,
-        data_ms: data * 1000.0,
-    })
+    const ROUNDS: usize = 4;
+    let mut times: Vec<Option<StepTimes>> = precisions.iter().map(|_| None).collect();
+    for round in 0..ROUNDS {
+        let n = steps / ROUNDS + usize::from(round < steps % ROUNDS);
+        for (p, acc) in precisions.iter().zip(&mut times) {
+            let t = time_steps(&ds, &cfg(*p), 2, n.max(1)).map_err(|e| BenchError::Setup(e.to_string()))?;
+            match acc {
+                Some(a) => {
+                    a.step_s.extend(t.step_s);
+                    a.data_s.extend(t.data_s);
+                }
+                None => *acc = Some(t),
+            }
+        }
+    }
+    Ok(precisions
+        .iter()
+        .zip(times.into_iter().flatten())
+        .map(|(p, t)| {
+            let (step, data) = (median(&t.step_s), median(&t.data_s));
+            TrainFigures {
+                decoder: decoder.name(),
+                precision: p.name(),
+                action_horizon: net.action_horizon,
+                samples_per_s: t.samples as f64 / step,
+                images_per_s: t.images as f64 / step,
+                samples_per_s_with_data: t.samples as f64 / (step + data),
+                step_ms: step * 1000.0,
+                data_ms: data * 1000.0,
+            }
+        })
+        .collect())
 }
