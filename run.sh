@@ -52,14 +52,14 @@ record_step() {
   local estimate
   estimate=$(step_estimate "$1")
   if [ -n "$estimate" ]; then
+    # A step that took under a quarter of its estimate found its work done (a resumed job):
+    # neither its figure nor the scaling learns from it.
+    if awk -v t="$2" -v e="$estimate" 'BEGIN { exit !(t < e / 4) }'; then return 0; fi
     estimated_done=$(awk -v a="$estimated_done" -v b="$estimate" 'BEGIN { print a + b }')
     actual_done=$((actual_done + $2))
   fi
-  # A step that took under a quarter of its estimate found its work done: keep the old figure.
-  if [ -z "$estimate" ] || awk -v t="$2" -v e="$estimate" 'BEGIN { exit !(t >= e / 4) }'; then
-    mkdir -p runs
-    printf '%s\t%s\t%s\t%s\n' "$job" "$1" "$2" "$host_ref" >> runs/run_times.tsv
-  fi
+  mkdir -p runs
+  printf '%s\t%s\t%s\t%s\n' "$job" "$1" "$2" "$host_ref" >> runs/run_times.tsv
 }
 eta_left() {
   local k total=0 e untimed=""
@@ -74,8 +74,10 @@ eta_left() {
   awk -v t="$total" -v a="$actual_done" -v e="$estimated_done" -v u="$untimed" 'BEGIN {
     # Scaled by the finished steps once they add up to a minute of estimate.
     if (e >= 60) t = t * a / e
-    printf ", about %dm%02ds left", int(t / 60), int(t) % 60
-    if (u != "") printf " and step%s never timed here", u }'
+    steps = (split(u, x, " ") > 1 ? "steps" : "step") u
+    if (u != "" && t < 60) printf ", %s not timed yet", steps
+    else if (u != "") printf ", about %dm%02ds left + %s, not timed yet", int(t / 60), int(t) % 60, steps
+    else printf ", about %dm%02ds left", int(t / 60), int(t) % 60 }'
 }
 
 # `./run.sh quick`: the whole loop on grasping alone, in minutes, into runs/quick (its own store):
