@@ -481,8 +481,8 @@ pub(crate) enum BenchCommand {
         #[arg(long, default_value_t = 30)]
         steps: usize,
     },
-    /// The host's speed now: a 512x512 fp32 matrix product through libtorch, GFLOP/s (key
-    /// reference_gflops), the figure `bench train` and run.sh's time estimates are read against.
+    /// The host's speed now: a 512x512 fp32 matrix product through libtorch, GFLOP/s, the best of
+    /// three medians of 20 (key reference_gflops), the figure run.sh's time estimates scale by.
     Host {
         #[arg(long)]
         json: bool,

@@ -181,7 +181,9 @@ pub fn bench_policy(steps: usize, json: bool) -> CliResult {
 }
 
 pub fn bench_host(json: bool) -> CliResult {
-    let gflops = aquabot_bench::train::reference_gflops();
+    // The best of three: a busy moment only ever slows a measurement (run.sh once read 20 GFLOP/s
+    // from one, 150-186 from the next ones).
+    let gflops = (0..3).map(|_| aquabot_bench::train::reference_gflops()).fold(0.0, f64::max);
     if json {
         println!("{}", serde_json::json!({ "reference_gflops": gflops, "threads": tch::get_num_threads() }));
     } else {
