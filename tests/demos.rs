@@ -511,4 +511,13 @@ fn bench_train_reports_each_decoders_throughput_beside_a_reference() {
         assert!(r["images_per_s"].as_f64() > r["samples_per_s"].as_f64(), "{d}: two cameras a sample: {r}");
     }
     assert_eq!(v["decoders"]["diffusion"]["action_horizon"], 16);
+    // bf16 mixed precision where the CPU computes bf16 natively, with the MLP in fp32 beside it.
+    let native = std::fs::read_to_string("/proc/cpuinfo")
+        .is_ok_and(|s| s.split_whitespace().any(|f| f == "amx_bf16" || f == "avx512_bf16"));
+    assert_eq!(v["precision"], if native { "bf16" } else { "fp32" }, "{v}");
+    assert_eq!(v["mlp_fp32"].is_object(), native, "{v}");
+    let host = aquabot().args(["bench", "host", "--json"]).output().unwrap();
+    assert!(host.status.success(), "{}", String::from_utf8_lossy(&host.stderr));
+    let h: serde_json::Value = serde_json::from_slice(&host.stdout).unwrap();
+    assert!(h["reference_gflops"].as_f64().is_some_and(|g| g > 0.0), "{h}");
 }
