@@ -606,13 +606,12 @@ impl Tier {
     fn of(command: &Command) -> Tier {
         match command {
             Command::Demos { command: DemosCommand::Collect { dagger: Some(_), .. } } => Tier::Full,
-            Command::Demos { command: DemosCommand::Collect { task, .. } } | Command::Teleop { task, .. }
-                if demonstrating_needs_libtorch(task) =>
-            {
-                Tier::Full
+            // Demonstrations keep JPEG frames (OpenCV); what the task's stages run may need more.
+            Command::Demos { command: DemosCommand::Collect { task, .. } } | Command::Teleop { task, .. } => {
+                let need = aquabot_spec::load_task(task).ok().and_then(|t| t.spec.demonstration_need());
+                Tier::Vision.max(Tier::for_need(need.as_ref()))
             }
             Command::Demos { .. }
-            | Command::Teleop { .. }
             | Command::Sim { .. }
             | Command::Calibrate { .. }
             | Command::Rig { .. } => Tier::Vision,
@@ -627,16 +626,6 @@ impl Tier {
             Tier::Full => "aquabot-full",
         }
     }
-}
-
-/// Whether demonstrating the task at `path` runs a trained network: its demonstrator, or a stage's
-/// own policy (sorting's classifier), whoever drives the rest. A task that does not load is the
-/// command's to report, wherever it runs.
-fn demonstrating_needs_libtorch(path: &std::path::Path) -> bool {
-    aquabot_spec::load_task(path).is_ok_and(|t| {
-        t.spec.demonstrator().is_learned()
-            || t.spec.stages.iter().filter_map(|s| s.policy.as_ref()).any(|p| p.is_learned())
-    })
 }
 
 /// Replaces this process with the binary of `tier` beside it and the same arguments: same

@@ -265,8 +265,8 @@ pub struct BcNet {
     proprio_stats: Option<(Tensor, Tensor)>,
     /// The encoders' precision: fp32, or bf16 after [`BcNet::bf16_encoders`].
     encoder_kind: Kind,
-    /// The encoders' compute precision in training (see [`BcNet::set_training_precision`]).
-    train_kind: Kind,
+    /// The encoders' arithmetic in training (see [`BcNet::set_training_precision`]).
+    train_precision: Precision,
     /// Where the weights came from (the dataset, its SHA-256, a start checkpoint), saved with
     /// them as JSON.
     pub provenance: Option<serde_json::Value>,
@@ -279,8 +279,7 @@ fn channels_last(x: &Tensor) -> Tensor {
 }
 
 /// The encoders' arithmetic in training.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Precision {
     Fp32,
     /// bf16 mixed precision: fp32 weights and statistics, bf16 convolutions.
@@ -342,7 +341,7 @@ impl BcNet {
             action_std,
             proprio_stats,
             encoder_kind: Kind::Float,
-            train_kind: Kind::Float,
+            train_precision: Precision::Fp32,
             provenance: None,
         }
     }
@@ -369,10 +368,7 @@ impl BcNet {
     /// batch norms' statistics stay fp32 and the convolutions run in bf16. Evaluation
     /// (`train: false`) stays in the weights' precision.
     pub fn set_training_precision(&mut self, p: Precision) {
-        self.train_kind = match p {
-            Precision::Fp32 => Kind::Float,
-            Precision::Bf16 => Kind::BFloat16,
-        };
+        self.train_precision = p;
     }
 
     /// Device: CUDA when present, else CPU.
@@ -427,10 +423,10 @@ impl BcNet {
                 let x = x.view([b * t, 3, c.image, c.image]);
                 // Training steps run on channels-last frames (in fp32 too: 1.2-1.3x the
                 // samples per second of NCHW here, `aquabot bench train`).
-                let x = match (train, self.train_kind) {
-                    (true, Kind::BFloat16) => channels_last(&x.to_kind(Kind::BFloat16)),
-                    (true, _) => channels_last(&x),
-                    _ => x,
+                let x = match (train, self.train_precision) {
+                    (true, Precision::Bf16) => channels_last(&x.to_kind(Kind::BFloat16)),
+                    (true, Precision::Fp32) => channels_last(&x),
+                    (false, _) => x,
                 };
                 let f = enc.forward(&x, train).view([b, t, -1]);
                 // [B, T, F] -> windows [B, L, F, H] -> oldest frame first, [B, L, H * F].

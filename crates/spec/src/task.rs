@@ -430,7 +430,18 @@ impl TaskSpec {
     }
 
     pub fn native_need(&self) -> Option<NativeNeed> {
-        let mut policies = std::iter::once(&self.policy).chain(self.stages.iter().filter_map(|s| s.policy.as_ref()));
+        self.need_driven_by(&self.policy)
+    }
+
+    /// What demonstrating the task needs: as [`TaskSpec::native_need`] with the demonstrator
+    /// driving instead of the task's policy (a stage's own policy, sorting's classifier, still
+    /// runs).
+    pub fn demonstration_need(&self) -> Option<NativeNeed> {
+        self.need_driven_by(self.demonstrator())
+    }
+
+    fn need_driven_by(&self, driver: &Policy) -> Option<NativeNeed> {
+        let mut policies = std::iter::once(driver).chain(self.stages.iter().filter_map(|s| s.policy.as_ref()));
         if let Some(p) = policies.find(|p| p.is_learned()) {
             let why = format!("task `{}`: policy kind `{}`", self.name, p.kind());
             return Some(NativeNeed { lib: NativeLib::Libtorch, why });
