@@ -19,6 +19,11 @@ MAVPROXY_VERSION="1.8.75"   # a real ground station and router, put between a ca
 SCIPY_VERSION="1.17.1"      # Optuna's GPSampler needs it (the last release for Python 3.11)
 CMAES_VERSION="0.13.1"      # Optuna's CmaEsSampler needs it
 PSYCOPG2_VERSION="2.9.13"   # optuna's driver for PostgreSQL studies (the tests load ours with it)
+# LeRobot reads our exported datasets in the tests. 0.4.4 is the newest for Python 3.11; it pins
+# torch<2.11, so it goes in without its dependency list, with what its dataset loader imports
+# (torchvision matching our torch, Hugging Face datasets, PyAV): the loader runs on torch 2.13.
+LEROBOT_VERSION="0.4.4"
+LEROBOT_DEPS=("torchvision==0.28.0" "datasets==4.8.5" "huggingface-hub==0.35.3" "accelerate==1.16.0" "av==15.1.0" "draccus==0.10.0" "einops==0.8.2" "jsonlines==4.0.0" "termcolor==3.4.0" "deepdiff==8.6.2")
 DEB_PACKAGES=(libopencv-dev clang libclang-dev libudev-dev pkg-config libfontconfig1-dev libfreetype-dev fonts-dejavu-core libsqlite3-dev sqlite3 postgresql)
 
 log() { printf '[bootstrap] %s\n' "$*" >&2; }
@@ -53,6 +58,13 @@ fi
 if ! "$VENV/bin/python" -c "import psycopg2, sys; sys.exit(0 if psycopg2.__version__.split()[0]=='$PSYCOPG2_VERSION' else 1)" 2>/dev/null; then
   log "installing psycopg2-binary==$PSYCOPG2_VERSION into .venv (optuna on PostgreSQL)"
   "$VENV/bin/pip" install -q --disable-pip-version-check "psycopg2-binary==$PSYCOPG2_VERSION"
+fi
+
+if [ "$("$VENV/bin/pip" show lerobot 2>/dev/null | sed -n 's/^Version: //p')" != "$LEROBOT_VERSION" ] \
+   || ! "$VENV/bin/python" -c "import lerobot.datasets.lerobot_dataset" 2>/dev/null; then
+  log "installing lerobot==$LEROBOT_VERSION (its dataset loader) into .venv"
+  "$VENV/bin/pip" install -q --disable-pip-version-check --no-deps "lerobot==$LEROBOT_VERSION"
+  "$VENV/bin/pip" install -q --disable-pip-version-check "${LEROBOT_DEPS[@]}"
 fi
 
 # tch's build script (torch-sys) finds libtorch through this venv's torch; build.rs bakes its path

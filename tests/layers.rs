@@ -13,6 +13,7 @@ use common::repo;
 const ALLOWED: &[(&str, &[&str])] = &[
     ("types", &[]),
     ("store", &[]),
+    ("datasets", &["store"]),
     ("spec", &["types"]),
     ("robot", &["types", "spec"]),
     ("sim", &["types", "robot", "spec"]),

@@ -181,6 +181,14 @@ fn demos_doors(command: &DemosCommand, d: &mut Vec<Option<Door>>) {
             d.push(Some(door("--dataset", dataset, Dataset { create: false })));
             d.push(maybe("--out", out, OutFolder));
         }
+        DemosCommand::Export { dataset, out, .. } => {
+            d.push(Some(door("--dataset", dataset, Dataset { create: false })));
+            d.push(Some(door("--out", out, NewFolder)));
+        }
+        DemosCommand::Import { dir, out, .. } => {
+            d.push(Some(door("<DIR>", dir, Folder)));
+            d.push(Some(door("--out", out, OutFile)));
+        }
         DemosCommand::Replay { dataset, task, .. } => {
             d.push(Some(door("--dataset", dataset, Dataset { create: false })));
             d.push(Some(door("--task", task, Spec(SpecKind::Task))));

@@ -12,6 +12,7 @@
 //! process, same arguments, same exit code.
 
 mod ask_cmd;
+mod dataset_cmd;
 mod doors;
 mod operator;
 mod report_cmd;
@@ -285,6 +286,32 @@ pub(crate) enum DemosCommand {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Write the dataset in another format: `lerobot`, a LeRobot v3.0 folder that
+    /// `LeRobotDataset(repo_id, root=OUT)` loads (each step a row, the JPEG frames as image
+    /// features, what LeRobot has no field for as `aquabot.*` features).
+    Export {
+        #[arg(long)]
+        dataset: PathBuf,
+        #[arg(long, value_enum, default_value_t = DatasetFormat::Lerobot)]
+        format: DatasetFormat,
+        /// The folder to create (it must not exist).
+        #[arg(long)]
+        out: PathBuf,
+        /// info.json's `robot_type`.
+        #[arg(long, default_value = "aquabot_sim")]
+        robot_type: String,
+    },
+    /// Read a dataset in another format (a LeRobot v3.0 folder, with image features) into a new
+    /// dataset file, to train on here.
+    Import {
+        #[arg(long, value_enum, default_value_t = DatasetFormat::Lerobot)]
+        format: DatasetFormat,
+        /// The folder to read.
+        dir: PathBuf,
+        /// The dataset file to create (it must not exist).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Replay an episode's actions through the simulator from its seed and compare trajectories.
     Replay {
         #[arg(long)]
@@ -294,6 +321,13 @@ pub(crate) enum DemosCommand {
         #[arg(long)]
         task: PathBuf,
     },
+}
+
+/// The dataset formats `demos export` writes and `demos import` reads.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum DatasetFormat {
+    /// LeRobot's dataset v3.0 (lerobot 0.4).
+    Lerobot,
 }
 
 #[derive(Subcommand, Debug)]
@@ -611,10 +645,9 @@ impl Tier {
                 let need = aquabot_spec::load_task(task).ok().and_then(|t| t.spec.demonstration_need());
                 Tier::Vision.max(Tier::for_need(need.as_ref()))
             }
-            Command::Demos { .. }
-            | Command::Sim { .. }
-            | Command::Calibrate { .. }
-            | Command::Rig { .. } => Tier::Vision,
+            Command::Demos { .. } | Command::Sim { .. } | Command::Calibrate { .. } | Command::Rig { .. } => {
+                Tier::Vision
+            }
             _ => Tier::Full,
         }
     }
@@ -701,6 +734,12 @@ fn run(command: Command, bin: &Binary) -> CliResult {
         }
         cmd @ (Command::Run(_) | Command::Worker(_)) => run_cmd::run(cmd, bin),
         cmd @ Command::Episode { .. } => run_cmd::episode(cmd, bin),
+        Command::Demos { command: DemosCommand::Export { dataset, format, out, robot_type } } => {
+            dataset_cmd::export(&dataset, format, &out, &robot_type)
+        }
+        Command::Demos { command: DemosCommand::Import { format, dir, out } } => {
+            dataset_cmd::import(format, &dir, &out)
+        }
         other => {
             let needs = Tier::of(&other);
             bin.run(other, needs)

@@ -16,6 +16,10 @@ pub fn run(command: Command) -> Result<CliResult, Box<Command>> {
             cli::DemosCommand::List { dataset } => demos_cmd::list(&dataset),
             cli::DemosCommand::Show { dataset, episode, out } => demos_cmd::show(&dataset, episode, out),
             cli::DemosCommand::Replay { dataset, episode, task } => demos_cmd::replay(&dataset, episode, &task),
+            // The CLI's own (the light binary's): they never come here.
+            other @ (cli::DemosCommand::Export { .. } | cli::DemosCommand::Import { .. }) => {
+                return Err(Box::new(Command::Demos { command: other }))
+            }
         },
         Command::Teleop { task, out, seed, input, pace, rig } => {
             teleop_cmd::teleop(teleop_cmd::TeleopArgs { task, out, seed, input, pace, rig })

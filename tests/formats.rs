@@ -1,0 +1,273 @@
+//! The field's formats, checked by the other side's tools: a dataset exported as LeRobot v3.0
+//! loads in Python's `lerobot` with our frames and actions, imports back exactly and trains the
+//! same; datasets recorded or edited with LeRobot's own tools import; bad folders are refused.
+// Scenario tests read as one story each, however long.
+#![allow(clippy::too_many_lines)]
+
+mod common;
+
+use std::path::Path;
+use std::process::Output;
+
+use aquabot_store::demos::{DemoFrame, DemoStep, DemoStore};
+use common::*;
+
+fn ok(out: &Output) -> String {
+    assert!(out.status.success(), "{}\n{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn peer(args: &[&str]) -> serde_json::Value {
+    let out = std::process::Command::new(venv_python())
+        .arg(repo().join("tests/peers/lerobot_peer.py"))
+        .args(args)
+        .env("HF_HUB_OFFLINE", "1")
+        .output()
+        .unwrap();
+    let text = ok(&out);
+    serde_json::from_str(text.lines().last().unwrap_or("")).unwrap_or_else(|e| panic!("{e}: {text}"))
+}
+
+/// Every episode of a dataset: its header (id aside), steps and frames per camera.
+type Whole = Vec<(String, u64, String, bool, Option<f64>, f64, f64, Vec<DemoStep>, Vec<DemoFrame>, Vec<DemoFrame>)>;
+
+fn whole(db: &Path) -> Whole {
+    rt().block_on(async {
+        let s = DemoStore::open(db, false).await.unwrap();
+        let mut out = Vec::new();
+        for h in s.episodes().await.unwrap() {
+            out.push((
+                h.task_name.clone(),
+                h.seed,
+                h.source.clone(),
+                h.success,
+                h.completion_time_s,
+                h.frame_hz,
+                h.action_hz,
+                s.steps(h.episode_id).await.unwrap(),
+                s.frames(h.episode_id, "top").await.unwrap(),
+                s.frames(h.episode_id, "front").await.unwrap(),
+            ));
+        }
+        s.close().await;
+        out
+    })
+}
+
+/// `aquabot train`'s first epoch line, one step of one epoch in fp32: the loss of the first batch.
+fn first_batch_loss(task: &Path, db: &Path, out: &Path) -> String {
+    let text = ok(&aquabot()
+        .args(["train", "--task"])
+        .arg(task)
+        .arg("--dataset")
+        .arg(db)
+        .arg("--out")
+        .arg(out)
+        .args(["--epochs", "1", "--max-steps-per-epoch", "1", "--precision", "fp32", "--seed", "3"])
+        .output()
+        .unwrap());
+    text.lines()
+        .find(|l| l.trim_start().starts_with("epoch"))
+        .unwrap_or_else(|| panic!("no epoch line: {text}"))
+        .to_string()
+}
+
+#[test]
+fn an_export_loads_in_lerobot_with_our_frames_and_actions_imports_back_exactly_and_trains_the_same() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("d.db");
+    let task = repo().join("tasks/grasping.yaml");
+    ok(&aquabot()
+        .args(["demos", "collect", "--task"])
+        .arg(&task)
+        .args(["--episodes", "3", "--seed", "21", "--out"])
+        .arg(&db)
+        .output()
+        .unwrap());
+    let ours = whole(&db);
+    let steps: usize = ours.iter().map(|e| e.7.len()).sum();
+
+    let lr = dir.path().join("lerobot");
+    let text = ok(&aquabot()
+        .args(["demos", "export", "--dataset"])
+        .arg(&db)
+        .args(["--format", "lerobot", "--out"])
+        .arg(&lr)
+        .output()
+        .unwrap());
+    assert!(text.contains(&format!("3 episodes, {steps} rows at 30 fps")), "{text}");
+    for f in [
+        "meta/info.json",
+        "meta/stats.json",
+        "meta/tasks.parquet",
+        "meta/episodes/chunk-000/file-000.parquet",
+        "data/chunk-000/file-000.parquet",
+    ] {
+        assert!(lr.join(f).is_file(), "{f} written");
+    }
+    assert!(std::fs::read_dir(dir.path()).unwrap().all(|e| !e
+        .unwrap()
+        .file_name()
+        .to_string_lossy()
+        .contains("partial")));
+
+    // Row k of episode 1 (LeRobot's episode_index 1): what our store says it is.
+    let (k, e) = (40usize, &ours[1]);
+    let row = ours[0].7.len() + k;
+    let step = &e.7[k];
+    let shown =
+        |frames: &[DemoFrame]| frames.iter().rev().find(|f| f.t_s <= step.t_s + 1e-9).unwrap_or(&frames[0]).clone();
+    let (top, front) = (shown(&e.8), shown(&e.9));
+    std::fs::write(dir.path().join("top.jpg"), &top.jpeg).unwrap();
+    std::fs::write(dir.path().join("front.jpg"), &front.jpeg).unwrap();
+    let row_s = row.to_string();
+    let top_s = format!("observation.images.top={}", dir.path().join("top.jpg").display());
+    let front_s = format!("observation.images.front={}", dir.path().join("front.jpg").display());
+    let got = peer(&["load", lr.to_str().unwrap(), &row_s, &top_s, &front_s]);
+    assert_eq!(got["num_frames"], steps);
+    assert_eq!(got["num_episodes"], 3);
+    assert_eq!(got["fps"], 30);
+    assert_eq!(got["features"]["observation.state"], serde_json::json!([9]));
+    assert_eq!(got["features"]["action"], serde_json::json!([8]));
+    assert_eq!(got["features"]["observation.images.top"], serde_json::json!([96, 96, 3]));
+    let mut cameras: Vec<&str> = got["camera_keys"].as_array().unwrap().iter().filter_map(|c| c.as_str()).collect();
+    cameras.sort_unstable();
+    assert_eq!(cameras, ["observation.images.front", "observation.images.top"]);
+    // LeRobot's policies see exactly these; our extras ride beside them.
+    assert_eq!(
+        got["policy_features"],
+        serde_json::json!(["action", "observation.images.front", "observation.images.top", "observation.state"])
+    );
+    for key in ["action", "observation.state", "observation.images.top", "timestamp"] {
+        assert!(got["stats"].as_array().unwrap().iter().any(|s| s == key), "stats.json has {key}: {got}");
+    }
+    assert_eq!(got["task"], "grasping");
+    assert_eq!(got["episode_index"], 1);
+    let want_action = step.label.unwrap_or(step.action);
+    for (a, b) in got["action"].as_array().unwrap().iter().zip(want_action) {
+        assert_eq!(a.as_f64().unwrap() as f32, b as f32, "row {row}'s action: {got}");
+    }
+    let want_state =
+        [step.gripper_opening, step.gripper_rate, step.rpy_rad[0], step.rpy_rad[1], step.rpy_rad[2], step.depth_m];
+    for (a, b) in got["state"].as_array().unwrap().iter().zip(want_state) {
+        assert_eq!(a.as_f64().unwrap() as f32, b as f32, "row {row}'s state: {got}");
+    }
+    assert_eq!(
+        got["image_max_abs_diff"],
+        serde_json::json!([["observation.images.top", 0.0], ["observation.images.front", 0.0]]),
+        "row {row} holds the frames it showed: {got}"
+    );
+
+    // Back: every header, step (to the bit) and frame (to the byte).
+    let back = dir.path().join("back.db");
+    let text = ok(&aquabot()
+        .args(["demos", "import", "--format", "lerobot"])
+        .arg(&lr)
+        .arg("--out")
+        .arg(&back)
+        .output()
+        .unwrap());
+    assert!(text.contains("restored exactly"), "{text}");
+    assert_eq!(whole(&back), ours);
+
+    // The same first batch, the same loss.
+    let a = first_batch_loss(&task, &db, &dir.path().join("a.safetensors"));
+    let b = first_batch_loss(&task, &back, &dir.path().join("b.safetensors"));
+    assert_eq!(a, b);
+
+    // An export never overwrites, an import never appends: both refuse, and write nothing.
+    let before = snapshot(dir.path());
+    let out = aquabot().args(["demos", "export", "--dataset"]).arg(&db).arg("--out").arg(&lr).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = aquabot().args(["demos", "import"]).arg(&lr).arg("--out").arg(&back).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("already exists"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(snapshot(dir.path()), before);
+
+    // Edited with LeRobot's tools: episode 1 deleted. The others come back, seeds and frames
+    // kept (their source is gone with LeRobot's rebuilt episode table).
+    let edited = dir.path().join("edited");
+    let got = peer(&["delete", lr.to_str().unwrap(), edited.to_str().unwrap(), "1"]);
+    assert_eq!(got["episodes"], 2);
+    let from_edit = dir.path().join("edited.db");
+    let text = ok(&aquabot().args(["demos", "import"]).arg(&edited).arg("--out").arg(&from_edit).output().unwrap());
+    assert!(!text.contains("restored exactly"), "{text}");
+    let kept = whole(&from_edit);
+    assert_eq!(kept.len(), 2);
+    for (k, o) in kept.iter().zip([&ours[0], &ours[2]]) {
+        assert_eq!((k.1, k.3, k.4, k.5), (o.1, o.3, o.4, o.5), "seed, success, time and frame rate kept");
+        assert_eq!(k.2, "lerobot");
+        assert_eq!((&k.7, &k.8, &k.9), (&o.7, &o.8, &o.9), "steps and frames kept");
+    }
+}
+
+#[test]
+fn a_dataset_recorded_with_lerobots_writer_imports_every_row_a_frame_and_state_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("recorded");
+    peer(&["record", rec.to_str().unwrap()]);
+    let db = dir.path().join("rec.db");
+    let text = ok(&aquabot().args(["demos", "import"]).arg(&rec).arg("--out").arg(&db).output().unwrap());
+    assert!(text.contains("2 episodes, 10 steps, 10 frames"), "{text}");
+    let eps = whole(&db);
+    assert_eq!(eps.iter().map(|e| e.7.len()).collect::<Vec<_>>(), [6, 4]);
+    let (task, _, source, success, _, frame_hz, action_hz, steps, top, front) = &eps[1];
+    assert_eq!(
+        (task.as_str(), source.as_str(), *success, *frame_hz, *action_hz),
+        ("grasp the rock", "lerobot", true, 10.0, 10.0)
+    );
+    // The recorder's state order was x, y, z, gripper opening, rate, roll, pitch, yaw, depth:
+    // row i of episode 1 holds 10 + 0.5 i + its position in that order.
+    let s = &steps[2];
+    assert_eq!(s.position_m, [11.0, 12.0, 13.0]);
+    assert_eq!((s.gripper_opening, s.gripper_rate, s.depth_m), (14.0, 15.0, 19.0));
+    assert_eq!(s.action, [1.25f32 as f64; 8]);
+    assert!((s.t_s - 0.2).abs() < 1e-6);
+    assert!(front.is_empty());
+    assert_eq!(top.len(), 4);
+    assert_eq!((top[0].width, top[0].height), (32, 24));
+    assert!(top[0].jpeg.starts_with(b"\x89PNG"), "LeRobot's PNG bytes kept as they are");
+}
+
+#[test]
+fn folders_that_are_not_lerobot_v3_are_refused_naming_the_file_and_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("recorded");
+    peer(&["record", rec.to_str().unwrap()]);
+    let info_path = rec.join("meta/info.json");
+    let info = std::fs::read_to_string(&info_path).unwrap();
+    let refused = |why: &str| {
+        let db = dir.path().join("x.db");
+        let out = aquabot().args(["demos", "import"]).arg(&rec).arg("--out").arg(&db).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert_eq!(out.status.code(), Some(2), "{why}: {err}");
+        assert!(!db.exists(), "{why}: nothing written");
+        assert!(std::fs::read_dir(dir.path()).unwrap().all(|e| !e
+            .unwrap()
+            .file_name()
+            .to_string_lossy()
+            .contains("partial")));
+        err
+    };
+    std::fs::write(&info_path, info.replacen("\"fps\": 10,", "\"fps\": 10", 1)).unwrap();
+    let err = refused("broken JSON");
+    assert!(err.contains("meta/info.json: line") && err.contains("column"), "{err}");
+    std::fs::write(&info_path, info.replacen("\"v3.0\"", "\"v2.1\"", 1)).unwrap();
+    let err = refused("an older layout");
+    assert!(err.contains("codebase_version is `v2.1`") && err.contains("v3.0"), "{err}");
+    std::fs::write(&info_path, info.replacen("\"dtype\": \"image\"", "\"dtype\": \"video\"", 1)).unwrap();
+    let err = refused("videos");
+    assert!(err.contains("`observation.images.top` is a video"), "{err}");
+    std::fs::write(&info_path, info.replacen("\"x_m\"", "\"north_m\"", 1)).unwrap();
+    let err = refused("another robot's state");
+    assert!(err.contains("features.observation.state.names") && err.contains("x_m"), "{err}");
+    // Rows that disagree with the episode table.
+    std::fs::write(&info_path, &info).unwrap();
+    std::fs::remove_file(rec.join("meta/episodes/chunk-000/file-000.parquet")).unwrap();
+    let err = refused("no episode table");
+    assert!(err.contains("meta/episodes"), "{err}");
+}
