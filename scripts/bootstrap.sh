@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs what AquaBot needs on a fresh Debian machine, idempotently:
-#   1. Debian packages for the opencv, tch and gilrs builds, the sqlite3 shell and PostgreSQL's
-#      server (the tests start one for studies shared by workers);
+#   1. Debian packages for the opencv, tch and gilrs builds, the sqlite3 shell, PostgreSQL's
+#      server (the tests start one for studies shared by workers) and Chromium (the tests take a
+#      screenshot of optuna-dashboard serving our store, headless);
 #   2. a project-local Python venv (.venv, ignored by git) with torch (for libtorch, which tch links)
 #      and optuna (used by the tests to read our trial store, and as the outside anchor among
 #      optimisers, with scipy and cmaes for its GP and CMA-ES samplers), pymavlink and MAVProxy
@@ -23,8 +24,9 @@ PSYCOPG2_VERSION="2.9.13"   # optuna's driver for PostgreSQL studies (the tests 
 # torch<2.11, so it goes in without its dependency list, with what its dataset loader imports
 # (torchvision matching our torch, Hugging Face datasets, PyAV): the loader runs on torch 2.13.
 LEROBOT_VERSION="0.4.4"
+OPTUNA_DASHBOARD_VERSION="0.21.0"  # the tests serve our store with it and read its HTTP API
 LEROBOT_DEPS=("torchvision==0.28.0" "datasets==4.8.5" "huggingface-hub==0.35.3" "accelerate==1.16.0" "av==15.1.0" "draccus==0.10.0" "einops==0.8.2" "jsonlines==4.0.0" "termcolor==3.4.0" "deepdiff==8.6.2")
-DEB_PACKAGES=(libopencv-dev clang libclang-dev libudev-dev pkg-config libfontconfig1-dev libfreetype-dev fonts-dejavu-core libsqlite3-dev sqlite3 postgresql)
+DEB_PACKAGES=(libopencv-dev clang libclang-dev libudev-dev pkg-config libfontconfig1-dev libfreetype-dev fonts-dejavu-core libsqlite3-dev sqlite3 postgresql chromium)
 
 log() { printf '[bootstrap] %s\n' "$*" >&2; }
 
@@ -65,6 +67,11 @@ if [ "$("$VENV/bin/pip" show lerobot 2>/dev/null | sed -n 's/^Version: //p')" !=
   log "installing lerobot==$LEROBOT_VERSION (its dataset loader) into .venv"
   "$VENV/bin/pip" install -q --disable-pip-version-check --no-deps "lerobot==$LEROBOT_VERSION"
   "$VENV/bin/pip" install -q --disable-pip-version-check "${LEROBOT_DEPS[@]}"
+fi
+
+if [ "$("$VENV/bin/pip" show optuna-dashboard 2>/dev/null | sed -n 's/^Version: //p')" != "$OPTUNA_DASHBOARD_VERSION" ]; then
+  log "installing optuna-dashboard==$OPTUNA_DASHBOARD_VERSION into .venv"
+  "$VENV/bin/pip" install -q --disable-pip-version-check "optuna-dashboard==$OPTUNA_DASHBOARD_VERSION"
 fi
 
 # tch's build script (torch-sys) finds libtorch through this venv's torch; build.rs bakes its path

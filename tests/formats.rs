@@ -271,3 +271,121 @@ fn folders_that_are_not_lerobot_v3_are_refused_naming_the_file_and_field() {
     let err = refused("no episode table");
     assert!(err.contains("meta/episodes"), "{err}");
 }
+
+/// A plain HTTP/1.0 GET on loopback: the status line's code and the body.
+fn http_get(port: u16, path: &str) -> std::io::Result<(u16, String)> {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(("127.0.0.1", port))?;
+    s.set_read_timeout(Some(std::time::Duration::from_secs(30)))?;
+    write!(s, "GET {path} HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n")?;
+    let mut text = String::new();
+    s.read_to_string(&mut text)?;
+    let code = text.split_whitespace().nth(1).and_then(|c| c.parse().ok()).unwrap_or(0);
+    let body = text.split_once("\r\n\r\n").map(|(_, b)| b.to_string()).unwrap_or_default();
+    Ok((code, body))
+}
+
+/// Kills the child when the test ends, however it ends.
+struct Server(std::process::Child);
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[test]
+fn optuna_dashboard_serves_a_campaigns_store_with_our_trials() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("d.db");
+    ok(&aquabot()
+        .args(["run", "experiments/grasping_self_learning_expert.yaml", "--episodes", "6", "--db"])
+        .arg(&db)
+        .current_dir(repo())
+        .output()
+        .unwrap());
+    // What our store says: every trial's number, state, params and value.
+    let csv = ok(&aquabot()
+        .args(["sql", "--db"])
+        .arg(&db)
+        .args([
+            "--csv",
+            "SELECT t.number, t.state, (SELECT COUNT(*) FROM trial_params p WHERE p.trial_id = t.trial_id), \
+             (SELECT param_value FROM trial_params p WHERE p.trial_id = t.trial_id AND p.param_name = 'surge'), \
+             (SELECT value FROM trial_values v WHERE v.trial_id = t.trial_id) FROM trials t ORDER BY t.number",
+        ])
+        .output()
+        .unwrap());
+    let ours: Vec<Vec<String>> = csv.lines().skip(1).map(|l| l.split(',').map(str::to_string).collect()).collect();
+    assert!(ours.len() > 6, "the campaign and its confirmation trials: {csv}");
+
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let exe = repo().join(".venv/bin/optuna-dashboard");
+    assert!(exe.is_file(), "{} is missing: run the README's test command, which installs it", exe.display());
+    let _server = Server(
+        std::process::Command::new(&exe)
+            .arg(format!("sqlite:///{}", db.display()))
+            .args(["--host", "127.0.0.1", "--port", &port.to_string()])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    // Wait for it to serve (a busy host may take a while to start Python), not a fixed time.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    let studies = loop {
+        match http_get(port, "/api/studies") {
+            Ok((200, body)) => break body,
+            _ if std::time::Instant::now() < deadline => std::thread::sleep(std::time::Duration::from_millis(100)),
+            other => panic!("optuna-dashboard did not answer on port {port}: {other:?}"),
+        }
+    };
+    let studies: serde_json::Value = serde_json::from_str(&studies).unwrap();
+    let summary = &studies["study_summaries"][0];
+    assert_eq!(summary["study_name"], "grasping_self_learning_expert", "{studies}");
+    assert_eq!(summary["directions"], serde_json::json!(["minimize"]));
+    let (code, body) = http_get(port, &format!("/api/studies/{}?after=0", summary["study_id"])).unwrap();
+    assert_eq!(code, 200, "{body}");
+    let study: serde_json::Value = serde_json::from_str(&body).unwrap();
+    let trials = study["trials"].as_array().unwrap();
+    assert_eq!(trials.len(), ours.len(), "every trial listed");
+    for (t, o) in trials.iter().zip(&ours) {
+        assert_eq!(t["number"].to_string(), o[0]);
+        assert_eq!(t["state"].as_str().unwrap().to_uppercase(), o[1]);
+        let params = t["params"].as_array().unwrap();
+        assert_eq!(params.len().to_string(), o[2], "trial {}'s params", o[0]);
+        let surge = params.iter().find(|p| p["name"] == "surge").map(|p| p["param_internal_value"].as_f64().unwrap());
+        assert_eq!(surge, o[3].parse::<f64>().ok(), "trial {}'s surge", o[0]);
+        let value = t["values"].as_array().and_then(|v| v.first()).and_then(serde_json::Value::as_f64);
+        assert_eq!(value, o[4].parse::<f64>().ok(), "trial {}'s value", o[0]);
+    }
+
+    // Its page, as a person sees it: headless Chromium renders the study's history.
+    let shots = repo().join("target/test-artifacts");
+    std::fs::create_dir_all(&shots).unwrap();
+    let shot = shots.join("optuna-dashboard.png");
+    let _ = std::fs::remove_file(&shot);
+    let out = std::process::Command::new("chromium")
+        .args(["--headless=new", "--no-sandbox", "--disable-gpu", "--hide-scrollbars", "--window-size=1400,1000"])
+        .arg("--virtual-time-budget=15000")
+        .arg(format!("--screenshot={}", shot.display()))
+        .arg(format!("http://127.0.0.1:{port}/dashboard/studies/{}", summary["study_id"]))
+        .output()
+        .expect("chromium (Debian's package, installed by the README's commands)");
+    assert!(out.status.success() && shot.is_file(), "{}", String::from_utf8_lossy(&out.stderr));
+    // A rendered page has colour (the app bar, the plotted trials); a blank or error page has none.
+    let img = opencv::imgcodecs::imread(shot.to_str().unwrap(), opencv::imgcodecs::IMREAD_COLOR).unwrap();
+    let mut hsv = opencv::core::Mat::default();
+    opencv::imgproc::cvt_color_def(&img, &mut hsv, opencv::imgproc::COLOR_BGR2HSV).unwrap();
+    let mut saturated = opencv::core::Mat::default();
+    opencv::core::in_range(
+        &hsv,
+        &opencv::core::Scalar::new(0.0, 100.0, 80.0, 0.0),
+        &opencv::core::Scalar::new(180.0, 255.0, 255.0, 0.0),
+        &mut saturated,
+    )
+    .unwrap();
+    let coloured = opencv::core::count_non_zero(&saturated).unwrap();
+    assert!(coloured > 20_000, "the page rendered ({coloured} coloured pixels in {})", shot.display());
+}
