@@ -25,6 +25,7 @@ PSYCOPG2_VERSION="2.9.13"   # optuna's driver for PostgreSQL studies (the tests 
 # (torchvision matching our torch, Hugging Face datasets, PyAV): the loader runs on torch 2.13.
 LEROBOT_VERSION="0.4.4"
 OPTUNA_DASHBOARD_VERSION="0.21.0"  # the tests serve our store with it and read its HTTP API
+RERUN_SDK_VERSION="0.36.3"  # the release of the rerun crate we record with: its viewer, and the tests' reader
 LEROBOT_DEPS=("torchvision==0.28.0" "datasets==4.8.5" "huggingface-hub==0.35.3" "accelerate==1.16.0" "av==15.1.0" "draccus==0.10.0" "einops==0.8.2" "jsonlines==4.0.0" "termcolor==3.4.0" "deepdiff==8.6.2")
 DEB_PACKAGES=(libopencv-dev clang libclang-dev libudev-dev pkg-config libfontconfig1-dev libfreetype-dev fonts-dejavu-core libsqlite3-dev sqlite3 postgresql chromium)
 
@@ -72,6 +73,11 @@ fi
 if [ "$("$VENV/bin/pip" show optuna-dashboard 2>/dev/null | sed -n 's/^Version: //p')" != "$OPTUNA_DASHBOARD_VERSION" ]; then
   log "installing optuna-dashboard==$OPTUNA_DASHBOARD_VERSION into .venv"
   "$VENV/bin/pip" install -q --disable-pip-version-check "optuna-dashboard==$OPTUNA_DASHBOARD_VERSION"
+fi
+
+if ! "$VENV/bin/python" -c "import rerun, sys; sys.exit(0 if rerun.__version__=='$RERUN_SDK_VERSION' else 1)" 2>/dev/null; then
+  log "installing rerun-sdk==$RERUN_SDK_VERSION into .venv (Rerun's viewer and reader)"
+  "$VENV/bin/pip" install -q --disable-pip-version-check "rerun-sdk==$RERUN_SDK_VERSION"
 fi
 
 # tch's build script (torch-sys) finds libtorch through this venv's torch; build.rs bakes its path

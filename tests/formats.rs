@@ -389,3 +389,105 @@ fn optuna_dashboard_serves_a_campaigns_store_with_our_trials() {
     let coloured = opencv::core::count_non_zero(&saturated).unwrap();
     assert!(coloured > 20_000, "the page rendered ({coloured} coloured pixels in {})", shot.display());
 }
+
+fn rerun_peer(args: &[&std::ffi::OsStr]) -> serde_json::Value {
+    let out = std::process::Command::new(venv_python())
+        .arg(repo().join("tests/peers/rerun_peer.py"))
+        .args(args)
+        .output()
+        .unwrap();
+    let text = ok(&out);
+    serde_json::from_str(text.lines().last().unwrap_or("")).unwrap_or_else(|e| panic!("{e}: {text}"))
+}
+
+fn rows(summary: &serde_json::Value, entity: &str) -> u64 {
+    summary["entities"][entity]["rows"].as_u64().unwrap_or(0)
+}
+
+#[test]
+fn episodes_trials_and_demonstrations_record_for_rerun_and_rerun_sdk_reads_them() {
+    let dir = tempfile::tempdir().unwrap();
+    // An episode as it runs.
+    let rrd = dir.path().join("episode.rrd");
+    let text = ok(&aquabot()
+        .args(["episode", "tasks/grasping.yaml", "--seed", "3", "--json", "--rerun"])
+        .arg(&rrd)
+        .current_dir(repo())
+        .output()
+        .unwrap());
+    let result: serde_json::Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
+    assert_eq!(result["success"], true, "{text}");
+    let s = rerun_peer(&["summary".as_ref(), rrd.as_os_str()]);
+    for cam in ["/robot/camera/top", "/robot/camera/front"] {
+        // 10 Hz frames over an episode of several seconds, each logged once.
+        let n = rows(&s, cam);
+        let t = result["completion_time_s"].as_f64().unwrap();
+        assert!(n as f64 >= 8.0 * t && n as f64 <= 10.0 * t + 3.0, "{cam}: {n} frames in {t} s: {s}");
+    }
+    let steps = rows(&s, "/robot/action/surge");
+    assert!(steps > 50, "{s}");
+    for e in
+        ["/robot/action/gripper_close", "/robot/gripper_opening", "/robot/depth_m", "/robot/stage", "/pool/truth/robot"]
+    {
+        assert_eq!(rows(&s, e), steps, "{e} logged with every step: {s}");
+    }
+    assert!(rows(&s, "/pool/robot") >= steps, "the pose with every step: {s}");
+    assert!(rows(&s, "/robot/speed_gain/surge") >= 1, "{s}");
+    let objects: Vec<&String> =
+        s["entities"].as_object().unwrap().keys().filter(|k| k.starts_with("/pool/truth/objects/")).collect();
+    assert!(!objects.is_empty(), "the scene's objects: {s}");
+    assert_eq!(rows(&s, "/events") as usize, result["events"].as_array().unwrap().len(), "every event: {s}");
+    let sim = &s["entities"]["/robot/action/surge"]["sim"];
+    assert!(
+        sim[0].as_f64().unwrap() < 0.1
+            && sim[1].as_f64().unwrap() <= result["completion_time_s"].as_f64().unwrap() + 0.1,
+        "{s}"
+    );
+    // Its frames, as the README shows them.
+    let shots = repo().join("target/test-artifacts");
+    std::fs::create_dir_all(&shots).unwrap();
+    let sheet = shots.join("rerun-episode-frames.png");
+    let f = rerun_peer(&["frames".as_ref(), rrd.as_os_str(), sheet.as_os_str()]);
+    assert_eq!(f["/robot/camera/top"]["frames"], rows(&s, "/robot/camera/top"));
+    assert!(sheet.is_file());
+
+    // A stored demonstration: every frame and step it holds.
+    let db = dir.path().join("d.db");
+    ok(&aquabot()
+        .args(["demos", "collect", "--task", "tasks/grasping.yaml", "--episodes", "1", "--seed", "4", "--out"])
+        .arg(&db)
+        .current_dir(repo())
+        .output()
+        .unwrap());
+    let ep = whole(&db).remove(0);
+    let demo = dir.path().join("demo.rrd");
+    ok(&aquabot()
+        .args(["demos", "show", "--dataset"])
+        .arg(&db)
+        .args(["--episode", "1", "--rerun"])
+        .arg(&demo)
+        .output()
+        .unwrap());
+    let s = rerun_peer(&["summary".as_ref(), demo.as_os_str()]);
+    assert_eq!(rows(&s, "/robot/camera/top") as usize, ep.8.len(), "{s}");
+    assert_eq!(rows(&s, "/robot/camera/front") as usize, ep.9.len(), "{s}");
+    assert_eq!(rows(&s, "/robot/action/surge") as usize, ep.7.len(), "{s}");
+    assert_eq!(rows(&s, "/pool/robot") as usize, ep.7.len() + 1, "a pose per step, and the hull's box: {s}");
+
+    // A campaign: one recording per trial.
+    let trials = dir.path().join("trials");
+    ok(&aquabot()
+        .args(["run", "experiments/grasping_self_learning_expert.yaml", "--episodes", "2", "--confirm", "0", "--db"])
+        .arg(dir.path().join("s.db"))
+        .arg("--rerun-dir")
+        .arg(&trials)
+        .current_dir(repo())
+        .output()
+        .unwrap());
+    for n in 0..2 {
+        let f = trials.join(format!("grasping_self_learning_expert/trial-000{n}.rrd"));
+        let s = rerun_peer(&["summary".as_ref(), f.as_os_str()]);
+        assert!(rows(&s, "/robot/camera/top") > 10 && rows(&s, "/events") > 3, "trial {n}: {s}");
+    }
+    assert_eq!(std::fs::read_dir(trials.join("grasping_self_learning_expert")).unwrap().count(), 2);
+}

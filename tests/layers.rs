@@ -26,6 +26,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("engine", &["types", "robot", "spec", "store", "optim"]),
     ("learned", &["types", "robot", "spec", "bc", "engine"]),
     ("vision", &["types", "perception", "engine"]),
+    ("recording", &["types", "store", "engine"]),
     ("bench", &["types", "robot", "spec", "store", "perception", "optim", "bc", "engine", "backends", "mavlink"]),
 ];
 

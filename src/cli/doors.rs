@@ -82,10 +82,12 @@ pub(crate) fn doors(command: &Command) -> Vec<Door> {
         Command::Run(args) | Command::Worker(args) => {
             d.push(Some(door("<EXPERIMENT>", &args.experiment, experiment)));
             d.push(maybe("--db", &args.db, Store { create: true }));
+            d.push(maybe("--rerun-dir", &args.rerun_dir, OutFolder));
         }
-        Command::Episode { task: t, rig: r, .. } => {
+        Command::Episode { task: t, rig: r, rerun, .. } => {
             d.push(Some(door("<TASK>", t, task)));
             d.push(maybe("--rig", r, rig));
+            d.push(maybe("--rerun", rerun, OutFile));
         }
         Command::Ask { db, experiment: e, .. } => {
             // Without --experiment the study must exist already, and so its store.
@@ -177,9 +179,10 @@ fn demos_doors(command: &DemosCommand, d: &mut Vec<Option<Door>>) {
             d.push(maybe("--rig", rig, Spec(SpecKind::Rig)));
         }
         DemosCommand::List { dataset } => d.push(Some(door("--dataset", dataset, Dataset { create: false }))),
-        DemosCommand::Show { dataset, out, .. } => {
+        DemosCommand::Show { dataset, out, rerun, .. } => {
             d.push(Some(door("--dataset", dataset, Dataset { create: false })));
             d.push(maybe("--out", out, OutFolder));
+            d.push(maybe("--rerun", rerun, OutFile));
         }
         DemosCommand::Export { dataset, out, .. } => {
             d.push(Some(door("--dataset", dataset, Dataset { create: false })));

@@ -143,6 +143,10 @@ pub(crate) enum Command {
         rig: Option<PathBuf>,
         #[arg(long)]
         json: bool,
+        /// Record the episode for Rerun's viewer (`rerun FILE.rrd`): camera frames, poses,
+        /// the action and speed gains, the gripper and every event on the `sim` timeline.
+        #[arg(long)]
+        rerun: Option<PathBuf>,
     },
     /// Ask the study's optimiser for the next params; records a RUNNING trial (ask and tell).
     Ask {
@@ -277,7 +281,8 @@ pub(crate) enum DemosCommand {
         #[arg(long)]
         dataset: PathBuf,
     },
-    /// Print an episode's steps; with --out, write its first and last frames as PNG.
+    /// Print an episode's steps; with --out, write its first and last frames as PNG; with
+    /// --rerun, record it for Rerun's viewer (frames, pose, action, label, gripper).
     Show {
         #[arg(long)]
         dataset: PathBuf,
@@ -285,6 +290,8 @@ pub(crate) enum DemosCommand {
         episode: i64,
         #[arg(long)]
         out: Option<PathBuf>,
+        #[arg(long)]
+        rerun: Option<PathBuf>,
     },
     /// Write the dataset in another format: `lerobot`, a LeRobot v3.0 folder that
     /// `LeRobotDataset(repo_id, root=OUT)` loads (each step a row, the JPEG frames as image

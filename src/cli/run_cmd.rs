@@ -13,11 +13,11 @@ use std::sync::Arc;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use aquabot_engine::clock::RobotClock;
-use aquabot_engine::episode::{run_episode, EpisodePlan};
+use aquabot_engine::episode::{run_episode, run_episode_with, EpisodePlan};
 use aquabot_engine::workflows::campaign::{
     run_campaign, CampaignSummary, OperatorHandle, Progress, RunOptions, TrialReport,
 };
-use aquabot_robot::RobotRequest;
+use aquabot_robot::{CameraId, RobotRequest};
 use aquabot_spec::Axis;
 use aquabot_store::{AnyStore, TelemetryRow};
 
@@ -116,6 +116,10 @@ pub struct CampaignArgs {
     /// (default: twice the heartbeat interval, as Optuna's).
     #[arg(long, value_name = "S", value_parser = positive_seconds)]
     pub grace_period: Option<f64>,
+    /// Record every trial this process runs for Rerun's viewer, one file per trial:
+    /// DIR/<study>/trial-<number>.rrd (frames, poses, commands, events).
+    #[arg(long, value_name = "DIR")]
+    pub rerun_dir: Option<PathBuf>,
 }
 
 /// A clap-checked name as the enum serde spells the same way.
@@ -146,6 +150,9 @@ impl CampaignArgs {
             join,
             heartbeat: std::time::Duration::from_secs_f64(self.heartbeat_interval),
             grace: self.grace_period.map(std::time::Duration::from_secs_f64),
+            recorders: self.rerun_dir.as_ref().map(|dir| {
+                aquabot_engine::workflows::campaign::RecordersHandle(Arc::new(aquabot_recording::RerunDir::new(dir)))
+            }),
             ..RunOptions::default()
         }
     }
@@ -341,11 +348,19 @@ pub fn parse_params(s: &str) -> Result<Vec<(Axis, f64)>, String> {
 }
 
 pub fn episode(cmd: Command, bin: &Binary) -> CliResult {
-    let Command::Episode { task, params, seed, rig, json } = &cmd else {
+    let Command::Episode { task, params, seed, rig, json, rerun } = &cmd else {
         return (bin.rest)(cmd);
     };
     let params = parse_params(params).map_err(|e| CliError::bad(format!("--params: {e}")))?;
     let args = EpisodeArgs { task: task.clone(), params, seed: *seed, rig: rig.clone(), json: *json };
+    let mut recording = match rerun {
+        Some(path) => Some((
+            aquabot_recording::EpisodeRerun::create(path, &format!("aquabot episode {}", task.display()))
+                .map_err(CliError::failed)?,
+            path.clone(),
+        )),
+        None => None,
+    };
     let task = aquabot_spec::load_task(&args.task).map_err(|e| CliError::BadInput(e.to_string()))?;
     let rig = match &args.rig {
         Some(path) => {
@@ -386,7 +401,8 @@ pub fn episode(cmd: Command, bin: &Binary) -> CliResult {
         gains,
         seed: args.seed,
         telemetry_hz: 10.0,
-        record_cameras: Vec::new(),
+        // A recording shows what the robot's cameras saw.
+        record_cameras: if recording.is_some() { vec![CameraId::Top, CameraId::Front] } else { Vec::new() },
         jaw_gauge: jaw_gauge.as_ref(),
         operator: Some(crate::cli::terminal_operator()),
     };
@@ -404,13 +420,20 @@ pub fn episode(cmd: Command, bin: &Binary) -> CliResult {
                 }
             })
         };
-        let result = run_episode(robot.as_mut(), &mut clock, &plan, &mut telemetry, &stop).await;
+        let recorder = recording.as_mut().map(|(r, _)| r as &mut dyn aquabot_engine::episode::EpisodeRecorder);
+        let result = run_episode_with(robot.as_mut(), &mut clock, &plan, &mut telemetry, &stop, recorder, None).await;
         on_ctrl_c.abort();
         result
     });
     // A vehicle disarms when its robot is dropped, before the result is printed.
     drop(robot);
     let r = result.map_err(CliError::failed)?;
+    if let Some((rec, path)) = recording {
+        rec.finish(&r.events).map_err(CliError::failed)?;
+        if !args.json {
+            println!("recording: {} (open it with `rerun {}`)", path.display(), path.display());
+        }
+    }
     print_episode(&task.spec, args.seed, &r, telemetry.len(), args.json);
     if r.success() {
         Ok(ExitCode::SUCCESS)

@@ -137,7 +137,7 @@ pub fn list(dataset: &Path) -> CliResult {
 }
 
 /// Prints an episode's steps summary and writes its first and last frames per camera as PNG.
-pub fn show(dataset: &Path, episode: i64, out: Option<PathBuf>) -> CliResult {
+pub fn show(dataset: &Path, episode: i64, out: Option<PathBuf>, rerun: Option<PathBuf>) -> CliResult {
     let rt = crate::cli::runtime_or_fail()?;
     rt.block_on(async {
         let store = open_dataset(dataset).await?;
@@ -179,6 +179,20 @@ pub fn show(dataset: &Path, episode: i64, out: Option<PathBuf>) -> CliResult {
                     }
                 }
             }
+        }
+        if let Some(path) = rerun {
+            let headers = store.episodes().await.map_err(CliError::failed)?;
+            let header = headers
+                .iter()
+                .find(|h| h.episode_id == episode)
+                .ok_or_else(|| CliError::bad(format!("{} has no episode {episode}", dataset.display())))?;
+            let mut frames = Vec::new();
+            for cam in aquabot_engine::workflows::demos::DEMO_CAMERAS {
+                frames
+                    .push((cam.name().to_string(), store.frames(episode, cam.name()).await.map_err(CliError::failed)?));
+            }
+            aquabot_recording::log_demo(&path, header, &steps, &frames).map_err(CliError::failed)?;
+            println!("wrote {} (open it with `rerun {}`)", path.display(), path.display());
         }
         store.close().await;
         Ok(ExitCode::SUCCESS)

@@ -14,7 +14,7 @@ pub fn run(command: Command) -> Result<CliResult, Box<Command>> {
                 demos_cmd::collect(&task, episodes, seed, out, dagger, &kind, rig.as_deref())
             }
             cli::DemosCommand::List { dataset } => demos_cmd::list(&dataset),
-            cli::DemosCommand::Show { dataset, episode, out } => demos_cmd::show(&dataset, episode, out),
+            cli::DemosCommand::Show { dataset, episode, out, rerun } => demos_cmd::show(&dataset, episode, out, rerun),
             cli::DemosCommand::Replay { dataset, episode, task } => demos_cmd::replay(&dataset, episode, &task),
             // The CLI's own (the light binary's): they never come here.
             other @ (cli::DemosCommand::Export { .. } | cli::DemosCommand::Import { .. }) => {

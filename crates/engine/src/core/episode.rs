@@ -12,7 +12,7 @@ use super::policy::{EpisodeContext, Observation, PolicySource};
 use super::reset::{self, StepStatus};
 use super::telemetry::TelemetryOut;
 use crate::EngineError;
-use aquabot_robot::{action, CameraId, Command, Frame, PoseEstimate, Proprioception, Robot, RobotError};
+use aquabot_robot::{action, CameraId, Command, Frame, GroundTruth, PoseEstimate, Proprioception, Robot, RobotError};
 use aquabot_spec::task::{Policy as PolicySpec, ResetStep, Reward, TaskSpec, WhenEmpty};
 use aquabot_store::{Event, EventKind, TelemetryRow};
 use aquabot_types::rng::Rng;
@@ -45,6 +45,24 @@ pub trait EpisodeRecorder: Send {
     fn tick(&mut self, stage: usize, t_s: f64, cmd: &Command, proprio: &Proprioception, pose: &PoseEstimate);
     /// Every control step: the newest frames of the recorded cameras.
     fn frames(&mut self, stage: usize, t_s: f64, frames: &[Frame]);
+    /// Whether [`EpisodeRecorder::truth`] is wanted (it costs a ground-truth query per tick).
+    fn wants_truth(&self) -> bool {
+        false
+    }
+    /// Every low-level tick after `tick`, where the robot is simulated: its ground truth.
+    fn truth(&mut self, _t_s: f64, _truth: &GroundTruth) {}
+}
+
+/// Makes a recorder for each trial of a campaign (`aquabot run --rerun-dir`): the engine knows
+/// no file format, the binary installs one.
+pub trait TrialRecorders: Send + Sync {
+    /// A recorder for trial `number` of `study`.
+    fn start(&self, study: &str, number: i64) -> Result<Box<dyn TrialRecording>, String>;
+}
+
+/// One trial's recording: an [`EpisodeRecorder`] finished with the episode's result.
+pub trait TrialRecording: EpisodeRecorder {
+    fn finish(self: Box<Self>, result: &EpisodeResult) -> Result<(), String>;
 }
 
 /// How an episode ended.
@@ -560,6 +578,11 @@ async fn drive<'r, C: Clock>(
         let pose = lp.robot.pose_estimate();
         if let Some(r) = recorder.as_deref_mut() {
             r.tick(i, now - t0, &lp.last_cmd, &proprio, &pose);
+            if r.wants_truth() {
+                if let Some(gt) = lp.robot.privileged() {
+                    r.truth(now - t0, &gt);
+                }
+            }
         }
         let decision = pol.decision();
         let said = Said { policy_done: pol.done(), decision: decision.as_deref() };

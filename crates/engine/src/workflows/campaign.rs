@@ -21,7 +21,7 @@ use std::sync::Arc;
 use crate::core::clock::RobotClock;
 use crate::core::operator::Operator;
 use crate::core::telemetry::spawn_writer;
-use crate::episode::{run_episode, EpisodePlan, EpisodeResult, Outcome};
+use crate::episode::{run_episode_with, EpisodePlan, EpisodeResult, Outcome};
 use crate::{EngineError, ExperimentError};
 use aquabot_optim::random::GridSearch;
 pub use aquabot_optim::study::{build_optimizer, param_values, spec_text, trial_attrs};
@@ -66,6 +66,18 @@ pub struct RunOptions {
     /// How long a RUNNING trial may go without a heartbeat before any worker marks it
     /// FAIL/aborted (Optuna's `grace_period`; default twice the heartbeat, as Optuna's).
     pub grace: Option<std::time::Duration>,
+    /// Records every trial this process runs (`--rerun-dir`); none: no recordings.
+    pub recorders: Option<RecordersHandle>,
+}
+
+/// What makes the trials' recordings, as options carry it.
+#[derive(Clone)]
+pub struct RecordersHandle(pub Arc<dyn crate::episode::TrialRecorders>);
+
+impl std::fmt::Debug for RecordersHandle {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("RecordersHandle")
+    }
 }
 
 impl RunOptions {
@@ -102,6 +114,7 @@ impl Default for RunOptions {
             join: false,
             heartbeat: std::time::Duration::from_secs(10),
             grace: None,
+            recorders: None,
         }
     }
 }
@@ -885,7 +898,35 @@ impl<S: TrialStore + Clone + 'static> Campaign<'_, S> {
             })
         };
         let (mut sink, writer) = spawn_writer(store.clone(), trial, 4096, 256);
-        let result = run_episode(robot, clock, plan, &mut sink, stop).await;
+        let study = self.opts.study.as_deref().unwrap_or(&self.exp.experiment.spec.name);
+        let mut recording = self.opts.recorders.as_ref().and_then(|r| match r.0.start(study, trial.number) {
+            Ok(rec) => Some(rec),
+            Err(e) => {
+                tracing::warn!(trial = trial.number, "no recording: {e}");
+                None
+            }
+        });
+        // A recording shows what the robot's cameras saw.
+        let with_cameras = recording.as_ref().map(|_| EpisodePlan {
+            task: plan.task,
+            task_dir: plan.task_dir,
+            policy_override: plan.policy_override,
+            gains: plan.gains,
+            seed: plan.seed,
+            telemetry_hz: plan.telemetry_hz,
+            record_cameras: vec![aquabot_types::CameraId::Top, aquabot_types::CameraId::Front],
+            jaw_gauge: plan.jaw_gauge,
+            operator: plan.operator.clone(),
+        });
+        let recorder = recording.as_deref_mut().map(|r| r as &mut dyn crate::episode::EpisodeRecorder);
+        let result =
+            run_episode_with(robot, clock, with_cameras.as_ref().unwrap_or(plan), &mut sink, stop, recorder, None)
+                .await;
+        if let (Some(rec), Ok(r)) = (recording, &result) {
+            if let Err(e) = rec.finish(r) {
+                tracing::warn!(trial = trial.number, "recording not written: {e}");
+            }
+        }
         drop(sink);
         heartbeat.abort();
         let written = writer.await??;
