@@ -9,7 +9,9 @@ use aquabot_robot::Robot;
 use aquabot_spec::task;
 
 use crate::core::clock::Clock;
-pub use crate::core::episode::{EpisodePlan, EpisodeRecorder, EpisodeResult, Outcome, TrialRecorders, TrialRecording};
+pub use crate::core::episode::{
+    EpisodePlan, EpisodeRecorder, EpisodeResult, Outcome, RecorderError, TrialRecorders, TrialRecording,
+};
 use crate::core::policy::{Policy, PolicyError, PolicySource};
 use crate::core::telemetry::TelemetryOut;
 use crate::policies::Registry;

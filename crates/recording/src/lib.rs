@@ -16,7 +16,7 @@
 
 use std::path::Path;
 
-use aquabot_engine::episode::{EpisodeRecorder, EpisodeResult, TrialRecorders, TrialRecording};
+use aquabot_engine::episode::{EpisodeRecorder, EpisodeResult, RecorderError, TrialRecorders, TrialRecording};
 use aquabot_store::demos::{DemoEpisode, DemoFrame, DemoStep};
 use aquabot_store::Event;
 use aquabot_types::{CameraId, Command, Frame, GroundTruth, PoseEstimate, Proprioception};
@@ -258,8 +258,8 @@ impl EpisodeRecorder for EpisodeRerun {
 }
 
 impl TrialRecording for EpisodeRerun {
-    fn finish(self: Box<Self>, result: &EpisodeResult) -> Result<(), String> {
-        EpisodeRerun::finish(*self, &result.events).map_err(|e| e.to_string())
+    fn finish(self: Box<Self>, result: &EpisodeResult) -> Result<(), RecorderError> {
+        Ok(EpisodeRerun::finish(*self, &result.events)?)
     }
 }
 
@@ -280,11 +280,9 @@ impl RerunDir {
 }
 
 impl TrialRecorders for RerunDir {
-    fn start(&self, study: &str, number: i64) -> Result<Box<dyn TrialRecording>, String> {
+    fn start(&self, study: &str, number: i64) -> Result<Box<dyn TrialRecording>, RecorderError> {
         let path = self.path(study, number);
-        EpisodeRerun::create(&path, &format!("aquabot {study} trial {number}"))
-            .map(|r| Box::new(r) as Box<dyn TrialRecording>)
-            .map_err(|e| e.to_string())
+        Ok(Box::new(EpisodeRerun::create(&path, &format!("aquabot {study} trial {number}"))?))
     }
 }
 

@@ -57,13 +57,16 @@ pub trait EpisodeRecorder: Send {
 /// no file format, the binary installs one.
 pub trait TrialRecorders: Send + Sync {
     /// A recorder for trial `number` of `study`.
-    fn start(&self, study: &str, number: i64) -> Result<Box<dyn TrialRecording>, String>;
+    fn start(&self, study: &str, number: i64) -> Result<Box<dyn TrialRecording>, RecorderError>;
 }
 
 /// One trial's recording: an [`EpisodeRecorder`] finished with the episode's result.
 pub trait TrialRecording: EpisodeRecorder {
-    fn finish(self: Box<Self>, result: &EpisodeResult) -> Result<(), String>;
+    fn finish(self: Box<Self>, result: &EpisodeResult) -> Result<(), RecorderError>;
 }
+
+/// What a recorder's own format failed with (the engine only reports it: a trial goes on).
+pub type RecorderError = Box<dyn std::error::Error + Send + Sync>;
 
 /// How an episode ended.
 #[derive(Clone, Debug, PartialEq)]
