@@ -2,7 +2,8 @@
 # Installs what AquaBot needs on a fresh Debian machine, idempotently:
 #   1. Debian packages for the opencv, tch and gilrs builds, the sqlite3 shell, PostgreSQL's
 #      server (the tests start one for studies shared by workers) and Chromium (the tests take a
-#      screenshot of optuna-dashboard serving our store, headless);
+#      screenshot of optuna-dashboard serving our store, headless) and Xvfb (the tests open the
+#      pilot's window of `aquabot teleop` on a virtual display);
 #   2. a project-local Python venv (.venv, ignored by git) with torch (for libtorch, which tch links)
 #      and optuna (used by the tests to read our trial store, and as the outside anchor among
 #      optimisers, with scipy and cmaes for its GP and CMA-ES samplers), pymavlink and MAVProxy
@@ -27,7 +28,7 @@ LEROBOT_VERSION="0.4.4"
 OPTUNA_DASHBOARD_VERSION="0.21.0"  # the tests serve our store with it and read its HTTP API
 RERUN_SDK_VERSION="0.36.3"  # the release of the rerun crate we record with: its viewer, and the tests' reader
 LEROBOT_DEPS=("torchvision==0.28.0" "datasets==4.8.5" "huggingface-hub==0.35.3" "accelerate==1.16.0" "av==15.1.0" "draccus==0.10.0" "einops==0.8.2" "jsonlines==4.0.0" "termcolor==3.4.0" "deepdiff==8.6.2")
-DEB_PACKAGES=(libopencv-dev clang libclang-dev libudev-dev pkg-config libfontconfig1-dev libfreetype-dev fonts-dejavu-core libsqlite3-dev sqlite3 postgresql chromium)
+DEB_PACKAGES=(libopencv-dev clang libclang-dev libudev-dev pkg-config libfontconfig1-dev libfreetype-dev fonts-dejavu-core libsqlite3-dev sqlite3 postgresql chromium xvfb)
 
 log() { printf '[bootstrap] %s\n' "$*" >&2; }
 

@@ -285,16 +285,6 @@ fn http_get(port: u16, path: &str) -> std::io::Result<(u16, String)> {
     Ok((code, body))
 }
 
-/// Kills the child when the test ends, however it ends.
-struct Server(std::process::Child);
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
 #[test]
 fn optuna_dashboard_serves_a_campaigns_store_with_our_trials() {
     let dir = tempfile::tempdir().unwrap();
@@ -323,7 +313,7 @@ fn optuna_dashboard_serves_a_campaigns_store_with_our_trials() {
     let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
     let exe = repo().join(".venv/bin/optuna-dashboard");
     assert!(exe.is_file(), "{} is missing: run the README's test command, which installs it", exe.display());
-    let _server = Server(
+    let _server = KillOnDrop(
         std::process::Command::new(&exe)
             .arg(format!("sqlite:///{}", db.display()))
             .args(["--host", "127.0.0.1", "--port", &port.to_string()])

@@ -320,7 +320,8 @@ fn a_full_disk_stops_the_campaign_saying_what_to_do_and_it_resumes_once_space_is
     // The trial the full disk cut is aborted; when the disk filled as a trial was being claimed,
     // none was cut (its row was never written) and none is aborted. Every number once either way.
     // (`coalesce`: where no trial has a failure reason, `sum` of the comparison is NULL.)
-    let ended = sql("SELECT sum(state = 'COMPLETE'), sum(state = 'RUNNING'), coalesce(sum(failure_reason = 'aborted'), 0), \
+    let ended =
+        sql("SELECT sum(state = 'COMPLETE'), sum(state = 'RUNNING'), coalesce(sum(failure_reason = 'aborted'), 0), \
          sum(state = 'FAIL'), count(DISTINCT number) = count(*) FROM trial_summary");
     assert!(
         ended == "30,0,1,1,1" || ended == "30,0,0,0,1",

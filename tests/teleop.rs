@@ -79,6 +79,8 @@ fn a_scripted_operator_saves_discards_and_re_records_and_the_dataset_holds_exact
                 TeleopEvent::Saved { seed, .. } => format!("saved {seed}"),
                 TeleopEvent::Discarded { seed } => format!("discarded {seed}"),
                 TeleopEvent::ReRecording { seed } => format!("re-recording {seed}"),
+                // What a pilot's screen shows: `the_pilot_sees_both_cameras...` below.
+                TeleopEvent::Frames(_) => return,
             };
             events.lock().unwrap().push(line);
         })
@@ -241,4 +243,92 @@ fn the_teleop_command_runs_a_script_file_and_refuses_inputs_it_cannot_use() {
 /// The embedded simulator's robots, from the factory the workflows use.
 fn sim_robots() -> Box<dyn aquabot_robot::RobotFactory> {
     aquabot_backends::for_rig(None, &aquabot_robot::RobotRequest::default()).expect("the simulator's factory")
+}
+
+#[test]
+fn the_pilot_sees_both_cameras_and_the_status_in_a_window_on_a_virtual_display() {
+    let dir = tempfile::tempdir().unwrap();
+    let task = quick_grasping_task(dir.path());
+    // A display of our own: Xvfb (the README's set-up installs it) on a free number.
+    let n = (90..400)
+        .find(|n| {
+            !std::path::Path::new(&format!("/tmp/.X11-unix/X{n}")).exists()
+                && !std::path::Path::new(&format!("/tmp/.X{n}-lock")).exists()
+        })
+        .expect("a free display number");
+    let display = format!(":{n}");
+    let _xvfb = KillOnDrop(
+        std::process::Command::new("Xvfb")
+            .args([display.as_str(), "-screen", "0", "1024x768x24", "-nolisten", "tcp"])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .expect("Xvfb (Debian's xvfb, installed by the README's commands)"),
+    );
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while !std::path::Path::new(&format!("/tmp/.X11-unix/X{n}")).exists() {
+        assert!(std::time::Instant::now() < deadline, "Xvfb did not start on {display}");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    // Six seconds of driving in real time, then save: the window is up all along.
+    let script = dir.path().join("script.json");
+    std::fs::write(
+        &script,
+        r#"{"takes": [{"actions": [{"t_s": 0, "action": [0.3, 0, 0, 0, 0, 0.2, 0, 0]}],
+                      "end": {"t_s": 6.0, "control": "save"}}]}"#,
+    )
+    .unwrap();
+    let db = dir.path().join("d.db");
+    let mut teleop = KillOnDrop(
+        aquabot()
+            .args(["teleop", "--task"])
+            .arg(&task)
+            .arg("--out")
+            .arg(&db)
+            .arg("--input")
+            .arg(format!("script:{}", script.display()))
+            .args(["--seed", "3", "--pace", "1", "--view", "window"])
+            .env("DISPLAY", &display)
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    // Grab the screen until the window shows the pool (the cameras' cyan water), as a person
+    // would see it; wait for that, not for a fixed time.
+    let shots = repo().join("target/test-artifacts");
+    std::fs::create_dir_all(&shots).unwrap();
+    let shot = shots.join("teleop-window.png");
+    let _ = std::fs::remove_file(&shot);
+    let grab = r#"
+import sys
+import numpy as np
+from PIL import ImageGrab
+img = ImageGrab.grab(xdisplay=sys.argv[1])
+a = np.asarray(img.convert("RGB")).astype(int)
+water = ((a[..., 2] > 120) & (a[..., 1] > 100) & (a[..., 0] < a[..., 2] - 20)).sum()
+text = ((a[..., 0] > 200) & (a[..., 1] > 200) & (a[..., 2] > 200)).sum()
+if water > 50000 and text > 200:
+    img.save(sys.argv[2])
+print(water, text)
+"#;
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    let mut last = String::new();
+    while !shot.is_file() {
+        if let Some(status) = teleop.0.try_wait().unwrap() {
+            panic!("teleop ended ({status}) before the window showed the cameras; last grab: {last}");
+        }
+        assert!(std::time::Instant::now() < deadline, "no window with the cameras on {display}; last grab: {last}");
+        let out =
+            std::process::Command::new(venv_python()).arg("-c").arg(grab).arg(&display).arg(&shot).output().unwrap();
+        last = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    }
+    let status = teleop.0.wait().unwrap();
+    let mut stdout = String::new();
+    use std::io::Read;
+    teleop.0.stdout.take().unwrap().read_to_string(&mut stdout).unwrap();
+    assert!(status.success(), "{stdout}");
+    assert!(stdout.contains("1 saved"), "{stdout}");
 }

@@ -199,6 +199,11 @@ pub(crate) enum Command {
         /// rig must stream its top and front cameras.
         #[arg(long)]
         rig: Option<PathBuf>,
+        /// The pilot's screen: `window` shows the top and front cameras live with the status
+        /// (OpenCV's window), `none` the status line alone; `auto`: a window where there is a
+        /// display.
+        #[arg(long, default_value = "auto", value_parser = ["auto", "window", "none"])]
+        view: String,
     },
     /// Train a behaviour-cloning policy on a demonstration dataset.
     Train(TrainArgs),

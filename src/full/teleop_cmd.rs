@@ -13,6 +13,7 @@ use aquabot_engine::episode::Outcome;
 use aquabot_engine::teleop::{
     teleop_session, DriveStatus, GamepadSource, InputSource, KeyboardSource, Operator, ScriptedSource, TeleopEvent,
 };
+use aquabot_perception::pilot::PilotWindow;
 use aquabot_store::demos::DemoStore;
 
 pub struct TeleopArgs {
@@ -24,6 +25,8 @@ pub struct TeleopArgs {
     pub pace: f64,
     /// The rig whose robot is driven (default: the embedded simulator).
     pub rig: Option<PathBuf>,
+    /// `auto`, `window` or `none` (the pilot's screen).
+    pub view: String,
 }
 
 pub fn teleop(args: TeleopArgs) -> CliResult {
@@ -36,7 +39,13 @@ pub fn teleop(args: TeleopArgs) -> CliResult {
     let rt = crate::cli::runtime_or_fail()?;
     // Opened last: the keyboard puts the terminal in raw mode until the source is dropped.
     let source = open_source(args.input.as_deref()).map_err(CliError::bad)?;
-    let line = StatusLine::new();
+    let has_display = std::env::var_os("DISPLAY").is_some() || std::env::var_os("WAYLAND_DISPLAY").is_some();
+    let window = match args.view.as_str() {
+        "window" => Some(PilotWindow::open("aquabot teleop").map_err(CliError::bad)?),
+        "auto" if has_display => PilotWindow::open("aquabot teleop").ok(),
+        _ => None,
+    };
+    let line = StatusLine::new(window);
     line.event(&format!("{}: {}", loaded.spec.name, source.describe()));
     let stop = Arc::new(AtomicBool::new(false));
     let pace = args.pace;
@@ -113,20 +122,44 @@ fn open_source(input: Option<&str>) -> Result<Box<dyn InputSource>, String> {
 
 /// One status line on stderr, redrawn in place at most 10 times a second while driving; events
 /// print above it. Where stderr is no terminal only the events are printed.
+/// With a pilot's window, the cameras and the same status are drawn there too.
 #[derive(Clone)]
 struct StatusLine {
     live: bool,
     last_drawn_s: Arc<std::sync::Mutex<Option<f64>>>,
+    window: Option<Arc<std::sync::Mutex<Pilot>>>,
+}
+
+/// The pilot's window and what it shows under the pictures.
+struct Pilot {
+    window: PilotWindow,
+    last_event: String,
+    last_drawn_s: Option<f64>,
 }
 
 impl StatusLine {
-    fn new() -> Self {
-        StatusLine { live: std::io::stderr().is_terminal(), last_drawn_s: Default::default() }
+    fn new(window: Option<PilotWindow>) -> Self {
+        StatusLine {
+            live: std::io::stderr().is_terminal(),
+            last_drawn_s: Default::default(),
+            window: window.map(|window| {
+                Arc::new(std::sync::Mutex::new(Pilot { window, last_event: String::new(), last_drawn_s: None }))
+            }),
+        }
     }
 
     fn show(&self, e: &TeleopEvent<'_>) {
         let message = match e {
-            TeleopEvent::Driving(s) => return self.driving(s),
+            TeleopEvent::Frames(frames) => {
+                if let Some(p) = &self.window {
+                    p.lock().unwrap_or_else(std::sync::PoisonError::into_inner).window.update(frames);
+                }
+                return;
+            }
+            TeleopEvent::Driving(s) => {
+                self.draw_window(s);
+                return self.driving(s);
+            }
             TeleopEvent::Ended { seed, outcome, reason } => format!(
                 "seed {seed}: the episode ended ({}{}): save, discard, re-record or quit?",
                 match outcome {
@@ -145,7 +178,32 @@ impl StatusLine {
             TeleopEvent::Discarded { seed } => format!("seed {seed}: discarded"),
             TeleopEvent::ReRecording { seed } => format!("seed {seed}: re-recording"),
         };
+        if let Some(p) = &self.window {
+            p.lock().unwrap_or_else(std::sync::PoisonError::into_inner).last_event = message.clone();
+        }
         self.event(&message);
+    }
+
+    /// Redraws the pilot's window at most 20 times a second of robot time.
+    fn draw_window(&self, s: &DriveStatus<'_>) {
+        let Some(p) = &self.window else { return };
+        let mut p = p.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        if p.last_drawn_s.is_some_and(|t| s.t_s >= t && s.t_s - t < 0.05) {
+            return;
+        }
+        p.last_drawn_s = Some(s.t_s);
+        let action: Vec<String> = s.action.iter().map(|x| format!("{x:+.1}")).collect();
+        let q = s.position_m;
+        let mut lines = vec![
+            format!("seed {} take {} | t {:5.1} s | {} | saved {}", s.seed, s.attempt, s.t_s, s.stage, s.saved),
+            format!("gripper {:.2} | pos {:+.2} {:+.2} {:+.2} m", s.gripper_opening, q[0], q[1], q[2]),
+            format!("action {}", action.join(" ")),
+        ];
+        if !p.last_event.is_empty() {
+            lines.push(p.last_event.clone());
+        }
+        // The window is best effort too: the robot goes on being driven if drawing fails.
+        let _ = p.window.draw(&lines);
     }
 
     fn driving(&self, s: &DriveStatus<'_>) {

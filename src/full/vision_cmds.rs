@@ -21,8 +21,8 @@ pub fn run(command: Command) -> Result<CliResult, Box<Command>> {
                 return Err(Box::new(Command::Demos { command: other }))
             }
         },
-        Command::Teleop { task, out, seed, input, pace, rig } => {
-            teleop_cmd::teleop(teleop_cmd::TeleopArgs { task, out, seed, input, pace, rig })
+        Command::Teleop { task, out, seed, input, pace, rig, view } => {
+            teleop_cmd::teleop(teleop_cmd::TeleopArgs { task, out, seed, input, pace, rig, view })
         }
         Command::Sim { command: cli::SimCommand::Serve(args) } => sim_cmd::serve(args),
         Command::Sim { command: cli::SimCommand::Snapshot { task, seed, out, resolution } } => {

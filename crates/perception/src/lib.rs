@@ -8,6 +8,7 @@
 pub mod calib;
 pub mod gripper;
 pub mod localise;
+pub mod pilot;
 pub mod rig;
 pub mod source;
 

@@ -41,11 +41,11 @@ pub use input::{
 
 use crate::core::clock::Clock;
 use crate::core::policy::{ActionChunk, Needs, Observation, Policy};
-use crate::episode::{run_episode_with, EpisodePlan, Outcome};
+use crate::episode::{run_episode_with, EpisodePlan, EpisodeRecorder, Outcome};
 use crate::workflows::demos::{DemoRecorder, DEMO_CAMERAS};
 use crate::EngineError;
 use aquabot_robot::action::DIM;
-use aquabot_robot::Robot;
+use aquabot_robot::{Command, Frame, PoseEstimate, Proprioception, Robot};
 use aquabot_spec::{Loaded, TaskSpec};
 use aquabot_store::demos::DemoStore;
 use aquabot_store::TelemetryRow;
@@ -86,6 +86,8 @@ pub struct DriveStatus<'a> {
 #[derive(Clone, Debug)]
 pub enum TeleopEvent<'a> {
     Driving(DriveStatus<'a>),
+    /// The newest frames of the robot's cameras, every control step (a pilot's screen shows them).
+    Frames(&'a [Frame]),
     /// The episode ended by itself; the session waits for the operator's control.
     Ended {
         seed: u64,
@@ -253,7 +255,7 @@ pub async fn teleop_session<C: Clock>(
             jaw_gauge: None,
             operator: None,
         };
-        let mut rec = DemoRecorder::default();
+        let mut rec = Viewed { rec: DemoRecorder::default(), shared: &shared };
         let mut telemetry: Vec<TelemetryRow> = Vec::new();
         let mut clock = new_clock();
         let r =
@@ -282,6 +284,7 @@ pub async fn teleop_session<C: Clock>(
         };
         match control {
             Control::Save => {
+                let rec = rec.rec;
                 let (steps, frames) = (rec.steps.len(), rec.frames.len());
                 let episode_id = store.save(&rec.into_demo(task, episode_seed, source_label.clone(), &r)).await?;
                 report.saved.push(SavedEpisode { episode_id, seed: episode_seed, success: r.success() });
@@ -318,6 +321,22 @@ impl Shared {
         self.control = None;
         self.seed = seed;
         self.attempt = attempt;
+    }
+}
+
+/// The take's recorder, whose frames also go to the operator's monitor.
+struct Viewed<'a> {
+    rec: DemoRecorder,
+    shared: &'a Mutex<Shared>,
+}
+
+impl EpisodeRecorder for Viewed<'_> {
+    fn tick(&mut self, stage: usize, t_s: f64, cmd: &Command, p: &Proprioception, pose: &PoseEstimate) {
+        self.rec.tick(stage, t_s, cmd, p, pose);
+    }
+    fn frames(&mut self, stage: usize, t_s: f64, frames: &[Frame]) {
+        self.rec.frames(stage, t_s, frames);
+        emit(self.shared, &TeleopEvent::Frames(frames));
     }
 }
 
