@@ -14,8 +14,8 @@
 //! and each camera as an **image** feature `observation.images.<camera>` holding the JPEG we
 //! recorded, the newest frame at or before the step (frames come at `frame_hz`, slower). Images,
 //! not videos: our frames are already JPEG, so storing their bytes keeps a round trip exact,
-//! where a video would re-encode them with loss (and this machine has no AV1 encoder). Parquet's
-//! dictionary keeps a frame held over several rows once per episode.
+//! where a video (LeRobot's default, AV1) would re-encode them with loss. Parquet's dictionary
+//! keeps a frame held over several rows once per episode.
 //!
 //! What LeRobot has no field for rides beside it as `aquabot.*` features (full-precision
 //! action, label and proprioception, step times, stages, which frame a row holds and when it was
