@@ -17,15 +17,20 @@ fn ok(out: &Output) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
-fn peer(args: &[&str]) -> serde_json::Value {
+/// Runs a Python peer of `tests/peers/` in the venv; its last stdout line is one JSON object.
+fn python_peer<S: AsRef<std::ffi::OsStr>>(script: &str, args: &[S]) -> serde_json::Value {
     let out = std::process::Command::new(venv_python())
-        .arg(repo().join("tests/peers/lerobot_peer.py"))
+        .arg(repo().join("tests/peers").join(script))
         .args(args)
         .env("HF_HUB_OFFLINE", "1")
         .output()
         .unwrap();
     let text = ok(&out);
     serde_json::from_str(text.lines().last().unwrap_or("")).unwrap_or_else(|e| panic!("{e}: {text}"))
+}
+
+fn peer(args: &[&str]) -> serde_json::Value {
+    python_peer("lerobot_peer.py", args)
 }
 
 /// Every episode of a dataset: its header (id aside), steps and frames per camera.
@@ -381,13 +386,7 @@ fn optuna_dashboard_serves_a_campaigns_store_with_our_trials() {
 }
 
 fn rerun_peer(args: &[&std::ffi::OsStr]) -> serde_json::Value {
-    let out = std::process::Command::new(venv_python())
-        .arg(repo().join("tests/peers/rerun_peer.py"))
-        .args(args)
-        .output()
-        .unwrap();
-    let text = ok(&out);
-    serde_json::from_str(text.lines().last().unwrap_or("")).unwrap_or_else(|e| panic!("{e}: {text}"))
+    python_peer("rerun_peer.py", args)
 }
 
 fn rows(summary: &serde_json::Value, entity: &str) -> u64 {

@@ -39,10 +39,10 @@ pub fn teleop(args: TeleopArgs) -> CliResult {
     let rt = crate::cli::runtime_or_fail()?;
     // Opened last: the keyboard puts the terminal in raw mode until the source is dropped.
     let source = open_source(args.input.as_deref()).map_err(CliError::bad)?;
-    let has_display = std::env::var_os("DISPLAY").is_some() || std::env::var_os("WAYLAND_DISPLAY").is_some();
+    // `auto`: a window where one opens (there is a display), else the status line alone.
     let window = match args.view.as_str() {
         "window" => Some(PilotWindow::open("aquabot teleop").map_err(CliError::bad)?),
-        "auto" if has_display => PilotWindow::open("aquabot teleop").ok(),
+        "auto" => PilotWindow::open("aquabot teleop").ok(),
         _ => None,
     };
     let line = StatusLine::new(window);

@@ -79,7 +79,8 @@ pub struct Imported {
     pub episodes: usize,
     pub steps: usize,
     pub frames: usize,
-    /// The dataset carried our `aquabot.*` features (an export of ours): restored exactly.
+    /// An export of ours, unedited (our `aquabot.*` features and `aquabot/*` episode columns
+    /// both there): restored exactly.
     pub exact: bool,
 }
 
@@ -175,15 +176,12 @@ fn data_features(cameras: &[(String, usize, usize)]) -> Vec<Feature> {
     f
 }
 
-fn schema_of(features: &[Feature], with_hf: bool) -> Arc<Schema> {
+/// The data files' schema, with Hugging Face's description of the features as its metadata.
+fn schema_of(features: &[Feature]) -> Arc<Schema> {
     let fields: Vec<Field> = features.iter().map(|f| Field::new(&f.name, f.arrow_type(), true)).collect();
-    let mut schema = Schema::new(fields);
-    if with_hf {
-        let hf: serde_json::Map<String, Value> = features.iter().map(|f| (f.name.clone(), f.hf())).collect();
-        let meta = json!({"info": {"features": hf}}).to_string();
-        schema = schema.with_metadata([("huggingface".to_string(), meta)].into());
-    }
-    Arc::new(schema)
+    let hf: serde_json::Map<String, Value> = features.iter().map(|f| (f.name.clone(), f.hf())).collect();
+    let meta = json!({"info": {"features": hf}}).to_string();
+    Arc::new(Schema::new(fields).with_metadata([("huggingface".to_string(), meta)].into()))
 }
 
 /// `DIR.partial-PID`, beside `out`: where a folder or file is written before it is renamed.
@@ -292,7 +290,7 @@ async fn export_into(store: &DemoStore, root: &Path, robot_type: &str) -> Result
         }
     }
     let features = data_features(&cameras);
-    let schema = schema_of(&features, true);
+    let schema = schema_of(&features);
     let mut g = Gathered {
         numeric: features
             .iter()

@@ -4,9 +4,7 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use arrow_array::builder::{
-    BinaryBuilder, BooleanBuilder, Float32Builder, Float64Builder, Int64Builder, StringBuilder,
-};
+use arrow_array::builder::{BinaryBuilder, StringBuilder};
 use arrow_array::{
     Array, ArrayRef, BinaryArray, BooleanArray, FixedSizeListArray, Float32Array, Float64Array, Int64Array,
     LargeBinaryArray, LargeStringArray, ListArray, RecordBatch, StringArray, StructArray,
@@ -64,33 +62,23 @@ pub fn images(bytes: &[&[u8]]) -> ArrayRef {
 }
 
 pub fn i64s(v: impl IntoIterator<Item = i64>) -> ArrayRef {
-    let mut b = Int64Builder::new();
-    v.into_iter().for_each(|x| b.append_value(x));
-    Arc::new(b.finish())
+    Arc::new(Int64Array::from_iter_values(v))
 }
 
 pub fn f64s(v: impl IntoIterator<Item = f64>) -> ArrayRef {
-    let mut b = Float64Builder::new();
-    v.into_iter().for_each(|x| b.append_value(x));
-    Arc::new(b.finish())
+    Arc::new(Float64Array::from_iter_values(v))
 }
 
 pub fn f32s(v: impl IntoIterator<Item = f32>) -> ArrayRef {
-    let mut b = Float32Builder::new();
-    v.into_iter().for_each(|x| b.append_value(x));
-    Arc::new(b.finish())
+    Arc::new(Float32Array::from_iter_values(v))
 }
 
 pub fn bools(v: impl IntoIterator<Item = bool>) -> ArrayRef {
-    let mut b = BooleanBuilder::new();
-    v.into_iter().for_each(|x| b.append_value(x));
-    Arc::new(b.finish())
+    Arc::new(v.into_iter().map(Some).collect::<BooleanArray>())
 }
 
 pub fn strings<'a>(v: impl IntoIterator<Item = &'a str>) -> ArrayRef {
-    let mut b = StringBuilder::new();
-    v.into_iter().for_each(|x| b.append_value(x));
-    Arc::new(b.finish())
+    Arc::new(v.into_iter().map(Some).collect::<StringArray>())
 }
 
 /// Snappy (pyarrow's default) and dictionaries large enough to hold an episode's frames, so a
@@ -205,22 +193,25 @@ impl<'a> Column<'a> {
 
     /// Integers (any width LeRobot writes) as i64.
     pub fn i64s(&self) -> Result<Vec<i64>, DatasetError> {
-        if let Some(a) = self.array.as_any().downcast_ref::<Int64Array>() {
-            return Ok(a.values().to_vec());
+        if !self.array.data_type().is_integer() {
+            return Err(self.wrong("integers"));
         }
-        let cast = arrow_cast(self.array, &DataType::Int64).map_err(|_| self.wrong("integers"))?;
+        let cast = self.cast(&DataType::Int64, "integers")?;
         Ok(cast.as_any().downcast_ref::<Int64Array>().ok_or_else(|| self.wrong("integers"))?.values().to_vec())
     }
 
     /// Floats (f32 or f64) as f64.
     pub fn f64s(&self) -> Result<Vec<f64>, DatasetError> {
-        if let Some(a) = self.array.as_any().downcast_ref::<Float64Array>() {
-            Ok(a.values().to_vec())
-        } else if let Some(a) = self.array.as_any().downcast_ref::<Float32Array>() {
-            Ok(a.values().iter().map(|v| *v as f64).collect())
-        } else {
-            Err(self.wrong("floats"))
+        if !matches!(self.array.data_type(), DataType::Float32 | DataType::Float64) {
+            return Err(self.wrong("floats"));
         }
+        let cast = self.cast(&DataType::Float64, "floats")?;
+        Ok(cast.as_any().downcast_ref::<Float64Array>().ok_or_else(|| self.wrong("floats"))?.values().to_vec())
+    }
+
+    /// The column as `to` (Arrow's own cast: widening integers, f32 to f64).
+    fn cast(&self, to: &DataType, want: &str) -> Result<ArrayRef, DatasetError> {
+        arrow_cast::cast(self.array, to).map_err(|_| self.wrong(want))
     }
 
     pub fn bools(&self) -> Result<Vec<bool>, DatasetError> {
@@ -299,26 +290,4 @@ impl<'a> Column<'a> {
             Err(self.wrong("an image struct with binary `bytes`"))
         }
     }
-}
-
-fn arrow_cast(a: &ArrayRef, to: &DataType) -> Result<ArrayRef, ()> {
-    use arrow_array::types::{Int16Type, Int32Type, Int8Type, UInt32Type, UInt64Type};
-    use arrow_array::PrimitiveArray;
-    macro_rules! widen {
-        ($t:ty) => {
-            if let Some(x) = a.as_any().downcast_ref::<PrimitiveArray<$t>>() {
-                let v: Int64Array = x.values().iter().map(|v| *v as i64).collect::<Vec<_>>().into();
-                return Ok(Arc::new(v));
-            }
-        };
-    }
-    if to != &DataType::Int64 {
-        return Err(());
-    }
-    widen!(Int8Type);
-    widen!(Int16Type);
-    widen!(Int32Type);
-    widen!(UInt32Type);
-    widen!(UInt64Type);
-    Err(())
 }

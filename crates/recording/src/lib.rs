@@ -24,6 +24,9 @@ use aquabot_types::{CameraId, Command, Frame, GroundTruth, PoseEstimate, Proprio
 /// The timeline everything is logged on.
 pub const TIMELINE: &str = "sim";
 
+/// Control ticks between logged steps (100 Hz ticks; 3: about 33 Hz, the datasets' rate).
+const STEP_EVERY: u64 = 3;
+
 const AXES: [&str; 8] = ["surge", "sway", "heave", "roll", "pitch", "yaw", "gripper_open", "gripper_close"];
 
 #[derive(Debug, thiserror::Error)]
@@ -172,8 +175,7 @@ pub struct EpisodeRerun {
     speed_gains: Option<[f64; 6]>,
     /// The first error (the episode goes on; `finish` reports it).
     error: Option<RecordingError>,
-    /// Control ticks between logged steps (100 Hz ticks; 3: about 33 Hz, the datasets' rate).
-    every: u64,
+    /// Control ticks so far.
     ticks: u64,
     /// Per camera, the exposure time of the frame logged last.
     last_frames: Vec<(CameraId, f64)>,
@@ -185,10 +187,14 @@ impl EpisodeRerun {
             recording: Recording::create(path, name)?,
             speed_gains: None,
             error: None,
-            every: 3,
             ticks: 0,
             last_frames: Vec::new(),
         })
+    }
+
+    /// Whether the tick now is one whose step is logged.
+    fn step_logged(&self) -> bool {
+        self.ticks % STEP_EVERY == 1 % STEP_EVERY
     }
 
     fn keep(&mut self, r: Result<(), RecordingError>) {
@@ -213,7 +219,7 @@ impl EpisodeRerun {
 impl EpisodeRecorder for EpisodeRerun {
     fn tick(&mut self, stage: usize, t_s: f64, cmd: &Command, proprio: &Proprioception, pose: &PoseEstimate) {
         self.ticks += 1;
-        if !(self.ticks - 1).is_multiple_of(self.every) {
+        if !self.step_logged() {
             return;
         }
         let gains = (self.speed_gains != Some(cmd.speed_gains)).then_some(cmd.speed_gains);
@@ -249,7 +255,7 @@ impl EpisodeRecorder for EpisodeRerun {
     }
 
     fn truth(&mut self, t_s: f64, gt: &GroundTruth) {
-        if !(self.ticks.saturating_sub(1)).is_multiple_of(self.every) {
+        if !self.step_logged() {
             return;
         }
         let r = self.recording.truth(t_s, gt);

@@ -19,6 +19,7 @@ use aquabot_types::rng::Rng;
 use aquabot_types::TICK_S;
 
 /// What to run.
+#[derive(Clone)]
 pub struct EpisodePlan<'a> {
     pub task: &'a TaskSpec,
     /// The folder the task's relative paths are resolved against.

@@ -908,15 +908,8 @@ impl<S: TrialStore + Clone + 'static> Campaign<'_, S> {
         });
         // A recording shows what the robot's cameras saw.
         let with_cameras = recording.as_ref().map(|_| EpisodePlan {
-            task: plan.task,
-            task_dir: plan.task_dir,
-            policy_override: plan.policy_override,
-            gains: plan.gains,
-            seed: plan.seed,
-            telemetry_hz: plan.telemetry_hz,
             record_cameras: vec![aquabot_types::CameraId::Top, aquabot_types::CameraId::Front],
-            jaw_gauge: plan.jaw_gauge,
-            operator: plan.operator.clone(),
+            ..plan.clone()
         });
         let recorder = recording.as_deref_mut().map(|r| r as &mut dyn crate::episode::EpisodeRecorder);
         let result =
