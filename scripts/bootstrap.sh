@@ -26,9 +26,13 @@ PSYCOPG2_VERSION="2.9.13"   # optuna's driver for PostgreSQL studies (the tests 
 # (torchvision matching our torch, Hugging Face datasets, PyAV): the loader runs on torch 2.13.
 LEROBOT_VERSION="0.4.4"
 OPTUNA_DASHBOARD_VERSION="0.21.0"  # the tests serve our store with it and read its HTTP API
+# LeRobot's video decoder (its loader's default; its PyAV path needs torchvision's VideoReader,
+# which torchvision 0.28 no longer has). 1.0.0 loads on torch 2.13 with Debian's FFmpeg 5
+# (libavdevice59); pip's torch pin is not taken (no deps).
+TORCHCODEC_VERSION="1.0.0"
 RERUN_SDK_VERSION="0.36.3"  # the release of the rerun crate we record with: its viewer, and the tests' reader
 LEROBOT_DEPS=("torchvision==0.28.0" "datasets==4.8.5" "huggingface-hub==0.35.3" "accelerate==1.16.0" "av==15.1.0" "draccus==0.10.0" "einops==0.8.2" "jsonlines==4.0.0" "termcolor==3.4.0" "deepdiff==8.6.2")
-DEB_PACKAGES=(libopencv-dev clang libclang-dev libudev-dev pkg-config libfontconfig1-dev libfreetype-dev fonts-dejavu-core libsqlite3-dev sqlite3 postgresql chromium xvfb)
+DEB_PACKAGES=(libopencv-dev clang libclang-dev libudev-dev pkg-config libfontconfig1-dev libfreetype-dev fonts-dejavu-core libsqlite3-dev sqlite3 postgresql chromium xvfb libavdevice59)
 
 log() { printf '[bootstrap] %s\n' "$*" >&2; }
 
@@ -69,6 +73,11 @@ if [ "$("$VENV/bin/pip" show lerobot 2>/dev/null | sed -n 's/^Version: //p')" !=
   log "installing lerobot==$LEROBOT_VERSION (its dataset loader) into .venv"
   "$VENV/bin/pip" install -q --disable-pip-version-check --no-deps "lerobot==$LEROBOT_VERSION"
   "$VENV/bin/pip" install -q --disable-pip-version-check "${LEROBOT_DEPS[@]}"
+fi
+
+if [ "$("$VENV/bin/pip" show torchcodec 2>/dev/null | sed -n 's/^Version: //p')" != "$TORCHCODEC_VERSION" ]; then
+  log "installing torchcodec==$TORCHCODEC_VERSION into .venv (LeRobot's video decoder)"
+  "$VENV/bin/pip" install -q --disable-pip-version-check --no-deps "torchcodec==$TORCHCODEC_VERSION"
 fi
 
 if [ "$("$VENV/bin/pip" show optuna-dashboard 2>/dev/null | sed -n 's/^Version: //p')" != "$OPTUNA_DASHBOARD_VERSION" ]; then

@@ -10,7 +10,7 @@ use std::process::ExitCode;
 fn main() -> ExitCode {
     // Every command the shared command line leaves to the binaries needs more than this one has.
     let rest = |other| Err(cli::CliError::failed(format!("{other:?} needs aquabot-vision or aquabot-full")));
-    cli::main(cli::Binary { tier: cli::Tier::Light, rest, robots: plain_simulator })
+    cli::main(cli::Binary { tier: cli::Tier::Light, rest, robots: plain_simulator, videos: None })
 }
 
 /// The simulator where a rig needs no pool-camera images; anything else is another binary's.

@@ -239,6 +239,49 @@ fn a_dataset_recorded_with_lerobots_writer_imports_every_row_a_frame_and_state_b
 }
 
 #[test]
+fn a_dataset_recorded_with_video_features_imports_each_rows_frame_as_lerobot_decodes_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("recorded");
+    let got = peer(&["record-videos", rec.to_str().unwrap()]);
+    assert_eq!(got["frames"], 21, "{got}");
+    let db = dir.path().join("rec.db");
+    // The light binary hands a folder with video features to aquabot-vision (OpenCV's FFmpeg).
+    let text = ok(&aquabot().args(["demos", "import"]).arg(&rec).arg("--out").arg(&db).output().unwrap());
+    assert!(text.contains("3 episodes, 21 steps, 42 frames (42 decoded from video features"), "{text}");
+    let eps = whole(&db);
+    assert_eq!(
+        eps.iter().map(|e| (e.7.len(), e.8.len(), e.9.len())).collect::<Vec<_>>(),
+        [(7, 7, 7), (5, 5, 5), (9, 9, 9)]
+    );
+    let (_, _, _, _, _, _, _, steps, top, front) = &eps[2];
+    assert_eq!(steps[3].action, [2.375f32 as f64; 8]);
+    assert_eq!((top[0].width, top[0].height, front[0].width, front[0].height), (96, 64, 128, 72));
+    assert!(top.iter().chain(front).all(|f| f.jpeg.starts_with(&[0xff, 0xd8])), "kept as JPEG");
+    // Rows of the second and third episodes (their videos start later in the files): each
+    // frame is the one LeRobot's own loader returns for that row. Neighbouring rows differ by
+    // at least 0.12 in every pixel, so a frame off by one cannot pass.
+    for (ep, i, row) in [(1usize, 0usize, 7usize), (1, 4, 11), (2, 3, 15), (2, 8, 20)] {
+        let (top_file, front_file) =
+            (dir.path().join(format!("top{row}.jpg")), dir.path().join(format!("front{row}.jpg")));
+        std::fs::write(&top_file, &eps[ep].8[i].jpeg).unwrap();
+        std::fs::write(&front_file, &eps[ep].9[i].jpeg).unwrap();
+        let got = peer(&[
+            "load",
+            rec.to_str().unwrap(),
+            &row.to_string(),
+            &format!("observation.images.top={}", top_file.display()),
+            &format!("observation.images.front={}", front_file.display()),
+        ]);
+        assert_eq!(got["episode_index"], ep, "{got}");
+        for (key, diff) in
+            got["image_mean_abs_diff"].as_array().unwrap().iter().map(|d| (d[0].clone(), d[1].as_f64().unwrap()))
+        {
+            assert!(diff < 0.02, "row {row}, {key}: mean difference {diff} from LeRobot's frame: {got}");
+        }
+    }
+}
+
+#[test]
 fn folders_that_are_not_lerobot_v3_are_refused_naming_the_file_and_field() {
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("recorded");
@@ -265,8 +308,8 @@ fn folders_that_are_not_lerobot_v3_are_refused_naming_the_file_and_field() {
     let err = refused("an older layout");
     assert!(err.contains("codebase_version is `v2.1`") && err.contains("v3.0"), "{err}");
     std::fs::write(&info_path, info.replacen("\"dtype\": \"image\"", "\"dtype\": \"video\"", 1)).unwrap();
-    let err = refused("videos");
-    assert!(err.contains("`observation.images.top` is a video"), "{err}");
+    let err = refused("videos without a path to them");
+    assert!(err.contains("field `video_path`"), "{err}");
     std::fs::write(&info_path, info.replacen("\"x_m\"", "\"north_m\"", 1)).unwrap();
     let err = refused("another robot's state");
     assert!(err.contains("features.observation.state.names") && err.contains("x_m"), "{err}");

@@ -1,10 +1,12 @@
 //! `aquabot demos export` and `demos import`: a dataset to and from LeRobot's v3.0 layout
-//! (`aquabot_datasets::lerobot`). Neither needs libtorch nor OpenCV: the light binary runs them.
+//! (`aquabot_datasets::lerobot`). Neither needs libtorch; the light binary runs them, except
+//! an import of video features, which needs OpenCV's decoder (`aquabot-vision`).
 
 use std::path::Path;
 use std::process::ExitCode;
 use std::time::Instant;
 
+use aquabot_datasets::lerobot::VideoDecoder;
 use aquabot_datasets::DatasetError;
 use aquabot_store::demos::DemoStore;
 
@@ -48,10 +50,17 @@ pub fn export(dataset: &Path, format: DatasetFormat, out: &Path, robot_type: &st
     Ok(ExitCode::SUCCESS)
 }
 
-pub fn import(format: DatasetFormat, dir: &Path, out: &Path) -> CliResult {
+pub fn import(
+    format: DatasetFormat,
+    dir: &Path,
+    out: &Path,
+    videos: Option<&'static (dyn VideoDecoder + Sync)>,
+) -> CliResult {
     let DatasetFormat::Lerobot = format;
     let started = Instant::now();
-    let done = super::runtime_or_fail()?.block_on(aquabot_datasets::lerobot::import(dir, out)).map_err(cli_error)?;
+    let videos = videos.map(|v| v as &dyn VideoDecoder);
+    let done =
+        super::runtime_or_fail()?.block_on(aquabot_datasets::lerobot::import(dir, out, videos)).map_err(cli_error)?;
     let size = std::fs::metadata(out).map(|m| m.len()).unwrap_or(0);
     println!(
         "wrote {}: {} episodes, {} steps, {} frames{}, {:.1} MiB ({:.1} s)",
@@ -60,9 +69,11 @@ pub fn import(format: DatasetFormat, dir: &Path, out: &Path) -> CliResult {
         done.steps,
         done.frames,
         if done.exact {
-            " (an AquaBot export: restored exactly)"
+            " (an AquaBot export: restored exactly)".to_string()
+        } else if done.from_video > 0 {
+            format!(" ({} decoded from video features, kept as JPEG)", done.from_video)
         } else {
-            " (every row a frame; no aquabot.* features)"
+            " (every row a frame; no aquabot.* features)".to_string()
         },
         mib(size),
         started.elapsed().as_secs_f64()

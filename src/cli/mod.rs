@@ -313,8 +313,9 @@ pub(crate) enum DemosCommand {
         #[arg(long, default_value = "aquabot_sim")]
         robot_type: String,
     },
-    /// Read a dataset in another format (a LeRobot v3.0 folder, with image features) into a new
-    /// dataset file, to train on here.
+    /// Read a dataset in another format (a LeRobot v3.0 folder, with image or video features)
+    /// into a new dataset file, to train on here (video frames decoded with OpenCV's FFmpeg and
+    /// kept as JPEG).
     Import {
         #[arg(long, value_enum, default_value_t = DatasetFormat::Lerobot)]
         format: DatasetFormat,
@@ -703,6 +704,9 @@ pub(crate) struct Binary {
     /// to the binary that has it, by [`exec`]).
     pub rest: fn(Command) -> CliResult,
     pub robots: Robots,
+    /// Decodes the video features of a LeRobot dataset (`demos import`): OpenCV's FFmpeg, in the
+    /// binaries that link OpenCV.
+    pub videos: Option<&'static (dyn aquabot_datasets::lerobot::VideoDecoder + Sync)>,
 }
 
 impl Binary {
@@ -750,7 +754,11 @@ fn run(command: Command, bin: &Binary) -> CliResult {
             dataset_cmd::export(&dataset, format, &out, &robot_type)
         }
         Command::Demos { command: DemosCommand::Import { format, dir, out } } => {
-            dataset_cmd::import(format, &dir, &out)
+            // Video features need a decoder, which only the binaries with OpenCV have.
+            if bin.videos.is_none() && aquabot_datasets::lerobot::has_video_features(&dir) {
+                return exec(Tier::Vision);
+            }
+            dataset_cmd::import(format, &dir, &out, bin.videos)
         }
         other => {
             let needs = Tier::of(&other);

@@ -25,7 +25,12 @@ fn main() -> ExitCode {
     }
     aquabot_vision::install();
     aquabot_learned::install();
-    cli::main(cli::Binary { tier: cli::Tier::Full, rest: run, robots: vision_cmds::robots })
+    cli::main(cli::Binary {
+        tier: cli::Tier::Full,
+        rest: run,
+        robots: vision_cmds::robots,
+        videos: Some(&vision_cmds::OpenCvVideos),
+    })
 }
 
 /// Every command the shared command line leaves to the binaries: those of `aquabot-vision`,

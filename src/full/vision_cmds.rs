@@ -2,6 +2,9 @@
 //! simulator's tools, perception's calibrations and rig check, teleoperation, demonstrations
 //! (DAgger aside, which drives a learned policy), and the robots a rig names.
 
+use aquabot_datasets::lerobot::{VideoDecoder, VideoError, VideoFrame, VideoFrames};
+use aquabot_perception::video::VideoReader;
+
 use crate::cli::{self, CliError, CliResult, Command};
 use crate::{demos_cmd, perception_cmd, sim_cmd, teleop_cmd};
 
@@ -71,4 +74,25 @@ pub fn rig_robots(
     let rig = aquabot_spec::load_rig(path).map_err(|e| CliError::BadInput(e.to_string()))?;
     aquabot_spec::task_on_rig(task, &rig, what).map_err(|e| CliError::BadInput(e.to_string()))?;
     aquabot_backends::for_rig(Some(&rig), &aquabot_robot::RobotRequest::default()).map_err(CliError::failed)
+}
+
+/// The video decoder `demos import` uses for a LeRobot dataset's video features: OpenCV's
+/// FFmpeg, each frame kept as JPEG at the quality demonstrations are recorded with.
+pub struct OpenCvVideos;
+
+/// JPEG quality of frames recorded here (the engine's demonstration recorder's).
+const JPEG_QUALITY: i32 = 90;
+
+struct OpenCvFrames(aquabot_perception::video::VideoReader);
+
+impl VideoDecoder for OpenCvVideos {
+    fn open(&self, path: &std::path::Path) -> Result<Box<dyn VideoFrames>, VideoError> {
+        Ok(Box::new(OpenCvFrames(VideoReader::open(path, JPEG_QUALITY)?)))
+    }
+}
+
+impl VideoFrames for OpenCvFrames {
+    fn next_frame(&mut self) -> Result<Option<VideoFrame>, VideoError> {
+        Ok(self.0.next_frame()?.map(|f| VideoFrame { t_s: f.t_s, width: f.width, height: f.height, jpeg: f.jpeg }))
+    }
 }

@@ -24,7 +24,12 @@ use vision_cmds::{default_robots, rig_robots};
 
 fn main() -> ExitCode {
     aquabot_vision::install();
-    cli::main(cli::Binary { tier: Tier::Vision, rest, robots: vision_cmds::robots })
+    cli::main(cli::Binary {
+        tier: Tier::Vision,
+        rest,
+        robots: vision_cmds::robots,
+        videos: Some(&vision_cmds::OpenCvVideos),
+    })
 }
 
 /// A command left to the binaries that needs no more than OpenCV.

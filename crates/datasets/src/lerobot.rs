@@ -22,6 +22,12 @@
 //! exposed) and `aquabot/*` episode columns (seed, source, success, completion time), so an
 //! export imports back losslessly. LeRobot's policies read only `observation.*` and `action`.
 //! A dataset without them (recorded with LeRobot's tools) imports with every row a frame.
+//!
+//! Import also reads **video** features (LeRobot's recorder's default: AV1 or H.264 in MP4,
+//! episodes one after another in a file, each at meta/episodes' `from_timestamp`): a row's frame
+//! is the video's frame at the episode's offset plus the row's `timestamp`, as LeRobot's loader
+//! finds it. This crate has no video decoder of its own (the light binary links no codec); the
+//! caller hands one in as a [`VideoDecoder`] (OpenCV's FFmpeg, in `aquabot-vision`).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -58,6 +64,31 @@ const SAMPLE_EVERY: usize = 4;
 
 const IMAGE_PREFIX: &str = "observation.images.";
 
+/// What a video decoder reports when it cannot open or read a file.
+pub type VideoError = Box<dyn std::error::Error + Send + Sync>;
+
+/// Opens the videos a dataset's video features point at.
+pub trait VideoDecoder {
+    /// The frames of the video at `path`, in presentation order.
+    fn open(&self, path: &Path) -> Result<Box<dyn VideoFrames>, VideoError>;
+}
+
+/// A video's frames, one at a time.
+pub trait VideoFrames {
+    /// The next frame, or `None` at the end.
+    fn next_frame(&mut self) -> Result<Option<VideoFrame>, VideoError>;
+}
+
+/// One decoded frame: its presentation time in the file and its pixels as JPEG (how a dataset
+/// here keeps frames).
+#[derive(Clone, Debug)]
+pub struct VideoFrame {
+    pub t_s: f64,
+    pub width: usize,
+    pub height: usize,
+    pub jpeg: Vec<u8>,
+}
+
 /// What an export wrote.
 #[derive(Clone, Debug)]
 pub struct Exported {
@@ -82,6 +113,8 @@ pub struct Imported {
     /// An export of ours, unedited (our `aquabot.*` features and `aquabot/*` episode columns
     /// both there): restored exactly.
     pub exact: bool,
+    /// Of `frames`, those decoded from video features (re-encoded as JPEG: not exact).
+    pub from_video: usize,
 }
 
 /// A feature as info.json declares it.
@@ -613,6 +646,8 @@ struct Rebuilt {
     frames: BTreeMap<String, Vec<DemoFrame>>,
     /// Per camera, the `aquabot.frame` index of the frame kept last.
     last: BTreeMap<String, i64>,
+    /// Per video camera, each kept frame's row `timestamp` (where in the episode's video it is).
+    video_at: BTreeMap<String, Vec<f64>>,
 }
 
 /// An episode's header as its rows carry it: seed, success, completion time, frame rate.
@@ -623,6 +658,15 @@ struct EpisodeMeta {
     task: String,
     length: usize,
     header: Option<NewDemo>,
+    /// Per video camera, where the episode's frames are.
+    videos: BTreeMap<String, VideoSpan>,
+}
+
+/// An episode's place in a video: its file's chunk and file index and the episode's start in it.
+struct VideoSpan {
+    chunk: i64,
+    file: i64,
+    from_s: f64,
 }
 
 fn read_json(path: &Path) -> Result<Value, DatasetError> {
@@ -633,11 +677,12 @@ fn read_json(path: &Path) -> Result<Value, DatasetError> {
 
 /// Reads the LeRobot v3.0 dataset folder `dir` into a new dataset file `out`, which must not
 /// exist; the file appears whole or not at all.
-pub async fn import(dir: &Path, out: &Path) -> Result<Imported, DatasetError> {
+/// `videos` decodes video features; without one a folder that has them is refused.
+pub async fn import(dir: &Path, out: &Path, videos: Option<&dyn VideoDecoder>) -> Result<Imported, DatasetError> {
     if out.exists() {
         return Err(DatasetError::format(out, "already exists: an import writes a new dataset file"));
     }
-    let (episodes, exact) = read_lerobot(dir)?;
+    let Read { episodes, exact, from_video } = read_lerobot(dir, videos)?;
     let partial = partial_path(out);
     let _ = std::fs::remove_file(&partial);
     let result = async {
@@ -655,7 +700,7 @@ pub async fn import(dir: &Path, out: &Path) -> Result<Imported, DatasetError> {
     match result {
         Ok((steps, frames)) => {
             std::fs::rename(&partial, out).map_err(|e| DatasetError::io(out, e))?;
-            Ok(Imported { episodes: episodes.len(), steps, frames, exact })
+            Ok(Imported { episodes: episodes.len(), steps, frames, exact, from_video })
         }
         Err(e) => {
             let name = partial.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
@@ -671,11 +716,21 @@ pub async fn import(dir: &Path, out: &Path) -> Result<Imported, DatasetError> {
     }
 }
 
+/// A camera feature as info.json declares it.
+struct Camera {
+    name: String,
+    height: usize,
+    width: usize,
+    /// A video feature (its frames in MP4 files), else an image feature (bytes in the rows).
+    video: bool,
+}
+
 /// What info.json says the rows hold.
 struct Layout {
     fps: f64,
-    /// Image features: camera, height, width.
-    cameras: Vec<(String, usize, usize)>,
+    cameras: Vec<Camera>,
+    /// info.json's `video_path` template (a dataset with video features).
+    video_path: Option<String>,
     /// Our `aquabot.*` features are there (an export of ours).
     ours: bool,
     /// `observation.state`'s length, and where each of [`STATE_NAMES`] sits in it.
@@ -699,26 +754,28 @@ fn read_layout(dir: &Path) -> Result<Layout, DatasetError> {
     let mut cameras = Vec::new();
     for (name, f) in features {
         let Some(cam) = name.strip_prefix(IMAGE_PREFIX) else { continue };
-        match f["dtype"].as_str() {
-            Some("image") => {
-                let shape: Vec<usize> = f["shape"]
-                    .as_array()
-                    .map(|s| s.iter().filter_map(Value::as_u64).map(|v| v as usize).collect())
-                    .unwrap_or_default();
-                let [h, w, _] = shape[..] else {
-                    return Err(bad(format!("field `features.{name}.shape`: expected [height, width, channels]")));
-                };
-                cameras.push((cam.to_string(), h, w));
-            }
-            Some("video") => {
-                return Err(bad(format!(
-                "feature `{name}` is a video: this imports image features (record or convert with `use_videos=False`)"
-            )))
-            }
+        let video = match f["dtype"].as_str() {
+            Some("image") => false,
+            Some("video") => true,
             other => {
-                return Err(bad(format!("field `features.{name}.dtype`: `{}` is not an image", other.unwrap_or("?"))))
+                return Err(bad(format!(
+                    "field `features.{name}.dtype`: `{}` is neither an image nor a video",
+                    other.unwrap_or("?")
+                )))
             }
-        }
+        };
+        let shape: Vec<usize> = f["shape"]
+            .as_array()
+            .map(|s| s.iter().filter_map(Value::as_u64).map(|v| v as usize).collect())
+            .unwrap_or_default();
+        let [height, width, _] = shape[..] else {
+            return Err(bad(format!("field `features.{name}.shape`: expected [height, width, channels]")));
+        };
+        cameras.push(Camera { name: cam.to_string(), height, width, video });
+    }
+    let video_path = info["video_path"].as_str().map(str::to_string);
+    if cameras.iter().any(|c| c.video) && video_path.is_none() {
+        return Err(bad("field `video_path`: features are videos but there is no path template for them".into()));
     }
     let ours = features.contains_key("aquabot.state");
     let state = features.get("observation.state");
@@ -738,14 +795,40 @@ fn read_layout(dir: &Path) -> Result<Layout, DatasetError> {
     if action_len != ACTION_NAMES.len() {
         return Err(bad(format!("field `features.action.shape`: [{action_len}], expected [8] ({ACTION_NAMES:?})")));
     }
-    Ok(Layout { fps, cameras, ours, state_len, state_at })
+    Ok(Layout { fps, cameras, video_path, ours, state_len, state_at })
 }
 
-/// The episodes of a LeRobot v3.0 dataset, and whether they came back exactly (our features and
-/// our episode columns both there).
-pub fn read_lerobot(dir: &Path) -> Result<(Vec<NewDemo>, bool), DatasetError> {
+/// Whether the folder's info.json declares video features (which need a decoder to import).
+/// False where it cannot be read: the import itself then says why.
+pub fn has_video_features(dir: &Path) -> bool {
+    read_layout(dir).map(|l| l.cameras.iter().any(|c| c.video)).unwrap_or(false)
+}
+
+/// What [`read_lerobot`] read.
+pub struct Read {
+    pub episodes: Vec<NewDemo>,
+    /// Came back exactly: our features and our episode columns both there, no video.
+    pub exact: bool,
+    /// Frames decoded from video features.
+    pub from_video: usize,
+}
+
+/// The episodes of a LeRobot v3.0 dataset; `videos` decodes its video features, if it has any.
+pub fn read_lerobot(dir: &Path, videos: Option<&dyn VideoDecoder>) -> Result<Read, DatasetError> {
     let layout = read_layout(dir)?;
-    let metas = read_episode_meta(dir)?;
+    let decoder = match (layout.cameras.iter().find(|c| c.video), videos) {
+        (Some(c), None) => {
+            return Err(DatasetError::format(
+                &dir.join("meta/info.json"),
+                format!(
+                    "feature `{IMAGE_PREFIX}{}` is a video: decoding it needs OpenCV's FFmpeg (`aquabot-vision demos import`)",
+                    c.name
+                ),
+            ))
+        }
+        (_, d) => d,
+    };
+    let metas = read_episode_meta(dir, &layout)?;
     let mut rebuilt: BTreeMap<i64, Rebuilt> = BTreeMap::new();
     for file in pio::files_under(&dir.join("data"))? {
         let (_, batches) = pio::read(&file)?;
@@ -754,9 +837,8 @@ pub fn read_lerobot(dir: &Path) -> Result<(Vec<NewDemo>, bool), DatasetError> {
         }
     }
     let episodes_dir = dir.join("meta/episodes");
-    let mut out = Vec::with_capacity(rebuilt.len());
-    for (index, ep) in rebuilt {
-        let meta = metas.get(&index).ok_or_else(|| {
+    for (index, ep) in &rebuilt {
+        let meta = metas.get(index).ok_or_else(|| {
             DatasetError::format(&episodes_dir, format!("episode_index {index} has rows in data/ but no entry"))
         })?;
         if meta.length != ep.steps.len() {
@@ -765,16 +847,130 @@ pub fn read_lerobot(dir: &Path) -> Result<(Vec<NewDemo>, bool), DatasetError> {
                 format!("episode {index}: length {} but data/ holds {} rows", meta.length, ep.steps.len()),
             ));
         }
-        out.push(assemble(&layout, index, meta, ep));
     }
-    if out.len() != metas.len() {
+    if rebuilt.len() != metas.len() {
         return Err(DatasetError::format(
             &dir.join("data"),
-            format!("holds {} episodes, meta/episodes lists {}", out.len(), metas.len()),
+            format!("holds {} episodes, meta/episodes lists {}", rebuilt.len(), metas.len()),
         ));
     }
-    let exact = layout.ours && metas.values().all(|m| m.header.is_some());
-    Ok((out, exact))
+    let from_video = match decoder {
+        Some(d) => decode_videos(dir, &layout, &metas, &mut rebuilt, d)?,
+        None => 0,
+    };
+    let episodes = rebuilt.into_iter().map(|(index, ep)| assemble(&layout, index, &metas[&index], ep)).collect();
+    let exact = layout.ours && from_video == 0 && metas.values().all(|m| m.header.is_some());
+    Ok(Read { episodes, exact, from_video })
+}
+
+/// Fills the frames of video features: per camera and video file, the episodes in the order
+/// they sit in it, each frame the video's at the episode's `from_timestamp` plus its row's
+/// `timestamp` (within half a frame period), read in one pass over the file.
+fn decode_videos(
+    dir: &Path,
+    layout: &Layout,
+    metas: &BTreeMap<i64, EpisodeMeta>,
+    rebuilt: &mut BTreeMap<i64, Rebuilt>,
+    decoder: &dyn VideoDecoder,
+) -> Result<usize, DatasetError> {
+    let template = layout.video_path.as_deref().unwrap_or_default();
+    let half = 0.5 / layout.fps;
+    let mut decoded = 0;
+    for cam in layout.cameras.iter().filter(|c| c.video) {
+        let key = format!("{IMAGE_PREFIX}{}", cam.name);
+        let mut by_file: BTreeMap<PathBuf, Vec<(f64, i64)>> = BTreeMap::new();
+        for index in rebuilt.keys() {
+            let span = &metas[index].videos[&cam.name];
+            let path = dir.join(video_path(template, &key, span.chunk, span.file));
+            by_file.entry(path).or_default().push((span.from_s, *index));
+        }
+        for (path, mut episodes) in by_file {
+            episodes.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let frames =
+                decoder.open(&path).map_err(|e| DatasetError::format(&path, format!("feature `{key}`: {e}")))?;
+            let mut cursor = Cursor { frames, path: &path, key: &key, now: None, next: None, ended: false };
+            for (from_s, index) in episodes {
+                let ep = rebuilt.get_mut(&index).expect("episodes come from `rebuilt`");
+                let at = ep.video_at.remove(&cam.name).unwrap_or_default();
+                let frames = ep.frames.entry(cam.name.clone()).or_default();
+                for (frame, t) in frames.iter_mut().zip(at) {
+                    let found = cursor.at(from_s + t, half, index)?;
+                    frame.width = found.width;
+                    frame.height = found.height;
+                    frame.jpeg = found.jpeg.clone();
+                    decoded += 1;
+                }
+            }
+        }
+    }
+    Ok(decoded)
+}
+
+/// info.json's `video_path` for one file: `{video_key}`, `{chunk_index:03d}`, `{file_index:03d}`
+/// (Python's format fields, the ones LeRobot's template uses).
+fn video_path(template: &str, key: &str, chunk: i64, file: i64) -> String {
+    let mut out = String::new();
+    let mut rest = template;
+    while let Some(open) = rest.find('{') {
+        out.push_str(&rest[..open]);
+        let Some(close) = rest[open..].find('}') else { break };
+        let field = &rest[open + 1..open + close];
+        let (name, spec) = field.split_once(':').unwrap_or((field, ""));
+        let width: usize = spec.trim_end_matches('d').trim_start_matches('0').parse().unwrap_or(0);
+        match name {
+            "video_key" => out.push_str(key),
+            "chunk_index" => out.push_str(&format!("{chunk:0width$}")),
+            "file_index" => out.push_str(&format!("{file:0width$}")),
+            _ => out.push_str(&rest[open..=open + close]),
+        }
+        rest = &rest[open + close + 1..];
+    }
+    out.push_str(rest);
+    out
+}
+
+/// A forward pass over one video's frames: the frame nearest a time, times asked in order.
+struct Cursor<'a> {
+    frames: Box<dyn VideoFrames>,
+    path: &'a Path,
+    key: &'a str,
+    /// The last frame at or before the time asked last (plus half a period).
+    now: Option<VideoFrame>,
+    next: Option<VideoFrame>,
+    ended: bool,
+}
+
+impl Cursor<'_> {
+    fn at(&mut self, t: f64, half: f64, episode: i64) -> Result<&VideoFrame, DatasetError> {
+        loop {
+            if self.next.is_none() && !self.ended {
+                self.next = self
+                    .frames
+                    .next_frame()
+                    .map_err(|e| DatasetError::format(self.path, format!("feature `{}`: {e}", self.key)))?;
+                self.ended = self.next.is_none();
+            }
+            match &self.next {
+                Some(n) if n.t_s <= t + half => self.now = self.next.take(),
+                _ => break,
+            }
+        }
+        let nearest = self.now.as_ref().map(|f| f.t_s);
+        match &self.now {
+            Some(f) if (f.t_s - t).abs() <= half => Ok(f),
+            _ => Err(DatasetError::format(
+                self.path,
+                format!(
+                    "feature `{}`: episode {episode} wants a frame at {t:.4} s, the video has {}",
+                    self.key,
+                    match nearest {
+                        Some(n) => format!("none nearer than {n:.4} s"),
+                        None => "no frame before it".into(),
+                    }
+                ),
+            )),
+        }
+    }
 }
 
 /// The header: meta/episodes' `aquabot/*` columns (an export of ours, unedited), else the rows'
@@ -800,17 +996,19 @@ fn assemble(layout: &Layout, index: i64, meta: &EpisodeMeta, ep: Rebuilt) -> New
     d.steps = ep.steps;
     // Frames camera by camera, in the order the store numbers them.
     let mut frames = ep.frames;
-    for (cam, _, _) in &layout.cameras {
-        d.frames.extend(frames.remove(cam).unwrap_or_default());
+    for cam in &layout.cameras {
+        d.frames.extend(frames.remove(&cam.name).unwrap_or_default());
     }
     d
 }
 
-/// One camera's columns of a batch: image bytes, and per row which frame it is and its times.
+/// One camera's columns of a batch: image bytes (none for a video), and per row which frame it
+/// is and its times.
 struct CameraColumns {
     camera: String,
     height: usize,
     width: usize,
+    video: bool,
     bytes: Vec<Vec<u8>>,
     frame: Vec<i64>,
     t_s: Vec<f64>,
@@ -854,9 +1052,10 @@ fn add_rows(
     };
     // Without our features every row is a frame, taken at the row's time.
     let state_at: Vec<usize> = if layout.ours { (0..STATE_NAMES.len()).collect() } else { layout.state_at.clone() };
+    let timestamp = if layout.cameras.iter().any(|c| c.video) { col("timestamp")?.f64s()? } else { Vec::new() };
     let mut cameras = Vec::new();
-    for (cam, height, width) in &layout.cameras {
-        let bytes = col(&format!("{IMAGE_PREFIX}{cam}"))?.image_bytes()?;
+    for Camera { name: cam, height, width, video } in &layout.cameras {
+        let bytes = if *video { Vec::new() } else { col(&format!("{IMAGE_PREFIX}{cam}"))?.image_bytes()? };
         let (frame, ft, fc) = if layout.ours {
             (
                 col(&format!("aquabot.frame.{cam}"))?.i64s()?,
@@ -870,6 +1069,7 @@ fn add_rows(
             camera: cam.clone(),
             height: *height,
             width: *width,
+            video: *video,
             bytes,
             frame,
             t_s: ft,
@@ -908,20 +1108,24 @@ fn add_rows(
                 continue;
             }
             ep.last.insert(c.camera.clone(), c.frame[r]);
+            if c.video {
+                ep.video_at.entry(c.camera.clone()).or_default().push(timestamp[r]);
+            }
             ep.frames.entry(c.camera.clone()).or_default().push(DemoFrame {
                 camera: c.camera.clone(),
                 t_s: c.t_s[r],
                 captured_s: c.captured_s[r],
                 width: c.width,
                 height: c.height,
-                jpeg: c.bytes[r].clone(),
+                // A video's frame is decoded once every row is read (`decode_videos`).
+                jpeg: if c.video { Vec::new() } else { c.bytes[r].clone() },
             });
         }
     }
     Ok(())
 }
 
-fn read_episode_meta(dir: &Path) -> Result<BTreeMap<i64, EpisodeMeta>, DatasetError> {
+fn read_episode_meta(dir: &Path, layout: &Layout) -> Result<BTreeMap<i64, EpisodeMeta>, DatasetError> {
     let mut out = BTreeMap::new();
     for file in pio::files_under(&dir.join("meta/episodes"))? {
         let (schema, batches) = pio::read(&file)?;
@@ -957,9 +1161,21 @@ fn read_episode_meta(dir: &Path) -> Result<BTreeMap<i64, EpisodeMeta>, DatasetEr
             } else {
                 vec![None; b.num_rows()]
             };
-            for (i, header) in headers.into_iter().enumerate() {
+            // LeRobot's columns for each video feature: videos/<key>/chunk_index, file_index,
+            // from_timestamp (and to_timestamp).
+            let mut spans: Vec<BTreeMap<String, VideoSpan>> = (0..b.num_rows()).map(|_| BTreeMap::new()).collect();
+            for cam in layout.cameras.iter().filter(|c| c.video) {
+                let column = |what: &str| col(&format!("videos/{IMAGE_PREFIX}{}/{what}", cam.name));
+                let chunk = column("chunk_index")?.i64s()?;
+                let file = column("file_index")?.i64s()?;
+                let from = column("from_timestamp")?.f64s()?;
+                for (i, span) in spans.iter_mut().enumerate() {
+                    span.insert(cam.name.clone(), VideoSpan { chunk: chunk[i], file: file[i], from_s: from[i] });
+                }
+            }
+            for ((i, header), videos) in headers.into_iter().enumerate().zip(spans) {
                 let task = tasks[i].first().cloned().unwrap_or_else(|| "lerobot".into());
-                out.insert(index[i], EpisodeMeta { task, length: length[i].max(0) as usize, header });
+                out.insert(index[i], EpisodeMeta { task, length: length[i].max(0) as usize, header, videos });
             }
         }
     }

@@ -1,6 +1,7 @@
 //! Perception with OpenCV: image encoding, camera streams ([`source`]), pool-camera
 //! localisation ([`localise`]), camera calibration ([`calib`]), the rig's cameras and their
-//! survey ([`rig`]), and the jaw opening read from the front camera ([`gripper`]).
+//! survey ([`rig`]), the jaw opening read from the front camera ([`gripper`]), and video files
+//! read frame by frame ([`video`]).
 //!
 //! Nothing here controls the robot: localisation turns images and the IMU into a pose estimate,
 //! and what to do without one is the engine's decision.
@@ -11,6 +12,7 @@ pub mod localise;
 pub mod pilot;
 pub mod rig;
 pub mod source;
+pub mod video;
 
 use std::path::Path;
 
