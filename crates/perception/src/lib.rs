@@ -61,10 +61,14 @@ pub fn encode_png(frame: &Frame) -> Result<Vec<u8>, PerceptionError> {
 
 /// JPEG bytes of a frame (demonstration datasets).
 pub fn encode_jpeg(frame: &Frame, quality: i32) -> Result<Vec<u8>, PerceptionError> {
-    let bgr = frame_to_bgr(frame)?;
+    encode_bgr_jpeg(&frame_to_bgr(frame)?, quality)
+}
+
+/// JPEG bytes of an OpenCV BGR image.
+pub(crate) fn encode_bgr_jpeg(bgr: &Mat, quality: i32) -> Result<Vec<u8>, PerceptionError> {
     let mut buf = Vector::<u8>::new();
     let params = Vector::<i32>::from_slice(&[imgcodecs::IMWRITE_JPEG_QUALITY, quality]);
-    imgcodecs::imencode(".jpg", &bgr, &mut buf, &params)?;
+    imgcodecs::imencode(".jpg", bgr, &mut buf, &params)?;
     Ok(buf.to_vec())
 }
 

@@ -3,9 +3,9 @@
 
 use std::path::Path;
 
-use opencv::core::{Mat, Vector};
+use opencv::core::Mat;
 use opencv::prelude::*;
-use opencv::{imgcodecs, videoio};
+use opencv::videoio;
 
 use crate::PerceptionError;
 
@@ -55,14 +55,11 @@ impl VideoReader {
             _ => pts_s,
         };
         self.last_s = Some(t_s);
-        let params = Vector::<i32>::from_slice(&[imgcodecs::IMWRITE_JPEG_QUALITY, self.quality]);
-        let mut buf = Vector::<u8>::new();
-        imgcodecs::imencode(".jpg", &self.frame, &mut buf, &params)?;
         Ok(Some(EncodedFrame {
             t_s,
             width: self.frame.cols() as usize,
             height: self.frame.rows() as usize,
-            jpeg: buf.to_vec(),
+            jpeg: crate::encode_bgr_jpeg(&self.frame, self.quality)?,
         }))
     }
 }
