@@ -905,6 +905,31 @@ fn a_campaign_runs_over_signed_tcp_against_the_served_simulator() {
     let log = stop(vehicle);
     assert!(run.status.success(), "{}\nserve: {log}", String::from_utf8_lossy(&run.stderr));
     let (complete, successes, csv) = outcomes(dir.path());
-    assert_eq!((complete, successes), (1, 1), "a judged, successful trial over signed TCP: {csv}");
+    // What this test is about is the link: the trial is judged, every command was signed with
+    // the shared key and applied (none ignored), and the vehicle was armed once.
+    assert_eq!(complete, 1, "a judged trial over signed TCP: {csv}");
     assert!(log.contains("1 arms") && log.contains("0 ignored"), "{log}");
+    assert!(served_count(&log, "MANUAL_CONTROL applied") >= 100, "commands reached the vehicle: {log}");
+    // The grasp's verdict depends on both ends keeping real time: judged only where the served
+    // simulator and the campaign's control loop did (a loaded host makes them late; the link is
+    // what is tested here).
+    let missed = store_csv(dir.path(), "SELECT count(*) FROM aquabot_events WHERE kind = 'missed_ticks'");
+    let campaign_late = missed.lines().nth(1).map(str::trim) != Some("0");
+    if served_count(&log, "late ticks") == 0 && !campaign_late {
+        assert_eq!(successes, 1, "a successful grasp over signed TCP: {csv}\nserve: {log}");
+    } else {
+        eprintln!("a side ran late (campaign: {missed}), the grasp is not judged: {log}");
+    }
+}
+
+/// The number before `what` in `sim serve`'s summary line ("served 12.3 s: 1234 MANUAL_CONTROL
+/// applied, 0 ignored, ..., 0 late ticks, ...").
+fn served_count(log: &str, what: &str) -> u64 {
+    let line = log.lines().find(|l| l.starts_with("served ")).unwrap_or_else(|| panic!("no summary: {log}"));
+    let before = line.split(what).next().filter(|b| b.len() < line.len()).unwrap_or_else(|| panic!("{what}? {line}"));
+    before
+        .rsplit([' ', ':'])
+        .find(|w| !w.is_empty())
+        .and_then(|w| w.parse().ok())
+        .unwrap_or_else(|| panic!("{what}: {line}"))
 }

@@ -80,14 +80,11 @@ pub fn rig_robots(
 /// FFmpeg, each frame kept as JPEG at the quality demonstrations are recorded with.
 pub struct OpenCvVideos;
 
-/// JPEG quality of frames recorded here (the engine's demonstration recorder's).
-const JPEG_QUALITY: i32 = 90;
-
 struct OpenCvFrames(aquabot_perception::video::VideoReader);
 
 impl VideoDecoder for OpenCvVideos {
     fn open(&self, path: &std::path::Path) -> Result<Box<dyn VideoFrames>, VideoError> {
-        Ok(Box::new(OpenCvFrames(VideoReader::open(path, JPEG_QUALITY)?)))
+        Ok(Box::new(OpenCvFrames(VideoReader::open(path, aquabot_types::FRAME_JPEG_QUALITY)?)))
     }
 }
 

@@ -212,7 +212,7 @@ impl ServeHooks for CameraStream<'_> {
                     continue;
                 }
                 self.last.insert(cam.name(), frame.captured_s);
-                match aquabot_perception::encode_jpeg(frame, 90) {
+                match aquabot_perception::encode_jpeg(frame, aquabot_types::FRAME_JPEG_QUALITY) {
                     Ok(jpeg) => server.publish(cam.name(), jpeg),
                     Err(e) => self.error = Some(e),
                 }

@@ -562,7 +562,7 @@ mod tests {
                 let rgb = (0..size * size * 3).map(|k| ((k / 3 + 7 * i + 40 * (k % 3)) % 256) as u8).collect();
                 let f =
                     Frame { camera: CameraId::Top, width: size, height: size, rgb, captured_s: 0.0, available_s: 0.0 };
-                let jpeg = aquabot_perception::encode_jpeg(&f, 90).unwrap();
+                let jpeg = aquabot_perception::encode_jpeg(&f, aquabot_types::FRAME_JPEG_QUALITY).unwrap();
                 DemoFrame {
                     camera: "top".into(),
                     t_s: i as f64 * 0.1,

@@ -67,6 +67,10 @@ impl CameraId {
     }
 }
 
+/// The JPEG quality frames are kept at wherever they are stored or streamed: demonstration
+/// datasets, frames imported from videos, and the cameras `sim serve` streams.
+pub const FRAME_JPEG_QUALITY: i32 = 90;
+
 /// An RGB image, 8 bits per channel, row-major, with when it was captured and when it arrived.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Frame {

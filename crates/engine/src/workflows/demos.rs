@@ -82,7 +82,9 @@ impl EpisodeRecorder for DemoRecorder {
             }
             self.last_captured.retain(|(c, _)| *c != f.camera);
             self.last_captured.push((f.camera, f.captured_s));
-            match crate::native::vision("recording frames").and_then(|n| n.encode_jpeg(f, 90)) {
+            match crate::native::vision("recording frames")
+                .and_then(|n| n.encode_jpeg(f, aquabot_types::FRAME_JPEG_QUALITY))
+            {
                 Ok(jpeg) => self.frames.push(DemoFrame {
                     camera: f.camera.name().to_string(),
                     t_s,
