@@ -908,7 +908,11 @@ fn a_campaign_runs_over_signed_tcp_against_the_served_simulator() {
     // What this test is about is the link: the trial is judged, every command was signed with
     // the shared key and applied (none ignored), and the vehicle was armed once.
     assert_eq!(complete, 1, "a judged trial over signed TCP: {csv}");
-    assert!(log.contains("1 arms") && log.contains("0 ignored"), "{log}");
+    assert_eq!(
+        (served_count(&log, " arms,"), served_count(&log, " ignored,")),
+        (1, 0),
+        "one arming, nothing ignored: {log}"
+    );
     assert!(served_count(&log, "MANUAL_CONTROL applied") >= 100, "commands reached the vehicle: {log}");
     // The grasp's verdict depends on both ends keeping real time: judged only where the served
     // simulator and the campaign's control loop did (a loaded host makes them late; the link is
