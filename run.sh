@@ -7,7 +7,7 @@ cd "$(dirname "$0")"
 source scripts/bootstrap.sh
 cargo build --release --quiet
 AQUABOT=target/release/aquabot
-if [ $# -gt 0 ] && [ "$1" != quick ]; then
+if [ $# -gt 0 ] && [ "$1" != quick ] && [ "$1" != currents ]; then
   exec "$AQUABOT" "$@"
 fi
 
@@ -170,6 +170,30 @@ bc_pipeline() {
   done
   cp "$prev" "$ckpt"
 }
+
+# `./run.sh currents`: grasping in moving water (issue "Water that moves"), into runs/aquabot.db:
+# the scripted expert in a steady 0.15 m/s cross current; a BC policy by the grasping pipeline
+# on tasks/grasping_current_randomised.yaml, whose demonstrations and DAgger episodes each draw
+# a cross current of 0-0.15 m/s; that policy in the 0.15 m/s current and in grasping's calm
+# (Table I's seeds); and, when the main job has trained it, the still-water policy in the
+# current beside it.
+if [ "$job" = currents ]; then
+  step 1 4 "the scripted expert in a 0.15 m/s cross current (experiments/grasping_current_expert.yaml)"
+  "$AQUABOT" run experiments/grasping_current_expert.yaml
+  step 2 4 "behaviour cloning in randomised currents: demonstrations, training, three DAgger rounds"
+  bc_pipeline tasks/grasping_current_randomised.yaml grasping_current_randomised 25 60:4 60:4@0.5-3 60:4@0.5-3
+  step 3 4 "that policy in the 0.15 m/s current and in calm water (experiments/current_bc_*.yaml)"
+  "$AQUABOT" run experiments/current_bc_evaluation.yaml
+  "$AQUABOT" run experiments/current_bc_calm.yaml
+  step 4 4 "the still-water policy in the current, if ./run.sh has trained it"
+  if [ -f runs/checkpoints/grasping.safetensors ]; then
+    "$AQUABOT" run experiments/current_bc_still_policy.yaml
+  else
+    echo "runs/checkpoints/grasping.safetensors is not there yet (./run.sh trains it): skipped"
+  fi
+  step done 4 "the evaluations in runs/aquabot.db (aquabot sql --db runs/aquabot.db)"
+  exit 0
+fi
 
 step 1 9 "validate every shipped spec"
 "$AQUABOT" validate tasks/*.yaml experiments/*.yaml rigs/*.yaml

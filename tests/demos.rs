@@ -516,6 +516,12 @@ fn bench_train_reports_each_decoders_throughput_beside_a_reference() {
         .is_ok_and(|s| s.split_whitespace().any(|f| f == "amx_bf16" || f == "avx512_bf16"));
     assert_eq!(v["precision"], if native { "bf16" } else { "fp32" }, "{v}");
     assert_eq!(v["mlp_fp32"].is_object(), native, "{v}");
+    // And always the earlier default, fp32 on NCHW frames, with the ratio to it.
+    assert_eq!(v["mlp_fp32_nchw"]["precision"], "fp32_nchw", "{v}");
+    let ratio = v["mlp_speedup_vs_fp32_nchw"].as_f64().unwrap_or(f64::NAN);
+    let by_hand = v["decoders"]["mlp"]["samples_per_s"].as_f64().unwrap_or(0.0)
+        / v["mlp_fp32_nchw"]["samples_per_s"].as_f64().unwrap_or(f64::NAN);
+    assert!(ratio > 0.0 && (ratio - by_hand).abs() < 1e-9 * by_hand, "{v}");
     let host = aquabot().args(["bench", "host", "--json"]).output().unwrap();
     assert!(host.status.success(), "{}", String::from_utf8_lossy(&host.stderr));
     let h: serde_json::Value = serde_json::from_slice(&host.stdout).unwrap();

@@ -198,22 +198,31 @@ pub fn bench_train(task: &Path, steps: usize, batch: usize, json: bool) -> CliRe
     let task = aquabot_spec::load_task(task).map_err(|e| CliError::BadInput(e.to_string()))?;
     let settings = &task.spec.training;
     let base = TrainConfig::from_spec(settings, 0).net;
-    // What `aquabot train` uses here, and for the MLP fp32 beside it where that differs, the two
-    // timed in alternating rounds.
-    let precision = aquabot_bc::bc::Precision::auto(aquabot_bc::bc::BcNet::default_device());
-    let fp32 = aquabot_bc::bc::Precision::Fp32;
+    // What `aquabot train` uses here and, for the MLP, fp32 beside it where that differs and fp32
+    // on NCHW frames (the training default before channels-last and bf16), all timed in
+    // alternating rounds so that the ratios are paired against the host's drift.
+    use aquabot_bc::bc::Precision;
+    let precision = Precision::auto(aquabot_bc::bc::BcNet::default_device());
+    let fp32 = Precision::Fp32;
     let reference_before = aquabot_bench::train::reference_gflops();
     let window = settings.window as usize;
     let mut rows = Vec::new();
-    let mut mlp_fp32 = None;
+    let (mut mlp_fp32, mut mlp_nchw) = (None, None);
     for d in [Decoder::Mlp, Decoder::Diffusion, Decoder::Act] {
-        let precisions = if d == Decoder::Mlp && precision != fp32 { vec![precision, fp32] } else { vec![precision] };
+        let precisions = match d {
+            Decoder::Mlp if precision != fp32 => vec![precision, Precision::Fp32Nchw, fp32],
+            Decoder::Mlp => vec![precision, Precision::Fp32Nchw],
+            _ => vec![precision],
+        };
         let mut r = aquabot_bench::train::throughput(&base, d, &precisions, batch, window, steps)
             .map_err(CliError::failed)?
             .into_iter();
         rows.extend(r.next());
+        mlp_nchw = mlp_nchw.or(r.next());
         mlp_fp32 = mlp_fp32.or(r.next());
     }
+    // Today's default against the NCHW fp32 baseline, same run.
+    let speedup = rows.first().zip(mlp_nchw.as_ref()).map(|(a, b)| a.samples_per_s / b.samples_per_s);
     // The host's speed before and after, so a figure taken while it changed shows it.
     let reference_after = aquabot_bench::train::reference_gflops();
     if json {
@@ -233,6 +242,8 @@ pub fn bench_train(task: &Path, steps: usize, batch: usize, json: bool) -> CliRe
                 "samples_per_s": rows.first().map(|r| r.samples_per_s),
                 "decoders": per,
                 "mlp_fp32": mlp_fp32,
+                "mlp_fp32_nchw": mlp_nchw,
+                "mlp_speedup_vs_fp32_nchw": speedup,
             })
         );
     } else {
@@ -247,7 +258,7 @@ pub fn bench_train(task: &Path, steps: usize, batch: usize, json: bool) -> CliRe
             "step (ms)",
             "batch making (ms)",
         ]);
-        for r in rows.iter().chain(&mlp_fp32) {
+        for r in rows.iter().chain(&mlp_fp32).chain(&mlp_nchw) {
             t.add_row([
                 r.decoder.to_string(),
                 r.precision.to_string(),
@@ -260,6 +271,11 @@ pub fn bench_train(task: &Path, steps: usize, batch: usize, json: bool) -> CliRe
             ]);
         }
         println!("{t}");
+        if let Some(x) = speedup {
+            println!(
+                "the MLP at the default: {x:.2}x the samples per second of fp32 on NCHW frames (the earlier default)"
+            );
+        }
         println!(
             "({}: trunk width {} at {}x{}, batch {batch} in clips of {}, median of {steps} steps; CPU, {} threads; \
              reference 512x512 matrix product {reference_before:.1} GFLOP/s before, {reference_after:.1} after)",

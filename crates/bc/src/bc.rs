@@ -284,6 +284,9 @@ pub enum Precision {
     Fp32,
     /// bf16 mixed precision: fp32 weights and statistics, bf16 convolutions.
     Bf16,
+    /// fp32 on frames in the NCHW layout: how training ran before channels-last and bf16 (the
+    /// baseline `aquabot bench train` pairs today's default against); not chosen by `auto`.
+    Fp32Nchw,
 }
 
 impl Precision {
@@ -299,6 +302,7 @@ impl Precision {
         match self {
             Precision::Fp32 => "fp32",
             Precision::Bf16 => "bf16",
+            Precision::Fp32Nchw => "fp32_nchw",
         }
     }
 }
@@ -426,7 +430,7 @@ impl BcNet {
                 let x = match (train, self.train_precision) {
                     (true, Precision::Bf16) => channels_last(&x.to_kind(Kind::BFloat16)),
                     (true, Precision::Fp32) => channels_last(&x),
-                    (false, _) => x,
+                    (true, Precision::Fp32Nchw) | (false, _) => x,
                 };
                 let f = enc.forward(&x, train).view([b, t, -1]);
                 // [B, T, F] -> windows [B, L, F, H] -> oldest frame first, [B, L, H * F].
