@@ -31,8 +31,12 @@ step() {
 # (scripts/run_times.tsv) were measured here; each step's own time on this machine, when it did
 # its work (not a resumed step that found it done), is kept in runs/run_times.tsv and used
 # instead. The time left is the remaining steps' seconds scaled by REF over the host's speed
-# now, then by how much slower or faster than estimated the finished steps ran.
+# now, then by how much slower or faster than estimated the finished steps ran. A CPU that
+# computes bf16 natively trains in bf16 (`aquabot train`), 2-3x faster than its fp32 GFLOP/s
+# say, so its steps are kept apart as JOB+bf16.
 job=${1:-full}
+timing=$job
+if grep -qwE 'amx_bf16|avx512_bf16' /proc/cpuinfo 2>/dev/null; then timing=$job+bf16; fi
 host_ref=$("$AQUABOT" bench host --json 2>/dev/null | sed -nE 's/.*"reference_gflops":([0-9.eE+-]+).*/\1/p')
 host_ref=${host_ref:-0}
 estimated_done=0
@@ -41,7 +45,7 @@ step_estimate() {
   local f line=""
   for f in runs/run_times.tsv scripts/run_times.tsv; do
     [ -f "$f" ] || continue
-    line=$(awk -v j="$job" -v s="$1" '$1 == j && $2 == s { l = $3 " " $4 } END { print l }' "$f")
+    line=$(awk -v j="$timing" -v s="$1" '$1 == j && $2 == s { l = $3 " " $4 } END { print l }' "$f")
     [ -n "$line" ] && break
   done
   # Seconds scaled to this host's speed now (unscaled when either reference is unknown).
@@ -59,7 +63,7 @@ record_step() {
     actual_done=$((actual_done + $2))
   fi
   mkdir -p runs
-  printf '%s\t%s\t%s\t%s\n' "$job" "$1" "$2" "$host_ref" >> runs/run_times.tsv
+  printf '%s\t%s\t%s\t%s\n' "$timing" "$1" "$2" "$host_ref" >> runs/run_times.tsv
 }
 eta_left() {
   local k total=0 e untimed=""
