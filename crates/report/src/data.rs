@@ -143,6 +143,22 @@ impl StudyData {
             .collect()
     }
 
+    /// Whether one BC checkpoint runs at two or more action horizons across the variants: an
+    /// action-horizon ablation, not a comparison of policies that each predict their own chunk
+    /// (a temporally ensembled variant, queried every step, is neither).
+    pub fn ablates_action_horizon(&self) -> bool {
+        let variants = self.experiment.as_ref().and_then(|e| e.variants.as_ref());
+        let mut seen: BTreeMap<&std::path::Path, u32> = BTreeMap::new();
+        for v in variants.into_iter().flatten() {
+            if let Some(Policy::Bc { checkpoint, action_horizon, temporal_ensemble: None, .. }) = &v.policy {
+                if seen.insert(checkpoint.as_path(), *action_horizon).is_some_and(|h| h != *action_horizon) {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
     /// The task's base speed gain (from the stored task spec).
     pub fn base_speed(&self) -> Option<f64> {
         self.task.as_ref().map(|t| t.speed.base)

@@ -24,7 +24,8 @@ pub enum Role {
     Sorting,
     /// Table III: an `evaluate` study on `rescue_retrieval`.
     Rescue,
-    /// Table IV: an `evaluate` study whose variants are BC policies with different action horizons.
+    /// Table IV: an `evaluate` study whose variants run one BC checkpoint at different action
+    /// horizons.
     ActionHorizon,
     /// Table V: a `transfer` study.
     Transfer,
@@ -43,8 +44,7 @@ pub fn role(s: &StudyData) -> Role {
         "sweep" => Role::Sweep,
         "transfer" => Role::Transfer,
         "evaluate" => {
-            let horizons: BTreeSet<u32> = s.action_horizons().into_values().collect();
-            if horizons.len() >= 2 {
+            if s.ablates_action_horizon() {
                 Role::ActionHorizon
             } else {
                 match s.task_name() {

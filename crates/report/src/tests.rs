@@ -191,12 +191,14 @@ fn each_decoder_is_its_own_policy_in_tables_one_and_four() {
     let decoders = format!(
         "name: decoders\nkind: evaluate\ntask: ../tasks/grasping.yaml\nepisodes: 1\nvariants:\n  - {{name: mlp, policy: {}}}\n  - {{name: dp, policy: {}}}\n",
         bc("m", 1),
-        bc("d", 1)
+        // Each decoder at its own chunk (as decoder_comparison: DP executes 8): still Table I.
+        bc("d", 8)
     );
     let ablation = format!(
         "name: ah\nkind: evaluate\ntask: ../tasks/grasping.yaml\nepisodes: 1\nvariants:\n  - {{name: mlp_ah1, policy: {}}}\n  - {{name: dp_ah8, policy: {}}}\n",
         bc("m8", 1),
-        bc("d16", 8)
+        // One checkpoint at two horizons: an ablation.
+        bc("m8", 8)
     );
     rt().block_on(async {
         let store = SqliteStore::open(&db).await.unwrap();
