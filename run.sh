@@ -32,12 +32,13 @@ step() {
 # its work (not a resumed step that found it done), is kept in runs/run_times.tsv and used
 # instead. The time left is the remaining steps' seconds scaled by REF over the host's speed
 # now, then by how much slower or faster than estimated the finished steps ran. A CPU that
-# computes bf16 natively trains in bf16 (`aquabot train`), 2-3x faster than its fp32 GFLOP/s
-# say, so its steps are kept apart as JOB+bf16.
+# computes bf16 natively trains in bf16 (`aquabot train`; `bench host` says which), 2-3x faster
+# than its fp32 GFLOP/s say, so its steps are kept apart as JOB+bf16.
 job=${1:-full}
+host_json=$("$AQUABOT" bench host --json 2>/dev/null || true)
+host_ref=$(sed -nE 's/.*"reference_gflops":([0-9.eE+-]+).*/\1/p' <<< "$host_json")
 timing=$job
-if grep -qwE 'amx_bf16|avx512_bf16' /proc/cpuinfo 2>/dev/null; then timing=$job+bf16; fi
-host_ref=$("$AQUABOT" bench host --json 2>/dev/null | sed -nE 's/.*"reference_gflops":([0-9.eE+-]+).*/\1/p')
+if [[ "$host_json" == *'"training_precision":"bf16"'* ]]; then timing=$job+bf16; fi
 host_ref=${host_ref:-0}
 estimated_done=0
 actual_done=0

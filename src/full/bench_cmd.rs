@@ -185,7 +185,12 @@ pub fn bench_host(json: bool) -> CliResult {
     // from one, 150-186 from the next ones).
     let gflops = (0..3).map(|_| aquabot_bench::train::reference_gflops()).fold(0.0, f64::max);
     if json {
-        println!("{}", serde_json::json!({ "reference_gflops": gflops, "threads": tch::get_num_threads() }));
+        // What `aquabot train` trains in here (run.sh keeps a bf16 host's step times apart).
+        let precision = aquabot_bc::bc::Precision::auto(aquabot_bc::bc::BcNet::default_device()).name();
+        println!(
+            "{}",
+            serde_json::json!({ "reference_gflops": gflops, "threads": tch::get_num_threads(), "training_precision": precision })
+        );
     } else {
         println!("512x512 fp32 matrix product: {gflops:.1} GFLOP/s ({} threads)", tch::get_num_threads());
     }
