@@ -7,7 +7,7 @@ cd "$(dirname "$0")"
 source scripts/bootstrap.sh
 cargo build --release --quiet
 AQUABOT=target/release/aquabot
-if [ $# -gt 0 ] && [ "$1" != quick ] && [ "$1" != currents ]; then
+if [ $# -gt 0 ] && [ "$1" != quick ] && [ "$1" != currents ] && [ "$1" != decoders ]; then
   exec "$AQUABOT" "$@"
 fi
 
@@ -124,13 +124,10 @@ fi
 #  6. trash sorting: the object classifier from frames of held objects, the grasp policy by the
 #     same pipeline, the expert and BC per category (Table II);
 #  7. the action-horizon ablation on a policy trained to predict 8 actions (Table IV);
-#     the other decoders (Diffusion Policy, ACT) and an MLP beside them, trained the paper's way
-#     on the grasping demonstrations alone (Table I's rows, Table IV's DP column), and a
-#     diffusion grasp policy for sorting (Table II);
-#  8. `aquabot report`: every table and figure into runs/report;
-#  9. rescue retrieval by the same pipeline, and a diffusion policy on its dataset (Table III),
-#     and the learned grasping speed carried over to sorting and rescue (Table V), then the
-#     report again.
+#  8. rescue retrieval by the same pipeline (Table III), and the learned grasping speed carried
+#     over to sorting and rescue (Table V);
+#  9. `aquabot report`: every table and figure into runs/report.
+# The other decoders' columns (Diffusion Policy, ACT) are `./run.sh decoders`, after this job.
 # Rerunning resumes each campaign; a campaign whose budget is met only prints its summary.
 
 # bc_pipeline TASK NAME STAGE_TIMEOUT ROUNDS...: demos, training, then DAgger rounds, each
@@ -143,15 +140,45 @@ fi
 bc_pipeline() {
   local task=$1 name=$2 stage_timeout=$3
   shift 3
-  local ckpt=runs/checkpoints/$name.safetensors
-  [ -f "$ckpt" ] && return 0
-  local demos=runs/demos/$name.db prev=runs/checkpoints/$name.round0.safetensors
+  [ -f "runs/checkpoints/$name.safetensors" ] && return 0
+  local demos=runs/demos/$name.db round0=runs/checkpoints/$name.round0.safetensors
   local partial=runs/checkpoints/$name.partial.safetensors
   "$AQUABOT" demos collect --task "$task" --out "$demos"
-  if [ ! -f "$prev" ]; then
+  if [ ! -f "$round0" ]; then
     "$AQUABOT" train --task "$task" --dataset "$demos" --out "$partial"
-    mv "$partial" "$prev"
+    mv "$partial" "$round0"
   fi
+  dagger_rounds "$task" "$name" "$stage_timeout" 4900 "$@"
+}
+
+# finetune_pipeline TASK NAME FROM STAGE_TIMEOUT ROUNDS...: the policy another pipeline trained
+# (runs/checkpoints/FROM.safetensors) fine-tuned by DAgger rounds on TASK, written as
+# bc_pipeline's (seeds 6100, 6200, ...), on a copy of FROM's dataset that the rounds grow, so
+# every fine-tune sees FROM's data too; into runs/checkpoints/NAME.safetensors.
+finetune_pipeline() {
+  local task=$1 name=$2 from=$3 stage_timeout=$4
+  shift 4
+  [ -f "runs/checkpoints/$name.safetensors" ] && return 0
+  if [ ! -f "runs/checkpoints/$name.round0.safetensors" ]; then
+    # The copied checkpoint, last, marks the copy complete.
+    rm -rf "runs/demos/$name.db" "runs/demos/$name.db-wal" "runs/demos/$name.db-shm" "runs/demos/$name.db.frames"
+    local f
+    for f in "runs/demos/$from.db" "runs/demos/$from.db-wal" "runs/demos/$from.db.frames"; do
+      if [ -e "$f" ]; then cp -r "$f" "runs/demos/$name.db${f#runs/demos/$from.db}"; fi
+    done
+    cp "runs/checkpoints/$from.safetensors" "runs/checkpoints/$name.round0.safetensors"
+  fi
+  dagger_rounds "$task" "$name" "$stage_timeout" 6000 "$@"
+}
+
+# dagger_rounds TASK NAME STAGE_TIMEOUT SEED_BASE ROUNDS...: the rounds of the pipelines above,
+# from runs/checkpoints/NAME.round0.safetensors on runs/demos/NAME.db; round K's episodes start
+# at seed SEED_BASE + 100 K.
+dagger_rounds() {
+  local task=$1 name=$2 stage_timeout=$3 seed_base=$4
+  shift 4
+  local demos=runs/demos/$name.db prev=runs/checkpoints/$name.round0.safetensors
+  local partial=runs/checkpoints/$name.partial.safetensors
   local k=0 round
   for round in "$@"; do
     k=$((k + 1))
@@ -166,36 +193,88 @@ bc_pipeline() {
     IFS=: read -r episodes epochs kind <<< "$round"
     [ -n "${kind:-}" ] && kinds=(--kind "$kind")
     if [ ! -f "$next" ]; then
-      "$AQUABOT" demos collect --task "$task" --episodes "$episodes" --seed $((4900 + 100 * k)) \
+      "$AQUABOT" demos collect --task "$task" --episodes "$episodes" --seed $((seed_base + 100 * k)) \
         --stage-timeout "$stage_timeout" --dagger "$prev" "${kinds[@]}" "${speed[@]}" --out "$demos"
       "$AQUABOT" train --task "$task" --dataset "$demos" --init "$prev" --epochs "$epochs" --out "$partial"
       mv "$partial" "$next"
     fi
     prev=$next
   done
-  cp "$prev" "$ckpt"
+  cp "$prev" "runs/checkpoints/$name.safetensors"
 }
 
+# train_decoder TASK NAME TRAIN-ARGS...: another checkpoint on the task's dataset
+# (runs/demos/TASK.db), into runs/checkpoints/NAME.safetensors, skipped when that exists.
+train_decoder() {
+  local task=$1 name=$2
+  shift 2
+  local out=runs/checkpoints/$name.safetensors partial=runs/checkpoints/$name.partial.safetensors
+  [ -f "$out" ] && return 0
+  "$AQUABOT" train --task "tasks/$task.yaml" --dataset "runs/demos/$task.db" "$@" --out "$partial"
+  mv "$partial" "$out"
+}
+
+# `./run.sh decoders`: the Diffusion Policy and ACT columns of Tables I-IV, on the datasets the
+# main job grew, so after it (about as long again). Table I's decoders are each trained on the
+# 100 grasping demonstrations alone (no DAgger: BC the paper's way) for the task's 12 epochs,
+# seed 0: that is the MLP pipeline's round 0, whose checkpoint is the MLP's row (the same
+# weights bit for bit as training it again, only the provenance's dataset hash differs). Their
+# 12 epochs took 339 s for the diffusion U-Net and 318 s for ACT against the MLP's 154 s (bf16
+# training, 2026-12-24).
+# Diffusion Policy predicts 16 steps (the original's) and executes 8, ACT a 2 s chunk of 20.
+# Sorting's and rescue's diffusion grasps train on those tasks' whole datasets, DAgger labels
+# included, for the task's epochs: the MLP pipeline's data, about its number of samples.
+if [ "$job" = decoders ]; then
+  for t in grasping trash_sorting rescue_retrieval; do
+    if [ ! -f "runs/checkpoints/$t.safetensors" ]; then
+      echo "run.sh decoders: runs/checkpoints/$t.safetensors is missing; ./run.sh (the main job) trains it and the dataset the decoders learn from" >&2
+      exit 1
+    fi
+  done
+  step 1 4 "Table I's decoders on the grasping demonstrations, and Table IV's Diffusion Policy column"
+  if [ ! -f runs/checkpoints/grasping_demos_mlp.safetensors ]; then
+    cp runs/checkpoints/grasping.round0.safetensors runs/checkpoints/grasping_demos_mlp.safetensors
+  fi
+  demos_only=(--demonstrations-only)
+  train_decoder grasping grasping_demos_diffusion "${demos_only[@]}" --decoder diffusion --action-horizon 16
+  train_decoder grasping grasping_demos_act "${demos_only[@]}" --decoder act --action-horizon 20
+  train_decoder grasping grasping_demos_diffusion_continuous "${demos_only[@]}" --decoder diffusion \
+    --action-horizon 16 --gripper continuous
+  "$AQUABOT" run experiments/decoder_comparison.yaml
+  "$AQUABOT" run experiments/decoder_gripper.yaml
+  "$AQUABOT" run experiments/action_horizon_ablation_dp.yaml
+  step 2 4 "a Diffusion Policy grasp for trash sorting (Table II)"
+  train_decoder trash_sorting trash_sorting_diffusion --decoder diffusion --action-horizon 16
+  "$AQUABOT" run experiments/sorting_evaluation_dp.yaml
+  step 3 4 "a Diffusion Policy for rescue retrieval (Table III)"
+  train_decoder rescue_retrieval rescue_retrieval_diffusion --decoder diffusion --action-horizon 16
+  "$AQUABOT" run experiments/rescue_evaluation_dp.yaml
+  step 4 4 "the report (runs/report)"
+  "$AQUABOT" report --db runs/aquabot.db --out runs/report
+  step done 4 "every table and figure in runs/report, with the decoders' columns"
+  exit 0
+fi
+
 # `./run.sh currents`: grasping in moving water (issue "Water that moves"), into runs/aquabot.db:
-# the scripted expert in a steady 0.15 m/s cross current; a BC policy by the grasping pipeline
-# on tasks/grasping_current_randomised.yaml, whose demonstrations and DAgger episodes each draw
-# a cross current of 0-0.15 m/s; that policy in the 0.15 m/s current and in grasping's calm
-# (Table I's seeds); and, when the main job has trained it, the still-water policy in the
-# current beside it.
+# the scripted expert in a steady 0.15 m/s cross current; the main job's grasping policy (its
+# pipeline is run first when it has not been) fine-tuned by two DAgger rounds on
+# tasks/grasping_current_randomised.yaml, whose episodes each draw a cross current of 0-0.15 m/s,
+# the second at random speed gains as the main pipeline's; then that policy and the calm-water
+# one it came from, each in the 0.15 m/s current and in grasping's calm, 100 episodes on the
+# same seeds. (Trained from scratch in randomised currents instead, by the whole grasping
+# pipeline, a policy grasped 83/100 in the current and 87/100 in calm water, below the calm
+# policy's 90/100 and 95/100: see the README.)
 if [ "$job" = currents ]; then
   step 1 4 "the scripted expert in a 0.15 m/s cross current (experiments/grasping_current_expert.yaml)"
   "$AQUABOT" run experiments/grasping_current_expert.yaml
-  step 2 4 "behaviour cloning in randomised currents: demonstrations, training, three DAgger rounds"
-  bc_pipeline tasks/grasping_current_randomised.yaml grasping_current_randomised 25 60:4 60:4@0.5-3 60:4@0.5-3
-  step 3 4 "that policy in the 0.15 m/s current and in calm water (experiments/current_bc_*.yaml)"
-  "$AQUABOT" run experiments/current_bc_evaluation.yaml
-  "$AQUABOT" run experiments/current_bc_calm.yaml
-  step 4 4 "the still-water policy in the current, if ./run.sh has trained it"
-  if [ -f runs/checkpoints/grasping.safetensors ]; then
-    "$AQUABOT" run experiments/current_bc_still_policy.yaml
-  else
-    echo "runs/checkpoints/grasping.safetensors is not there yet (./run.sh trains it): skipped"
-  fi
+  step 2 4 "grasping's BC policy, if the main job has not trained it yet (runs/checkpoints/grasping.safetensors)"
+  bc_pipeline tasks/grasping.yaml grasping 25 60:4 60:4@0.5-3 60:4@0.5-3
+  step 3 4 "that policy fine-tuned by two DAgger rounds in randomised currents"
+  finetune_pipeline tasks/grasping_current_randomised.yaml grasping_current_randomised grasping 25 60:4 60:4@0.5-3
+  step 4 4 "both policies in the 0.15 m/s current and in calm water (experiments/currents_*.yaml)"
+  for f in currents_randomised_in_current currents_still_in_current currents_randomised_in_calm currents_still_in_calm; do
+    "$AQUABOT" run "experiments/$f.yaml"
+  done
   step done 4 "the evaluations in runs/aquabot.db (aquabot sql --db runs/aquabot.db)"
   exit 0
 fi
@@ -226,50 +305,16 @@ bc_pipeline tasks/trash_sorting.yaml trash_sorting 25 60:4 60:3 60:2 60:2:toy,ro
 "$AQUABOT" run experiments/sorting_expert_baseline.yaml
 "$AQUABOT" run experiments/sorting_evaluation.yaml
 
-step 7 9 "the action-horizon ablation (Table IV) and the other decoders (Tables I, II, IV)"
-if [ ! -f runs/checkpoints/grasping_ah8.safetensors ]; then
-  "$AQUABOT" train --task tasks/grasping.yaml --dataset runs/demos/grasping.db --action-horizon 8 --epochs 6 \
-    --out runs/checkpoints/grasping_ah8.partial.safetensors
-  mv runs/checkpoints/grasping_ah8.partial.safetensors runs/checkpoints/grasping_ah8.safetensors
-fi
+step 7 9 "the action-horizon ablation (Table IV)"
+train_decoder grasping grasping_ah8 --action-horizon 8 --epochs 6
 "$AQUABOT" run experiments/action_horizon_ablation.yaml
-
-# train_decoder TASK NAME TRAIN-ARGS...: a checkpoint of another decoder on the task's dataset
-# (runs/demos/TASK.db), into runs/checkpoints/NAME.safetensors, skipped when that exists.
-train_decoder() {
-  local task=$1 name=$2
-  shift 2
-  local out=runs/checkpoints/$name.safetensors partial=runs/checkpoints/$name.partial.safetensors
-  [ -f "$out" ] && return 0
-  "$AQUABOT" train --task "tasks/$task.yaml" --dataset "runs/demos/$task.db" "$@" --out "$partial"
-  mv "$partial" "$out"
-}
-# Table I's decoders, each on the 100 demonstrations alone (no DAgger: BC the paper's way) for
-# the task's 12 epochs (the MLP pipeline's round 0), seed 0; an epoch of the diffusion U-Net
-# costs 1.25x the MLP's, ACT's 1.07x. Diffusion Policy predicts 16 steps (the original's) and
-# executes 8, ACT a 2 s chunk of 20.
-demos_only=(--demonstrations-only)
-train_decoder grasping grasping_demos_mlp "${demos_only[@]}" --decoder mlp
-train_decoder grasping grasping_demos_diffusion "${demos_only[@]}" --decoder diffusion --action-horizon 16
-train_decoder grasping grasping_demos_act "${demos_only[@]}" --decoder act --action-horizon 20
-train_decoder grasping grasping_demos_diffusion_continuous "${demos_only[@]}" --decoder diffusion \
-  --action-horizon 16 --gripper continuous
-"$AQUABOT" run experiments/decoder_comparison.yaml
-"$AQUABOT" run experiments/decoder_gripper.yaml
-"$AQUABOT" run experiments/action_horizon_ablation_dp.yaml
-# Table II's diffusion grasp, on the dataset sorting's pipeline grew (DAgger labels included).
-train_decoder trash_sorting trash_sorting_diffusion --decoder diffusion --action-horizon 16
-"$AQUABOT" run experiments/sorting_evaluation_dp.yaml
-step 8 9 "the report (runs/report)"
-"$AQUABOT" report --db runs/aquabot.db --out runs/report
 
 # Rescue retrieval: its drag alone takes the expert about 30 s, so DAgger stages run 45 s; its
 # episodes are long (~450 samples each), so fewer DAgger episodes and epochs.
-step 9 9 "rescue retrieval (Table III), the speed transfer (Table V), the report again"
+step 8 9 "rescue retrieval (Table III) and the speed transfer (Table V)"
 bc_pipeline tasks/rescue_retrieval.yaml rescue_retrieval 45 30:2
 "$AQUABOT" run experiments/rescue_evaluation.yaml
-train_decoder rescue_retrieval rescue_retrieval_diffusion --decoder diffusion --action-horizon 16
-"$AQUABOT" run experiments/rescue_evaluation_dp.yaml
 "$AQUABOT" run experiments/speed_transfer.yaml
+step 9 9 "the report (runs/report)"
 "$AQUABOT" report --db runs/aquabot.db --out runs/report
-step done 9 "every table and figure in runs/report"
+step done 9 "every table and figure in runs/report; ./run.sh decoders adds the Diffusion Policy and ACT columns"
