@@ -160,12 +160,14 @@ finetune_pipeline() {
   shift 4
   [ -f "runs/checkpoints/$name.safetensors" ] && return 0
   if [ ! -f "runs/checkpoints/$name.round0.safetensors" ]; then
-    # The copied checkpoint, last, marks the copy complete.
-    rm -rf "runs/demos/$name.db" "runs/demos/$name.db-wal" "runs/demos/$name.db-shm" "runs/demos/$name.db.frames"
-    local f
-    for f in "runs/demos/$from.db" "runs/demos/$from.db-wal" "runs/demos/$from.db.frames"; do
-      if [ -e "$f" ]; then cp -r "$f" "runs/demos/$name.db${f#runs/demos/$from.db}"; fi
-    done
+    # The copied checkpoint, last, marks the copy complete. The decoded-frame cache is
+    # hard-linked, not copied: its files are named by their content and replaced, never
+    # rewritten, so the two datasets' caches share the frames they have in common.
+    local src=runs/demos/$from.db dst=runs/demos/$name.db
+    rm -rf "$dst" "$dst-wal" "$dst-shm" "$dst.frames"
+    cp "$src" "$dst"
+    if [ -e "$src-wal" ]; then cp "$src-wal" "$dst-wal"; fi
+    if [ -d "$src.frames" ]; then cp -rl "$src.frames" "$dst.frames"; fi
     cp "runs/checkpoints/$from.safetensors" "runs/checkpoints/$name.round0.safetensors"
   fi
   dagger_rounds "$task" "$name" "$stage_timeout" 6000 "$@"
