@@ -275,3 +275,57 @@ fn learned_kinds_and_the_jaw_gauge_need_the_native_side() {
     assert!(matches!(crate::native::learned("a test"), Err(crate::native::NativeError::NotLoaded("a test", _))));
     assert!(matches!(crate::native::vision("a test"), Err(crate::native::NativeError::NotLoaded("a test", _))));
 }
+
+/// The scripted expert's labels on ten seconds of a robot 0.4 m short of the rock, level with
+/// it, moving at `velocity` (pool frame, yaw 0) while the vehicle is given `stick` (surge,
+/// sway): the first label and the last.
+fn expert_labels(velocity: [f64; 2], stick: [f64; 2]) -> ([f64; action::DIM], [f64; action::DIM]) {
+    use crate::core::policy::{Observation, Policy};
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let task = aquabot_spec::load_task(&dir.join("../../tasks/grasping.yaml")).unwrap();
+    let mut expert =
+        crate::policies::expert::ScriptedExpert::new(task::Skill::Grasp, None, 0.5, 0.0, 0.0, 10.0, &task.spec.scene);
+    expert.start(1);
+    let ctx = EpisodeContext { pool_m: [4.0, 4.0, 1.5], zones: Vec::new(), classified: None, released_at: None };
+    let mut truth = truth_with([0.65, 0.0, 0.03], false);
+    truth.jaw_center_m = [0.25, 0.0, 0.03];
+    truth.velocity_body[..2].copy_from_slice(&velocity);
+    let mut motion = [0.0; 6];
+    motion[..2].copy_from_slice(&stick);
+    let mut labels = Vec::new();
+    for k in 0..100 {
+        truth.t_s = k as f64 * 0.1;
+        let obs = Observation {
+            t_s: truth.t_s,
+            proprio: Proprioception { t_s: truth.t_s, gripper_opening: 1.0, ..Proprioception::default() },
+            pose: pose(truth.position_m),
+            frames: &[],
+            privileged: Some(&truth),
+            context: &ctx,
+            last_motion: motion,
+        };
+        labels.push(expert.act(&obs)[0]);
+    }
+    (labels[0], labels[99])
+}
+
+/// Labelling a DAgger episode the expert sees another policy's stick move the vehicle. A driver
+/// that hesitates (no stick, no motion) is no current: the label after ten seconds of it is the
+/// first one (judged against its own stick, the expert took the motion its stick did not bring
+/// for a drift and leaned to full stick: sorting's and grasping's DAgger labels ran past 0.85 on
+/// 10-35 % of steps, where its own demonstrations never pass 0.65). A vehicle drifting sideways
+/// under a still stick is a current, and the label leans against it.
+#[test]
+fn the_expert_leans_against_a_drift_the_stick_does_not_explain_and_not_against_a_still_driver() {
+    let (first, last) = expert_labels([0.0, 0.0], [0.0, 0.0]);
+    assert!(first[action::SURGE] > 0.1, "the expert drives toward the rock: {first:?}");
+    for i in 0..action::DIM {
+        assert!((first[i] - last[i]).abs() < 1e-9, "axis {i}: {} then {} after 10 s", first[i], last[i]);
+    }
+    // The vehicle moves as the stick says (0.5 m/s per unit of stick): no drift either.
+    let (first, last) = expert_labels([0.2, 0.0], [0.4, 0.0]);
+    assert!(first.iter().zip(last).all(|(a, b)| (a - b).abs() < 1e-9), "{first:?} then {last:?}");
+    // Drifting left (+y) at 0.1 m/s with the stick still: after a few seconds a lean to the right.
+    let (first, last) = expert_labels([0.0, 0.1], [0.0, 0.0]);
+    assert!(last[action::SWAY] < first[action::SWAY] - 0.05, "{first:?} then {last:?}");
+}

@@ -546,6 +546,7 @@ async fn drive<'r, C: Clock>(
                     frames: &frames.policy,
                     privileged: truth.as_ref(),
                     context: ctx,
+                    last_motion: lp.last_cmd.scaled_motion(),
                 };
                 chunk = pol.act(&obs);
                 next = 0;

@@ -50,6 +50,10 @@ pub struct Observation<'a> {
     /// Ground truth: `Some` only for policies whose [`Needs::privileged`] is true.
     pub privileged: Option<&'a GroundTruth>,
     pub context: &'a EpisodeContext,
+    /// The motion the vehicle was last asked for: the previous action after the run's speed
+    /// gains (surge, sway, heave, roll, pitch, yaw), as a pilot knows the stick they gave. In a
+    /// DAgger episode it is the driver's, not the labelling expert's.
+    pub last_motion: [f64; 6],
 }
 
 /// A policy's output for one control step: the next `action_horizon` actions, executed one per

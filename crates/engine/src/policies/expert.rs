@@ -66,7 +66,9 @@ pub struct ScriptedExpert {
     delay_s: f64,
     noise: f64,
     control_hz: f64,
-    history: VecDeque<GroundTruth>,
+    /// What the operator saw at each step, with the horizontal stick (body surge, sway) the
+    /// vehicle had been given then: see [`ScriptedExpert::perceived`].
+    history: VecDeque<(GroundTruth, [f64; 2])>,
     rng: Rng,
     noise_state: [f64; 6],
     closing: bool,
@@ -124,13 +126,15 @@ impl ScriptedExpert {
         }
     }
 
-    /// What the operator perceives now: the scene as it was `delay_s` ago.
-    fn perceived(&mut self, now: &GroundTruth) -> GroundTruth {
-        self.history.push_back(now.clone());
-        while self.history.len() > 1 && self.history[1].t_s <= now.t_s - self.delay_s + 1e-9 {
+    /// What the operator perceives now: the scene as it was `delay_s` ago, and the horizontal
+    /// stick the vehicle had been given then (`last_motion`'s surge and sway: what the drift
+    /// estimate holds the seen motion against).
+    fn perceived(&mut self, now: &GroundTruth, last_motion: &[f64; 6]) -> (GroundTruth, [f64; 2]) {
+        self.history.push_back((now.clone(), [last_motion[action::SURGE], last_motion[action::SWAY]]));
+        while self.history.len() > 1 && self.history[1].0.t_s <= now.t_s - self.delay_s + 1e-9 {
             self.history.pop_front();
         }
-        self.history.front().cloned().unwrap_or_else(|| now.clone())
+        self.history.front().cloned().expect("just pushed")
     }
 }
 
@@ -171,10 +175,16 @@ impl ScriptedExpert {
     }
 
     /// Leans into a steady drift (see [`STICK_SPEED`]): the part of the vehicle's horizontal
-    /// motion its stick does not explain, low-pass filtered, and the standing error near the
-    /// object, turned into a stick against them (pool frame to body). In still water the drift
-    /// stays below what a pilot notices ([`DRIFT_NOTICE_MPS`]) and there is no lean.
-    fn lean(&mut self, gt: &GroundTruth, grip_point: [f64; 3], a: &mut [f64; action::DIM]) {
+    /// motion the stick it was given (`given`, body surge and sway after the speed gains) does
+    /// not explain, low-pass filtered, and the standing error near the object, turned into a
+    /// stick against them (pool frame to body). In still water the drift stays below what a
+    /// pilot notices ([`DRIFT_NOTICE_MPS`]) and there is no lean.
+    ///
+    /// The drift is judged against the stick the vehicle got, not the one this expert would
+    /// give: labelling a DAgger episode, another policy drives, and the motion its stick
+    /// explains is no drift (judged against its own stick, the expert saw a hesitating driver
+    /// as a current and its labels ran to full stick).
+    fn lean(&mut self, gt: &GroundTruth, given: [f64; 2], grip_point: [f64; 3], a: &mut [f64; action::DIM]) {
         let e = [grip_point[0] - gt.jaw_center_m[0], grip_point[1] - gt.jaw_center_m[1]];
         let noticed = self.drift[0].hypot(self.drift[1]) > DRIFT_NOTICE_MPS;
         if noticed && (e[0] * e[0] + e[1] * e[1]).sqrt() < TRIM_NEAR_M {
@@ -200,7 +210,7 @@ impl ScriptedExpert {
         let t = [c * lx + s * ly, -s * lx + c * ly];
         a[action::SURGE] = (a[action::SURGE] + t[0]).clamp(-1.0, 1.0);
         a[action::SWAY] = (a[action::SWAY] + t[1]).clamp(-1.0, 1.0);
-        let stick = body_to_pool(a[action::SURGE], a[action::SWAY]);
+        let stick = body_to_pool(given[0], given[1]);
         for i in 0..2 {
             let unexplained = v[i] - STICK_SPEED * stick[i];
             self.drift[i] += k * (unexplained - self.drift[i]);
@@ -299,7 +309,7 @@ impl Policy for ScriptedExpert {
     fn act(&mut self, obs: &Observation) -> ActionChunk {
         let mut a = [0.0; action::DIM];
         let Some(now) = obs.privileged else { return vec![a] };
-        let gt = self.perceived(now);
+        let (gt, given) = self.perceived(now, &obs.last_motion);
         let opening = obs.proprio.gripper_opening;
         let cruise = self.cruise;
         let clamp = |x: f64| x.clamp(-cruise, cruise);
@@ -352,7 +362,7 @@ impl Policy for ScriptedExpert {
         a[action::SWAY] = if far { clamp(-v[1]) } else { clamp(KP * e[1] - KD * v[1]) };
         a[action::HEAVE] = clamp(KP * e[2] - KD * v[2]);
         a[action::PITCH] = clamp(-gt.rpy_rad[1]);
-        self.lean(&gt, grip_point, &mut a);
+        self.lean(&gt, given, grip_point, &mut a);
 
         let speed = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
         // Vertically: level with the object, or as low as the floor lets the jaws go with the
