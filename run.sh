@@ -259,20 +259,19 @@ fi
 
 # `./run.sh currents`: grasping in moving water (issue "Water that moves"), into runs/aquabot.db:
 # the scripted expert in a steady 0.15 m/s cross current; the main job's grasping policy (its
-# pipeline is run first when it has not been) fine-tuned by two DAgger rounds on
+# pipeline is run first when it has not been) fine-tuned by three DAgger rounds on
 # tasks/grasping_current_randomised.yaml, whose episodes each draw a cross current of 0-0.15 m/s,
 # the second at random speed gains as the main pipeline's; then that policy and the calm-water
 # one it came from, each in the 0.15 m/s current and in grasping's calm, 100 episodes on the
-# same seeds. (Trained from scratch in randomised currents instead, by the whole grasping
-# pipeline, a policy grasped 83/100 in the current and 87/100 in calm water, below the calm
-# policy's 90/100 and 95/100: see the README.)
+# same seeds. (After two rounds the policy grasped 73/100 in the current, after three 84/100:
+# see the README.)
 if [ "$job" = currents ]; then
   step 1 4 "the scripted expert in a 0.15 m/s cross current (experiments/grasping_current_expert.yaml)"
   "$AQUABOT" run experiments/grasping_current_expert.yaml
   step 2 4 "grasping's BC policy, if the main job has not trained it yet (runs/checkpoints/grasping.safetensors)"
   bc_pipeline tasks/grasping.yaml grasping 25 60:4 60:4@0.5-3 60:4@0.5-3
-  step 3 4 "that policy fine-tuned by two DAgger rounds in randomised currents"
-  finetune_pipeline tasks/grasping_current_randomised.yaml grasping_current_randomised grasping 25 60:4 60:4@0.5-3
+  step 3 4 "that policy fine-tuned by three DAgger rounds in randomised currents"
+  finetune_pipeline tasks/grasping_current_randomised.yaml grasping_current_randomised grasping 25 60:4 60:4@0.5-3 60:4
   step 4 4 "both policies in the 0.15 m/s current and in calm water (experiments/currents_*.yaml)"
   for f in currents_randomised_in_current currents_still_in_current currents_randomised_in_calm currents_still_in_calm; do
     "$AQUABOT" run "experiments/$f.yaml"
