@@ -173,6 +173,11 @@ finetune_pipeline() {
   dagger_rounds "$task" "$name" "$stage_timeout" 6000 "$@"
 }
 
+# grasping_pipeline: the main job's grasping policy (step 3; the currents job starts from it).
+grasping_pipeline() {
+  bc_pipeline tasks/grasping.yaml grasping 25 60:4 60:4@0.5-3 60:4@0.5-3
+}
+
 # dagger_rounds TASK NAME STAGE_TIMEOUT SEED_BASE ROUNDS...: the rounds of the pipelines above,
 # from runs/checkpoints/NAME.round0.safetensors on runs/demos/NAME.db; round K's episodes start
 # at seed SEED_BASE + 100 K.
@@ -269,7 +274,7 @@ if [ "$job" = currents ]; then
   step 1 4 "the scripted expert in a 0.15 m/s cross current (experiments/grasping_current_expert.yaml)"
   "$AQUABOT" run experiments/grasping_current_expert.yaml
   step 2 4 "grasping's BC policy, if the main job has not trained it yet (runs/checkpoints/grasping.safetensors)"
-  bc_pipeline tasks/grasping.yaml grasping 25 60:4 60:4@0.5-3 60:4@0.5-3
+  grasping_pipeline
   step 3 4 "that policy fine-tuned by three DAgger rounds in randomised currents"
   finetune_pipeline tasks/grasping_current_randomised.yaml grasping_current_randomised grasping 25 60:4 60:4@0.5-3 60:4
   step 4 4 "both policies in the 0.15 m/s current and in calm water (experiments/currents_*.yaml)"
@@ -285,7 +290,7 @@ step 1 9 "validate every shipped spec"
 step 2 9 "self-learning over the scripted expert (Fig. 5's expert campaign)"
 "$AQUABOT" run experiments/grasping_self_learning_expert.yaml
 step 3 9 "behaviour cloning of grasping: demonstrations, training, three DAgger rounds"
-bc_pipeline tasks/grasping.yaml grasping 25 60:4 60:4@0.5-3 60:4@0.5-3
+grasping_pipeline
 step 4 9 "the BC policy's evaluation (Table I) and its self-learning campaign (Fig. 5)"
 "$AQUABOT" run experiments/bc_evaluation.yaml
 "$AQUABOT" run experiments/grasping_expert_baseline.yaml

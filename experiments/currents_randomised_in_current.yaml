@@ -1,5 +1,5 @@
 # yaml-language-server: $schema=../schema/experiment.schema.json
-# The main job's grasping policy fine-tuned by two DAgger rounds in randomised cross currents
+# The main job's grasping policy fine-tuned by three DAgger rounds in randomised cross currents
 # of 0-0.15 m/s (`./run.sh currents`), in a steady 0.15 m/s cross current, on the scripted
 # expert's seeds (experiments/grasping_current_expert.yaml), 100 episodes at base speed.
 # currents_still_in_current.yaml runs the policy it was fine-tuned from on the same seeds.
