@@ -18,6 +18,7 @@ use tch::nn::{self, OptimizerConfig};
 use aquabot_spec::task::{ActSettings, BcLoss, Decoder, DiffusionSettings, ProprioSignal};
 
 use crate::act::ActHead;
+use crate::adam::{Adam, FlatAdam};
 use crate::diffusion::DiffusionHead;
 use tch::{Device, Kind, Tensor};
 
@@ -201,13 +202,13 @@ impl Block {
         Block { a: ConvBn::new(&(p / "a"), cin, cout, 3, stride), b: ConvBn::new(&(p / "b"), cout, cout, 3, 1), down }
     }
     fn forward(&self, x: &Tensor, train: bool) -> Tensor {
-        let y = self.a.forward(x, train).relu();
+        let y = self.a.forward(x, train).relu_();
         let y = self.b.forward(&y, train);
         let skip = match &self.down {
             Some(d) => d.forward(x, train),
             None => x.shallow_clone(),
         };
-        (y + skip).relu()
+        (y + skip).relu_()
     }
 }
 
@@ -229,7 +230,7 @@ impl Encoder {
 
     /// [N, 3, H, W] in [0, 1] -> [N, 2C] keypoints in [-1, 1], computed in `x`'s precision.
     fn forward(&self, x: &Tensor, train: bool) -> Tensor {
-        let mut y = self.stem.forward(x, train).relu().max_pool2d([3, 3], [2, 2], [1, 1], [1, 1], false);
+        let mut y = self.stem.forward(x, train).relu_().max_pool2d([3, 3], [2, 2], [1, 1], [1, 1], false);
         for b in &self.blocks {
             y = b.forward(&y, train);
         }
@@ -284,8 +285,9 @@ pub enum Precision {
     Fp32,
     /// bf16 mixed precision: fp32 weights and statistics, bf16 convolutions.
     Bf16,
-    /// fp32 on frames in the NCHW layout: how training ran before channels-last and bf16 (the
-    /// baseline `aquabot bench train` pairs today's default against); not chosen by `auto`.
+    /// fp32 on frames in the NCHW layout, stepped by libtorch's per-tensor Adam: how training
+    /// ran before channels-last, bf16 and [`FlatAdam`] (the baseline `aquabot bench train`
+    /// pairs today's default against); not chosen by `auto`.
     Fp32Nchw,
 }
 
@@ -620,10 +622,15 @@ impl BcNet {
         }
     }
 
-    /// An Adam optimiser over the trainable weights (the action statistics are fixed).
-    pub fn optimizer(&self, lr: f64) -> Result<nn::Optimizer, BcError> {
-        let opt = nn::Adam::default().build(&self.vs, lr)?;
-        Ok(opt)
+    /// An Adam optimiser over the trainable weights (the action statistics are fixed): one
+    /// update over all of them ([`FlatAdam`], which makes them views of one buffer), or, at the
+    /// pre-#24 baseline precision ([`Precision::Fp32Nchw`]), libtorch's tensor by tensor.
+    /// Set the training precision first.
+    pub fn optimizer(&self, lr: f64) -> Result<Adam, BcError> {
+        Ok(match self.train_precision {
+            Precision::Fp32Nchw => Adam::Libtorch(nn::Adam::default().build(&self.vs, lr)?),
+            Precision::Fp32 | Precision::Bf16 => Adam::Flat(FlatAdam::new(&self.vs, lr)),
+        })
     }
 
     /// Keypoint features of one image per camera ([1, 3, H, W] each), for inference.
@@ -959,5 +966,45 @@ mod tests {
         let k = spatial_softmax(&f);
         let (x, y) = (k.double_value(&[0, 0]), k.double_value(&[0, 1]));
         assert!((x - 0.5).abs() < 0.02 && (y + 0.5).abs() < 0.02, "({x}, {y})");
+    }
+
+    /// The flat Adam takes libtorch's steps: two copies of a network, one stepped by each,
+    /// through a changing learning rate, end with the same weights; a weight the loss does not
+    /// reach stays put; the gradients stay views of the one buffer.
+    #[test]
+    fn flat_adam_steps_as_libtorchs_adam() {
+        let make = || {
+            tch::manual_seed(5);
+            let mut net = BcNet::new(small(Decoder::Mlp), Device::Cpu);
+            net.set_action_stats(&[0.1; 8], &[0.5; 8]);
+            net.set_proprio_stats(&[1.0, 1.0], &[0.6, 0.6]);
+            net.set_training_precision(Precision::Fp32Nchw);
+            net
+        };
+        let (torch_net, flat_net) = (make(), make());
+        let unused = flat_net.vs.root().var("unused", &[3], nn::Init::Const(1.0));
+        let mut torch_opt = Adam::Libtorch(nn::Adam::default().build(&torch_net.vs, 1e-3).unwrap());
+        let mut flat_opt = FlatAdam::new(&flat_net.vs, 1e-3);
+        let (imgs, proprio, target) = batch(&torch_net, 8, 1);
+        let p = Some(&proprio);
+        for step in 0..12 {
+            let lr = 1e-3 * (1.0 - step as f64 / 12.0);
+            torch_opt.set_lr(lr);
+            flat_opt.set_lr(lr);
+            torch_opt.backward_step(&torch_net.loss(&imgs, p, &target, true));
+            flat_opt.backward_step(&flat_net.loss(&imgs, p, &target, true));
+        }
+        let flat_vars = flat_net.vs.variables();
+        let mut moved = 0.0f64;
+        let start = make().vs.variables();
+        for (name, w) in torch_net.vs.variables() {
+            let f = &flat_vars[&name];
+            let diff = (&w - f).abs().max().double_value(&[]);
+            assert!(diff < 1e-5, "{name}: libtorch's and the flat Adam's weights differ by {diff}");
+            moved = moved.max((&w - &start[&name]).abs().max().double_value(&[]));
+        }
+        assert!(moved > 1e-3, "the weights moved ({moved})");
+        assert_eq!(Vec::<f32>::try_from(&unused).unwrap(), vec![1.0; 3], "a weight the loss never reached");
+        assert!(flat_opt.grads_are_views(), "every gradient a view of the one buffer");
     }
 }

@@ -1,12 +1,13 @@
 //! Behaviour cloning on libtorch (tch): the BC network ([`bc`]) with its decoders (the paper's MLP,
-//! [`diffusion`] and [`act`]), its training on demonstration
-//! datasets ([`bc_train`], with the decoded frames kept beside a dataset, [`frame_cache`]), and trash
-//! sorting's image classifier ([`classifier`]).
+//! [`diffusion`] and [`act`]), its training on demonstration datasets ([`bc_train`], with the
+//! decoded frames kept beside a dataset, [`frame_cache`], and Adam over all the weights at once,
+//! [`adam`]), and trash sorting's image classifier ([`classifier`]).
 //!
 //! The only crate of ours that links libtorch, with the engine's policies that run its models.
 //! It reads datasets from the store's demonstration files and never talks to a robot.
 
 pub mod act;
+pub mod adam;
 pub mod bc;
 pub mod bc_train;
 pub mod classifier;

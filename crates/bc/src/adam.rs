@@ -1,0 +1,148 @@
+//! Adam over all of a network's trainable weights at once.
+//!
+//! libtorch's Adam (`tch::nn::Adam`) updates one weight tensor after another: seven small
+//! operations and a state lookup each, for the ~130 tensors of the CPU-default BC network, a
+//! fixed cost that a small network's step feels. [`FlatAdam`] keeps every weight as a view of one
+//! buffer and every gradient as a view of another, so the update is the same seven operations
+//! once, on the whole network. Its arithmetic is libtorch's, element by element (tested against
+//! it in `crate::bc`'s tests).
+
+use tch::{nn, Kind, Tensor};
+
+/// Adam (no weight decay, as `nn::Adam::default()`) over `vs`'s trainable variables, which it
+/// turns into views of one buffer (saving, loading and inference see no difference).
+pub struct FlatAdam {
+    /// The variables (shallow clones of the store's), with each one's offset in the buffers.
+    params: Vec<(Tensor, i64)>,
+    /// All weights.
+    weights: Tensor,
+    /// All gradients: each variable's gradient is a view of it, zeroed before each backward.
+    grads: Tensor,
+    exp_avg: Tensor,
+    exp_avg_sq: Tensor,
+    lr: f64,
+    beta1: f64,
+    beta2: f64,
+    eps: f64,
+    steps: i32,
+}
+
+impl FlatAdam {
+    pub fn new(vs: &nn::VarStore, lr: f64) -> Self {
+        let vars = vs.trainable_variables();
+        let device = vs.device();
+        let (weights, params) = tch::no_grad(|| {
+            let weights = if vars.is_empty() {
+                Tensor::zeros([0], (Kind::Float, device))
+            } else {
+                Tensor::cat(&vars.iter().map(|v| v.detach().reshape([-1])).collect::<Vec<_>>(), 0)
+            };
+            let mut offset = 0;
+            let params = vars
+                .into_iter()
+                .map(|mut v| {
+                    let n = v.numel() as i64;
+                    let view = weights.narrow(0, offset, n).view(v.size().as_slice());
+                    v.set_data(&view);
+                    offset += n;
+                    (v, offset - n)
+                })
+                .collect();
+            (weights, params)
+        });
+        let zeros = || weights.zeros_like();
+        FlatAdam {
+            params,
+            grads: zeros(),
+            exp_avg: zeros(),
+            exp_avg_sq: zeros(),
+            weights,
+            lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            steps: 0,
+        }
+    }
+
+    pub fn set_lr(&mut self, lr: f64) {
+        self.lr = lr;
+    }
+
+    /// Back-propagates `loss` and takes one Adam step.
+    pub fn backward_step(&mut self, loss: &Tensor) {
+        let _ = self.grads.zero_();
+        loss.backward();
+        tch::no_grad(|| {
+            self.gather_grads();
+            self.update();
+        });
+    }
+
+    /// Makes each variable's gradient its view of `grads`. After the first backward they are
+    /// (autograd adds into a gradient that exists); a gradient autograd made anew (the first
+    /// step, or a variable another path replaced) is copied into its view, which it then becomes.
+    /// A variable the loss did not reach keeps its zeros.
+    fn gather_grads(&mut self) {
+        let base = self.grads.data_ptr() as usize;
+        let size = self.grads.kind().elt_size_in_bytes();
+        for (v, offset) in &self.params {
+            let mut g = v.grad();
+            if !g.defined() || g.data_ptr() as usize == base + *offset as usize * size {
+                continue;
+            }
+            let mut view = self.grads.narrow(0, *offset, v.numel() as i64).view(v.size().as_slice());
+            view.copy_(&g);
+            g.set_data(&view);
+        }
+    }
+
+    /// Whether every variable's gradient (where it has one) is its view of the buffer.
+    pub fn grads_are_views(&self) -> bool {
+        let base = self.grads.data_ptr() as usize;
+        let size = self.grads.kind().elt_size_in_bytes();
+        self.params.iter().all(|(v, offset)| {
+            let g = v.grad();
+            !g.defined() || g.data_ptr() as usize == base + *offset as usize * size
+        })
+    }
+
+    /// Adam's step (as libtorch's, torch/csrc/api/src/optim/adam.cpp), on the whole buffer.
+    fn update(&mut self) {
+        self.steps += 1;
+        let (b1, b2) = (self.beta1, self.beta2);
+        let bias1 = 1.0 - b1.powi(self.steps);
+        let bias2 = 1.0 - b2.powi(self.steps);
+        // m <- b1 m + (1 - b1) g;  v <- b2 v + (1 - b2) g^2
+        let _ = self.exp_avg.lerp_(&self.grads, 1.0 - b1);
+        let _ = self.exp_avg_sq.g_mul_scalar_(b2).addcmul_(&(&self.grads * (1.0 - b2)), &self.grads);
+        // w <- w - lr / bias1 * m / (sqrt(v) / sqrt(bias2) + eps)
+        let mut denom = self.exp_avg_sq.sqrt();
+        let _ = denom.g_div_scalar_(bias2.sqrt()).g_add_scalar_(self.eps);
+        let _ = self.weights.addcdiv_(&(&self.exp_avg * (-self.lr / bias1)), &denom);
+    }
+}
+
+/// The optimiser a training run steps: [`FlatAdam`], or libtorch's per-tensor Adam (how
+/// training ran before it, which `aquabot bench train`'s baseline keeps).
+pub enum Adam {
+    Flat(FlatAdam),
+    Libtorch(nn::Optimizer),
+}
+
+impl Adam {
+    pub fn set_lr(&mut self, lr: f64) {
+        match self {
+            Adam::Flat(a) => a.set_lr(lr),
+            Adam::Libtorch(o) => o.set_lr(lr),
+        }
+    }
+
+    /// Back-propagates `loss` and takes one step.
+    pub fn backward_step(&mut self, loss: &Tensor) {
+        match self {
+            Adam::Flat(a) => a.backward_step(loss),
+            Adam::Libtorch(o) => o.backward_step(loss),
+        }
+    }
+}
