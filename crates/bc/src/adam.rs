@@ -4,8 +4,9 @@
 //! operations and a state lookup each, for the ~130 tensors of the CPU-default BC network, a
 //! fixed cost that a small network's step feels. [`FlatAdam`] keeps every weight as a view of one
 //! buffer and every gradient as a view of another, so the update is the same seven operations
-//! once, on the whole network. Its arithmetic is libtorch's, element by element (tested against
-//! it in `crate::bc`'s tests).
+//! once, on the whole network. Its update is libtorch's to rounding (`crate::bc`'s tests step
+//! two copies of a network, one with each). Measured in `aquabot bench train` on 2 cores: the
+//! update took 1.8-2.0 ms of a 43 ms bf16 step with libtorch's Adam and 0.6 ms with this one.
 
 use tch::{nn, Kind, Tensor};
 
