@@ -49,14 +49,14 @@ fi
 
 VENV="$ROOT/.venv"
 # Room for what is still missing, said before pip or cargo fail half-way with "No space left on
-# device": the venv holds about 7 GiB (torch with its CUDA wheels, which pip unpacks first), the
-# release build with the tests about 5 GiB.
+# device": the venv holds about 7 GiB (torch with its CUDA libraries), the release build with
+# the tests about 5 GiB.
 need_gib=1
-[ -x "$VENV/bin/python" ] || need_gib=$((need_gib + 9))
-[ -d "$ROOT/target/release" ] || need_gib=$((need_gib + 6))
+[ -x "$VENV/bin/python" ] || need_gib=$((need_gib + 8))
+[ -d "$ROOT/target/release" ] || need_gib=$((need_gib + 5))
 free_gib=$(( $(df -Pk "$ROOT" | awk 'NR==2 {print $4}') / 1048576 ))
 if [ "$free_gib" -lt "$need_gib" ]; then
-  log "error: $free_gib GiB free on the disk that holds $ROOT; what is missing there (.venv about 9 GiB while it installs, target/ about 6 GiB) needs about $need_gib GiB: free some and run again"
+  log "error: $free_gib GiB free on the disk that holds $ROOT; what is missing there (.venv about 8 GiB, target/ about 5 GiB) needs about $need_gib GiB: free some and run again"
   exit 1
 fi
 if ! "$VENV/bin/python" -c "import torch, optuna, sys; sys.exit(0 if torch.__version__.split('+')[0]=='$TORCH_VERSION' and optuna.__version__=='$OPTUNA_VERSION' else 1)" 2>/dev/null; then
