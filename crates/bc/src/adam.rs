@@ -83,7 +83,8 @@ impl FlatAdam {
     /// Makes each variable's gradient its view of `grads`. After the first backward they are
     /// (autograd adds into a gradient that exists); a gradient autograd made anew (the first
     /// step, or a variable another path replaced) is copied into its view, which it then becomes.
-    /// A variable the loss did not reach keeps its zeros.
+    /// A variable the loss did not reach keeps its zeros, so its moments decay where libtorch's
+    /// Adam would skip it (every weight of the BC networks is reached in every step).
     fn gather_grads(&mut self) {
         let base = self.grads.data_ptr() as usize;
         let size = self.grads.kind().elt_size_in_bytes();

@@ -1006,5 +1006,16 @@ mod tests {
         assert!(moved > 1e-3, "the weights moved ({moved})");
         assert_eq!(Vec::<f32>::try_from(&unused).unwrap(), vec![1.0; 3], "a weight the loss never reached");
         assert!(flat_opt.grads_are_views(), "every gradient a view of the one buffer");
+        // Every decoder's training loss reaches every weight (where libtorch's Adam would skip
+        // an unreached one, the flat one decays its moments).
+        for decoder in [Decoder::Mlp, Decoder::Diffusion, Decoder::Act] {
+            let mut net = BcNet::new(small(decoder), Device::Cpu);
+            net.set_training_precision(Precision::Fp32);
+            let mut opt = net.optimizer(1e-3).unwrap();
+            opt.backward_step(&net.loss(&imgs, p, &target, true));
+            for (name, w) in net.vs.variables() {
+                assert!(!w.requires_grad() || w.grad().defined(), "{decoder:?}: {name} got no gradient");
+            }
+        }
     }
 }
