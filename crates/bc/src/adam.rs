@@ -5,8 +5,9 @@
 //! fixed cost that a small network's step feels. [`FlatAdam`] keeps every weight as a view of one
 //! buffer and every gradient as a view of another, so the update is the same seven operations
 //! once, on the whole network. Its update is libtorch's to rounding (`crate::bc`'s tests step
-//! two copies of a network, one with each). Measured in `aquabot bench train` on 2 cores: the
-//! update took 1.8-2.0 ms of a 43 ms bf16 step with libtorch's Adam and 0.6 ms with this one.
+//! two copies of a network, one with each). Timed inside two `aquabot bench train` runs minutes
+//! apart on 2 cores: the update took 1.8-2.0 ms of a 43 ms bf16 step with libtorch's Adam and
+//! 0.5-0.7 ms with this one.
 
 use tch::{nn, Kind, Tensor};
 
@@ -86,11 +87,9 @@ impl FlatAdam {
     /// A variable the loss did not reach keeps its zeros, so its moments decay where libtorch's
     /// Adam would skip it (every weight of the BC networks is reached in every step).
     fn gather_grads(&mut self) {
-        let base = self.grads.data_ptr() as usize;
-        let size = self.grads.kind().elt_size_in_bytes();
         for (v, offset) in &self.params {
             let mut g = v.grad();
-            if !g.defined() || g.data_ptr() as usize == base + *offset as usize * size {
+            if !g.defined() || self.is_view(&g, *offset) {
                 continue;
             }
             let mut view = self.grads.narrow(0, *offset, v.numel() as i64).view(v.size().as_slice());
@@ -101,12 +100,16 @@ impl FlatAdam {
 
     /// Whether every variable's gradient (where it has one) is its view of the buffer.
     pub fn grads_are_views(&self) -> bool {
-        let base = self.grads.data_ptr() as usize;
-        let size = self.grads.kind().elt_size_in_bytes();
         self.params.iter().all(|(v, offset)| {
             let g = v.grad();
-            !g.defined() || g.data_ptr() as usize == base + *offset as usize * size
+            !g.defined() || self.is_view(&g, *offset)
         })
+    }
+
+    /// Whether `g` starts where the gradient at `offset` lies in the buffer.
+    fn is_view(&self, g: &Tensor, offset: i64) -> bool {
+        let size = self.grads.kind().elt_size_in_bytes();
+        g.data_ptr() as usize == self.grads.data_ptr() as usize + offset as usize * size
     }
 
     /// Adam's step (as libtorch's, torch/csrc/api/src/optim/adam.cpp), on the whole buffer.

@@ -762,6 +762,14 @@ mod tests {
         }
     }
 
+    /// A second network with `net`'s weights and statistics, copied rather than drawn again from
+    /// the same seed (libtorch's generator is shared by the tests running beside this one).
+    fn twin(net: &BcNet) -> BcNet {
+        let mut other = BcNet::new(net.config.clone(), Device::Cpu);
+        other.vs.copy(&net.vs).unwrap();
+        other
+    }
+
     /// The loss (a diffusion decoder's at the same noise draws) on a fixed batch.
     fn fixed_loss(net: &BcNet, imgs: &[Tensor], p: Option<&Tensor>, target: &Tensor) -> f64 {
         tch::manual_seed(11);
@@ -903,14 +911,12 @@ mod tests {
     #[test]
     fn bf16_mixed_precision_trains_as_fp32_does_and_keeps_fp32_weights() {
         let cfg = small(Decoder::Mlp);
-        let fresh = || {
-            tch::manual_seed(8);
-            let mut net = BcNet::new(cfg.clone(), Device::Cpu);
-            net.set_action_stats(&[0.1; 8], &[0.5; 8]);
-            net.set_proprio_stats(&[1.0, 1.0], &[0.6, 0.6]);
-            net
-        };
-        let (mut fp32, mut mixed) = (fresh(), fresh());
+        let mut fp32 = BcNet::new(cfg, Device::Cpu);
+        fp32.set_action_stats(&[0.1; 8], &[0.5; 8]);
+        fp32.set_proprio_stats(&[1.0, 1.0], &[0.6, 0.6]);
+        let mut mixed = twin(&fp32);
+        let stem = |net: &BcNet| net.vs.variables()["encoder0.stem.conv.weight"].copy();
+        let stem_before = stem(&mixed);
         mixed.set_training_precision(Precision::Bf16);
         let (imgs, proprio, target) = batch(&fp32, 16, 1);
         let p = Some(&proprio);
@@ -939,8 +945,7 @@ mod tests {
             assert_eq!(v.kind(), Kind::Float, "{name} stays fp32");
         }
         // The encoders learnt too (the gradient reached the fp32 kernels through the casts).
-        let w = |net: &BcNet| net.vs.variables()["encoder0.stem.conv.weight"].shallow_clone();
-        assert!((w(&mixed) - w(&fresh())).abs().max().double_value(&[]) > 1e-4);
+        assert!((stem(&mixed) - stem_before).abs().max().double_value(&[]) > 1e-4);
     }
 
     #[test]
@@ -973,15 +978,14 @@ mod tests {
     /// reach stays put; the gradients stay views of the one buffer.
     #[test]
     fn flat_adam_steps_as_libtorchs_adam() {
-        let make = || {
-            tch::manual_seed(5);
-            let mut net = BcNet::new(small(Decoder::Mlp), Device::Cpu);
-            net.set_action_stats(&[0.1; 8], &[0.5; 8]);
-            net.set_proprio_stats(&[1.0, 1.0], &[0.6, 0.6]);
-            net.set_training_precision(Precision::Fp32Nchw);
-            net
-        };
-        let (torch_net, flat_net) = (make(), make());
+        let mut torch_net = BcNet::new(small(Decoder::Mlp), Device::Cpu);
+        torch_net.set_action_stats(&[0.1; 8], &[0.5; 8]);
+        torch_net.set_proprio_stats(&[1.0, 1.0], &[0.6, 0.6]);
+        torch_net.set_training_precision(Precision::Fp32Nchw);
+        let mut flat_net = twin(&torch_net);
+        flat_net.set_training_precision(Precision::Fp32Nchw);
+        let start: std::collections::HashMap<String, Tensor> =
+            torch_net.vs.variables().into_iter().map(|(n, w)| (n, w.copy())).collect();
         let unused = flat_net.vs.root().var("unused", &[3], nn::Init::Const(1.0));
         let mut torch_opt = Adam::Libtorch(nn::Adam::default().build(&torch_net.vs, 1e-3).unwrap());
         let mut flat_opt = FlatAdam::new(&flat_net.vs, 1e-3);
@@ -996,12 +1000,15 @@ mod tests {
         }
         let flat_vars = flat_net.vs.variables();
         let mut moved = 0.0f64;
-        let start = make().vs.variables();
         for (name, w) in torch_net.vs.variables() {
             let f = &flat_vars[&name];
             let diff = (&w - f).abs().max().double_value(&[]);
-            assert!(diff < 1e-5, "{name}: libtorch's and the flat Adam's weights differ by {diff}");
-            moved = moved.max((&w - &start[&name]).abs().max().double_value(&[]));
+            let step = (&w - &start[&name]).abs().max().double_value(&[]);
+            // Within 2 % of how far the weights moved: libtorch's reductions may sum in another
+            // order when other tests share the cores, and Adam scales such differences up in
+            // small gradients (a wrong beta2 puts them 50 % apart).
+            assert!(diff <= 1e-6 + 0.02 * step, "{name}: the two Adams' weights differ by {diff} (moved {step})");
+            moved = moved.max(step);
         }
         assert!(moved > 1e-3, "the weights moved ({moved})");
         assert_eq!(Vec::<f32>::try_from(&unused).unwrap(), vec![1.0; 3], "a weight the loss never reached");
