@@ -132,7 +132,8 @@ fi
 
 # bc_pipeline TASK NAME STAGE_TIMEOUT ROUNDS...: demos, training, then DAgger rounds, each
 # written EPISODES:EPOCHS[:KINDS][@LO-HI]: the last policy drives EPISODES episodes (seeds 5000,
-# 5100, ...; each stage cut at STAGE_TIMEOUT s; only objects of KINDS, e.g. toy,rock, when given;
+# 5100, ...; each stage cut at STAGE_TIMEOUT s; only objects of KINDS, e.g. toy,rock, when given,
+# or with KINDS `focus` each episode's object drawn toward those the policy has failed on so far;
 # with @LO-HI each episode at its own random speed gains in [LO, HI], the expert's labels at base
 # speed) labelled by the expert, and is fine-tuned EPOCHS epochs on the grown dataset. Into
 # runs/checkpoints/NAME.safetensors (skipped when that exists); every
@@ -198,7 +199,12 @@ dagger_rounds() {
       round=${round%@*}
     fi
     IFS=: read -r episodes epochs kind <<< "$round"
-    [ -n "${kind:-}" ] && kinds=(--kind "$kind")
+    # KINDS `focus`: each episode's object drawn toward those the policy fails on (--focus-failures).
+    if [ "${kind:-}" = focus ]; then
+      kinds=(--focus-failures)
+    elif [ -n "${kind:-}" ]; then
+      kinds=(--kind "$kind")
+    fi
     if [ ! -f "$next" ]; then
       "$AQUABOT" demos collect --task "$task" --episodes "$episodes" --seed $((seed_base + 100 * k)) \
         --stage-timeout "$stage_timeout" --dagger "$prev" "${kinds[@]}" "${speed[@]}" --out "$demos"

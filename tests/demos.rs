@@ -192,6 +192,66 @@ fn a_policy_trained_on_demos_runs_in_episodes_and_campaigns() {
         .output()
         .unwrap();
     assert_eq!(bad.status.code(), Some(2), "a reversed range is bad input");
+
+    // Failure-focused DAgger on trash sorting's grasp (its scene holds one of 18 objects): each
+    // episode records the object drawn for it and the collection says how each fared; a rerun
+    // finds them stored and rebuilds the same tally; a replay rebuilds that object's scene.
+    let text = std::fs::read_to_string(repo().join("tasks/trash_sorting.yaml")).unwrap();
+    let (i, j) = (text.find("  - name: classify").unwrap(), text.find("reward:").unwrap());
+    let sorting = dir.path().join("sorting_grasp.yaml");
+    std::fs::write(&sorting, format!("{}{}", &text[..i], &text[j..])).unwrap();
+    let focus_db = dir.path().join("focus.db");
+    let focused = |task: &std::path::Path| {
+        let out = aquabot()
+            .args(["demos", "collect", "--task"])
+            .arg(task)
+            .args(["--episodes", "3", "--seed", "11", "--stage-timeout", "2", "--focus-failures", "--out"])
+            .arg(&focus_db)
+            .arg("--dagger")
+            .arg(&ckpt)
+            .output()
+            .unwrap();
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stdout).to_string(),
+            String::from_utf8_lossy(&out.stderr).to_string(),
+        )
+    };
+    let tally = |text: &str| text.lines().find(|l| l.starts_with("failed per object")).map(str::to_string);
+    let (code, first, err) = focused(&sorting);
+    assert!(code == Some(0) && first.contains("saved 3 DAgger episodes"), "{first}{err}");
+    let drawn = tally(&first).unwrap_or_else(|| panic!("no tally: {first}"));
+    let (code, again, err) = focused(&sorting);
+    assert!(code == Some(0) && again.contains("3 were already stored"), "{again}{err}");
+    assert_eq!(tally(&again).as_ref(), Some(&drawn), "a resumed collection counts what it stored");
+    let spec = aquabot_spec::load_task(&sorting).unwrap().spec;
+    let names: Vec<&str> = spec.scene.objects.iter().map(|o| o.name.as_str()).collect();
+    let (focused_eps, steps) = rt().block_on(async {
+        let store = DemoStore::open(&focus_db, false).await.unwrap();
+        let eps = store.episodes().await.unwrap();
+        let steps = store.steps(eps[0].episode_id).await.unwrap();
+        store.close().await;
+        (eps, steps)
+    });
+    let objects: Vec<&str> =
+        focused_eps.iter().filter_map(|e| aquabot_engine::workflows::demos::source_object(&e.source)).collect();
+    assert_eq!(objects.len(), 3, "{:?}", focused_eps.iter().map(|e| &e.source).collect::<Vec<_>>());
+    assert!(objects.iter().all(|o| names.contains(o) && drawn.contains(o)), "{objects:?} {drawn}");
+    // A replay's scene holds the object the episode was drawn, whatever the seed alone draws.
+    for e in &focused_eps {
+        let scene = aquabot_engine::workflows::demos::recorded_scene(&spec, &e.source).unwrap().scene;
+        let w = aquabot_sim::world::World::new(&scene, e.seed, None).unwrap();
+        assert_eq!(Some(w.objects[0].name.as_str()), aquabot_engine::workflows::demos::source_object(&e.source));
+    }
+    let e = &focused_eps[0];
+    let loaded = aquabot_spec::load_task(&sorting).unwrap();
+    let (dev, success, _) = rt()
+        .block_on(aquabot_engine::workflows::demos::replay(&loaded, sim_robots().as_ref(), e.seed, &e.source, &steps))
+        .unwrap();
+    assert!(dev < 0.15 && success == e.success, "the replay of {} drifted {dev:.3} m", e.source);
+    // A scene that holds every object has nothing to draw: refused before the first episode.
+    let (code, _, err) = focused(&task);
+    assert!(code == Some(2) && err.contains("spawn: one_of"), "{err}");
     let (fast, fast_steps) = rt().block_on(async {
         let store = DemoStore::open(&db, false).await.unwrap();
         let eps = store.episodes().await.unwrap();

@@ -272,6 +272,11 @@ pub(crate) enum DemosCommand {
         /// LOW:HIGH (e.g. 0.5:3, the self-learning box); the expert labels at base speed.
         #[arg(long, requires = "dagger", value_parser = parse_gain_range)]
         speed_gains: Option<(f64, f64)>,
+        /// With --dagger, on a task whose scene draws one of several objects (`spawn: one_of`):
+        /// draw each episode's object toward those the policy has failed on so far in this
+        /// collection (weight: the failure rate's posterior mean, (failures + 1) / (episodes + 2)).
+        #[arg(long, requires = "dagger")]
+        focus_failures: bool,
         /// Scenes hold only the task's objects of these kinds (e.g. `--kind toy`), for more
         /// episodes of what a policy fails on.
         #[arg(long, value_delimiter = ',')]

@@ -14,9 +14,10 @@ fn default_dataset(task: &Path) -> PathBuf {
     PathBuf::from("runs/demos").join(format!("{name}.db"))
 }
 
-/// DAgger's arguments: the driving checkpoint, an optional stage timeout and an optional range
-/// of speed gains to drive at (see [`Demonstrator::Dagger`]).
-pub type DaggerArgs<'a> = (&'a Path, Option<f64>, Option<(f64, f64)>);
+/// DAgger's arguments: the driving checkpoint, an optional stage timeout, an optional range
+/// of speed gains to drive at and whether to draw objects toward failures (see
+/// [`Demonstrator::Dagger`]).
+pub type DaggerArgs<'a> = (&'a Path, Option<f64>, Option<(f64, f64)>, bool);
 
 /// Collects demonstrations, or DAgger episodes with `dagger`.
 pub fn collect(
@@ -48,6 +49,10 @@ pub fn collect(
             }
         }
     }
+    if let Some((_, _, _, true)) = dagger {
+        aquabot_engine::workflows::focus::FailureFocus::new(&loaded.spec)
+            .map_err(|e| CliError::bad(format!("{}: {e}", task.display())))?;
+    }
     let demonstrator = loaded.spec.demonstrator();
     if demonstrator.kind() != "scripted_expert" {
         return Err(CliError::bad(format!(
@@ -66,8 +71,8 @@ pub fn collect(
         let mut robot = robots.build().map_err(CliError::failed)?;
         let bar = indicatif::ProgressBar::new(episodes as u64);
         let who = match dagger {
-            Some((checkpoint, stage_timeout_s, speed_gains)) => {
-                Demonstrator::Dagger { checkpoint, stage_timeout_s, speed_gains }
+            Some((checkpoint, stage_timeout_s, speed_gains, focus_failures)) => {
+                Demonstrator::Dagger { checkpoint, stage_timeout_s, speed_gains, focus_failures }
             }
             None => Demonstrator::Expert,
         };
@@ -100,6 +105,12 @@ pub fn collect(
                 r.frames,
                 r.steps
             );
+            if !r.focus.is_empty() {
+                let mut by = r.focus.clone();
+                by.sort_by(|a, b| (b.1 * a.2.max(1)).cmp(&(a.1 * b.2.max(1))).then(b.2.cmp(&a.2)));
+                let line: Vec<String> = by.iter().map(|(n, f, all)| format!("{n} {f}/{all}")).collect();
+                println!("failed per object (drawn toward failures): {}", line.join(", "));
+            }
             Ok(ExitCode::SUCCESS)
         }
         Err(e) => Err(e),

@@ -12,8 +12,20 @@ use crate::{demos_cmd, perception_cmd, sim_cmd, teleop_cmd};
 pub fn run(command: Command) -> Result<CliResult, Box<Command>> {
     Ok(match command {
         Command::Demos { command } => match command {
-            cli::DemosCommand::Collect { task, episodes, seed, out, dagger, stage_timeout, speed_gains, kind, rig } => {
-                let dagger = dagger.as_deref().map(|checkpoint| (checkpoint, stage_timeout, speed_gains));
+            cli::DemosCommand::Collect {
+                task,
+                episodes,
+                seed,
+                out,
+                dagger,
+                stage_timeout,
+                speed_gains,
+                focus_failures,
+                kind,
+                rig,
+            } => {
+                let dagger =
+                    dagger.as_deref().map(|checkpoint| (checkpoint, stage_timeout, speed_gains, focus_failures));
                 demos_cmd::collect(&task, episodes, seed, out, dagger, &kind, rig.as_deref())
             }
             cli::DemosCommand::List { dataset } => demos_cmd::list(&dataset),

@@ -10,6 +10,7 @@ use std::sync::{Arc, Mutex};
 use crate::core::clock::SimClock;
 use crate::core::policy::{ActionChunk, Needs, Observation, Policy};
 use crate::episode::{run_episode_with, EpisodePlan, EpisodeRecorder, EpisodeResult, PolicyFactory};
+use crate::workflows::focus::FailureFocus;
 use crate::EngineError;
 use aquabot_robot::{CameraId, Command, Frame, PoseEstimate, Proprioception};
 use aquabot_robot::{Robot, RobotFactory};
@@ -108,6 +109,8 @@ pub struct CollectReport {
     pub already_stored: usize,
     pub frames: usize,
     pub steps: usize,
+    /// With `focus_failures`: per object, (name, failed, episodes), stored ones included.
+    pub focus: Vec<(String, u32, u32)>,
 }
 
 /// DAgger (Ross, Gordon and Bagnell 2011): the policy being trained drives, and the scripted
@@ -191,8 +194,10 @@ pub enum Demonstrator<'a> {
     /// With `speed_gains: (low, high)`, each episode runs at its own speed vector, every gain of
     /// the task's speed dimensions drawn uniformly from [low, high] (seeded by the episode's
     /// seed), while the expert's labels stay in the base-speed action space: the policy learns
-    /// to act in the states it reaches when a self-learning campaign speeds it up.
-    Dagger { checkpoint: &'a Path, stage_timeout_s: Option<f64>, speed_gains: Option<(f64, f64)> },
+    /// to act in the states it reaches when a self-learning campaign speeds it up. With
+    /// `focus_failures`, each episode's object is drawn toward those the policy has failed on in
+    /// this collection so far ([`FailureFocus`]; the scene must draw one object per episode).
+    Dagger { checkpoint: &'a Path, stage_timeout_s: Option<f64>, speed_gains: Option<(f64, f64)>, focus_failures: bool },
 }
 
 /// How an episode's `source` records the speed gains its DAgger collection drew from.
@@ -244,6 +249,35 @@ pub fn source_kinds(source: &str) -> Vec<ObjectKind> {
         .split_once(KINDS)
         .map(|(_, rest)| rest.split(' ').next().unwrap_or("").split(',').filter_map(ObjectKind::from_name).collect())
         .unwrap_or_default()
+}
+
+/// How an episode's `source` records the one object a failure-focused collection drew for it.
+const OBJECT: &str = " object=";
+
+/// The object a failure-focused DAgger collection (`--focus-failures`) drew for an episode, read
+/// from its `source`.
+pub fn source_object(source: &str) -> Option<&str> {
+    source.split_once(OBJECT).and_then(|(_, rest)| rest.split(' ').next()).filter(|n| !n.is_empty())
+}
+
+/// Keeps only the scene's object named `name`.
+fn restrict_object(spec: &mut TaskSpec, name: &str) -> Result<(), EngineError> {
+    spec.scene.objects.retain(|o| o.name == name);
+    if spec.scene.objects.is_empty() {
+        return Err(EngineError::NoObjectOfKind { task: spec.name.clone(), kinds: format!("named `{name}`") });
+    }
+    Ok(())
+}
+
+/// The task with the scene an episode's `source` says it was recorded in: only the objects of
+/// its `--kind`s, or only the one object a failure-focused collection drew for it.
+pub fn recorded_scene(task: &TaskSpec, source: &str) -> Result<TaskSpec, EngineError> {
+    let mut spec = task.clone();
+    restrict_kinds(&mut spec, &source_kinds(source))?;
+    if let Some(name) = source_object(source) {
+        restrict_object(&mut spec, name)?;
+    }
+    Ok(spec)
 }
 
 /// Keeps only the scene's objects of `kinds` (all of them when `kinds` is empty).
@@ -332,8 +366,11 @@ pub async fn collect(
     } else {
         format!("{KINDS}{}", kinds.iter().map(|k| k.name()).collect::<Vec<_>>().join(","))
     };
-    let stored: std::collections::HashSet<u64> =
-        store.episodes().await?.into_iter().filter(|e| e.task_name == task.spec.name).map(|e| e.seed).collect();
+    let stored = stored_outcomes(store, &task.spec.name).await?;
+    let mut focus = match demonstrator {
+        Demonstrator::Dagger { focus_failures: true, .. } => Some(FailureFocus::new(&spec)?),
+        _ => None,
+    };
     let label: SharedLabel = Arc::new(Mutex::new(None));
     let dagger_factory = match demonstrator {
         Demonstrator::Expert => None,
@@ -361,7 +398,12 @@ pub async fn collect(
     });
     for k in 0..episodes {
         let episode_seed = trial_seed(seed, k as i64);
-        if stored.contains(&episode_seed) {
+        if let Some((source, success)) = stored.get(&episode_seed) {
+            // A resumed focused collection counts the outcomes it stored, so it draws on as
+            // the first run did.
+            if let (Some(f), Some(object)) = (focus.as_mut(), source_object(source)) {
+                f.record(object, *success);
+            }
             report.already_stored += 1;
             progress(k, true);
             continue;
@@ -370,9 +412,10 @@ pub async fn collect(
             Demonstrator::Dagger { speed_gains: Some(range), .. } => episode_gains(&spec, episode_seed, range),
             _ => Vec::new(),
         };
-        let world = randomised(&spec, episode_seed);
+        let (episode_spec, object) = episode_scene(&spec, focus.as_ref(), episode_seed)?;
+        let world = randomised(&episode_spec, episode_seed);
         let plan = EpisodePlan {
-            task: world.as_ref().map_or(&spec, |w| &w.0),
+            task: world.as_ref().map_or(&*episode_spec, |w| &w.0),
             task_dir: task.dir(),
             policy_override: None,
             gains: spec.speed.gains(&params),
@@ -387,6 +430,9 @@ pub async fn collect(
         let f = factory.as_ref().map(|f| f as PolicyFactory<'_>);
         let r = run_episode_with(robot, &mut clock, &plan, &mut telemetry, &stop, Some(&mut rec), f).await?;
         progress(k, r.success());
+        if let (Some(f), Some(name)) = (focus.as_mut(), &object) {
+            f.record(name, r.success());
+        }
         if !r.success() {
             report.failed += 1;
             if factory.is_none() {
@@ -400,13 +446,41 @@ pub async fn collect(
             Demonstrator::Expert => format!("{}{only}{drawn}", spec.policy.kind()),
             Demonstrator::Dagger { checkpoint, speed_gains, .. } => {
                 let gains = speed_gains.map_or(String::new(), |(lo, hi)| format!("{GAINS}{lo}:{hi}"));
-                format!("dagger:{}{gains}{only}{drawn}", checkpoint.display())
+                let object = object.as_ref().map_or(String::new(), |o| format!("{OBJECT}{o}"));
+                format!("dagger:{}{gains}{only}{object}{drawn}", checkpoint.display())
             }
         };
         store.save(&rec.into_demo(task, episode_seed, source, &r)).await?;
         report.saved += 1;
     }
+    if let Some(f) = &focus {
+        report.focus = f.tally().into_iter().map(|(n, failed, all)| (n.to_string(), failed, all)).collect();
+    }
     Ok(report)
+}
+
+/// The seed, `source` and outcome of each episode of task `name` a dataset holds.
+async fn stored_outcomes(
+    store: &DemoStore,
+    name: &str,
+) -> Result<std::collections::HashMap<u64, (String, bool)>, EngineError> {
+    let episodes = store.episodes().await?.into_iter();
+    Ok(episodes.filter(|e| e.task_name == name).map(|e| (e.seed, (e.source, e.success))).collect())
+}
+
+/// The task as the episode of `seed` runs it: as it is, or (a failure-focused collection) with
+/// the one object `focus` draws, named beside it.
+fn episode_scene<'s>(
+    spec: &'s TaskSpec,
+    focus: Option<&FailureFocus>,
+    seed: u64,
+) -> Result<(std::borrow::Cow<'s, TaskSpec>, Option<String>), EngineError> {
+    let mut episode = std::borrow::Cow::Borrowed(spec);
+    let object = focus.map(|f| f.pick(seed).to_string());
+    if let Some(name) = &object {
+        restrict_object(episode.to_mut(), name)?;
+    }
+    Ok((episode, object))
 }
 
 /// Plays recorded actions back by time (each held until the next).
@@ -446,12 +520,10 @@ pub async fn replay(
     source: &str,
     steps: &[DemoStep],
 ) -> Result<(f64, bool, Vec<DemoStep>), EngineError> {
-    let kinds = source_kinds(source);
     let mut robot = robots.build()?;
     let mut clock = SimClock::new();
     let stop = AtomicBool::new(false);
-    let mut spec = task.spec.clone();
-    restrict_kinds(&mut spec, &kinds)?;
+    let mut spec = recorded_scene(&task.spec, source)?;
     // The world its collection drew for this seed.
     if let Some((world, _)) = randomised(&spec, seed) {
         spec = world;

@@ -7,4 +7,5 @@ pub mod campaign;
 pub mod classify;
 pub mod compare;
 pub mod demos;
+pub mod focus;
 pub mod gauge;
