@@ -65,6 +65,9 @@ pub enum EngineError {
     NoObjectOfKind { task: String, kinds: String },
     #[error("task `{0}`: the scene has no objects")]
     EmptyScene(String),
+    /// An episode's `source` names an object the task no longer has.
+    #[error("task `{task}` has no object named `{name}`")]
+    NoObjectNamed { task: String, name: String },
     /// `--focus-failures` on a scene that does not draw one of several objects per episode.
     #[error("task `{0}`: --focus-failures draws each episode's object, so the scene must hold one of several (`scene.spawn: one_of` with at least two objects)")]
     FocusNeedsOneOf(String),

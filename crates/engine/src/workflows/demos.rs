@@ -264,7 +264,7 @@ pub fn source_object(source: &str) -> Option<&str> {
 fn restrict_object(spec: &mut TaskSpec, name: &str) -> Result<(), EngineError> {
     spec.scene.objects.retain(|o| o.name == name);
     if spec.scene.objects.is_empty() {
-        return Err(EngineError::NoObjectOfKind { task: spec.name.clone(), kinds: format!("named `{name}`") });
+        return Err(EngineError::NoObjectNamed { task: spec.name.clone(), name: name.to_string() });
     }
     Ok(())
 }
