@@ -27,7 +27,9 @@ scene:
     - {name: bag_blue, kind: plastic_bag, shape: box, size_m: [0.09, 0.09, 0.02], mass_kg: 0.028, volume_m3: 0.000027, color_rgb: [0.30, 0.50, 0.85], drag_coefficient: 2.0, start: *spot}
     - {name: bag_black, kind: plastic_bag, shape: box, size_m: [0.11, 0.07, 0.02], mass_kg: 0.035, volume_m3: 0.000034, color_rgb: [0.08, 0.08, 0.10], drag_coefficient: 2.0, start: *spot}
     - {name: bag_green, kind: plastic_bag, shape: box, size_m: [0.08, 0.08, 0.03], mass_kg: 0.032, volume_m3: 0.000031, color_rgb: [0.25, 0.60, 0.30], drag_coefficient: 2.0, start: *spot}
-    - {name: bag_clear, kind: plastic_bag, shape: box, size_m: [0.12, 0.06, 0.02], mass_kg: 0.025, volume_m3: 0.000024, color_rgb: [0.75, 0.80, 0.85], drag_coefficient: 2.0, start: *spot}
+    # A clear bag in water shows as a milky sheen. It was drawn in the tiles' own colour
+    # ([0.75, 0.80, 0.85] on [0.72, 0.78, 0.82]), which no camera, and so no policy, could find.
+    - {name: bag_clear, kind: plastic_bag, shape: box, size_m: [0.12, 0.06, 0.02], mass_kg: 0.025, volume_m3: 0.000024, color_rgb: [0.92, 0.94, 0.96], drag_coefficient: 2.0, start: *spot}
     - {name: bag_red, kind: plastic_bag, shape: box, size_m: [0.09, 0.07, 0.03], mass_kg: 0.030, volume_m3: 0.000029, color_rgb: [0.80, 0.20, 0.20], drag_coefficient: 2.0, start: *spot}
   zones:
     - {name: bin_toy, kind: bin, category: toy, region: {min: [-1.6, 1.0, 0.0], max: [-1.0, 1.6, 0.3]}}
@@ -61,7 +63,7 @@ speed: {dimensions: [surge, sway, heave, yaw, pitch], base: 1.0}
 safety:
   max_depth_m: 1.45
   geofence: {min: [-1.9, -1.9, 0.0], max: [1.9, 1.9, 1.5]}
-# The grasp policy is cloned from the scripted expert (run.sh: demos, training, one DAgger round)
+# The grasp policy is cloned from the scripted expert (run.sh: demos, training, four DAgger rounds)
 # at the CPU settings of tasks/grasping.yaml; the other stages have policies of their own.
 training:
   demonstrator: {kind: scripted_expert, skill: grasp}
