@@ -252,6 +252,29 @@ fn a_policy_trained_on_demos_runs_in_episodes_and_campaigns() {
     // A scene that holds every object has nothing to draw: refused before the first episode.
     let (code, _, err) = focused(&task);
     assert!(code == Some(2) && err.contains("spawn: one_of"), "{err}");
+    // Nor does a scene that --kind cuts down to one object; the refusal names --kind and
+    // leaves no dataset behind.
+    let one_rock: String = std::fs::read_to_string(&sorting)
+        .unwrap()
+        .lines()
+        .filter(|l| !l.contains("kind: rock,") || l.contains("name: rock_flat,"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let one_rock_task = dir.path().join("one_rock.yaml");
+    std::fs::write(&one_rock_task, one_rock).unwrap();
+    let untouched = dir.path().join("untouched.db");
+    let out = aquabot()
+        .args(["demos", "collect", "--task"])
+        .arg(&one_rock_task)
+        .args(["--episodes", "1", "--kind", "rock", "--focus-failures", "--out"])
+        .arg(&untouched)
+        .arg("--dagger")
+        .arg(&ckpt)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.code() == Some(2) && err.contains("--kind rock") && err.contains("spawn: one_of"), "{err}");
+    assert!(!untouched.exists());
     let (fast, fast_steps) = rt().block_on(async {
         let store = DemoStore::open(&db, false).await.unwrap();
         let eps = store.episodes().await.unwrap();

@@ -50,8 +50,13 @@ pub fn collect(
         }
     }
     if let Some((_, _, _, true)) = dagger {
-        aquabot_engine::workflows::focus::FailureFocus::new(&loaded.spec)
-            .map_err(|e| CliError::bad(format!("{}: {e}", task.display())))?;
+        // Judged on the scene the collection draws from: the objects --kind leaves.
+        let mut scene = loaded.spec.clone();
+        aquabot_engine::workflows::demos::restrict_kinds(&mut scene, &only).map_err(CliError::bad)?;
+        aquabot_engine::workflows::focus::FailureFocus::new(&scene).map_err(|e| {
+            let by_kind = if only.is_empty() { String::new() } else { format!(" (with --kind {})", kinds.join(",")) };
+            CliError::bad(format!("{}{by_kind}: {e}", task.display()))
+        })?;
     }
     let demonstrator = loaded.spec.demonstrator();
     if demonstrator.kind() != "scripted_expert" {
