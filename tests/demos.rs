@@ -201,12 +201,13 @@ fn a_policy_trained_on_demos_runs_in_episodes_and_campaigns() {
     let sorting = dir.path().join("sorting_grasp.yaml");
     std::fs::write(&sorting, format!("{}{}", &text[..i], &text[j..])).unwrap();
     let focus_db = dir.path().join("focus.db");
-    let focused = |task: &std::path::Path| {
+    let focused_into = |task: &std::path::Path, out: &std::path::Path, extra: &[&str]| {
         let out = aquabot()
             .args(["demos", "collect", "--task"])
             .arg(task)
             .args(["--episodes", "3", "--seed", "11", "--stage-timeout", "2", "--focus-failures", "--out"])
-            .arg(&focus_db)
+            .arg(out)
+            .args(extra)
             .arg("--dagger")
             .arg(&ckpt)
             .output()
@@ -217,6 +218,7 @@ fn a_policy_trained_on_demos_runs_in_episodes_and_campaigns() {
             String::from_utf8_lossy(&out.stderr).to_string(),
         )
     };
+    let focused = |task: &std::path::Path| focused_into(task, &focus_db, &[]);
     let tally = |text: &str| text.lines().find(|l| l.starts_with("failed per object")).map(str::to_string);
     let (code, first, err) = focused(&sorting);
     assert!(code == Some(0) && first.contains("saved 3 DAgger episodes"), "{first}{err}");
@@ -263,17 +265,8 @@ fn a_policy_trained_on_demos_runs_in_episodes_and_campaigns() {
     let one_rock_task = dir.path().join("one_rock.yaml");
     std::fs::write(&one_rock_task, one_rock).unwrap();
     let untouched = dir.path().join("untouched.db");
-    let out = aquabot()
-        .args(["demos", "collect", "--task"])
-        .arg(&one_rock_task)
-        .args(["--episodes", "1", "--kind", "rock", "--focus-failures", "--out"])
-        .arg(&untouched)
-        .arg("--dagger")
-        .arg(&ckpt)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.code() == Some(2) && err.contains("--kind rock") && err.contains("spawn: one_of"), "{err}");
+    let (code, _, err) = focused_into(&one_rock_task, &untouched, &["--kind", "rock"]);
+    assert!(code == Some(2) && err.contains("--kind rock") && err.contains("spawn: one_of"), "{err}");
     assert!(!untouched.exists());
     let (fast, fast_steps) = rt().block_on(async {
         let store = DemoStore::open(&db, false).await.unwrap();
