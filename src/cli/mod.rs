@@ -899,6 +899,11 @@ pub struct TrainArgs {
     /// AMX), else fp32.
     #[arg(long, default_value = "auto", value_parser = ["auto", "fp32", "bf16"])]
     pub precision: String,
+    /// How the CPU's cores share training's work: `camera` (the default) runs each camera's
+    /// encoder on a thread of its own with its share of the cores where that pays (two or more
+    /// cameras, a core each), `shared` splits every operation across all the cores.
+    #[arg(long, default_value = "camera", value_parser = ["camera", "shared"])]
+    pub threads: String,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Cap the optimiser steps per epoch (quick runs).

@@ -212,18 +212,23 @@ pub fn bench_train(task: &Path, steps: usize, batch: usize, json: bool) -> CliRe
     let reference_before = aquabot_bench::train::reference_gflops();
     let window = settings.window as usize;
     let mut rows = Vec::new();
-    let (mut mlp_fp32, mut mlp_nchw) = (None, None);
+    let (mut mlp_fp32, mut mlp_nchw, mut mlp_shared) = (None, None, None);
     for d in [Decoder::Mlp, Decoder::Diffusion, Decoder::Act] {
-        let precisions = match d {
-            Decoder::Mlp if precision != fp32 => vec![precision, Precision::Fp32Nchw, fp32],
-            Decoder::Mlp => vec![precision, Precision::Fp32Nchw],
-            _ => vec![precision],
-        };
-        let mut r = aquabot_bench::train::throughput(&base, d, &precisions, batch, window, steps)
+        // The MLP also with every operation split across the cores instead of an encoder's
+        // thread per camera, last, and in fp32 where the default is bf16.
+        let mut variants = vec![(precision, true)];
+        if d == Decoder::Mlp {
+            variants.extend([(Precision::Fp32Nchw, false), (precision, false)]);
+            if precision != fp32 {
+                variants.push((fp32, true));
+            }
+        }
+        let mut r = aquabot_bench::train::throughput(&base, d, &variants, batch, window, steps)
             .map_err(CliError::failed)?
             .into_iter();
         rows.extend(r.next());
         mlp_nchw = mlp_nchw.or(r.next());
+        mlp_shared = mlp_shared.or(r.next());
         mlp_fp32 = mlp_fp32.or(r.next());
     }
     // Today's default against the NCHW fp32 baseline, same run.
@@ -248,6 +253,7 @@ pub fn bench_train(task: &Path, steps: usize, batch: usize, json: bool) -> CliRe
                 "decoders": per,
                 "mlp_fp32": mlp_fp32,
                 "mlp_fp32_nchw": mlp_nchw,
+                "mlp_shared_threads": mlp_shared,
                 "mlp_speedup_vs_fp32_nchw": speedup,
             })
         );
@@ -256,6 +262,7 @@ pub fn bench_train(task: &Path, steps: usize, batch: usize, json: bool) -> CliRe
         t.set_header([
             "decoder",
             "precision",
+            "camera threads",
             "chunk",
             "samples/s",
             "frames/s",
@@ -263,10 +270,11 @@ pub fn bench_train(task: &Path, steps: usize, batch: usize, json: bool) -> CliRe
             "step (ms)",
             "batch making (ms)",
         ]);
-        for r in rows.iter().chain(&mlp_fp32).chain(&mlp_nchw) {
+        for r in rows.iter().chain(&mlp_fp32).chain(&mlp_shared).chain(&mlp_nchw) {
             t.add_row([
                 r.decoder.to_string(),
                 r.precision.to_string(),
+                if r.camera_threads { "yes" } else { "no" }.to_string(),
                 r.action_horizon.to_string(),
                 format!("{:.1}", r.samples_per_s),
                 format!("{:.1}", r.images_per_s),

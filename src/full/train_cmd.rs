@@ -43,6 +43,7 @@ pub fn train(args: TrainArgs) -> CliResult {
         "bf16" => cfg.precision = aquabot_bc::bc::Precision::Bf16,
         _ => {}
     }
+    cfg.camera_threads = args.threads == "camera";
     let out =
         args.out.unwrap_or_else(|| PathBuf::from("runs/checkpoints").join(format!("{}.safetensors", task.spec.name)));
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {

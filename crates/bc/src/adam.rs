@@ -73,12 +73,19 @@ impl FlatAdam {
 
     /// Back-propagates `loss` and takes one Adam step.
     pub fn backward_step(&mut self, loss: &Tensor) {
+        self.step_after(|| loss.backward())
+    }
+
+    /// Runs `backward` (which back-propagates a loss into the weights' gradients) on zeroed
+    /// gradients and takes one Adam step.
+    pub fn step_after<R>(&mut self, backward: impl FnOnce() -> R) -> R {
         let _ = self.grads.zero_();
-        loss.backward();
+        let r = backward();
         tch::no_grad(|| {
             self.gather_grads();
             self.update();
         });
+        r
     }
 
     /// Makes each variable's gradient its view of `grads`. After the first backward they are
@@ -145,9 +152,20 @@ impl Adam {
 
     /// Back-propagates `loss` and takes one step.
     pub fn backward_step(&mut self, loss: &Tensor) {
+        self.step_after(|| loss.backward())
+    }
+
+    /// Runs `backward` (which back-propagates a loss into the weights' gradients) on zeroed
+    /// gradients and takes one step.
+    pub fn step_after<R>(&mut self, backward: impl FnOnce() -> R) -> R {
         match self {
-            Adam::Flat(a) => a.backward_step(loss),
-            Adam::Libtorch(o) => o.backward_step(loss),
+            Adam::Flat(a) => a.step_after(backward),
+            Adam::Libtorch(o) => {
+                o.zero_grad();
+                let r = backward();
+                o.step();
+                r
+            }
         }
     }
 }

@@ -157,34 +157,68 @@ struct Outputs {
 
 /// A convolution without bias and its batch norm. In a lower precision than the weights'
 /// (bf16 mixed-precision training), the kernel is cast for the convolution, so the gradient
-/// reaches the fp32 weights, and the batch norm keeps fp32 statistics.
+/// reaches the fp32 weights, and the batch norm keeps fp32 statistics. The layers are made by
+/// tch's `conv2d` and `batch_norm2d` (their initialisation and variable names) and kept as their
+/// tensors, so that an encoder can be handed to another thread ([`Encoder::shallow_clone`]).
 #[derive(Debug)]
 struct ConvBn {
-    conv: nn::Conv2D,
-    bn: nn::BatchNorm,
+    kernel: Tensor,
+    bn_weight: Tensor,
+    bn_bias: Tensor,
+    running_mean: Tensor,
+    running_var: Tensor,
     stride: i64,
     padding: i64,
 }
 
 impl ConvBn {
+    /// tch's `BatchNormConfig::default()`, which `nn::batch_norm2d` used.
+    const BN_MOMENTUM: f64 = 0.1;
+    const BN_EPS: f64 = 1e-5;
+
     fn new(p: &nn::Path, cin: i64, cout: i64, k: i64, stride: i64) -> Self {
         let padding = k / 2;
         let cfg = nn::ConvConfig { stride, padding, bias: false, ..Default::default() };
+        let conv = nn::conv2d(p / "conv", cin, cout, k, cfg);
+        let bn = nn::batch_norm2d(p / "bn", cout, Default::default());
+        let affine = |t: Option<Tensor>| t.expect("batch_norm2d's default config is affine");
         ConvBn {
-            conv: nn::conv2d(p / "conv", cin, cout, k, cfg),
-            bn: nn::batch_norm2d(p / "bn", cout, Default::default()),
+            kernel: conv.ws,
+            bn_weight: affine(bn.ws),
+            bn_bias: affine(bn.bs),
+            running_mean: bn.running_mean,
+            running_var: bn.running_var,
             stride,
             padding,
         }
     }
     fn forward(&self, x: &Tensor, train: bool) -> Tensor {
-        let y = if x.kind() == self.conv.ws.kind() {
-            x.apply(&self.conv)
+        let kernel = if x.kind() == self.kernel.kind() {
+            self.kernel.shallow_clone()
         } else {
-            let w = channels_last(&self.conv.ws.to_kind(x.kind()));
-            x.conv2d(&w, None::<Tensor>, [self.stride; 2], [self.padding; 2], [1, 1], 1)
+            channels_last(&self.kernel.to_kind(x.kind()))
         };
-        y.apply_t(&self.bn, train)
+        x.conv2d(&kernel, None::<Tensor>, [self.stride; 2], [self.padding; 2], [1, 1], 1).batch_norm(
+            Some(&self.bn_weight),
+            Some(&self.bn_bias),
+            Some(&self.running_mean),
+            Some(&self.running_var),
+            train,
+            Self::BN_MOMENTUM,
+            Self::BN_EPS,
+            true,
+        )
+    }
+    /// The same layer: its tensors are the same variables.
+    fn shallow_clone(&self) -> Self {
+        ConvBn {
+            kernel: self.kernel.shallow_clone(),
+            bn_weight: self.bn_weight.shallow_clone(),
+            bn_bias: self.bn_bias.shallow_clone(),
+            running_mean: self.running_mean.shallow_clone(),
+            running_var: self.running_var.shallow_clone(),
+            ..*self
+        }
     }
 }
 
@@ -210,11 +244,18 @@ impl Block {
         };
         (y + skip).relu_()
     }
+    fn shallow_clone(&self) -> Self {
+        Block {
+            a: self.a.shallow_clone(),
+            b: self.b.shallow_clone(),
+            down: self.down.as_ref().map(ConvBn::shallow_clone),
+        }
+    }
 }
 
 /// The trunk (ResNet-18 less its last stage) and the spatial-softmax head.
 #[derive(Debug)]
-struct Encoder {
+pub(crate) struct Encoder {
     stem: ConvBn,
     blocks: Vec<Block>,
 }
@@ -235,6 +276,28 @@ impl Encoder {
             y = b.forward(&y, train);
         }
         spatial_softmax(&y)
+    }
+
+    /// The same encoder (the same variables: gradients reach the network's weights), to run on
+    /// another thread.
+    pub(crate) fn shallow_clone(&self) -> Self {
+        Encoder { stem: self.stem.shallow_clone(), blocks: self.blocks.iter().map(Block::shallow_clone).collect() }
+    }
+
+    /// A training or validation batch's frames of one camera, [B, T, 3, H, W] in [0, 1], to
+    /// keypoints [B, T, F]: training steps run on channels-last frames in `precision`, validation
+    /// (`train: false`) in the weights' precision.
+    pub(crate) fn encode_clips(&self, x: &Tensor, image: i64, train: bool, precision: Precision) -> Tensor {
+        let (b, t) = (x.size()[0], x.size()[1]);
+        let x = x.view([b * t, 3, image, image]);
+        // Training steps run on channels-last frames (in fp32 too: 1.2-1.3x the samples per
+        // second of NCHW here, `aquabot bench train`).
+        let x = match (train, precision) {
+            (true, Precision::Bf16) => channels_last(&x.to_kind(Kind::BFloat16)),
+            (true, Precision::Fp32) => channels_last(&x),
+            (true, Precision::Fp32Nchw) | (false, _) => x,
+        };
+        self.forward(&x, train).view([b, t, -1])
     }
 }
 
@@ -419,32 +482,40 @@ impl BcNet {
     /// Returns [B, L, D]: per camera the keypoints of the window's frames (oldest first), then
     /// the normalised proprioception.
     pub fn features(&self, images: &[Tensor], proprio: Option<&Tensor>, train: bool) -> Tensor {
-        let c = &self.config;
-        let h = c.obs_horizon;
-        let feats: Vec<Tensor> = images
+        let keypoints: Vec<Tensor> = images
             .iter()
             .zip(&self.encoders)
-            .map(|(x, enc)| {
-                let (b, t) = (x.size()[0], x.size()[1]);
-                let x = x.view([b * t, 3, c.image, c.image]);
-                // Training steps run on channels-last frames (in fp32 too: 1.2-1.3x the
-                // samples per second of NCHW here, `aquabot bench train`).
-                let x = match (train, self.train_precision) {
-                    (true, Precision::Bf16) => channels_last(&x.to_kind(Kind::BFloat16)),
-                    (true, Precision::Fp32) => channels_last(&x),
-                    (true, Precision::Fp32Nchw) | (false, _) => x,
-                };
-                let f = enc.forward(&x, train).view([b, t, -1]);
+            .map(|(x, enc)| enc.encode_clips(x, self.config.image, train, self.train_precision))
+            .collect();
+        self.observations(&keypoints, proprio)
+    }
+
+    /// [`BcNet::features`] from each camera's keypoints of the clips' frames ([B, T, F] each).
+    pub(crate) fn observations(&self, keypoints: &[Tensor], proprio: Option<&Tensor>) -> Tensor {
+        let h = self.config.obs_horizon;
+        let windows: Vec<Tensor> = keypoints
+            .iter()
+            .map(|f| {
+                let (b, t) = (f.size()[0], f.size()[1]);
                 // [B, T, F] -> windows [B, L, F, H] -> oldest frame first, [B, L, H * F].
                 f.unfold(1, h, 1).permute([0, 1, 3, 2]).reshape([b, t - h + 1, -1])
             })
             .collect();
-        let mut z = Tensor::cat(&feats, 2);
+        let mut z = Tensor::cat(&windows, 2);
         let (b, l) = (z.size()[0], z.size()[1]);
         if let Some(p) = self.proprio_input(proprio, &[b, l]) {
             z = Tensor::cat(&[z, p], 2);
         }
         z
+    }
+
+    /// The encoders (one per camera), for [`crate::cameras`].
+    pub(crate) fn encoders(&self) -> &[Encoder] {
+        &self.encoders
+    }
+
+    pub(crate) fn training_precision(&self) -> Precision {
+        self.train_precision
     }
 
     fn index(&self, components: &[i64], dev: Device) -> Tensor {
@@ -521,8 +592,12 @@ impl BcNet {
     /// on the buttons (ACT adds its KL term); diffusion: the DDPM noise-prediction loss plus the
     /// buttons' cross-entropy.
     pub fn loss(&self, images: &[Tensor], proprio: Option<&Tensor>, targets: &Tensor, train: bool) -> Tensor {
+        self.decoder_loss(&self.features(images, proprio, train), targets, train)
+    }
+
+    /// [`BcNet::loss`] from the observation features ([`BcNet::features`]).
+    pub(crate) fn decoder_loss(&self, z: &Tensor, targets: &Tensor, train: bool) -> Tensor {
         let c = &self.config;
-        let z = self.features(images, proprio, train);
         let (b, l, d) = z.size3().unwrap_or((1, 1, 1));
         let z = z.view([b * l, d]);
         let targets = targets.view([b * l, c.action_horizon, c.action_dim]);
@@ -1024,5 +1099,79 @@ mod tests {
                 assert!(!w.requires_grad() || w.grad().defined(), "{decoder:?}: {name} got no gradient");
             }
         }
+    }
+
+    /// Each camera's encoder on a thread of its own takes the one thread's step: from the same
+    /// weights, every decoder gets the same loss, the same gradient of every weight and the same
+    /// batch-norm statistics, and without gradients the same validation loss. libtorch's thread
+    /// count is given back afterwards.
+    #[test]
+    fn camera_threads_step_as_one_thread_does() {
+        // At least two intra-op threads on this test's thread, whatever the host (their count
+        // is kept per thread), so that there are threads to share out.
+        tch::set_num_threads(tch::get_num_threads().max(2));
+        let before = tch::get_num_threads();
+        for decoder in [Decoder::Mlp, Decoder::Diffusion, Decoder::Act] {
+            let mut one = BcNet::new(small(decoder), Device::Cpu);
+            one.set_action_stats(&[0.1; 8], &[0.5; 8]);
+            one.set_proprio_stats(&[1.0, 1.0], &[0.6, 0.6]);
+            one.set_training_precision(Precision::Fp32);
+            let mut two = twin(&one);
+            two.set_training_precision(Precision::Fp32);
+            let threads = crate::cameras::CameraThreads::new(&two).expect("two cameras on two threads get one each");
+            let (imgs, proprio, target) = batch(&one, 8, 3);
+            let p = Some(&proprio);
+            // The diffusion and ACT decoders draw noise: the same draws for both.
+            tch::manual_seed(5);
+            let serial = one.loss(&imgs, p, &target, true);
+            serial.backward();
+            tch::manual_seed(5);
+            let threaded = threads.loss_backward(&two, &imgs, p, &target);
+            let (a, b) = (serial.double_value(&[]), threaded.double_value(&[]));
+            assert!((a - b).abs() <= 1e-5 * a.abs(), "{decoder:?}: loss {a} on one thread, {b} on the cameras'");
+            let vars = two.vs.variables();
+            for (name, w) in one.vs.variables() {
+                let other = &vars[&name];
+                let (x, y) = if w.requires_grad() {
+                    (w.grad(), other.grad())
+                } else {
+                    (w.shallow_clone(), other.shallow_clone())
+                };
+                assert!(y.defined(), "{decoder:?}: {name} got no gradient on the cameras' threads");
+                let scale = x.abs().max().double_value(&[]);
+                let diff = (&x - &y).abs().max().double_value(&[]);
+                // Reductions may add up in another order on one intra-op thread than on two.
+                assert!(diff <= 1e-6 + 1e-4 * scale, "{decoder:?}: {name} differs by {diff} (of {scale})");
+            }
+            tch::manual_seed(6);
+            let a = tch::no_grad(|| one.loss(&imgs, p, &target, false)).double_value(&[]);
+            tch::manual_seed(6);
+            let b = threads.loss(&two, &imgs, p, &target, false).double_value(&[]);
+            assert!((a - b).abs() <= 1e-5 * a.abs(), "{decoder:?}: validation loss {a} against {b}");
+            drop(threads);
+            assert_eq!(tch::get_num_threads(), before, "the intra-op threads given back");
+        }
+    }
+
+    /// A failure on a camera's thread (here frames of the wrong size) panics the caller with
+    /// what went wrong and where, and the threads still end and give the cores back.
+    #[test]
+    fn a_failure_on_a_cameras_thread_reaches_the_caller() {
+        tch::set_num_threads(tch::get_num_threads().max(2));
+        let before = tch::get_num_threads();
+        let mut net = BcNet::new(small(Decoder::Mlp), Device::Cpu);
+        net.set_training_precision(Precision::Fp32);
+        let threads = crate::cameras::CameraThreads::new(&net).expect("two cameras on two threads get one each");
+        let (mut imgs, proprio, target) = batch(&net, 4, 3);
+        imgs[1] = imgs[1].narrow(4, 0, 16);
+        let caught = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            let _ = threads.loss_backward(&net, &imgs, Some(&proprio), &target);
+        }));
+        let message = caught.expect_err("frames of the wrong size fail");
+        let message = message.downcast_ref::<String>().cloned().unwrap_or_default();
+        assert!(message.starts_with("camera 1's encoder: "), "{message}");
+        assert!(message.contains("shape"), "libtorch's reason: {message}");
+        drop(threads);
+        assert_eq!(tch::get_num_threads(), before);
     }
 }

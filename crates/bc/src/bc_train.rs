@@ -15,6 +15,7 @@ use std::path::Path;
 use tch::{Kind, Tensor};
 
 use super::bc::{image_input, BcConfig, BcError, BcNet, Precision};
+use super::cameras::CameraThreads;
 use super::frame_cache::FrameCache;
 use aquabot_store::demos::DemoStore;
 use aquabot_types::rng::Rng;
@@ -37,6 +38,9 @@ pub struct TrainConfig {
     pub init: Option<std::path::PathBuf>,
     /// The encoders' arithmetic in training steps (validation is fp32).
     pub precision: Precision,
+    /// Each camera's encoder on a thread of its own where that pays ([`CameraThreads`]); off,
+    /// every operation is split across the cores.
+    pub camera_threads: bool,
 }
 
 impl TrainConfig {
@@ -69,6 +73,7 @@ impl TrainConfig {
             window: t.window as usize,
             init: None,
             precision: Precision::auto(BcNet::default_device()),
+            camera_threads: true,
         }
     }
 }
@@ -146,6 +151,8 @@ pub struct StepTimes {
     /// Samples per batch and frames the encoders ran per batch.
     pub samples: usize,
     pub images: usize,
+    /// Whether the encoders ran on threads of their own ([`CameraThreads`]).
+    pub camera_threads: bool,
 }
 
 /// Runs `steps` training steps of `cfg` on `ds` (after `warmup` untimed ones) exactly as
@@ -159,12 +166,14 @@ pub fn time_steps(ds: &Dataset, cfg: &TrainConfig, warmup: usize, steps: usize) 
     net.set_proprio_stats(&ds.proprio_mean, &ds.proprio_std);
     net.set_training_precision(cfg.precision);
     let mut opt = net.optimizer(cfg.lr)?;
+    let threads = if cfg.camera_threads { CameraThreads::new(&net) } else { None };
     let window = cfg.window.max(1) as i64;
     let clips_per_batch = (cfg.batch / window as usize).max(1);
     let all = clips(ds, 0..ds.episodes.len(), window, 0);
     let mut times = StepTimes {
         samples: clips_per_batch * window as usize,
         images: clips_per_batch * (window + cfg.net.obs_horizon - 1) as usize * cfg.net.cameras as usize,
+        camera_threads: threads.is_some(),
         ..Default::default()
     };
     for k in 0..warmup + steps {
@@ -173,8 +182,7 @@ pub fn time_steps(ds: &Dataset, cfg: &TrainConfig, warmup: usize, steps: usize) 
         let b = batch(ds, &chunk, &cfg.net, window, true, &mut rng).into_device(device);
         let data = t.elapsed().as_secs_f64();
         let t = std::time::Instant::now();
-        let loss = b.loss(&net, true);
-        opt.backward_step(&loss);
+        let loss = opt.step_after(|| b.loss_backward(&net, threads.as_ref()));
         std::hint::black_box(loss.double_value(&[]));
         if k >= warmup {
             times.data_s.push(data);
@@ -379,6 +387,25 @@ impl Batch {
     fn loss(&self, net: &BcNet, train: bool) -> Tensor {
         net.loss(&self.images, Some(&self.proprio), &self.targets, train)
     }
+    /// A training step's loss, back-propagated into the weights' gradients (the encoders on
+    /// their threads where there are any).
+    fn loss_backward(&self, net: &BcNet, threads: Option<&CameraThreads>) -> Tensor {
+        match threads {
+            Some(t) => t.loss_backward(net, &self.images, Some(&self.proprio), &self.targets),
+            None => {
+                let loss = self.loss(net, true);
+                loss.backward();
+                loss
+            }
+        }
+    }
+    /// The validation loss, without gradients.
+    fn validation_loss(&self, net: &BcNet, threads: Option<&CameraThreads>) -> Tensor {
+        match threads {
+            Some(t) => t.loss(net, &self.images, Some(&self.proprio), &self.targets, false),
+            None => tch::no_grad(|| self.loss(net, false)),
+        }
+    }
 }
 
 /// A batch of clips, each `window` consecutive samples from `(episode, first sample)`. Indices
@@ -485,6 +512,7 @@ pub fn train(
     }));
     net.set_training_precision(cfg.precision);
     let mut opt = net.optimizer(cfg.lr)?;
+    let threads = if cfg.camera_threads { CameraThreads::new(&net) } else { None };
     let window = cfg.window.max(1) as i64;
     let clips_per_batch = (cfg.batch / window as usize).max(1);
     let n_val = ((ds.episodes.len() as f64 * cfg.validation).ceil() as usize).clamp(1, ds.episodes.len() - 1);
@@ -510,21 +538,19 @@ pub fn train(
         let mut count = 0;
         for chunk in train_clips.chunks(clips_per_batch).take(steps_per_epoch) {
             opt.set_lr(cosine_lr(cfg.lr, step, warmup, total_steps));
-            let loss = batch(ds, chunk, &cfg.net, window, true, &mut rng).into_device(device).loss(&net, true);
-            opt.backward_step(&loss);
+            let b = batch(ds, chunk, &cfg.net, window, true, &mut rng).into_device(device);
+            let loss = opt.step_after(|| b.loss_backward(&net, threads.as_ref()));
             total += loss.double_value(&[]);
             count += 1;
             step += 1;
         }
         let mut vtotal = 0.0;
         let mut vcount = 0;
-        tch::no_grad(|| {
-            for chunk in val_clips.chunks(clips_per_batch) {
-                let b = batch(ds, chunk, &cfg.net, window, false, &mut rng).into_device(device);
-                vtotal += b.loss(&net, false).double_value(&[]) * chunk.len() as f64;
-                vcount += chunk.len();
-            }
-        });
+        for chunk in val_clips.chunks(clips_per_batch) {
+            let b = batch(ds, chunk, &cfg.net, window, false, &mut rng).into_device(device);
+            vtotal += b.validation_loss(&net, threads.as_ref()).double_value(&[]) * chunk.len() as f64;
+            vcount += chunk.len();
+        }
         let r = EpochReport {
             epoch,
             train_loss: total / count.max(1) as f64,

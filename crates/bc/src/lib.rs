@@ -1,7 +1,7 @@
 //! Behaviour cloning on libtorch (tch): the BC network ([`bc`]) with its decoders (the paper's MLP,
 //! [`diffusion`] and [`act`]), its training on demonstration datasets ([`bc_train`], with the
 //! decoded frames kept beside a dataset, [`frame_cache`], and Adam over all the weights at once,
-//! [`adam`]), and trash sorting's image classifier ([`classifier`]).
+//! [`adam`], with each camera's encoder on a thread of its own, [`cameras`]), and trash sorting's image classifier ([`classifier`]).
 //!
 //! The only crate of ours that links libtorch, with the engine's policies that run its models.
 //! It reads datasets from the store's demonstration files and never talks to a robot.
@@ -10,6 +10,7 @@ pub mod act;
 pub mod adam;
 pub mod bc;
 pub mod bc_train;
+pub mod cameras;
 pub mod classifier;
 pub mod diffusion;
 pub mod frame_cache;

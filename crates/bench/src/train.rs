@@ -15,6 +15,8 @@ pub struct TrainFigures {
     pub decoder: &'static str,
     /// The encoders' arithmetic (`fp32`, or `bf16` mixed precision).
     pub precision: &'static str,
+    /// Whether each camera's encoder ran on a thread of its own (`aquabot_bc::cameras`).
+    pub camera_threads: bool,
     pub action_horizon: i64,
     /// Samples (one per 10 Hz frame and its action chunk) per second of forward, backward and
     /// update; the batch's making not counted.
@@ -50,20 +52,21 @@ pub fn reference_gflops() -> f64 {
 }
 
 /// The figures of `decoder` at the CPU default (`base`: the grasping task's network), at `batch`
-/// samples in clips of `window`, with the encoders in each of `precisions`: `steps` timed steps
+/// samples in clips of `window`, in each of `variants` (the encoders' precision, and whether
+/// each camera's encoder runs on a thread of its own where that pays): `steps` timed steps
 /// each, taken in four alternating rounds (each after two untimed steps), so that a change of the
 /// host's speed falls on all of them alike.
 pub fn throughput(
     base: &BcConfig,
     decoder: Decoder,
-    precisions: &[Precision],
+    variants: &[(Precision, bool)],
     batch: usize,
     window: usize,
     steps: usize,
 ) -> Result<Vec<TrainFigures>, BenchError> {
     let net = crate::policy::with_decoder(base.clone(), decoder, false);
     let ds = Dataset::synthetic(&net, 4, 120, 1);
-    let cfg = |precision| TrainConfig {
+    let cfg = |(precision, camera_threads): (Precision, bool)| TrainConfig {
         net: net.clone(),
         epochs: 1,
         batch,
@@ -74,13 +77,14 @@ pub fn throughput(
         window,
         init: None,
         precision,
+        camera_threads,
     };
     const ROUNDS: usize = 4;
-    let mut times: Vec<Option<StepTimes>> = precisions.iter().map(|_| None).collect();
+    let mut times: Vec<Option<StepTimes>> = variants.iter().map(|_| None).collect();
     for round in 0..ROUNDS {
         let n = steps / ROUNDS + usize::from(round < steps % ROUNDS);
-        for (p, acc) in precisions.iter().zip(&mut times) {
-            let t = time_steps(&ds, &cfg(*p), 2, n.max(1)).map_err(|e| BenchError::Setup(e.to_string()))?;
+        for (v, acc) in variants.iter().zip(&mut times) {
+            let t = time_steps(&ds, &cfg(*v), 2, n.max(1)).map_err(|e| BenchError::Setup(e.to_string()))?;
             match acc {
                 Some(a) => {
                     a.step_s.extend(t.step_s);
@@ -90,14 +94,15 @@ pub fn throughput(
             }
         }
     }
-    Ok(precisions
+    Ok(variants
         .iter()
         .zip(times.into_iter().flatten())
-        .map(|(p, t)| {
+        .map(|((p, threads), t)| {
             let (step, data) = (median(&t.step_s), median(&t.data_s));
             TrainFigures {
                 decoder: decoder.name(),
                 precision: p.name(),
+                camera_threads: *threads && t.camera_threads,
                 action_horizon: net.action_horizon,
                 samples_per_s: t.samples as f64 / step,
                 images_per_s: t.images as f64 / step,
