@@ -598,6 +598,13 @@ fn bench_train_reports_each_decoders_throughput_beside_a_reference() {
     let by_hand = v["decoders"]["mlp"]["samples_per_s"].as_f64().unwrap_or(0.0)
         / v["mlp_fp32_nchw"]["samples_per_s"].as_f64().unwrap_or(f64::NAN);
     assert!(ratio > 0.0 && (ratio - by_hand).abs() < 1e-9 * by_hand, "{v}");
+    // Each camera's encoder on a thread of its own where there is a core per camera, and the
+    // MLP with the operations split across the cores beside it.
+    let own = v["threads"].as_i64().unwrap_or(0) >= 2;
+    assert_eq!(v["decoders"]["mlp"]["camera_threads"], own, "{v}");
+    assert_eq!(v["mlp_shared_threads"]["camera_threads"], false, "{v}");
+    assert_eq!(v["mlp_shared_threads"]["precision"], v["precision"], "{v}");
+    assert_eq!(v["mlp_fp32_nchw"]["camera_threads"], false, "{v}");
     let host = aquabot().args(["bench", "host", "--json"]).output().unwrap();
     assert!(host.status.success(), "{}", String::from_utf8_lossy(&host.stderr));
     let h: serde_json::Value = serde_json::from_slice(&host.stdout).unwrap();
