@@ -87,8 +87,10 @@ impl Worker {
 
 /// How long a thread spins on its channel before it sleeps: longer than the calling thread's
 /// work between two jobs (the batch's making, the decoder, the update: a few milliseconds at
-/// batch 32). A sleeping thread's wake-up costs a virtual machine's idle core tens of
-/// microseconds to milliseconds, several times a step; libgomp spins before it sleeps too.
+/// batch 32), as libgomp spins before it sleeps. With a plain blocking receive, which wakes a
+/// sleeping thread several times a step, `aquabot bench train` on a slow hour of this 2-core
+/// virtual machine gave 1.00x and 0.85x the shared threads' samples per second; spinning, a
+/// median of 1.11x over nine runs.
 const SPIN: std::time::Duration = std::time::Duration::from_millis(10);
 
 /// The next message, spinning for up to [`SPIN`] before sleeping; None once the sender is gone.
@@ -125,9 +127,11 @@ pub struct CameraThreads {
 }
 
 impl CameraThreads {
-    /// Threads for `net`'s encoders, where they pay: on the CPU, with at least two cameras and at
-    /// least as many cores as cameras, in channels-last training (`fp32_nchw`, the baseline that
-    /// `aquabot bench train` keeps, stays as it was). None otherwise.
+    /// Threads for `net`'s encoders: on the CPU, with at least two cameras and at least as many
+    /// intra-op threads as cameras, in channels-last training (`fp32_nchw`, the baseline that
+    /// `aquabot bench train` keeps, stays as it was). None otherwise. Measured on two cores only
+    /// (about 1.1x the samples per second of the shared threads); with more cores each camera
+    /// gets an equal share of them.
     pub fn new(net: &BcNet) -> Option<CameraThreads> {
         let cameras = net.encoders().len();
         let threads = tch::get_num_threads();
