@@ -214,8 +214,9 @@ pub fn bench_train(task: &Path, steps: usize, batch: usize, json: bool) -> CliRe
     let mut rows = Vec::new();
     let (mut mlp_fp32, mut mlp_nchw, mut mlp_shared) = (None, None, None);
     for d in [Decoder::Mlp, Decoder::Diffusion, Decoder::Act] {
-        // The MLP also with every operation split across the cores instead of an encoder's
-        // thread per camera, last, and in fp32 where the default is bf16.
+        // The MLP also in fp32 on NCHW frames with the operations split across the cores (the
+        // default before #24), in today's precision with the operations split, and in fp32
+        // where the default is bf16: in that order, as the rows are read back below.
         let mut variants = vec![(precision, true)];
         if d == Decoder::Mlp {
             variants.extend([(Precision::Fp32Nchw, false), (precision, false)]);

@@ -1146,7 +1146,7 @@ mod tests {
             tch::manual_seed(6);
             let a = tch::no_grad(|| one.loss(&imgs, p, &target, false)).double_value(&[]);
             tch::manual_seed(6);
-            let b = threads.loss(&two, &imgs, p, &target, false).double_value(&[]);
+            let b = threads.validation_loss(&two, &imgs, p, &target).double_value(&[]);
             assert!((a - b).abs() <= 1e-5 * a.abs(), "{decoder:?}: validation loss {a} against {b}");
             drop(threads);
             assert_eq!(tch::get_num_threads(), before, "the intra-op threads given back");

@@ -402,7 +402,7 @@ impl Batch {
     /// The validation loss, without gradients.
     fn validation_loss(&self, net: &BcNet, threads: Option<&CameraThreads>) -> Tensor {
         match threads {
-            Some(t) => t.loss(net, &self.images, Some(&self.proprio), &self.targets, false),
+            Some(t) => t.validation_loss(net, &self.images, Some(&self.proprio), &self.targets),
             None => tch::no_grad(|| self.loss(net, false)),
         }
     }

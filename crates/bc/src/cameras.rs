@@ -181,17 +181,16 @@ impl CameraThreads {
         loss.detach()
     }
 
-    /// [`BcNet::loss`] without gradients (validation).
-    pub fn loss(
+    /// [`BcNet::loss`] in evaluation, without gradients (validation).
+    pub fn validation_loss(
         &self,
         net: &BcNet,
         images: &[Tensor],
         proprio: Option<&Tensor>,
         targets: &Tensor,
-        train: bool,
     ) -> Tensor {
-        let keypoints = self.keypoints(net, images, train, false);
-        tch::no_grad(|| net.decoder_loss(&net.observations(&keypoints, proprio), targets, train))
+        let keypoints = self.keypoints(net, images, false, false);
+        tch::no_grad(|| net.decoder_loss(&net.observations(&keypoints, proprio), targets, false))
     }
 }
 

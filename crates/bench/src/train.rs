@@ -97,12 +97,12 @@ pub fn throughput(
     Ok(variants
         .iter()
         .zip(times.into_iter().flatten())
-        .map(|((p, threads), t)| {
+        .map(|((p, _), t)| {
             let (step, data) = (median(&t.step_s), median(&t.data_s));
             TrainFigures {
                 decoder: decoder.name(),
                 precision: p.name(),
-                camera_threads: *threads && t.camera_threads,
+                camera_threads: t.camera_threads,
                 action_horizon: net.action_horizon,
                 samples_per_s: t.samples as f64 / step,
                 images_per_s: t.images as f64 / step,
