@@ -251,6 +251,41 @@ fn a_policy_trained_on_demos_runs_in_episodes_and_campaigns() {
         .block_on(aquabot_engine::workflows::demos::replay(&loaded, sim_robots().as_ref(), e.seed, &e.source, &steps))
         .unwrap();
     assert!(dev < 0.15 && success == e.success, "the replay of {} drifted {dev:.3} m", e.source);
+    // The expert on the same scene gets its objects dealt in turn: each episode names the object
+    // dealt to it (the first 18 hold no object twice) and is recorded in that object's scene.
+    let dealt_db = dir.path().join("dealt.db");
+    let out = aquabot()
+        .args(["demos", "collect", "--task"])
+        .arg(&sorting)
+        .args(["--episodes", "3", "--seed", "11", "--out"])
+        .arg(&dealt_db)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let dealt_eps = rt().block_on(async {
+        let store = DemoStore::open(&dealt_db, false).await.unwrap();
+        let eps = store.episodes().await.unwrap();
+        store.close().await;
+        eps
+    });
+    assert!(dealt_eps.len() >= 2, "the expert grasps most of sorting's objects: {dealt_eps:?}");
+    let deal = aquabot_engine::workflows::focus::Deal::new(&spec, 11).unwrap();
+    let mut dealt: Vec<&str> = Vec::new();
+    for e in &dealt_eps {
+        let k = (0..3).find(|&k| aquabot_types::rng::trial_seed(11, k) == e.seed).expect("one of the 3 seeds");
+        let object = aquabot_engine::workflows::demos::source_object(&e.source);
+        assert_eq!(object, Some(deal.object(k as u32)), "{}", e.source);
+        assert!(e.source.starts_with("scripted_expert object="), "{}", e.source);
+        let scene = aquabot_engine::workflows::demos::recorded_scene(&spec, &e.source).unwrap().scene;
+        assert_eq!(
+            Some(aquabot_sim::world::World::new(&scene, e.seed, None).unwrap().objects[0].name.as_str()),
+            object
+        );
+        dealt.extend(object);
+    }
+    dealt.sort();
+    dealt.dedup();
+    assert_eq!(dealt.len(), dealt_eps.len(), "no object twice in a run: {dealt:?}");
     // A scene that holds every object has nothing to draw: refused before the first episode.
     let (code, _, err) = focused(&task);
     assert!(code == Some(2) && err.contains("spawn: one_of"), "{err}");

@@ -904,6 +904,10 @@ pub struct TrainArgs {
     /// cameras, a core each), `shared` splits every operation across all the cores.
     #[arg(long, default_value = "camera", value_parser = ["camera", "shared"])]
     pub threads: String,
+    /// Validate and keep an exponential moving average of the weights (Diffusion Policy's
+    /// schedule: power 0.75, at most 0.9999) instead of the weights as trained.
+    #[arg(long)]
+    pub ema: bool,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Cap the optimiser steps per epoch (quick runs).

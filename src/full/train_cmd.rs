@@ -44,6 +44,7 @@ pub fn train(args: TrainArgs) -> CliResult {
         _ => {}
     }
     cfg.camera_threads = args.threads == "camera";
+    cfg.ema = args.ema.then(aquabot_bc::adam::Ema::diffusion_policy);
     let out =
         args.out.unwrap_or_else(|| PathBuf::from("runs/checkpoints").join(format!("{}.safetensors", task.spec.name)));
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {

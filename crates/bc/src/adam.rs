@@ -27,6 +27,31 @@ pub struct FlatAdam {
     beta2: f64,
     eps: f64,
     steps: i32,
+    /// An exponential moving average of the weights ([`FlatAdam::with_ema`]), updated after each
+    /// step, with the steps it has averaged.
+    ema: Option<(Tensor, Ema)>,
+}
+
+/// The averaging schedule of Diffusion Policy's `EMAModel` (Chi et al. 2023): after `n` steps
+/// the average keeps `1 - (1 + n)^-power` of itself (0 at first, so it starts as the weights),
+/// at most `max`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ema {
+    pub power: f64,
+    pub max: f64,
+    pub steps: u64,
+}
+
+impl Ema {
+    /// Diffusion Policy's settings: power 0.75, at most 0.9999.
+    pub fn diffusion_policy() -> Self {
+        Ema { power: 0.75, max: 0.9999, steps: 0 }
+    }
+
+    /// The share of the old average kept at the next update.
+    pub fn decay(&self) -> f64 {
+        (1.0 - (1.0 + self.steps as f64).powf(-self.power)).clamp(0.0, self.max)
+    }
 }
 
 impl FlatAdam {
@@ -64,7 +89,31 @@ impl FlatAdam {
             beta2: 0.999,
             eps: 1e-8,
             steps: 0,
+            ema: None,
         }
+    }
+
+    /// Keeps an exponential moving average of the weights as well ([`Ema`]), from the weights
+    /// as they are now.
+    pub fn with_ema(mut self, ema: Ema) -> Self {
+        self.ema = Some((tch::no_grad(|| self.weights.copy()), ema));
+        self
+    }
+
+    /// Runs `f` with the averaged weights in the network's variables (the weights as trained
+    /// are put back afterwards); without an average, with the weights as they are.
+    pub fn with_averaged_weights<R>(&mut self, f: impl FnOnce() -> R) -> R {
+        let Some((avg, _)) = &self.ema else { return f() };
+        let trained = tch::no_grad(|| {
+            let trained = self.weights.copy();
+            let _ = self.weights.copy_(avg);
+            trained
+        });
+        let r = f();
+        tch::no_grad(|| {
+            let _ = self.weights.copy_(&trained);
+        });
+        r
     }
 
     pub fn set_lr(&mut self, lr: f64) {
@@ -132,6 +181,11 @@ impl FlatAdam {
         let mut denom = self.exp_avg_sq.sqrt();
         let _ = denom.g_div_scalar_(bias2.sqrt()).g_add_scalar_(self.eps);
         let _ = self.weights.addcdiv_(&(&self.exp_avg * (-self.lr / bias1)), &denom);
+        if let Some((avg, ema)) = &mut self.ema {
+            // avg <- d avg + (1 - d) w
+            let _ = avg.lerp_(&self.weights, 1.0 - ema.decay());
+            ema.steps += 1;
+        }
     }
 }
 
@@ -153,6 +207,15 @@ impl Adam {
     /// Back-propagates `loss` and takes one step.
     pub fn backward_step(&mut self, loss: &Tensor) {
         self.step_after(|| loss.backward())
+    }
+
+    /// [`FlatAdam::with_averaged_weights`]; libtorch's Adam keeps no average, so `f` sees the
+    /// weights as trained.
+    pub fn with_averaged_weights<R>(&mut self, f: impl FnOnce() -> R) -> R {
+        match self {
+            Adam::Flat(a) => a.with_averaged_weights(f),
+            Adam::Libtorch(_) => f(),
+        }
     }
 
     /// Runs `backward` (which back-propagates a loss into the weights' gradients) on zeroed

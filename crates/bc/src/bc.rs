@@ -30,6 +30,8 @@ pub enum BcError {
     Checkpoint { path: String, message: String },
     #[error("dataset: {0}")]
     Dataset(String),
+    #[error("training settings: {0}")]
+    Settings(String),
 }
 
 /// What to say of a checkpoint that safetensors cannot read (cut short, bits flipped, or another
@@ -1099,6 +1101,45 @@ mod tests {
                 assert!(!w.requires_grad() || w.grad().defined(), "{decoder:?}: {name} got no gradient");
             }
         }
+    }
+
+    /// The moving average follows Diffusion Policy's schedule over every step's weights; the
+    /// network sees it only inside `with_averaged_weights`, and trains on from its own weights.
+    #[test]
+    fn flat_adam_averages_the_weights_it_steps() {
+        use crate::adam::Ema;
+        let mut net = BcNet::new(small(Decoder::Mlp), Device::Cpu);
+        net.set_action_stats(&[0.1; 8], &[0.5; 8]);
+        net.set_training_precision(Precision::Fp32);
+        let mut opt = FlatAdam::new(&net.vs, 1e-2).with_ema(Ema::diffusion_policy());
+        let (imgs, proprio, target) = batch(&net, 8, 1);
+        let watched = |net: &BcNet| -> Vec<Tensor> {
+            let vars = net.vs.variables();
+            ["encoder0.stem.conv.weight", "mlp.l2.weight"].iter().map(|n| vars[*n].copy()).collect()
+        };
+        let mut expected = watched(&net);
+        let mut schedule = Ema::diffusion_policy();
+        for _ in 0..10 {
+            opt.backward_step(&net.loss(&imgs, Some(&proprio), &target, true));
+            let d = schedule.decay();
+            schedule.steps += 1;
+            for (e, w) in expected.iter_mut().zip(watched(&net)) {
+                *e = &*e * d + w * (1.0 - d);
+            }
+        }
+        let trained = watched(&net);
+        let seen = opt.with_averaged_weights(|| watched(&net));
+        for ((s, e), t) in seen.iter().zip(&expected).zip(&trained) {
+            let diff = (s - e).abs().max().double_value(&[]);
+            assert!(diff < 1e-6, "the average is off by {diff}");
+            let apart = (s - t).abs().max().double_value(&[]);
+            assert!(apart > 1e-4, "the average differs from the trained weights ({apart})");
+        }
+        for (w, t) in watched(&net).iter().zip(&trained) {
+            assert_eq!((w - t).abs().max().double_value(&[]), 0.0, "the trained weights are put back");
+        }
+        // Adam itself is untouched by the average: it steps on from the trained weights.
+        opt.backward_step(&net.loss(&imgs, Some(&proprio), &target, true));
     }
 
     /// Each camera's encoder on a thread of its own takes the one thread's step: from the same

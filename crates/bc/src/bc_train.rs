@@ -14,6 +14,7 @@ use std::path::Path;
 
 use tch::{Kind, Tensor};
 
+use super::adam::{Adam, Ema};
 use super::bc::{image_input, BcConfig, BcError, BcNet, Precision};
 use super::cameras::CameraThreads;
 use super::frame_cache::FrameCache;
@@ -41,6 +42,9 @@ pub struct TrainConfig {
     /// Each camera's encoder on a thread of its own where that pays ([`CameraThreads`]); off,
     /// every operation is split across the cores.
     pub camera_threads: bool,
+    /// Validate and keep an exponential moving average of the weights ([`Ema`]) instead of the
+    /// weights as trained. Needs the flat optimiser (not [`Precision::Fp32Nchw`]).
+    pub ema: Option<Ema>,
 }
 
 impl TrainConfig {
@@ -74,6 +78,7 @@ impl TrainConfig {
             init: None,
             precision: Precision::auto(BcNet::default_device()),
             camera_threads: true,
+            ema: None,
         }
     }
 }
@@ -155,6 +160,18 @@ pub struct StepTimes {
     pub camera_threads: bool,
 }
 
+/// The network's optimiser at `cfg`'s learning rate, keeping `cfg`'s moving average of the
+/// weights when it asks for one.
+fn optimizer(net: &BcNet, cfg: &TrainConfig) -> Result<Adam, BcError> {
+    match (net.optimizer(cfg.lr)?, cfg.ema) {
+        (opt, None) => Ok(opt),
+        (Adam::Flat(flat), Some(ema)) => Ok(Adam::Flat(flat.with_ema(ema))),
+        (Adam::Libtorch(_), Some(_)) => {
+            Err(BcError::Settings("a moving average of the weights needs the flat optimiser, not fp32_nchw".into()))
+        }
+    }
+}
+
 /// Runs `steps` training steps of `cfg` on `ds` (after `warmup` untimed ones) exactly as
 /// [`train`] does, timing the batch's making apart from the forward, backward and update.
 pub fn time_steps(ds: &Dataset, cfg: &TrainConfig, warmup: usize, steps: usize) -> Result<StepTimes, BcError> {
@@ -165,7 +182,7 @@ pub fn time_steps(ds: &Dataset, cfg: &TrainConfig, warmup: usize, steps: usize) 
     net.set_action_stats(&ds.mean, &ds.std);
     net.set_proprio_stats(&ds.proprio_mean, &ds.proprio_std);
     net.set_training_precision(cfg.precision);
-    let mut opt = net.optimizer(cfg.lr)?;
+    let mut opt = optimizer(&net, cfg)?;
     let threads = if cfg.camera_threads { CameraThreads::new(&net) } else { None };
     let window = cfg.window.max(1) as i64;
     let clips_per_batch = (cfg.batch / window as usize).max(1);
@@ -511,7 +528,7 @@ pub fn train(
         "precision": cfg.precision.name(),
     }));
     net.set_training_precision(cfg.precision);
-    let mut opt = net.optimizer(cfg.lr)?;
+    let mut opt = optimizer(&net, cfg)?;
     let threads = if cfg.camera_threads { CameraThreads::new(&net) } else { None };
     let window = cfg.window.max(1) as i64;
     let clips_per_batch = (cfg.batch / window as usize).max(1);
@@ -544,22 +561,23 @@ pub fn train(
             count += 1;
             step += 1;
         }
-        let mut vtotal = 0.0;
-        let mut vcount = 0;
-        for chunk in val_clips.chunks(clips_per_batch) {
-            let b = batch(ds, chunk, &cfg.net, window, false, &mut rng).into_device(device);
-            vtotal += b.validation_loss(&net, threads.as_ref()).double_value(&[]) * chunk.len() as f64;
-            vcount += chunk.len();
-        }
-        let r = EpochReport {
-            epoch,
-            train_loss: total / count.max(1) as f64,
-            validation_loss: vtotal / vcount.max(1) as f64,
-        };
-        if r.validation_loss < best {
-            best = r.validation_loss;
-            net.save(out)?;
-        }
+        // Validated, and kept when best, with the averaged weights when there are any.
+        let validation_loss = opt.with_averaged_weights(|| -> Result<f64, BcError> {
+            let mut vtotal = 0.0;
+            let mut vcount = 0;
+            for chunk in val_clips.chunks(clips_per_batch) {
+                let b = batch(ds, chunk, &cfg.net, window, false, &mut rng).into_device(device);
+                vtotal += b.validation_loss(&net, threads.as_ref()).double_value(&[]) * chunk.len() as f64;
+                vcount += chunk.len();
+            }
+            let loss = vtotal / vcount.max(1) as f64;
+            if loss < best {
+                best = loss;
+                net.save(out)?;
+            }
+            Ok(loss)
+        })?;
+        let r = EpochReport { epoch, train_loss: total / count.max(1) as f64, validation_loss };
         on_epoch(&r);
         reports.push(r);
     }

@@ -78,6 +78,7 @@ pub fn throughput(
         init: None,
         precision,
         camera_threads,
+        ema: None,
     };
     const ROUNDS: usize = 4;
     let mut times: Vec<Option<StepTimes>> = variants.iter().map(|_| None).collect();

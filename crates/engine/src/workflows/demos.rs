@@ -10,7 +10,7 @@ use std::sync::{Arc, Mutex};
 use crate::core::clock::SimClock;
 use crate::core::policy::{ActionChunk, Needs, Observation, Policy};
 use crate::episode::{run_episode_with, EpisodePlan, EpisodeRecorder, EpisodeResult, PolicyFactory};
-use crate::workflows::focus::FailureFocus;
+use crate::workflows::focus::{Deal, FailureFocus};
 use crate::EngineError;
 use aquabot_robot::{CameraId, Command, Frame, PoseEstimate, Proprioception};
 use aquabot_robot::{Robot, RobotFactory};
@@ -251,11 +251,12 @@ pub fn source_kinds(source: &str) -> Vec<ObjectKind> {
         .unwrap_or_default()
 }
 
-/// How an episode's `source` records the one object a failure-focused collection drew for it.
+/// How an episode's `source` records the one object its collection dealt (a one-of scene) or
+/// drew (failure-focused) for it.
 const OBJECT: &str = " object=";
 
-/// The object a failure-focused DAgger collection (`--focus-failures`) drew for an episode, read
-/// from its `source`.
+/// The one object a collection dealt or drew for an episode (a one-of scene; `--focus-failures`),
+/// read from its `source`.
 pub fn source_object(source: &str) -> Option<&str> {
     source.split_once(OBJECT).and_then(|(_, rest)| rest.split(' ').next()).filter(|n| !n.is_empty())
 }
@@ -270,7 +271,7 @@ fn restrict_object(spec: &mut TaskSpec, name: &str) -> Result<(), EngineError> {
 }
 
 /// The task with the scene an episode's `source` says it was recorded in: only the objects of
-/// its `--kind`s, or only the one object a failure-focused collection drew for it.
+/// its `--kind`s, or only the one object its collection dealt or drew for it.
 pub fn recorded_scene(task: &TaskSpec, source: &str) -> Result<TaskSpec, EngineError> {
     let mut spec = task.clone();
     restrict_kinds(&mut spec, &source_kinds(source))?;
@@ -343,7 +344,9 @@ fn dagger_driver(
 /// Episode k has the seed `trial_seed(seed, k)`; an episode whose seed the dataset already holds
 /// for this task is skipped, so rerunning an interrupted collection completes it without
 /// duplicates. With `kinds` non-empty, scenes hold only the task's objects of those kinds (more
-/// episodes of what a policy fails on); the episode's `source` says so.
+/// episodes of what a policy fails on); the episode's `source` says so. A scene that holds one of
+/// several objects per episode gets them dealt in turn ([`Deal`]), unless the failures focus
+/// the draw; the episode's `source` names its object.
 #[allow(clippy::too_many_arguments)]
 pub async fn collect(
     task: &Loaded<TaskSpec>,
@@ -371,6 +374,8 @@ pub async fn collect(
         Demonstrator::Dagger { focus_failures: true, .. } => Some(FailureFocus::new(&spec)?),
         _ => None,
     };
+    // Otherwise a one-of scene's objects are dealt in turn, so each gets its share.
+    let deal = if focus.is_some() { None } else { Deal::new(&spec, seed) };
     let label: SharedLabel = Arc::new(Mutex::new(None));
     let dagger_factory = match demonstrator {
         Demonstrator::Expert => None,
@@ -412,7 +417,12 @@ pub async fn collect(
             Demonstrator::Dagger { speed_gains: Some(range), .. } => episode_gains(&spec, episode_seed, range),
             _ => Vec::new(),
         };
-        let (episode_spec, object) = episode_scene(&spec, focus.as_ref(), episode_seed)?;
+        let object = match (&focus, &deal) {
+            (Some(f), _) => Some(f.pick(episode_seed).to_string()),
+            (None, Some(d)) => Some(d.object(k).to_string()),
+            (None, None) => None,
+        };
+        let episode_spec = episode_scene(&spec, object.as_deref())?;
         let world = randomised(&episode_spec, episode_seed);
         let plan = EpisodePlan {
             task: world.as_ref().map_or(&*episode_spec, |w| &w.0),
@@ -442,11 +452,11 @@ pub async fn collect(
         report.frames += rec.frames.len();
         report.steps += rec.steps.len();
         let drawn = world.map_or(String::new(), |w| w.1);
+        let object = object.as_ref().map_or(String::new(), |o| format!("{OBJECT}{o}"));
         let source = match demonstrator {
-            Demonstrator::Expert => format!("{}{only}{drawn}", spec.policy.kind()),
+            Demonstrator::Expert => format!("{}{only}{object}{drawn}", spec.policy.kind()),
             Demonstrator::Dagger { checkpoint, speed_gains, .. } => {
                 let gains = speed_gains.map_or(String::new(), |(lo, hi)| format!("{GAINS}{lo}:{hi}"));
-                let object = object.as_ref().map_or(String::new(), |o| format!("{OBJECT}{o}"));
                 format!("dagger:{}{gains}{only}{object}{drawn}", checkpoint.display())
             }
         };
@@ -468,19 +478,13 @@ async fn stored_outcomes(
     Ok(episodes.filter(|e| e.task_name == name).map(|e| (e.seed, (e.source, e.success))).collect())
 }
 
-/// The task as the episode of `seed` runs it: as it is, or (a failure-focused collection) with
-/// the one object `focus` draws, named beside it.
-fn episode_scene<'s>(
-    spec: &'s TaskSpec,
-    focus: Option<&FailureFocus>,
-    seed: u64,
-) -> Result<(std::borrow::Cow<'s, TaskSpec>, Option<String>), EngineError> {
+/// The task as an episode runs it: as it is, or with only the one `object` dealt or drawn for it.
+fn episode_scene<'s>(spec: &'s TaskSpec, object: Option<&str>) -> Result<std::borrow::Cow<'s, TaskSpec>, EngineError> {
     let mut episode = std::borrow::Cow::Borrowed(spec);
-    let object = focus.map(|f| f.pick(seed).to_string());
-    if let Some(name) = &object {
+    if let Some(name) = object {
         restrict_object(episode.to_mut(), name)?;
     }
-    Ok((episode, object))
+    Ok(episode)
 }
 
 /// Plays recorded actions back by time (each held until the next).

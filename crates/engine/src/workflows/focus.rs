@@ -85,6 +85,40 @@ impl FailureFocus {
     }
 }
 
+/// A one-of scene's objects dealt in turn: each run of as many episodes as there are objects
+/// holds every object once, in an order of its own. Drawn independently per episode, 150
+/// demonstrations of sorting's 18 objects gave the toy ring 4 and the round rock 12; dealt, each
+/// gets 8 or 9.
+#[derive(Clone, Debug)]
+pub struct Deal {
+    names: Vec<String>,
+    seed: u64,
+}
+
+/// The random stream each run's order takes from the collection's seed.
+const DEAL_STREAM: u64 = 0x0064_6561_6c74;
+
+impl Deal {
+    /// The task's objects, when its scene draws one of several per episode; None otherwise.
+    pub fn new(spec: &TaskSpec, seed: u64) -> Option<Self> {
+        (spec.scene.spawn == Spawn::OneOf && spec.scene.objects.len() > 1)
+            .then(|| Deal { names: spec.scene.objects.iter().map(|o| o.name.clone()).collect(), seed })
+    }
+
+    /// The object of episode `k` (the same collection seed and `k`, the same object, so a
+    /// resumed collection deals as the first run did).
+    pub fn object(&self, k: u32) -> &str {
+        let n = self.names.len();
+        let (run, place) = (k as usize / n, k as usize % n);
+        let mut rng = Rng::derive(aquabot_types::rng::trial_seed(self.seed, run as i64), DEAL_STREAM);
+        let mut order: Vec<usize> = (0..n).collect();
+        for i in (1..n).rev() {
+            order.swap(i, rng.below(i + 1));
+        }
+        &self.names[order[place]]
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -123,6 +157,33 @@ mod tests {
         assert_eq!(f.tally().iter().find(|t| t.0 == "toy_ring"), Some(&("toy_ring", 3, 3)));
         f.record("no_such_object", false);
         assert_eq!(f.tally().iter().map(|t| t.2).sum::<u32>(), 3 * n as u32);
+    }
+
+    #[test]
+    fn a_deal_holds_every_object_once_in_each_run_in_orders_of_their_own() {
+        let spec = sorting();
+        let n = spec.scene.objects.len() as u32;
+        let deal = Deal::new(&spec, 3).unwrap();
+        let run = |r: u32| -> Vec<String> { (r * n..(r + 1) * n).map(|k| deal.object(k).to_string()).collect() };
+        let mut names: Vec<String> = spec.scene.objects.iter().map(|o| o.name.clone()).collect();
+        names.sort();
+        for r in 0..3 {
+            let mut held = run(r);
+            held.sort();
+            assert_eq!(held, names, "run {r} holds every object once");
+        }
+        assert_ne!(run(0), run(1), "each run is shuffled on its own");
+        assert_ne!(run(0), (0..n).map(|k| Deal::new(&spec, 4).unwrap().object(k).to_string()).collect::<Vec<_>>());
+        assert_eq!(deal.object(20), Deal::new(&spec, 3).unwrap().object(20), "the same seed deals the same");
+        // 150 episodes: every object 8 or 9 times.
+        let mut count = std::collections::HashMap::new();
+        for k in 0..150 {
+            *count.entry(deal.object(k)).or_insert(0) += 1;
+        }
+        assert!(count.values().all(|&c| c == 8 || c == 9), "{count:?}");
+        let mut all = spec.clone();
+        all.scene.spawn = Spawn::All;
+        assert!(Deal::new(&all, 3).is_none(), "a scene of every object deals nothing");
     }
 
     #[test]
