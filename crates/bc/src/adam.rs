@@ -106,12 +106,12 @@ impl FlatAdam {
         let Some((avg, _)) = &self.ema else { return f() };
         let trained = tch::no_grad(|| {
             let trained = self.weights.copy();
-            let _ = self.weights.copy_(avg);
+            self.weights.copy_(avg);
             trained
         });
         let r = f();
         tch::no_grad(|| {
-            let _ = self.weights.copy_(&trained);
+            self.weights.copy_(&trained);
         });
         r
     }

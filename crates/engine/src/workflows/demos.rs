@@ -374,7 +374,6 @@ pub async fn collect(
         Demonstrator::Dagger { focus_failures: true, .. } => Some(FailureFocus::new(&spec)?),
         _ => None,
     };
-    // Otherwise a one-of scene's objects are dealt in turn, so each gets its share.
     let deal = if focus.is_some() { None } else { Deal::new(&spec, seed) };
     let label: SharedLabel = Arc::new(Mutex::new(None));
     let dagger_factory = match demonstrator {
@@ -417,11 +416,7 @@ pub async fn collect(
             Demonstrator::Dagger { speed_gains: Some(range), .. } => episode_gains(&spec, episode_seed, range),
             _ => Vec::new(),
         };
-        let object = match (&focus, &deal) {
-            (Some(f), _) => Some(f.pick(episode_seed).to_string()),
-            (None, Some(d)) => Some(d.object(k).to_string()),
-            (None, None) => None,
-        };
+        let object = episode_object(focus.as_ref(), deal.as_ref(), k, episode_seed);
         let episode_spec = episode_scene(&spec, object.as_deref())?;
         let world = randomised(&episode_spec, episode_seed);
         let plan = EpisodePlan {
@@ -476,6 +471,16 @@ async fn stored_outcomes(
 ) -> Result<std::collections::HashMap<u64, (String, bool)>, EngineError> {
     let episodes = store.episodes().await?.into_iter();
     Ok(episodes.filter(|e| e.task_name == name).map(|e| (e.seed, (e.source, e.success))).collect())
+}
+
+/// The one object episode `k` (of seed `seed`) holds: drawn toward the failures, else dealt (a
+/// one-of scene), else none (the scene as it is).
+fn episode_object(focus: Option<&FailureFocus>, deal: Option<&Deal>, k: u32, seed: u64) -> Option<String> {
+    match (focus, deal) {
+        (Some(f), _) => Some(f.pick(seed).to_string()),
+        (None, Some(d)) => Some(d.object(k).to_string()),
+        (None, None) => None,
+    }
 }
 
 /// The task as an episode runs it: as it is, or with only the one `object` dealt or drawn for it.
