@@ -254,14 +254,7 @@ fn a_policy_trained_on_demos_runs_in_episodes_and_campaigns() {
     // The expert on the same scene gets its objects dealt in turn: each episode names the object
     // dealt to it (the first 18 hold no object twice) and is recorded in that object's scene.
     let dealt_db = dir.path().join("dealt.db");
-    let out = aquabot()
-        .args(["demos", "collect", "--task"])
-        .arg(&sorting)
-        .args(["--episodes", "3", "--seed", "11", "--out"])
-        .arg(&dealt_db)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    collect(&sorting, 3, 11, &dealt_db);
     let dealt_eps = rt().block_on(async {
         let store = DemoStore::open(&dealt_db, false).await.unwrap();
         let eps = store.episodes().await.unwrap();

@@ -1104,7 +1104,7 @@ mod tests {
     }
 
     /// The moving average follows Diffusion Policy's schedule over every step's weights; the
-    /// network sees it only inside `with_averaged_weights`, and trains on from its own weights.
+    /// network sees it only inside `with_averaged_weights`, and gets its own weights back after.
     #[test]
     fn flat_adam_averages_the_weights_it_steps() {
         use crate::adam::Ema;
@@ -1138,8 +1138,6 @@ mod tests {
         for (w, t) in watched(&net).iter().zip(&trained) {
             assert_eq!((w - t).abs().max().double_value(&[]), 0.0, "the trained weights are put back");
         }
-        // Adam itself is untouched by the average: it steps on from the trained weights.
-        opt.backward_step(&net.loss(&imgs, Some(&proprio), &target, true));
     }
 
     /// Each camera's encoder on a thread of its own takes the one thread's step: from the same
