@@ -840,7 +840,7 @@ mod tests {
     }
 
     /// A second network with `net`'s weights and statistics, copied rather than drawn again from
-    /// the same seed (libtorch's generator is shared by the tests running beside this one).
+    /// the same seed.
     fn twin(net: &BcNet) -> BcNet {
         let mut other = BcNet::new(net.config.clone(), Device::Cpu);
         other.vs.copy(&net.vs).unwrap();
@@ -928,21 +928,25 @@ mod tests {
 
     #[test]
     fn the_mlp_learns_and_a_saved_checkpoint_acts_the_same() {
+        let _rng = crate::torch_rng();
         decoder_learns_and_reloads(small(Decoder::Mlp), 60);
     }
 
     #[test]
     fn the_diffusion_decoder_learns_and_a_saved_checkpoint_samples_the_same() {
+        let _rng = crate::torch_rng();
         decoder_learns_and_reloads(small(Decoder::Diffusion), 200);
     }
 
     #[test]
     fn the_act_decoder_learns_and_a_saved_checkpoint_acts_the_same() {
+        let _rng = crate::torch_rng();
         decoder_learns_and_reloads(small(Decoder::Act), 100);
     }
 
     #[test]
     fn a_diffusion_decoder_draws_other_actions_from_other_seeds_and_the_same_from_one() {
+        let _rng = crate::torch_rng();
         let net = BcNet::new(small(Decoder::Diffusion), Device::Cpu);
         let (imgs, proprio, _) = batch(&net, 2, 4);
         let p = Some(&proprio);
@@ -953,6 +957,7 @@ mod tests {
 
     #[test]
     fn a_continuous_gripper_is_regressed_not_pressed() {
+        let _rng = crate::torch_rng();
         for decoder in [Decoder::Mlp, Decoder::Diffusion, Decoder::Act] {
             let net = BcNet::new(BcConfig { binary: Vec::new(), ..small(decoder) }, Device::Cpu);
             let (imgs, proprio, target) = batch(&net, 2, 6);
@@ -967,6 +972,7 @@ mod tests {
 
     #[test]
     fn bf16_encoders_act_like_fp32() {
+        let _rng = crate::torch_rng();
         let cfg = BcConfig { width: 8, image: 32, binary: Vec::new(), ..BcConfig::cpu() };
         let mut net = BcNet::new(cfg, Device::Cpu);
         tch::manual_seed(5);
@@ -987,6 +993,7 @@ mod tests {
 
     #[test]
     fn bf16_mixed_precision_trains_as_fp32_does_and_keeps_fp32_weights() {
+        let _rng = crate::torch_rng();
         let cfg = small(Decoder::Mlp);
         let mut fp32 = BcNet::new(cfg, Device::Cpu);
         fp32.set_action_stats(&[0.1; 8], &[0.5; 8]);
@@ -1027,6 +1034,7 @@ mod tests {
 
     #[test]
     fn windows_share_frames_and_match_single_windows() {
+        let _rng = crate::torch_rng();
         let cfg = BcConfig { width: 4, image: 16, cameras: 2, action_horizon: 1, ..BcConfig::cpu() };
         let net = BcNet::new(cfg, Device::Cpu);
         tch::manual_seed(3);
@@ -1055,6 +1063,7 @@ mod tests {
     /// reach stays put; the gradients stay views of the one buffer.
     #[test]
     fn flat_adam_steps_as_libtorchs_adam() {
+        let _rng = crate::torch_rng();
         let mut torch_net = BcNet::new(small(Decoder::Mlp), Device::Cpu);
         torch_net.set_action_stats(&[0.1; 8], &[0.5; 8]);
         torch_net.set_proprio_stats(&[1.0, 1.0], &[0.6, 0.6]);
@@ -1107,6 +1116,7 @@ mod tests {
     /// network sees it only inside `with_averaged_weights`, and gets its own weights back after.
     #[test]
     fn flat_adam_averages_the_weights_it_steps() {
+        let _rng = crate::torch_rng();
         use crate::adam::Ema;
         let mut net = BcNet::new(small(Decoder::Mlp), Device::Cpu);
         net.set_action_stats(&[0.1; 8], &[0.5; 8]);
@@ -1146,6 +1156,7 @@ mod tests {
     /// count is given back afterwards.
     #[test]
     fn camera_threads_step_as_one_thread_does() {
+        let _rng = crate::torch_rng();
         // At least two intra-op threads on this test's thread, whatever the host (their count
         // is kept per thread), so that there are threads to share out.
         tch::set_num_threads(tch::get_num_threads().max(2));
@@ -1196,6 +1207,7 @@ mod tests {
     /// what went wrong and where, and the threads still end and give the cores back.
     #[test]
     fn a_failure_on_a_cameras_thread_reaches_the_caller() {
+        let _rng = crate::torch_rng();
         tch::set_num_threads(tch::get_num_threads().max(2));
         let before = tch::get_num_threads();
         let mut net = BcNet::new(small(Decoder::Mlp), Device::Cpu);

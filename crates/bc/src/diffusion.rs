@@ -337,6 +337,7 @@ mod tests {
 
     #[test]
     fn the_unet_keeps_the_action_sequence_shape() {
+        let _rng = crate::torch_rng();
         let vs = nn::VarStore::new(tch::Device::Cpu);
         let s = DiffusionSettings { down_dims: vec![16, 32, 64], ..Default::default() };
         let head = DiffusionHead::new(&vs.root(), 12, 16, 6, 2, &s);

@@ -94,6 +94,7 @@ mod tests {
 
     #[test]
     fn frames_come_back_as_stored_and_a_short_file_is_not_read() {
+        let _rng = crate::torch_rng();
         let dir = tempfile::tempdir().unwrap();
         let cache = FrameCache::beside(&dir.path().join("demos.db"));
         let jpegs: Vec<Vec<u8>> = vec![vec![1, 2, 3], vec![4, 5]];

@@ -14,3 +14,13 @@ pub mod cameras;
 pub mod classifier;
 pub mod diffusion;
 pub mod frame_cache;
+
+/// libtorch draws from one random generator for the whole process, and a crate's tests run side
+/// by side in one. Each test here that draws from it (a new network's weights, a random batch, a
+/// training step's noise) holds this lock, so that a test which seeds the generator twice to
+/// compare two computations gets the same draws both times, however the host schedules it.
+#[cfg(test)]
+pub(crate) fn torch_rng() -> std::sync::MutexGuard<'static, ()> {
+    static GENERATOR: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    GENERATOR.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
